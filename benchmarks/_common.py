@@ -1,0 +1,20 @@
+"""Helpers every benchmark script shares: the RESULT line format and peak memory."""
+
+from __future__ import annotations
+
+import resource
+import sys
+
+
+def result(figure: str, value: float | str, unit: str = "", fmt: str = ".3g") -> None:
+    """Print one figure for humans and for ``run_all.py`` (``RESULT<TAB>figure<TAB>value<TAB>unit``)."""
+    text = format(value, fmt) if isinstance(value, (int, float)) else str(value)
+    print(f"{figure}: {text} {unit}".rstrip())
+    print(f"RESULT\t{figure}\t{text}\t{unit}")
+    sys.stdout.flush()
+
+
+def peak_rss_mib(children: bool = False) -> float:
+    """Peak resident memory of this process (or of its finished children) in MiB."""
+    who = resource.RUSAGE_CHILDREN if children else resource.RUSAGE_SELF
+    return resource.getrusage(who).ru_maxrss / 1024.0

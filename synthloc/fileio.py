@@ -1,0 +1,220 @@
+"""File IO shared by the synthloc packages: atomic writes, checked image reads, PFM, YAML/JSON.
+
+Every writer goes through ``atomic_path``: the data lands in a temporary file beside the target
+and is renamed over it only once complete, so a crash or Ctrl-C never leaves a truncated file.
+Every reader turns a missing or undecodable file into ``FileNotFoundError``/``ValueError``
+naming the path and what was expected.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import sys
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import yaml
+
+IMAGE_EXTENSIONS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+
+
+# ------------------------------------------------------------------------------ atomic writes
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it onto ``path`` when the block succeeds.
+
+    The temporary file is removed when the block raises (KeyboardInterrupt included), so the
+    target is either the old file or the complete new one, never a partial one.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        os.replace(tmp_path, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp_path.unlink()
+        raise
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
+    """Write bytes to ``path`` atomically."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> None:
+    """Write UTF-8 text to ``path`` atomically."""
+    write_bytes_atomic(path, text.encode("utf-8"))
+
+
+def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int | None = None) -> None:
+    """Write ``obj`` as strict JSON (NaN and inf are refused) to ``path`` atomically."""
+    write_text_atomic(path, json.dumps(obj, indent=indent, allow_nan=False) + "\n")
+
+
+def write_yaml_atomic(path: str | os.PathLike, obj: Any) -> None:
+    """Write ``obj`` as plain block YAML to ``path`` atomically."""
+    write_text_atomic(path, yaml.safe_dump(obj, sort_keys=False, default_flow_style=None))
+
+
+# ------------------------------------------------------------------------------- plain reads
+def read_json(path: str | os.PathLike, what: str = "JSON file") -> Any:
+    """Read a JSON file; a missing or malformed file raises an error naming it."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{what} {path} does not exist")
+    try:
+        with open(path, encoding="utf-8") as f:
+            return json.load(f)
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ValueError(f"{what} {path} is not valid JSON ({e})") from None
+
+
+def read_yaml(path: str | os.PathLike, what: str = "YAML file") -> Any:
+    """Read a YAML file with ``yaml.safe_load`` (no object construction from tags)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{what} {path} does not exist")
+    try:
+        with open(path, encoding="utf-8") as f:
+            return yaml.safe_load(f)
+    except (yaml.YAMLError, UnicodeDecodeError) as e:
+        detail = str(e).replace("\n", " ")
+        raise ValueError(f"{what} {path} is not valid YAML ({detail})") from None
+
+
+# ------------------------------------------------------------------------------------ images
+def read_image(path: str | os.PathLike, flags: int = cv2.IMREAD_COLOR) -> np.ndarray:
+    """Read an image with OpenCV, raising instead of returning None.
+
+    Args:
+        path: image file.
+        flags: a ``cv2.IMREAD_*`` flag; ``IMREAD_COLOR`` gives (H, W, 3) uint8 BGR,
+            ``IMREAD_UNCHANGED`` keeps alpha and 16-bit depth.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: the file exists but is not a decodable image.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"image {path} does not exist")
+    # imdecode from bytes: works for non-ASCII paths and never prints libpng warnings as errors.
+    data = np.fromfile(str(path), dtype=np.uint8)
+    image = cv2.imdecode(data, flags) if data.size else None
+    if image is None:
+        raise ValueError(f"image {path} cannot be decoded: expected a PNG, JPEG, BMP, TIFF or WebP file")
+    return image
+
+
+def encode_image(path: str | os.PathLike, image: np.ndarray, params: list[int] | None = None) -> bytes:
+    """Encode an image in the format given by the extension of ``path``."""
+    ok, buf = cv2.imencode(Path(path).suffix or ".png", image, params or [])
+    if not ok:
+        raise ValueError(f"cannot encode an image of shape {image.shape} as {Path(path).suffix}")
+    return buf.tobytes()
+
+
+def write_image_atomic(path: str | os.PathLike, image: np.ndarray, params: list[int] | None = None) -> None:
+    """Encode ``image`` by the extension of ``path`` and write it atomically."""
+    write_bytes_atomic(path, encode_image(path, image, params))
+
+
+def list_images(folder: str | os.PathLike, what: str = "image folder",
+                extensions: tuple[str, ...] = IMAGE_EXTENSIONS) -> list[Path]:
+    """Image files directly in ``folder``, sorted by name.
+
+    Raises:
+        FileNotFoundError: the folder does not exist.
+        ValueError: it holds no image with one of ``extensions``.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"{what} {folder} does not exist or is not a folder")
+    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in extensions)
+    if not files:
+        raise ValueError(f"{what} {folder} holds no images (expected {', '.join(extensions)} files)")
+    return files
+
+
+def images_from(path: str | os.PathLike, what: str = "images") -> list[Path]:
+    """A single image file, or the sorted images of a folder."""
+    path = Path(path)
+    if path.is_file():
+        return [path]
+    return list_images(path, what=what)
+
+
+# ----------------------------------------------------------------------------------------- PFM
+def write_pfm(path: str | os.PathLike, array: np.ndarray) -> None:
+    """Write a float32 array as standard PFM (little endian, bottom row first), atomically.
+
+    Args:
+        path: output file.
+        array: (H, W) or (H, W, 3) array; converted to float32, NaN and inf kept as they are.
+    """
+    data = np.asarray(array, dtype=np.float32)
+    if data.ndim == 2:
+        header = b"Pf"
+    elif data.ndim == 3 and data.shape[2] == 3:
+        header = b"PF"
+    else:
+        raise ValueError(f"PFM needs an (H, W) or (H, W, 3) array, got shape {data.shape}")
+    h, w = data.shape[:2]
+    body = np.ascontiguousarray(np.flipud(data)).astype("<f4").tobytes()
+    write_bytes_atomic(path, header + b"\n" + f"{w} {h}\n-1.0\n".encode("ascii") + body)
+
+
+def read_pfm(path: str | os.PathLike) -> np.ndarray:
+    """Read a PFM file into a float32 array, top row first ((H, W) or (H, W, 3)).
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: not a PFM file, or a truncated one.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"PFM file {path} does not exist")
+    raw = path.read_bytes()
+    fields, pos = [], 0
+    try:
+        while len(fields) < 4:  # header tokens: kind, width, height, scale (any whitespace)
+            while raw[pos : pos + 1].isspace():
+                pos += 1
+            end = pos
+            while not raw[end : end + 1].isspace():
+                end += 1
+            fields.append(raw[pos:end].decode("ascii"))
+            pos = end
+        pos += 1  # exactly one whitespace byte ends the header
+        kind, width, height, scale = fields[0], int(fields[1]), int(fields[2]), float(fields[3])
+    except (IndexError, ValueError, UnicodeDecodeError):
+        raise ValueError(f"{path} is not a PFM file (expected a 'Pf' or 'PF' header)") from None
+    if kind not in ("Pf", "PF") or width <= 0 or height <= 0 or scale == 0:
+        raise ValueError(f"{path} is not a PFM file (header {fields})")
+    channels = 3 if kind == "PF" else 1
+    dtype = "<f4" if scale < 0 else ">f4"
+    count = width * height * channels
+    if len(raw) - pos < 4 * count:
+        raise ValueError(f"PFM file {path} is truncated: expected {count} floats")
+    data = np.frombuffer(raw, dtype=dtype, count=count, offset=pos).astype(np.float32)
+    shape = (height, width, 3) if channels == 3 else (height, width)
+    return np.ascontiguousarray(np.flipud(data.reshape(shape)))
+
+
+def eprint(*args: Any) -> None:
+    """Print to stderr (user-facing one-line messages)."""
+    print(*args, file=sys.stderr)

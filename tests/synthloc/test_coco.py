@@ -1,0 +1,160 @@
+import json
+
+import cv2
+import numpy as np
+import pytest
+from pycocotools import mask as mask_utils
+from pycocotools.coco import COCO
+from pycocotools.cocoeval import COCOeval
+
+from synthloc import coco
+
+
+def random_masks(seed, count):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        h, w = rng.integers(4, 70, 2)
+        field = cv2.GaussianBlur(rng.random((h, w)), (0, 0), rng.uniform(0.3, 4))
+        yield field > np.quantile(field, rng.uniform(0.2, 0.97))
+
+
+def test_polygons_rasterise_back_exactly_or_fall_back_to_rle():
+    polygons_seen = 0
+    for mask in random_masks(0, 400):
+        seg = coco.mask_to_segmentation(mask, "polygon")
+        if isinstance(seg, list):
+            polygons_seen += 1
+        decoded = coco.decode_segmentation(seg, *mask.shape)
+        assert np.array_equal(decoded, mask)
+    assert polygons_seen > 100
+
+
+def test_every_piece_of_a_split_mask_gets_a_polygon_and_one_pixel_lines_survive():
+    mask = np.zeros((20, 30), bool)
+    mask[2:10, 3] = True          # a one-pixel-wide line
+    mask[12:18, 10:25] = True     # a second piece
+    mask[0, 29] = True            # a single pixel in the corner
+    polygons = coco.mask_to_polygons(mask)
+    assert polygons is not None and len(polygons) == 3
+    assert np.array_equal(coco.decode_segmentation(polygons, 20, 30), mask)
+
+
+def test_mask_with_hole_is_written_as_rle_even_in_polygon_mode():
+    mask = np.zeros((12, 12), bool)
+    mask[2:10, 2:10] = True
+    mask[5:7, 5:7] = False
+    assert coco.mask_to_polygons(mask) is None
+    seg = coco.mask_to_segmentation(mask, "polygon")
+    assert isinstance(seg, dict) and isinstance(seg["counts"], str)
+    assert np.array_equal(coco.decode_segmentation(seg, 12, 12), mask)
+
+
+def test_rle_format_and_uncompressed_rle_decode():
+    mask = np.zeros((6, 5), bool)
+    mask[1:4, 2:5] = True
+    seg = coco.mask_to_segmentation(mask, "rle")
+    assert seg["size"] == [6, 5] and isinstance(seg["counts"], str)
+    uncompressed = {"size": [6, 5], "counts": [13, 3, 3, 3, 3, 3, 2]}
+    assert np.array_equal(coco.decode_segmentation(uncompressed, 6, 5), mask)
+    with pytest.raises(ValueError, match="does not match the image size"):
+        coco.decode_segmentation(seg, 7, 5)
+    with pytest.raises(ValueError, match="expected polygons or RLE"):
+        coco.decode_segmentation(3, 6, 5)
+    with pytest.raises(ValueError, match="expected one of polygon, rle"):
+        coco.mask_to_segmentation(mask, "bitmap")
+
+
+def test_box_conversions_round_trip_and_mask_bbox():
+    boxes_xywh = np.array([[1.5, 2.0, 3.0, 4.0], [0, 0, 10, 1]])
+    assert np.allclose(coco.boxes_xyxy_to_xywh(coco.boxes_xywh_to_xyxy(boxes_xywh)), boxes_xywh)
+    mask = np.zeros((10, 10), bool)
+    mask[3:6, 2:9] = True
+    assert coco.mask_bbox_xywh(mask) == [2, 3, 7, 3]
+    assert coco.mask_bbox_xywh(np.zeros((3, 3), bool)) == [0, 0, 0, 0]
+
+
+def test_check_file_name_rejects_escapes():
+    assert coco.check_file_name("a/b.png") == "a/b.png"
+    for bad in ["../x.png", "/etc/passwd", "a/../../x.png", "C:\\x.png", "..\\x.png", ""]:
+        with pytest.raises(ValueError, match="file_name"):
+            coco.check_file_name(bad)
+
+
+def test_resolve_image_path_order(tmp_path):
+    ann = tmp_path / "annotations.json"
+    (tmp_path / "images").mkdir()
+    (tmp_path / "images" / "a.png").write_bytes(b"x")
+    (tmp_path / "b.png").write_bytes(b"x")
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "a.png").write_bytes(b"x")
+    assert coco.resolve_image_path(ann, "a.png") == tmp_path / "images" / "a.png"
+    assert coco.resolve_image_path(ann, "b.png") == tmp_path / "b.png"
+    assert coco.resolve_image_path(ann, "a.png", other) == other / "a.png"
+    with pytest.raises(FileNotFoundError, match="c.png"):
+        coco.resolve_image_path(ann, "c.png")
+
+
+def test_dataset_round_trip_through_pycocotools_and_cocoeval_gives_ap_1(tmp_path):
+    categories = coco.categories_from_names(["trunk", "stone"])
+    assert [c["id"] for c in categories] == [1, 2] and categories[0]["name"] == "stone"
+    dataset = coco.new_dataset(categories)
+    ann_id = 1
+    for image_id, mask_group in enumerate([list(random_masks(1, 3)), list(random_masks(2, 2))], 1):
+        h, w = 80, 90
+        dataset["images"].append({"id": image_id, "file_name": f"{image_id}.png", "width": w, "height": h})
+        for k, small in enumerate(mask_group):
+            mask = np.zeros((h, w), bool)
+            mask[5 + k * 3 : 5 + k * 3 + small.shape[0], 7 : 7 + small.shape[1]] |= small
+            if not mask.any():
+                continue
+            dataset["annotations"].append(coco.annotation_from_mask(
+                mask, annotation_id=ann_id, image_id=image_id, category_id=1 + k % 2,
+                mask_format="polygon", visible_fraction=1.0))
+            ann_id += 1
+    path = tmp_path / "annotations.json"
+    path.write_text(json.dumps(dataset))
+    gt = COCO(str(path))
+    for ann in dataset["annotations"]:
+        image = gt.imgs[ann["image_id"]]
+        mask = gt.annToMask(gt.anns[ann["id"]])
+        assert mask.sum() == ann["area"]
+        assert coco.mask_bbox_xywh(mask) == ann["bbox"]
+        del image
+    results = []
+    for ann in dataset["annotations"]:
+        rle = mask_utils.merge(coco.segmentation_to_rles(ann["segmentation"], 80, 90))
+        results.append({"image_id": ann["image_id"], "category_id": ann["category_id"],
+                        "segmentation": {"size": rle["size"], "counts": rle["counts"].decode()},
+                        "bbox": ann["bbox"], "score": 1.0})
+    for iou_type in ("bbox", "segm"):
+        evaluator = COCOeval(gt, gt.loadRes(results), iou_type)
+        evaluator.evaluate()
+        evaluator.accumulate()
+        evaluator.summarize()
+        assert evaluator.stats[0] == pytest.approx(1.0)
+
+
+def test_load_dataset_errors(tmp_path):
+    path = tmp_path / "a.json"
+    with pytest.raises(FileNotFoundError, match="a.json does not exist"):
+        coco.load_dataset(path)
+    path.write_text("{not json")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        coco.load_dataset(path)
+    path.write_text(json.dumps({"images": []}))
+    with pytest.raises(ValueError, match="'annotations'"):
+        coco.load_dataset(path)
+    good = {"images": [{"id": 1, "file_name": "../x.png", "width": 4, "height": 4}],
+            "annotations": [], "categories": [{"id": 1, "name": "trunk"}]}
+    path.write_text(json.dumps(good))
+    with pytest.raises(ValueError, match="escapes the images folder"):
+        coco.load_dataset(path)
+    good["images"][0]["file_name"] = "x.png"
+    good["annotations"] = [{"id": 1, "image_id": 2, "category_id": 1}]
+    path.write_text(json.dumps(good))
+    with pytest.raises(ValueError, match="unknown image 2"):
+        coco.load_dataset(path)
+    good["annotations"] = []
+    path.write_text(json.dumps(good))
+    assert coco.annotations_by_image(coco.load_dataset(path)) == {1: []}

@@ -1,0 +1,139 @@
+"""``synthgen`` command line: thin argparse layer over the synthgen modules.
+
+Each handler parses its options into plain values, calls the io/core functions and prints where
+the results are. Modules are imported inside the handlers so that one command's start-up does
+not pay for another's imports.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+
+from synthloc import cli
+
+EXAMPLES = {
+    "assets": "synthgen assets --out assets --seed 0",
+    "generate": ("synthgen generate --foregrounds assets/foregrounds --backgrounds assets/backgrounds "
+                 "--distractors assets/distractors --out data/train --num-images 200 --size 640x480 "
+                 "--split train=0.8,val=0.1,test=0.1 --workers 2"),
+    "merge": "synthgen merge run_shard1 run_shard2 --out run",
+    "validate": "synthgen validate data/train/annotations.json",
+    "preview": "synthgen preview data/train --num 16 --out grid.png",
+    "stats": "synthgen stats data/train",
+    "cutouts": "synthgen cutouts --images photos/ --masks photo_masks/ --out my_foregrounds/trunk",
+    "labelme2coco": "synthgen labelme2coco --labelme labelled_photos/ --out real_test.json",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = cli.new_parser(
+        "synthgen",
+        "Paste RGBA cutouts onto backgrounds and write an exact COCO instance-segmentation dataset.",
+        epilog="example:\n  " + EXAMPLES["generate"],
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = cli.add_command(sub, "assets", "write the embedded default assets (trunks, backgrounds, distractors)",
+                        EXAMPLES["assets"])
+    p.add_argument("--out", required=True, help="folder to write foregrounds/, backgrounds/, distractors/ into")
+    p.add_argument("--seed", type=int, default=0, help="seed of the procedural assets (default 0)")
+
+    p = cli.add_command(sub, "generate", "composite a COCO dataset (optionally stereo)", EXAMPLES["generate"])
+    p.add_argument("--foregrounds", required=True, help="folder of <category>/*.png RGBA cutouts")
+    p.add_argument("--backgrounds", required=True, help="folder of background photos (jpg/png)")
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--distractors", help="folder of RGBA objects pasted but never annotated")
+    p.add_argument("--config", help="YAML config (see configs/synthgen/default.yaml); flags override it")
+    p.add_argument("--num-images", type=int, help="number of images")
+    p.add_argument("--size", help="image size WxH, e.g. 640x480")
+    p.add_argument("--max-objects", type=int, help="most annotated objects per image")
+    p.add_argument("--seed", type=int, help="random seed; same seed and config give identical output")
+    p.add_argument("--workers", type=int, default=1, help="parallel worker processes (output is identical)")
+    p.add_argument("--mask-format", choices=["polygon", "rle"], help="segmentation format (default polygon)")
+    p.add_argument("--save-masks", action="store_true", default=None,
+                   help="also write masks/<name>.png (uint16 annotation ids)")
+    p.add_argument("--stereo", action="store_true", default=None,
+                   help="render a stereo pair: right/, disparity/*.pfm, calib.yaml, 3D fields")
+    p.add_argument("--split", help="train=0.8,val=0.1,test=0.1: also write annotations_<split>.json")
+    p.add_argument("--resume", action="store_true", help="continue a killed run in OUT")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing non-empty OUT")
+    p.add_argument("--shard", help="I/N: generate only images whose index i has i mod N = I - 1")
+
+    p = cli.add_command(sub, "merge", "merge generate outputs (shards) into one dataset", EXAMPLES["merge"])
+    p.add_argument("inputs", nargs="+", help="generate output folders")
+    p.add_argument("--out", required=True, help="merged output folder")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing non-empty OUT")
+
+    p = cli.add_command(sub, "validate", "check a COCO file against the COCO conventions", EXAMPLES["validate"])
+    p.add_argument("annotations", help="COCO annotations JSON")
+    p.add_argument("--images", help="images folder (default: images/ beside the JSON, else its folder)")
+
+    p = cli.add_command(sub, "preview", "draw masks, boxes and names of some images into a grid",
+                        EXAMPLES["preview"])
+    p.add_argument("dataset", help="generate output folder (or a COCO JSON)")
+    p.add_argument("--num", type=int, default=16, help="number of images in the grid (default 16)")
+    p.add_argument("--out", help="grid PNG (default OUT/preview.png)")
+    p.add_argument("--seed", type=int, default=0, help="which images to pick")
+
+    p = cli.add_command(sub, "stats", "counts per category, objects per image, size and visibility",
+                        EXAMPLES["stats"])
+    p.add_argument("dataset", help="generate output folder (or a COCO JSON)")
+    p.add_argument("--json", help="also write the statistics as JSON")
+
+    p = cli.add_command(sub, "cutouts", "make RGBA cutouts from photos and masks or a COCO file",
+                        EXAMPLES["cutouts"])
+    p.add_argument("--images", required=True, help="folder of photos")
+    group = p.add_mutually_exclusive_group(required=True)
+    group.add_argument("--masks", help="folder of masks named like the photos (binary, colour or instance ids)")
+    group.add_argument("--coco", help="COCO file with the photos' instance masks")
+    p.add_argument("--out", required=True, help="output folder of RGBA PNG cutouts")
+
+    p = cli.add_command(sub, "labelme2coco", "convert LabelMe JSON annotations to one COCO file",
+                        EXAMPLES["labelme2coco"])
+    p.add_argument("--labelme", required=True, help="folder of LabelMe .json files (and their images)")
+    p.add_argument("--out", required=True, help="COCO annotations JSON to write")
+    return parser
+
+
+def _assets(args: argparse.Namespace) -> int:
+    raise NotImplementedError("synthgen assets")
+
+
+def _generate(args: argparse.Namespace) -> int:
+    raise NotImplementedError("synthgen generate")
+
+
+def _merge(args: argparse.Namespace) -> int:
+    raise NotImplementedError("synthgen merge")
+
+
+def _validate(args: argparse.Namespace) -> int:
+    raise NotImplementedError("synthgen validate")
+
+
+def _preview(args: argparse.Namespace) -> int:
+    raise NotImplementedError("synthgen preview")
+
+
+def _stats(args: argparse.Namespace) -> int:
+    raise NotImplementedError("synthgen stats")
+
+
+def _cutouts(args: argparse.Namespace) -> int:
+    raise NotImplementedError("synthgen cutouts")
+
+
+def _labelme2coco(args: argparse.Namespace) -> int:
+    raise NotImplementedError("synthgen labelme2coco")
+
+
+HANDLERS = {
+    "assets": _assets, "generate": _generate, "merge": _merge, "validate": _validate,
+    "preview": _preview, "stats": _stats, "cutouts": _cutouts, "labelme2coco": _labelme2coco,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``synthgen`` console script; returns the exit code."""
+    return cli.run(build_parser(), argv, lambda args: HANDLERS[args.command](args))

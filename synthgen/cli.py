@@ -38,6 +38,11 @@ def build_parser() -> argparse.ArgumentParser:
                         EXAMPLES["assets"])
     p.add_argument("--out", required=True, help="folder to write foregrounds/, backgrounds/, distractors/ into")
     p.add_argument("--seed", type=int, default=0, help="seed of the procedural assets (default 0)")
+    p.add_argument("--num-trunks", type=int, default=24, help="trunk cutouts to draw (default 24)")
+    p.add_argument("--num-backgrounds", type=int, default=12, help="backgrounds to draw (default 12)")
+    p.add_argument("--num-distractors", type=int, default=10, help="distractors to draw (default 10)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace DIR/foregrounds/trunk, DIR/backgrounds and DIR/distractors if they hold files")
 
     p = cli.add_command(sub, "generate", "composite a COCO dataset (optionally stereo)", EXAMPLES["generate"])
     p.add_argument("--foregrounds", required=True, help="folder of <category>/*.png RGBA cutouts")
@@ -97,7 +102,44 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _assets(args: argparse.Namespace) -> int:
-    raise NotImplementedError("synthgen assets")
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    import cv2
+
+    from synthgen.assets import asset_set
+    from synthloc import fileio
+
+    out = Path(args.out)
+    folders = ("foregrounds/trunk", "backgrounds", "distractors")
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"--out {out} is a file: expected a folder to write the assets into")
+    taken = [out / f for f in folders if (out / f).is_dir() and any((out / f).iterdir())]
+    if taken and not args.overwrite:
+        raise FileExistsError(f"{taken[0]} already holds files: pass --overwrite to replace the asset "
+                              "folders, or choose another --out")
+    counts = {"trunks": args.num_trunks, "backgrounds": args.num_backgrounds, "distractors": args.num_distractors}
+    items = asset_set(args.seed, **counts)
+    # Everything is written into a staging folder first and moved into place at the end, so an
+    # interrupted run leaves the previous assets (or nothing), never a partial set.
+    out.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=".assets-staging-", dir=out))
+    try:
+        for rel, image in cli.progress(items, quiet=args.quiet, total=sum(counts.values()), desc="assets"):
+            params = [cv2.IMWRITE_JPEG_QUALITY, 92] if rel.endswith(".jpg") else None
+            fileio.write_image_atomic(staging / rel, image, params)
+        for folder in folders:
+            (staging / folder).mkdir(parents=True, exist_ok=True)
+            if (out / folder).exists():
+                shutil.rmtree(out / folder)
+            (out / folder).parent.mkdir(parents=True, exist_ok=True)
+            (staging / folder).replace(out / folder)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    print(f"wrote {counts['trunks']} trunk cutouts to {out / folders[0]}, {counts['backgrounds']} backgrounds "
+          f"to {out / folders[1]}, {counts['distractors']} distractors to {out / folders[2]}")
+    return 0
 
 
 def _generate(args: argparse.Namespace) -> int:

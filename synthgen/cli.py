@@ -73,6 +73,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = cli.add_command(sub, "validate", "check a COCO file against the COCO conventions", EXAMPLES["validate"])
     p.add_argument("annotations", help="COCO annotations JSON")
     p.add_argument("--images", help="images folder (default: images/ beside the JSON, else its folder)")
+    p.add_argument("--tolerance", type=float, default=0.0, metavar="PX",
+                   help="accepted bbox deviation from the mask's tight box in pixels (default 0: exact, as "
+                        "synthgen writes; about 1 for files whose boxes come from float polygons)")
+    p.add_argument("--skip-images", action="store_true", help="do not open the image files")
+    p.add_argument("--max-problems", type=int, default=20, help="problem lines to print (default 20)")
 
     p = cli.add_command(sub, "preview", "draw masks, boxes and names of some images into a grid",
                         EXAMPLES["preview"])
@@ -151,7 +156,21 @@ def _merge(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    raise NotImplementedError("synthgen validate")
+    from synthgen.validate import summary, validate_file
+
+    if args.tolerance < 0:
+        raise ValueError(f"--tolerance {args.tolerance}: expected a number of pixels >= 0")
+    dataset, problems = validate_file(
+        args.annotations, args.images, args.tolerance, check_images=not args.skip_images,
+        progress=lambda it: cli.progress(it, quiet=args.quiet, desc="images", unit="img"))
+    for line in problems[:max(0, args.max_problems)]:
+        print(line)
+    if len(problems) > max(0, args.max_problems):
+        print(f"... and {len(problems) - max(0, args.max_problems)} more")
+    if problems:  # exit 2 with the one-line summary on stderr
+        raise ValueError(f"{args.annotations}: {summary(dataset, problems)}")
+    print(f"{args.annotations}: {summary(dataset, problems)}")
+    return 0
 
 
 def _preview(args: argparse.Namespace) -> int:

@@ -1,0 +1,324 @@
+"""Checks of a COCO instance-segmentation file against the project's COCO conventions.
+
+``check_dataset`` is pure (a parsed JSON value in, a list of problems out); ``check_image_files``
+looks at the referenced images; ``validate_file`` does both for a file. Each problem is one line
+that names the record it is about (``image 3``, ``annotation 12 (image 3)``, ``category 2``).
+
+Checked: top-level lists; ids integers from 1 and unique (images, annotations, categories);
+category names; image ``file_name`` relative, not escaping the images folder, unique; positive
+integer width/height; annotations pointing at existing images and categories; a non-empty,
+well-formed segmentation (polygons with an even number >= 6 of finite coordinates inside the
+image, compressed or uncompressed RLE of the image's size whose runs add up to height x width);
+``bbox`` inside the image and equal to the tight box of the rasterised mask; ``area`` equal to
+its pixel count; ``iscrowd`` 0/1; the extra fields' ranges (``visible_fraction``,
+``occluded_fraction`` in 0..1, ``truncated`` boolean); referenced image files that exist,
+decode, and have the recorded size.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from synthloc import coco, fileio
+
+FRACTION_FIELDS = ("visible_fraction", "occluded_fraction")
+
+
+def _is_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def rle_run_lengths(counts: str | bytes) -> list[int]:
+    """Run lengths of a compressed COCO RLE string (the inverse of pycocotools' encoding).
+
+    pycocotools decodes a corrupt string into garbage without complaint, so validation reads
+    the runs itself.
+
+    Raises:
+        ValueError: a character outside the RLE alphabet, a truncated run, or a negative run.
+    """
+    data = counts.encode("ascii", "replace") if isinstance(counts, str) else bytes(counts)
+    runs: list[int] = []
+    p = 0
+    while p < len(data):
+        value, k, more = 0, 0, True
+        while more:
+            if p >= len(data):
+                raise ValueError("truncated RLE counts")
+            c = data[p] - 48
+            if not 0 <= c < 64:
+                raise ValueError(f"RLE counts hold {chr(data[p])!r}, outside the RLE alphabet '0'..'o'")
+            value |= (c & 0x1F) << (5 * k)
+            more = bool(c & 0x20)
+            p += 1
+            k += 1
+            if not more and c & 0x10:
+                value |= -1 << (5 * k)
+        if len(runs) > 2:
+            value += runs[-2]
+        if value < 0:
+            raise ValueError(f"RLE run {len(runs)} is negative ({value})")
+        runs.append(value)
+    return runs
+
+
+def _segmentation_problem(segmentation: Any, height: int, width: int, tolerance_px: float) -> str | None:
+    """Why a segmentation is malformed for an image of height x width, or None."""
+    if isinstance(segmentation, Mapping):
+        size = segmentation.get("size")
+        counts = segmentation.get("counts")
+        if not (isinstance(size, Sequence) and len(size) == 2 and all(_is_int(v) for v in size)):
+            return f"RLE 'size' {size!r}: expected [height, width]"
+        if list(size) != [height, width]:
+            return f"RLE size {list(size)} does not match the image's [height, width] [{height}, {width}]"
+        if isinstance(counts, list):
+            if not all(_is_int(c) and c >= 0 for c in counts):
+                return "uncompressed RLE 'counts' must be non-negative integers"
+            runs = counts
+        elif isinstance(counts, (str, bytes)):
+            try:
+                runs = rle_run_lengths(counts)
+            except ValueError as e:
+                return f"RLE counts are corrupt: {e}"
+        else:
+            return f"RLE 'counts' of type {type(counts).__name__}: expected a str or a list of ints"
+        if sum(runs) != height * width:
+            return f"RLE runs cover {sum(runs)} pixels, the image has {height} x {width} = {height * width}"
+        return None
+    if isinstance(segmentation, Sequence) and not isinstance(segmentation, (str, bytes)):
+        if not segmentation:
+            return "empty segmentation (no polygon)"
+        for k, polygon in enumerate(segmentation):
+            if not isinstance(polygon, Sequence) or isinstance(polygon, (str, bytes)):
+                return f"polygon {k} is not a list of coordinates"
+            if len(polygon) < 6 or len(polygon) % 2:
+                return f"polygon {k} has {len(polygon)} coordinates: expected an even number >= 6"
+            if not all(_is_number(v) for v in polygon):
+                return f"polygon {k} holds a non-numeric or non-finite coordinate"
+            xs, ys = np.asarray(polygon[0::2], float), np.asarray(polygon[1::2], float)
+            t = tolerance_px
+            if xs.min() < -t or ys.min() < -t or xs.max() > width + t or ys.max() > height + t:
+                return (f"polygon {k} reaches outside the {width}x{height} image "
+                        f"(x {xs.min():g}..{xs.max():g}, y {ys.min():g}..{ys.max():g})")
+        return None
+    return f"segmentation of type {type(segmentation).__name__}: expected polygons or RLE"
+
+
+def check_dataset(dataset: Any, tolerance_px: float = 0.0) -> list[str]:
+    """Every convention problem of a parsed COCO dataset (no file access).
+
+    Args:
+        dataset: the parsed JSON value.
+        tolerance_px: accepted deviation of bbox coordinates from the mask's tight box and of
+            polygon points outside the image, in pixels; ``area`` may then differ from the
+            mask's pixel count by ``tolerance_px`` x the box perimeter. 0 (exact) for synthgen
+            output; about 1 for files whose boxes come from float polygons.
+
+    Returns:
+        Problem lines, empty when the dataset is valid.
+    """
+    if not isinstance(dataset, Mapping):
+        return [f"top level is a JSON {type(dataset).__name__}: expected an object with images, annotations, "
+                "categories"]
+    problems = [f"missing or non-list {key!r}" for key in ("images", "annotations", "categories")
+                if not isinstance(dataset.get(key), list)]
+    if problems:
+        return problems
+
+    categories: set[int] = set()
+    names: set[str] = set()
+    for k, category in enumerate(dataset["categories"]):
+        cid = category.get("id") if isinstance(category, Mapping) else None
+        where = f"category {cid}" if _is_int(cid) else f"category #{k}"
+        if not isinstance(category, Mapping):
+            problems.append(f"{where}: not an object")
+            continue
+        if not _is_int(cid) or cid < 1:
+            problems.append(f"{where}: id {cid!r}: expected an integer >= 1")
+        elif cid in categories:
+            problems.append(f"{where}: duplicate id")
+        else:
+            categories.add(cid)
+        name = category.get("name")
+        if not isinstance(name, str) or not name:
+            problems.append(f"{where}: name {name!r}: expected a non-empty string")
+        elif name in names:
+            problems.append(f"{where}: duplicate name {name!r}")
+        else:
+            names.add(name)
+
+    images: dict[int, tuple[int, int]] = {}
+    file_names: dict[str, int] = {}
+    for k, image in enumerate(dataset["images"]):
+        iid = image.get("id") if isinstance(image, Mapping) else None
+        where = f"image {iid}" if _is_int(iid) else f"image #{k}"
+        if not isinstance(image, Mapping):
+            problems.append(f"{where}: not an object")
+            continue
+        ok = True
+        if not _is_int(iid) or iid < 1:
+            problems.append(f"{where}: id {iid!r}: expected an integer >= 1")
+            ok = False
+        elif iid in images:
+            problems.append(f"{where}: duplicate id")
+            ok = False
+        width, height = image.get("width"), image.get("height")
+        if not (_is_int(width) and _is_int(height) and width > 0 and height > 0):
+            problems.append(f"{where}: width/height {width!r}x{height!r}: expected positive integers")
+            ok = False
+        file_name = image.get("file_name")
+        try:
+            coco.check_file_name(file_name)
+            if file_name in file_names:
+                problems.append(f"{where}: file_name {file_name!r} is also used by image {file_names[file_name]}")
+            file_names[file_name] = iid
+        except ValueError as e:
+            problems.append(f"{where}: {e}")
+        if ok:
+            images[iid] = (height, width)
+
+    annotation_ids: set[int] = set()
+    for k, ann in enumerate(dataset["annotations"]):
+        aid = ann.get("id") if isinstance(ann, Mapping) else None
+        where = f"annotation {aid}" if _is_int(aid) else f"annotation #{k}"
+        if not isinstance(ann, Mapping):
+            problems.append(f"{where}: not an object")
+            continue
+        iid = ann.get("image_id")
+        where += f" (image {iid})"
+        if not _is_int(aid) or aid < 1:
+            problems.append(f"{where}: id {aid!r}: expected an integer >= 1")
+        elif aid in annotation_ids:
+            problems.append(f"{where}: duplicate id")
+        else:
+            annotation_ids.add(aid)
+        if ann.get("category_id") not in categories:
+            problems.append(f"{where}: category_id {ann.get('category_id')!r} is not a listed category")
+        problems.extend(f"{where}: {p}" for p in _fields_problems(ann))
+        if iid not in images:
+            problems.append(f"{where}: image_id {iid!r} is not a listed image")
+            continue
+        problems.extend(f"{where}: {p}" for p in _mask_problems(ann, *images[iid], tolerance_px))
+    return problems
+
+
+def _fields_problems(ann: Mapping) -> Iterable[str]:
+    if ann.get("iscrowd", 0) not in (0, 1) or isinstance(ann.get("iscrowd"), bool):
+        yield f"iscrowd {ann.get('iscrowd')!r}: expected 0 or 1"
+    for key in FRACTION_FIELDS:
+        if key in ann and not (_is_number(ann[key]) and 0.0 <= ann[key] <= 1.0):
+            yield f"{key} {ann[key]!r}: expected a number in 0..1"
+    if "truncated" in ann and not isinstance(ann["truncated"], bool):
+        yield f"truncated {ann['truncated']!r}: expected true or false"
+
+
+def _mask_problems(ann: Mapping, height: int, width: int, tolerance_px: float) -> Iterable[str]:
+    """Segmentation, bbox and area of one annotation against its image's size."""
+    segmentation = ann.get("segmentation")
+    if segmentation is None:
+        yield "no segmentation"
+        return
+    problem = _segmentation_problem(segmentation, height, width, tolerance_px)
+    if problem:
+        yield problem
+        return
+    mask = coco.decode_segmentation(segmentation, height, width)
+    pixels = int(np.count_nonzero(mask))
+    if pixels == 0:
+        yield "segmentation covers no pixel"
+        return
+    tight = coco.mask_bbox_xywh(mask)
+    bbox = ann.get("bbox")
+    t = tolerance_px
+    if not (isinstance(bbox, Sequence) and len(bbox) == 4 and all(_is_number(v) for v in bbox)):
+        yield f"bbox {bbox!r}: expected [x, y, w, h] of finite numbers"
+    else:
+        x, y, w, h = (float(v) for v in bbox)
+        if w <= 0 or h <= 0:
+            yield f"bbox {list(bbox)} has a non-positive width or height"
+        elif x < -t or y < -t or x + w > width + t or y + h > height + t:
+            yield f"bbox {list(bbox)} reaches outside the {width}x{height} image"
+        if max(abs(a - b) for a, b in zip((x, y, x + w, y + h), (tight[0], tight[1], tight[0] + tight[2],
+                                                                  tight[1] + tight[3]))) > t:
+            yield f"bbox {list(bbox)} is not the mask's tight box {tight}"
+    area = ann.get("area")
+    allowed = t * 2 * (tight[2] + tight[3])
+    if not _is_number(area):
+        yield f"area {area!r}: expected a number"
+    elif abs(float(area) - pixels) > allowed:
+        yield f"area {area} differs from the mask's {pixels} pixels"
+
+
+def check_image_files(dataset: Mapping, annotations_path: str | os.PathLike,
+                      images_dir: str | os.PathLike | None = None,
+                      progress: Callable[[Iterable], Iterable] = lambda it: it) -> list[str]:
+    """Problems of the referenced image files: missing, undecodable, or of another size.
+
+    Image paths resolve as SPEC says (``images_dir``, else ``images/`` beside the file, else its
+    folder). Records with an unusable ``file_name`` are left to ``check_dataset``.
+    """
+    problems = []
+    for image in progress(dataset.get("images", [])):
+        if not isinstance(image, Mapping):
+            continue
+        where = f"image {image.get('id')!r}"
+        try:
+            path = coco.resolve_image_path(annotations_path, image.get("file_name"), images_dir)
+        except FileNotFoundError as e:
+            problems.append(f"{where}: {e}")
+            continue
+        except ValueError:
+            continue
+        try:
+            array = fileio.read_image(path, cv2.IMREAD_UNCHANGED)
+        except (ValueError, FileNotFoundError) as e:
+            problems.append(f"{where}: {e}")
+            continue
+        if (image.get("height"), image.get("width")) != array.shape[:2]:
+            problems.append(f"{where}: {path} is {array.shape[1]}x{array.shape[0]}, the record says "
+                            f"{image.get('width')}x{image.get('height')}")
+    return problems
+
+
+def validate_file(path: str | os.PathLike, images_dir: str | os.PathLike | None = None,
+                  tolerance_px: float = 0.0, check_images: bool = True,
+                  progress: Callable[[Iterable], Iterable] = lambda it: it) -> tuple[Any, list[str]]:
+    """Read a COCO file and list its problems (conventions first, then image files).
+
+    Raises:
+        FileNotFoundError: no such file, or ``images_dir`` is not a folder.
+        ValueError: the file is not JSON.
+    """
+    if images_dir is not None and not Path(images_dir).is_dir():
+        raise FileNotFoundError(f"--images {images_dir} does not exist or is not a folder")
+    dataset = fileio.read_json(path, "COCO file")
+    problems = check_dataset(dataset, tolerance_px)
+    if check_images and isinstance(dataset, Mapping) and isinstance(dataset.get("images"), list):
+        problems += check_image_files(dataset, path, images_dir, progress)
+    return dataset, problems
+
+
+def summary(dataset: Any, problems: Sequence[str]) -> str:
+    """One line: what the dataset holds, and OK or the number of problems."""
+    if isinstance(dataset, Mapping) and all(isinstance(dataset.get(k), list)
+                                            for k in ("images", "annotations", "categories")):
+        annotated = {a.get("image_id") for a in dataset["annotations"] if isinstance(a, Mapping)}
+        negatives = sum(1 for i in dataset["images"] if isinstance(i, Mapping) and i.get("id") not in annotated)
+        held = (f"{len(dataset['images'])} images ({negatives} without annotations), "
+                f"{len(dataset['annotations'])} annotations, {len(dataset['categories'])} categories")
+    else:
+        held = "not a COCO dataset"
+    if not problems:
+        return f"OK: {held}"
+    return f"{len(problems)} problem{'s' * (len(problems) != 1)} in {held}"

@@ -1,0 +1,161 @@
+"""synthgen validate: COCO convention checks, one problem line per record, exit 2 when invalid."""
+
+import json
+import re
+
+import cv2
+import numpy as np
+import pytest
+from pycocotools.coco import COCO
+
+from synthgen.cli import main
+from synthgen.validate import check_dataset, rle_run_lengths, validate_file
+from synthloc import coco
+
+
+def _load(path):
+    return json.loads(path.read_text())
+
+
+def test_valid_dataset_passes_and_loads_in_pycocotools(tiny_coco, capsys):
+    dataset, problems = validate_file(tiny_coco)
+    assert problems == []
+    assert main(["validate", str(tiny_coco)]) == 0
+    out = capsys.readouterr().out
+    assert "OK: 3 images (1 without annotations), 3 annotations, 2 categories" in out
+    api = COCO(str(tiny_coco))
+    assert len(api.getAnnIds()) == 3
+
+
+def test_rle_run_lengths_inverts_pycocotools():
+    rng = np.random.default_rng(0)
+    mask = rng.random((23, 17)) < 0.3
+    rle = coco.encode_rle(mask)
+    runs = rle_run_lengths(rle["counts"])
+    assert sum(runs) == 23 * 17
+    flat = mask.T.ravel()  # column-major, starting with a run of zeros
+    assert runs[0] == int(np.argmax(flat))
+    assert sum(runs[1::2]) == mask.sum()
+    with pytest.raises(ValueError, match="outside the RLE alphabet"):
+        rle_run_lengths("ab~")
+    with pytest.raises(ValueError, match="truncated RLE counts"):
+        rle_run_lengths("P")  # continuation bit set on the last character
+
+
+def _mutated(dataset, fn):
+    data = json.loads(json.dumps(dataset))
+    fn(data)
+    return check_dataset(data)
+
+
+def _ann(data, ann_id):
+    return next(a for a in data["annotations"] if a["id"] == ann_id)
+
+
+MUTATIONS = {
+    "image id 0": (lambda d: d["images"][0].update(id=0), r"image 0: id 0: expected an integer >= 1"),
+    "duplicate image id": (lambda d: d["images"][1].update(id=1), r"image 1: duplicate id"),
+    "duplicate annotation id": (lambda d: _ann(d, 2).update(id=1), r"annotation 1 \(image 1\): duplicate id"),
+    "category id 0": (lambda d: d["categories"][0].update(id=0), r"category 0: id 0: expected an integer >= 1"),
+    "unknown category": (lambda d: _ann(d, 1).update(category_id=9),
+                         r"annotation 1 \(image 1\): category_id 9 is not a listed category"),
+    "unknown image": (lambda d: _ann(d, 3).update(image_id=77), r"annotation 3 \(image 77\): image_id 77 is not"),
+    "bbox outside": (lambda d: _ann(d, 3).update(bbox=[50, 0, 20, 20]),
+                     r"annotation 3 \(image 2\): bbox \[50, 0, 20, 20\] reaches outside the 64x48 image"),
+    "bbox not tight": (lambda d: _ann(d, 1).update(bbox=[10, 5, 9, 35]),
+                       r"annotation 1 \(image 1\): bbox \[10, 5, 9, 35\] is not the mask's tight box \[10, 5, 8, 35\]"),
+    "area wrong": (lambda d: _ann(d, 1).update(area=281), r"annotation 1 \(image 1\): area 281 differs from the mask's 280"),
+    "empty segmentation": (lambda d: _ann(d, 1).update(segmentation=[]), r"annotation 1 \(image 1\): empty segmentation"),
+    "odd polygon": (lambda d: _ann(d, 1).update(segmentation=[[1, 2, 3, 4, 5]]),
+                    r"polygon 0 has 5 coordinates: expected an even number >= 6"),
+    "polygon outside": (lambda d: _ann(d, 1).update(segmentation=[[0, 0, 90, 0, 90, 10]]),
+                        r"polygon 0 reaches outside the 64x48 image"),
+    "rle wrong size": (lambda d: _ann(d, 2)["segmentation"].update(size=[10, 10]),
+                       r"annotation 2 \(image 1\): RLE size \[10, 10\] does not match the image's \[height, width\] \[48, 64\]"),
+    "rle corrupt": (lambda d: _ann(d, 2)["segmentation"].update(counts="0T3"),
+                    r"RLE runs cover 100 pixels, the image has 48 x 64 = 3072"),
+    "rle garbage": (lambda d: _ann(d, 2)["segmentation"].update(counts="~~~"), r"RLE counts are corrupt"),
+    "no pixel": (lambda d: _ann(d, 2).update(segmentation=coco.encode_rle(np.zeros((48, 64), bool))),
+                 r"annotation 2 \(image 1\): segmentation covers no pixel"),
+    "escaping file name": (lambda d: d["images"][0].update(file_name="../secret.png"),
+                           r"image 1: image file_name '../secret.png' escapes the images folder"),
+    "absolute file name": (lambda d: d["images"][0].update(file_name="/etc/passwd"), r"image 1: .* escapes"),
+    "duplicate file name": (lambda d: d["images"][1].update(file_name="img_001.png"),
+                            r"image 2: file_name 'img_001.png' is also used by image 1"),
+    "bad size": (lambda d: d["images"][2].update(width=0), r"image 3: width/height 0x48: expected positive integers"),
+    "visible fraction": (lambda d: _ann(d, 1).update(visible_fraction=1.5), r"visible_fraction 1.5: expected a number in 0..1"),
+    "truncated": (lambda d: _ann(d, 1).update(truncated=1), r"truncated 1: expected true or false"),
+    "iscrowd": (lambda d: _ann(d, 1).update(iscrowd=2), r"iscrowd 2: expected 0 or 1"),
+    "nan area": (lambda d: _ann(d, 1).update(area=float("nan")), r"area nan: expected a number"),
+    "category name": (lambda d: d["categories"][1].update(name="post"), r"category 2: duplicate name 'post'"),
+    "missing list": (lambda d: d.pop("categories"), r"missing or non-list 'categories'"),
+}
+
+
+@pytest.mark.parametrize("name", list(MUTATIONS))
+def test_each_broken_convention_is_reported_with_its_record(tiny_coco, name):
+    mutate, pattern = MUTATIONS[name]
+    problems = _mutated(_load(tiny_coco), mutate)
+    assert problems, name
+    assert any(re.search(pattern, p) for p in problems), problems
+
+
+def test_not_an_object_at_the_top():
+    assert check_dataset([1, 2]) == ["top level is a JSON list: expected an object with images, annotations, categories"]
+
+
+def test_tolerance_accepts_float_polygon_boxes(tiny_coco):
+    data = _load(tiny_coco)
+    _ann(data, 1).update(bbox=[10.4, 5.0, 7.3, 35.0], area=275.5)
+    assert check_dataset(data) != []
+    assert check_dataset(data, tolerance_px=1.0) == []
+
+
+def test_image_file_problems(tiny_coco):
+    images = tiny_coco.parent / "images"
+    (images / "img_002.png").unlink()
+    (images / "img_003.png").write_bytes(b"not a png")
+    cv2.imwrite(str(images / "img_001.png"), np.zeros((10, 10, 3), np.uint8))
+    _, problems = validate_file(tiny_coco)
+    assert any(p.startswith("image 1:") and "is 10x10, the record says 64x48" in p for p in problems)
+    assert any(p.startswith("image 2:") and "not found" in p for p in problems)
+    assert any(p.startswith("image 3:") and "cannot be decoded" in p for p in problems)
+    _, skipped = validate_file(tiny_coco, check_images=False)
+    assert skipped == []
+
+
+def test_images_folder_option(tiny_coco, tmp_path):
+    moved = tmp_path / "elsewhere"
+    (tiny_coco.parent / "images").rename(moved)
+    assert validate_file(tiny_coco)[1] != []
+    assert validate_file(tiny_coco, images_dir=moved)[1] == []
+
+
+def test_cli_exit_2_prints_problems_and_one_summary_line(tiny_coco, capsys):
+    data = _load(tiny_coco)
+    for ann in data["annotations"]:
+        ann["area"] += 1
+    tiny_coco.write_text(json.dumps(data))
+    assert main(["validate", str(tiny_coco), "--max-problems", "2"]) == 2
+    captured = capsys.readouterr()
+    lines = captured.out.strip().splitlines()
+    assert len(lines) == 3 and lines[-1] == "... and 1 more"
+    assert lines[0].startswith("annotation 1 (image 1): area")
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1 and "3 problems in 3 images" in err[0] and str(tiny_coco) in err[0]
+
+
+@pytest.mark.parametrize("setup, args, message", [
+    (lambda p: None, ["missing.json"], "COCO file .*missing.json does not exist"),
+    (lambda p: p.write_text("{not json"), ["bad.json"], "COCO file .*bad.json is not valid JSON"),
+    (lambda p: None, ["x.json", "--images", "nowhere"], "--images nowhere does not exist"),
+    (lambda p: None, ["x.json", "--tolerance", "-1"], r"--tolerance -1.0: expected a number of pixels >= 0"),
+])
+def test_cli_bad_input(tmp_path, monkeypatch, capsys, setup, args, message):
+    monkeypatch.chdir(tmp_path)
+    setup(tmp_path / args[0])
+    if args[0] == "x.json":
+        (tmp_path / "x.json").write_text('{"images": [], "annotations": [], "categories": []}')
+    assert main(["validate", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(message, err[0]), err

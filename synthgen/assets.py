@@ -10,7 +10,7 @@ recipe into an array deterministically (noise fields come from the recipe's ``te
   root flare, lit from the side, wrapped in one of four barks (furrowed, smooth with
   horizontal lenticels like cherry, plated like pine, birch), knots, moss, and a ragged
   (broken), clean (sawn) or forked top.
-- Backgrounds (``render_background``): (H, W, 3) uint8 BGR forest scenes of varied sizes: sky,
+- Backgrounds (``render_forest``): (H, W, 3) uint8 BGR forest scenes of varied sizes: sky,
   hazy tree line, distant blurred trunks, overhead canopy, grass/leaf-litter ground with
   perspective, dappled shadows, lighting and colour variation.
 - Distractors (``render_distractor``): BGRA trunk-like objects that must not be annotated:
@@ -379,7 +379,7 @@ def _top_detail(recipe: TrunkRecipe, colour: np.ndarray, y: np.ndarray, top_edge
 
 # ------------------------------------------------------------------------------ backgrounds
 @dataclass(frozen=True)
-class BackgroundRecipe:
+class ForestRecipe:
     """Every random choice of one forest background (pixels, BGR colours in 0..1)."""
 
     width: int
@@ -404,7 +404,7 @@ class BackgroundRecipe:
     texture_seed: int
 
 
-def sample_background(rng: np.random.Generator) -> BackgroundRecipe:
+def sample_forest(rng: np.random.Generator) -> ForestRecipe:
     """Draw a forest/orchard scene: clear to overcast, summer to autumn, noon to evening."""
     width, height = BACKGROUND_SIZES[int(rng.integers(len(BACKGROUND_SIZES)))]
     overcast = rng.random() < 0.4
@@ -416,7 +416,7 @@ def sample_background(rng: np.random.Generator) -> BackgroundRecipe:
         sky_horizon = _hsv(rng.uniform(195, 215), rng.uniform(0.08, 0.2), rng.uniform(0.88, 0.98))
     autumn = rng.random() < 0.3
     leaf_hue = rng.uniform(35, 60) if autumn else rng.uniform(75, 120)
-    return BackgroundRecipe(
+    return ForestRecipe(
         width=width, height=height, horizon=float(rng.uniform(0.28, 0.6)),
         sky_top=sky_top, sky_horizon=sky_horizon, cloud_cover=float(rng.uniform(0.0, 0.7) if not overcast else 0.0),
         treeline_colour=_hsv(leaf_hue + rng.uniform(-10, 10), rng.uniform(0.3, 0.6), rng.uniform(0.2, 0.4)),
@@ -433,11 +433,11 @@ def sample_background(rng: np.random.Generator) -> BackgroundRecipe:
     )
 
 
-def render_background(recipe: BackgroundRecipe) -> np.ndarray:
+def render_forest(recipe: ForestRecipe) -> np.ndarray:
     """Render one background.
 
     Args:
-        recipe: from ``sample_background``.
+        recipe: from ``sample_forest``.
 
     Returns:
         (height, width, 3) uint8 BGR image.
@@ -822,8 +822,8 @@ def _render_set(seed: int, trunks: int, backgrounds: int, distractors: int) -> I
     for k in range(trunks):
         yield f"foregrounds/trunk/trunk_{k:03d}.png", render_trunk(sample_trunk(asset_rng(seed, "trunk", k)))
     for k in range(backgrounds):
-        recipe = sample_background(asset_rng(seed, "background", k))
-        yield f"backgrounds/forest_{k:03d}.jpg", render_background(recipe)
+        recipe = sample_forest(asset_rng(seed, "background", k))
+        yield f"backgrounds/forest_{k:03d}.jpg", render_forest(recipe)
     for k in range(distractors):
         kind = DISTRACTOR_KINDS[k % len(DISTRACTOR_KINDS)]
         recipe = sample_distractor(asset_rng(seed, "distractor", k), kind)

@@ -61,7 +61,7 @@ def test_unknown_distractor_kind_is_refused():
 
 
 def test_backgrounds_are_varied_forest_scenes():
-    images = [assets.render_background(assets.sample_background(assets.asset_rng(0, "background", k)))
+    images = [assets.render_forest(assets.sample_forest(assets.asset_rng(0, "background", k)))
               for k in range(2)]
     for image in images:
         assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3

@@ -85,6 +85,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num", type=int, default=16, help="number of images in the grid (default 16)")
     p.add_argument("--out", help="grid PNG (default OUT/preview.png)")
     p.add_argument("--seed", type=int, default=0, help="which images to pick")
+    p.add_argument("--images", help="images folder (default: images/ beside the JSON, else its folder)")
 
     p = cli.add_command(sub, "stats", "counts per category, objects per image, size and visibility",
                         EXAMPLES["stats"])
@@ -148,11 +149,36 @@ def _assets(args: argparse.Namespace) -> int:
 
 
 def _generate(args: argparse.Namespace) -> int:
-    raise NotImplementedError("synthgen generate")
+    from synthgen.config import GenerateConfig
+    from synthgen.generate import generate, parse_shard
+    from synthgen.splits import parse_split
+    from synthloc.config import load_config
+
+    overrides = {
+        "num_images": args.num_images, "size": cli.parse_size(args.size) if args.size else None,
+        "objects.max_count": args.max_objects, "seed": args.seed, "mask_format": args.mask_format,
+        "save_masks": args.save_masks, "stereo": args.stereo,
+        "splits.fractions": parse_split(args.split) if args.split else None,
+    }
+    config = load_config(GenerateConfig, args.config, overrides)
+    shard = parse_shard(args.shard) if args.shard else (1, 1)
+    if args.resume and args.overwrite:
+        raise ValueError("--resume and --overwrite: expected at most one of them")
+    summary = generate(config, args.foregrounds, args.backgrounds, args.out, args.distractors,
+                       workers=args.workers, shard=shard, resume=args.resume, overwrite=args.overwrite,
+                       quiet=args.quiet)
+    print(f"{summary['images']} images ({summary['made']} made now), {summary['annotations']} annotations: "
+          + ", ".join(summary["files"]))
+    return 0
 
 
 def _merge(args: argparse.Namespace) -> int:
-    raise NotImplementedError("synthgen merge")
+    from synthgen.merge import merge
+
+    summary = merge(args.inputs, args.out, overwrite=args.overwrite, quiet=args.quiet)
+    print(f"merged {len(args.inputs)} outputs: {summary['images']} images, {summary['annotations']} "
+          "annotations: " + ", ".join(summary["files"]))
+    return 0
 
 
 def _validate(args: argparse.Namespace) -> int:
@@ -174,11 +200,33 @@ def _validate(args: argparse.Namespace) -> int:
 
 
 def _preview(args: argparse.Namespace) -> int:
-    raise NotImplementedError("synthgen preview")
+    from pathlib import Path
+
+    from synthgen.preview import preview_grid
+    from synthloc import coco, fileio
+
+    path = coco.annotations_file(args.dataset)
+    out = Path(args.out) if args.out else path.parent / "preview.png"
+    if out.suffix.lower() not in (".png", ".jpg", ".jpeg"):
+        raise ValueError(f"--out {out}: expected a .png or .jpg file name")
+    grid = preview_grid(coco.load_dataset(path), path, num=args.num, seed=args.seed, images_dir=args.images,
+                        progress=lambda it: cli.progress(it, quiet=args.quiet, desc="preview", unit="img"))
+    fileio.write_image_atomic(out, grid)
+    print(f"wrote {out} ({grid.shape[1]}x{grid.shape[0]})")
+    return 0
 
 
 def _stats(args: argparse.Namespace) -> int:
-    raise NotImplementedError("synthgen stats")
+    from synthgen.stats import dataset_stats, format_stats
+    from synthloc import coco, fileio
+
+    path = coco.annotations_file(args.dataset)
+    stats = dataset_stats(coco.load_dataset(path))
+    print(format_stats(stats, title=str(path)))
+    if args.json:
+        fileio.write_json_atomic(args.json, stats, indent=2)
+        print(f"wrote {args.json}")
+    return 0
 
 
 def _cutouts(args: argparse.Namespace) -> int:

@@ -292,6 +292,24 @@ def resolve_image_path(annotations_path: str | os.PathLike, file_name: str,
     raise FileNotFoundError(f"image {file_name!r} of {annotations_path} not found (looked at {looked})")
 
 
+def annotations_file(path: str | os.PathLike) -> Path:
+    """The COCO file of a dataset given as the file itself or as a generate output folder.
+
+    Raises:
+        FileNotFoundError: no such file, or a folder without ``annotations.json``.
+    """
+    path = Path(path)
+    if path.is_dir():
+        candidate = path / "annotations.json"
+        if not candidate.is_file():
+            raise FileNotFoundError(f"{path} holds no annotations.json: expected a synthgen generate output "
+                                    "folder or a COCO JSON file")
+        return candidate
+    if not path.is_file():
+        raise FileNotFoundError(f"dataset {path} does not exist: expected a generate output folder or a COCO JSON file")
+    return path
+
+
 # ------------------------------------------------------------------------------------ datasets
 def new_dataset(categories: list[dict], info: dict | None = None) -> dict:
     """An empty COCO dataset dict with the given categories."""

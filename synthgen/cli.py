@@ -99,6 +99,29 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--masks", help="folder of masks named like the photos (binary, colour or instance ids)")
     group.add_argument("--coco", help="COCO file with the photos' instance masks")
     p.add_argument("--out", required=True, help="output folder of RGBA PNG cutouts")
+    p.add_argument("--mask-mode", choices=["auto", "binary", "color", "instance"], default="auto",
+                   help="how to read mask images (default auto: 0/1 or 0/255 gray = binary, other gray = "
+                        "instance ids, colour = colour classes)")
+    p.add_argument("--mask-color", metavar="R,G,B",
+                   help="take only pixels of this colour (RGB or #RRGGBB) of a colour-coded mask, e.g. "
+                        "128,0,0 for the trunk of the cherry data (BGR (0,0,128) as OpenCV reads it)")
+    p.add_argument("--mask-value", type=int, help="take only pixels of this value of a gray/instance mask")
+    p.add_argument("--keep-together", action="store_true",
+                   help="one cutout per colour/value, not one per connected piece")
+    p.add_argument("--category", action="append", default=[], metavar="NAME",
+                   help="with --coco: cut out this category (repeatable; needed when the file has several)")
+    p.add_argument("--min-area", type=int, default=400, metavar="PX", help="skip pieces under PX pixels (default 400)")
+    p.add_argument("--margin", type=int, default=4, metavar="PX", help="transparent margin around the box (default 4)")
+    p.add_argument("--feather", type=float, default=1.0, metavar="PX",
+                   help="alpha ramp inside the mask edge in pixels (default 1; 0 = hard edge)")
+    p.add_argument("--overwrite", action="store_true", help="replace --out if it already holds files")
+    p.epilog = (
+        "masks: images named like the photos (cherry_1.jpg <-> cherry_1.png). Binary masks (0/255 or 0/1):\n"
+        "every non-zero pixel is object. Colour-coded masks: --mask-color picks the object's colour; a mask\n"
+        "with several colours and no --mask-color is refused (the message lists its colours). Instance-id\n"
+        "PNGs (uint8/uint16): one cutout per non-zero id (--mask-value picks one class id instead).\n"
+        "Binary and colour masks are split into connected pieces, one cutout each (--keep-together keeps\n"
+        "them whole). Outputs: OUT/<photo>_<k>.png, k = 0 for the largest object.\n\n" + p.epilog)
 
     p = cli.add_command(sub, "labelme2coco", "convert LabelMe JSON annotations to one COCO file",
                         EXAMPLES["labelme2coco"])
@@ -108,8 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _assets(args: argparse.Namespace) -> int:
-    import shutil
-    import tempfile
+    import contextlib
     from pathlib import Path
 
     import cv2
@@ -127,22 +149,14 @@ def _assets(args: argparse.Namespace) -> int:
                               "folders, or choose another --out")
     counts = {"trunks": args.num_trunks, "backgrounds": args.num_backgrounds, "distractors": args.num_distractors}
     items = asset_set(args.seed, **counts)
-    # Everything is written into a staging folder first and moved into place at the end, so an
-    # interrupted run leaves the previous assets (or nothing), never a partial set.
-    out.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=".assets-staging-", dir=out))
-    try:
+    # Each folder is staged and put in place at the end: an interrupted run leaves the previous
+    # assets (or nothing), never a partial set.
+    with contextlib.ExitStack() as stack:
+        staged = {folder: stack.enter_context(fileio.atomic_dir(out / folder)) for folder in folders}
         for rel, image in cli.progress(items, quiet=args.quiet, total=sum(counts.values()), desc="assets"):
-            params = [cv2.IMWRITE_JPEG_QUALITY, 92] if rel.endswith(".jpg") else None
-            fileio.write_image_atomic(staging / rel, image, params)
-        for folder in folders:
-            (staging / folder).mkdir(parents=True, exist_ok=True)
-            if (out / folder).exists():
-                shutil.rmtree(out / folder)
-            (out / folder).parent.mkdir(parents=True, exist_ok=True)
-            (staging / folder).replace(out / folder)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
+            folder, name = rel.rsplit("/", 1)
+            params = [cv2.IMWRITE_JPEG_QUALITY, 92] if name.endswith(".jpg") else None
+            fileio.write_image_atomic(staged[folder] / name, image, params)
     print(f"wrote {counts['trunks']} trunk cutouts to {out / folders[0]}, {counts['backgrounds']} backgrounds "
           f"to {out / folders[1]}, {counts['distractors']} distractors to {out / folders[2]}")
     return 0
@@ -230,7 +244,41 @@ def _stats(args: argparse.Namespace) -> int:
 
 
 def _cutouts(args: argparse.Namespace) -> int:
-    raise NotImplementedError("synthgen cutouts")
+    from pathlib import Path
+
+    from synthgen.cutouts import CutoutOptions, cutouts_from_coco, cutouts_from_masks, parse_color
+    from synthloc import fileio
+
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"--out {out} is a file: expected a folder for the cutouts")
+    if out.is_dir() and any(out.iterdir()) and not args.overwrite:
+        raise FileExistsError(f"--out {out} already holds files: pass --overwrite to replace them, or choose "
+                              "another folder")
+    options = CutoutOptions(mode=args.mask_mode, mask_color_rgb=parse_color(args.mask_color) if args.mask_color else None,
+                            mask_value=args.mask_value, keep_together=args.keep_together, min_area_px=args.min_area,
+                            margin_px=args.margin, feather_px=args.feather)
+    if args.coco:
+        if not Path(args.images).is_dir():
+            raise FileNotFoundError(f"--images folder {args.images} does not exist or is not a folder")
+        items = cutouts_from_coco(args.coco, args.images, args.category, options)
+    else:
+        if args.category:
+            raise ValueError("--category applies to --coco only: with --masks, choose objects with --mask-color "
+                             "or --mask-value")
+        items = cutouts_from_masks(args.images, args.masks, options)
+    written: set[str] = set()
+    with fileio.atomic_dir(out) as staged:  # all cutouts or none, never a partial folder
+        for name, cutout in cli.progress(items, quiet=args.quiet, desc="cutouts", unit="obj"):
+            if name in written:
+                raise ValueError(f"two photos give the cutout name {name}: rename one of them")
+            fileio.write_image_atomic(staged / name, cutout)
+            written.add(name)
+        if not written:
+            raise ValueError(f"no object of at least --min-area {args.min_area} px found in the masks: check "
+                             "--mask-color/--mask-value/--min-area")
+    print(f"wrote {len(written)} cutouts to {out}")
+    return 0
 
 
 def _labelme2coco(args: argparse.Namespace) -> int:

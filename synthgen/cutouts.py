@@ -1,0 +1,293 @@
+"""RGBA cutouts from real photos and their masks: how a few hand-labelled photos become foregrounds.
+
+Masks come as images named like the photos (any image extension) or as a COCO file. Mask
+images are read as:
+
+- ``binary``: every non-zero pixel (0/255 or 0/1, gray or colour) is object;
+- ``color``: colour-coded classes; ``mask_color`` picks the object's colour (RGB, e.g. the
+  cherry data's trunk ``128,0,0``, which OpenCV reads as BGR (0, 0, 128));
+- ``instance``: a one-channel uint8/uint16 image whose non-zero values are instance ids (or
+  class ids, with ``mask_value`` picking one).
+
+``auto`` chooses: one channel with values 0/1 or 0/255 -> binary, other one-channel images ->
+instance ids, colour images -> colour classes (binary when there is one colour besides black;
+several colours need ``mask_color``). Binary and colour masks are split into connected pieces,
+one cutout each; instance ids give one cutout per id. Pieces under ``min_area_px`` are dropped.
+
+Each cutout is cropped to the object's box plus a margin, with alpha 0 outside the mask and a
+ramp of ``feather_px`` pixels inside its edge (no background colour bleeds in), and written as
+``<photo>_<k>.png``, k = 0 for the largest object of the photo.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from synthloc import coco, fileio
+
+log = logging.getLogger(__name__)
+
+MASK_MODES = ("auto", "binary", "color", "instance")
+
+
+@dataclass(frozen=True)
+class CutoutOptions:
+    """How masks are read and cutouts made (pixels; colours RGB)."""
+
+    mode: str = "auto"
+    mask_color_rgb: tuple[int, int, int] | None = None
+    mask_value: int | None = None
+    keep_together: bool = False   # one cutout per colour/value instead of per connected piece
+    min_area_px: int = 400
+    margin_px: int = 4
+    feather_px: float = 1.0
+
+    def __post_init__(self):
+        if self.mode not in MASK_MODES:
+            raise ValueError(f"--mask-mode {self.mode!r}: expected one of {', '.join(MASK_MODES)}")
+        if self.mask_color_rgb is not None and self.mask_value is not None:
+            raise ValueError("--mask-color and --mask-value: expected at most one of them")
+        if self.min_area_px < 1 or self.margin_px < 0 or self.feather_px < 0:
+            raise ValueError(f"--min-area {self.min_area_px}, --margin {self.margin_px}, --feather "
+                             f"{self.feather_px}: expected min-area >= 1, margin >= 0, feather >= 0")
+
+
+def parse_color(text: str) -> tuple[int, int, int]:
+    """``R,G,B`` (0..255 each) or ``#RRGGBB`` into an RGB tuple.
+
+    Raises:
+        ValueError: any other form.
+    """
+    value = text.strip()
+    try:
+        if value.startswith("#") and len(value) == 7:
+            rgb = tuple(int(value[i:i + 2], 16) for i in (1, 3, 5))
+        else:
+            rgb = tuple(int(v) for v in value.split(","))
+    except ValueError:
+        rgb = ()
+    if len(rgb) != 3 or not all(0 <= v <= 255 for v in rgb):
+        raise ValueError(f"--mask-color {text!r}: expected R,G,B with values 0..255 (e.g. 128,0,0) or #RRGGBB")
+    return rgb  # type: ignore[return-value]
+
+
+# ------------------------------------------------------------------------------- masks (pure)
+def _colours(mask_bgr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    flat = mask_bgr.reshape(-1, 3)
+    colours, counts = np.unique(flat, axis=0, return_counts=True)
+    keep = colours.any(axis=1)
+    return colours[keep], counts[keep]
+
+
+def object_masks(mask_image: np.ndarray, options: CutoutOptions = CutoutOptions(),
+                 what: str = "mask") -> list[np.ndarray]:
+    """The objects of one mask image, largest first.
+
+    Args:
+        mask_image: (H, W) uint8/uint16 or (H, W, 3|4) uint8 BGR(A) mask as read unchanged.
+        options: the mask mode and selection.
+        what: the mask's name for error messages (its path).
+
+    Returns:
+        (H, W) bool masks, one per object, each at least ``min_area_px`` pixels.
+
+    Raises:
+        ValueError: the mask cannot be read in the requested mode, or a colour mask holds
+            several colours and no ``mask_color`` says which is the object.
+    """
+    image = np.asarray(mask_image)
+    if image.ndim == 3 and image.shape[2] == 4:
+        image = image[..., :3]
+    if image.ndim == 3 and image.shape[2] == 3 and (image == image[..., :1]).all():
+        image = image[..., 0]  # a colour file holding a gray mask
+    if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] != 3):
+        raise ValueError(f"{what}: mask of shape {image.shape}: expected a gray, instance-id or colour image")
+    mode = options.mode
+    if mode == "auto":
+        if image.ndim == 3:
+            mode = "color"
+        else:
+            values = np.unique(image)
+            mode = "binary" if set(values.tolist()) <= {0, 1} or set(values.tolist()) <= {0, 255} else "instance"
+
+    if mode == "color":
+        if image.ndim != 3:
+            raise ValueError(f"{what}: --mask-mode color needs a colour mask, this one has one channel")
+        if options.mask_color_rgb is not None:
+            bgr = np.array(options.mask_color_rgb[::-1], image.dtype)
+            layers = [np.all(image == bgr, axis=-1)]
+        else:
+            colours, counts = _colours(image)
+            if len(colours) > 1:
+                listed = ", ".join(f"{','.join(str(int(v)) for v in c[::-1])} ({n} px)"
+                                   for c, n in sorted(zip(colours, counts), key=lambda t: -t[1])[:6])
+                raise ValueError(f"{what}: colour-coded mask with colours (RGB) {listed}: pass --mask-color R,G,B "
+                                 "to choose the object's colour")
+            layers = [image.any(axis=-1)]
+    elif image.ndim == 3:
+        if mode == "instance":
+            raise ValueError(f"{what}: --mask-mode instance needs a one-channel (uint8/uint16) mask")
+        layers = [image.any(axis=-1)]
+    elif options.mask_value is not None:
+        layers = [image == options.mask_value]
+    elif mode == "binary":
+        layers = [image > 0]
+    else:  # instance ids: each value its own object
+        layers = [image == v for v in np.unique(image) if v != 0]
+        return _largest_first([m for m in (_drop_small(m, options.min_area_px) for m in layers) if m.any()])
+
+    objects = []
+    for layer in layers:
+        if options.keep_together:
+            kept = _drop_small(layer, options.min_area_px)
+            if kept.any():
+                objects.append(kept)
+        else:
+            objects.extend(_pieces(layer, options.min_area_px))
+    return _largest_first(objects)
+
+
+def _pieces(mask: np.ndarray, min_area_px: int) -> list[np.ndarray]:
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
+    return [labels == k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] >= min_area_px]
+
+
+def _drop_small(mask: np.ndarray, min_area_px: int) -> np.ndarray:
+    pieces = _pieces(mask, min_area_px)
+    return np.logical_or.reduce(pieces) if pieces else np.zeros_like(mask, bool)
+
+
+def _largest_first(masks: list[np.ndarray]) -> list[np.ndarray]:
+    return sorted(masks, key=lambda m: -int(np.count_nonzero(m)))
+
+
+def make_cutout(photo_bgr: np.ndarray, mask: np.ndarray, margin_px: int = 4, feather_px: float = 1.0) -> np.ndarray:
+    """Cut one object out of a photo.
+
+    Args:
+        photo_bgr: (H, W, 3) uint8 BGR photo.
+        mask: (H, W) bool object mask on the photo's grid; not empty.
+        margin_px: transparent border kept around the object's box (clipped at the photo's edge).
+        feather_px: width of the alpha ramp inside the mask edge (0 = hard edge). Where the
+            object touches the photo's edge it stays opaque: that is a cut, not an outline.
+
+    Returns:
+        (h, w, 4) uint8 BGRA cutout; colour is 0 where alpha is 0.
+    """
+    x, y, w, h = coco.mask_bbox_xywh(mask)
+    assert w > 0, "make_cutout needs a non-empty mask"
+    H, W = mask.shape
+    x0, y0 = max(0, x - margin_px), max(0, y - margin_px)
+    x1, y1 = min(W, x + w + margin_px), min(H, y + h + margin_px)
+    crop = mask[y0:y1, x0:x1].astype(np.uint8)
+    if feather_px > 0:
+        # Distance to the nearest background pixel; the photo's edge does not count as one
+        # (the object continues beyond it), hence the replicated border.
+        pad = int(np.ceil(feather_px)) + 1
+        padded = cv2.copyMakeBorder(crop, pad, pad, pad, pad, cv2.BORDER_REPLICATE)
+        inside = cv2.distanceTransform(padded, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[pad:-pad, pad:-pad]
+        alpha = np.clip(inside / (feather_px + 1.0), 0.0, 1.0)
+    else:
+        alpha = crop.astype(np.float32)
+    alpha8 = np.round(alpha * 255).astype(np.uint8)
+    out = np.dstack([photo_bgr[y0:y1, x0:x1], alpha8])
+    out[alpha8 == 0, :3] = 0
+    return out
+
+
+# ------------------------------------------------------------------------------------- files
+def _mask_for(photo: Path, masks_dir: Path, masks: dict[str, list[Path]]) -> Path | None:
+    found = masks.get(photo.stem, [])
+    if len(found) > 1:
+        raise ValueError(f"several masks for photo {photo.name} in {masks_dir}: {', '.join(p.name for p in found)}")
+    return found[0] if found else None
+
+
+def cutouts_from_masks(images_dir: str | os.PathLike, masks_dir: str | os.PathLike,
+                       options: CutoutOptions = CutoutOptions()) -> Iterator[tuple[str, np.ndarray]]:
+    """(file name, BGRA cutout) for every object of every photo that has a mask.
+
+    Masks are matched to photos by file stem (``cherry_1.jpg`` <-> ``cherry_1.png``); photos
+    without a mask are skipped with a warning.
+
+    Raises:
+        FileNotFoundError: a folder is missing.
+        ValueError: an empty folder, no photo with a mask, an unreadable image, a mask whose
+            size differs from its photo's, or a mask the options cannot read.
+    """
+    photos = fileio.list_images(images_dir, "--images folder")
+    masks: dict[str, list[Path]] = {}
+    for path in fileio.list_images(masks_dir, "--masks folder"):
+        masks.setdefault(path.stem, []).append(path)
+    pairs = [(photo, _mask_for(photo, Path(masks_dir), masks)) for photo in photos]
+    missing = [photo.name for photo, mask in pairs if mask is None]
+    if len(missing) == len(pairs):
+        raise ValueError(f"no photo of {images_dir} has a mask of the same name in {masks_dir} "
+                         f"(e.g. {photos[0].stem}.png for {photos[0].name})")
+    if missing:
+        log.warning("%d photos have no mask in %s and are skipped: %s", len(missing), masks_dir,
+                    ", ".join(missing[:5]) + (" ..." if len(missing) > 5 else ""))
+    for photo_path, mask_path in pairs:
+        if mask_path is None:
+            continue
+        photo = fileio.read_image(photo_path)
+        mask_image = fileio.read_image(mask_path, cv2.IMREAD_UNCHANGED)
+        if mask_image.shape[:2] != photo.shape[:2]:
+            raise ValueError(f"mask {mask_path} is {mask_image.shape[1]}x{mask_image.shape[0]} but photo "
+                             f"{photo_path} is {photo.shape[1]}x{photo.shape[0]}: expected the same size")
+        for k, mask in enumerate(object_masks(mask_image, options, what=str(mask_path))):
+            yield f"{photo_path.stem}_{k}.png", make_cutout(photo, mask, options.margin_px, options.feather_px)
+
+
+def cutouts_from_coco(coco_path: str | os.PathLike, images_dir: str | os.PathLike | None = None,
+                      categories: Sequence[str] = (), options: CutoutOptions = CutoutOptions()
+                      ) -> Iterator[tuple[str, np.ndarray]]:
+    """(file name, BGRA cutout) for every annotation of a COCO file (crowd regions skipped).
+
+    Args:
+        coco_path: the COCO file; photos resolve as SPEC says, ``images_dir`` first when given.
+        images_dir: folder of the photos.
+        categories: names of the categories to cut out; needed when the file has several.
+        options: ``min_area_px``, ``margin_px``, ``feather_px`` apply; the mask mode does not.
+
+    Raises:
+        ValueError: an unknown category name, or several categories and none chosen.
+    """
+    dataset = coco.load_dataset(coco_path)
+    names = {c["id"]: c["name"] for c in dataset["categories"]}
+    unknown = sorted(set(categories) - set(names.values()))
+    if unknown:
+        raise ValueError(f"--category {', '.join(unknown)}: {coco_path} has categories {', '.join(sorted(names.values()))}")
+    if not categories and len(names) > 1:
+        raise ValueError(f"{coco_path} has categories {', '.join(sorted(names.values()))}: pass --category NAME "
+                         "to choose the objects to cut out")
+    wanted = {cid for cid, name in names.items() if not categories or name in categories}
+    by_image = coco.annotations_by_image(dataset)
+    for image in sorted(dataset["images"], key=lambda i: i["id"]):
+        anns = [a for a in by_image.get(image["id"], []) if a["category_id"] in wanted and not a.get("iscrowd")]
+        if not anns:
+            continue
+        path = coco.resolve_image_path(coco_path, image["file_name"], images_dir)
+        photo = fileio.read_image(path)
+        if photo.shape[:2] != (image["height"], image["width"]):
+            raise ValueError(f"photo {path} is {photo.shape[1]}x{photo.shape[0]} but {coco_path} says "
+                             f"{image['width']}x{image['height']}")
+        masks = []
+        for ann in anns:
+            try:
+                mask = coco.decode_segmentation(ann["segmentation"], image["height"], image["width"])
+            except (ValueError, KeyError, TypeError) as e:
+                raise ValueError(f"{coco_path}: annotation {ann.get('id')}: unusable segmentation ({e})") from None
+            if np.count_nonzero(mask) >= options.min_area_px:
+                masks.append(mask)
+        stem = Path(image["file_name"]).with_suffix("").as_posix().replace("/", "_")
+        for k, mask in enumerate(_largest_first(masks)):
+            yield f"{stem}_{k}.png", make_cutout(photo, mask, options.margin_px,
+                                                                          options.feather_px)

@@ -1,0 +1,199 @@
+"""synthgen cutouts: RGBA cutouts from photos with binary, colour or instance masks or a COCO file."""
+
+import re
+
+import cv2
+import numpy as np
+import pytest
+
+from synthgen.cli import main
+from synthgen.cutouts import CutoutOptions, make_cutout, object_masks, parse_color
+from synthloc import fileio
+
+
+def _two_blobs(value=255, dtype=np.uint8):
+    mask = np.zeros((60, 80), dtype)
+    mask[10:50, 5:25] = value      # 800 px
+    mask[20:40, 50:70] = value     # 400 px
+    mask[0:3, 77:80] = value       # a 9 px speck
+    return mask
+
+
+@pytest.mark.parametrize("value", [255, 1])
+def test_binary_masks_split_into_pieces_largest_first_specks_dropped(value):
+    masks = object_masks(_two_blobs(value), CutoutOptions(min_area_px=50))
+    assert [int(m.sum()) for m in masks] == [800, 400]
+    together = object_masks(_two_blobs(value), CutoutOptions(min_area_px=50, keep_together=True))
+    assert [int(m.sum()) for m in together] == [1200]
+
+
+def test_colour_masks_need_a_colour_when_there_are_several():
+    mask = np.zeros((60, 80, 3), np.uint8)
+    mask[10:50, 5:25] = (0, 0, 128)    # BGR of RGB 128,0,0: the cherry data's trunk
+    mask[20:40, 50:70] = (0, 128, 0)
+    with pytest.raises(ValueError, match=r"m.png: colour-coded mask with colours \(RGB\) 128,0,0 \(800 px\), "
+                                         r"0,128,0 \(400 px\): pass --mask-color R,G,B"):
+        object_masks(mask, CutoutOptions(min_area_px=50), what="m.png")
+    trunk = object_masks(mask, CutoutOptions(min_area_px=50, mask_color_rgb=(128, 0, 0)))
+    assert len(trunk) == 1 and trunk[0][30, 10] and not trunk[0][30, 60]
+    single = mask.copy()
+    single[20:40, 50:70] = (0, 0, 128)
+    assert [int(m.sum()) for m in object_masks(single, CutoutOptions(min_area_px=50))] == [800, 400]
+    # A colour file holding a gray 0/255 mask is binary; BGRA masks drop their alpha.
+    gray3 = np.dstack([_two_blobs()] * 3)
+    assert len(object_masks(gray3, CutoutOptions(min_area_px=50))) == 2
+    assert len(object_masks(np.dstack([gray3, gray3[..., 0]]), CutoutOptions(min_area_px=50))) == 2
+
+
+def test_instance_ids_give_one_cutout_per_id_even_when_split():
+    ids = np.zeros((60, 80), np.uint16)
+    ids[10:50, 5:25] = 1000
+    ids[10:20, 50:70] = 7
+    ids[40:50, 50:70] = 7          # id 7 in two pieces, one object
+    masks = object_masks(ids, CutoutOptions(min_area_px=50))
+    assert [int(m.sum()) for m in masks] == [800, 400]
+    only_7 = object_masks(ids, CutoutOptions(min_area_px=50, mask_value=7))
+    assert [int(m.sum()) for m in only_7] == [200, 200]  # a class value: split into pieces
+
+
+def test_mask_mode_errors():
+    colour = np.zeros((4, 4, 3), np.uint8)
+    colour[0, 0] = (1, 2, 3)
+    with pytest.raises(ValueError, match="--mask-mode instance needs a one-channel"):
+        object_masks(colour, CutoutOptions(mode="instance"))
+    with pytest.raises(ValueError, match="--mask-mode color needs a colour mask"):
+        object_masks(np.zeros((4, 4), np.uint8), CutoutOptions(mode="color"))
+    with pytest.raises(ValueError, match=r"mask of shape \(4, 4, 2\)"):
+        object_masks(np.zeros((4, 4, 2), np.uint8))
+    with pytest.raises(ValueError, match="--mask-mode 'fancy': expected one of auto, binary, color, instance"):
+        CutoutOptions(mode="fancy")
+    with pytest.raises(ValueError, match="--mask-color and --mask-value: expected at most one"):
+        CutoutOptions(mask_color_rgb=(1, 2, 3), mask_value=3)
+
+
+def test_parse_color():
+    assert parse_color("128,0,0") == (128, 0, 0)
+    assert parse_color("#800000") == (128, 0, 0)
+    for bad in ("128,0", "300,0,0", "red", "#80000"):
+        with pytest.raises(ValueError, match=r"--mask-color .*: expected R,G,B with values 0..255"):
+            parse_color(bad)
+
+
+def test_make_cutout_crops_feathers_inside_and_keeps_photo_edges_hard():
+    photo = np.random.default_rng(0).integers(0, 256, (60, 80, 3), dtype=np.uint8)
+    mask = np.zeros((60, 80), bool)
+    mask[10:60, 20:40] = True       # touches the photo's bottom edge
+    cut = make_cutout(photo, mask, margin_px=4, feather_px=1.0)
+    assert cut.shape == (54, 28, 4)  # rows 6..60 (clipped at the photo), cols 16..44
+    alpha = cut[..., 3]
+    assert (alpha[:, :4] == 0).all() and (alpha[:4] == 0).all()
+    assert alpha[4, 10] == 128 and alpha[5, 10] == 255           # the top edge ramps inside the mask
+    assert alpha[-1, 10] == 255 and alpha[-1, 4] == 128          # the photo's edge is a cut: opaque
+    np.testing.assert_array_equal(cut[10, 10, :3], photo[16, 26])  # colour kept, no resampling
+    assert not cut[alpha == 0, :3].any()
+    hard = make_cutout(photo, mask, margin_px=0, feather_px=0)
+    assert hard.shape == (50, 20, 4) and (hard[..., 3] == 255).all()
+
+
+def _photos_and_masks(root, n=2, size=(60, 80)):
+    (root / "photos").mkdir(parents=True)
+    (root / "masks").mkdir()
+    for k in range(n):
+        photo = np.full(size + (3,), 40 * (k + 1), np.uint8)
+        cv2.imwrite(str(root / "photos" / f"p{k}.jpg"), photo)
+        cv2.imwrite(str(root / "masks" / f"p{k}.png"), _two_blobs())
+    return root / "photos", root / "masks"
+
+
+def test_cli_masks_folder(tmp_path, capsys):
+    photos, masks = _photos_and_masks(tmp_path)
+    out = tmp_path / "fg" / "trunk"
+    assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out),
+                 "--min-area", "50", "--quiet"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["p0_0.png", "p0_1.png", "p1_0.png", "p1_1.png"]
+    cut = fileio.read_image(out / "p0_0.png", cv2.IMREAD_UNCHANGED)
+    assert cut.shape == (48, 28, 4)  # 40x20 blob + 4 px margin each side
+    assert "wrote 4 cutouts" in capsys.readouterr().out
+
+
+def test_cli_skips_photos_without_masks_and_refuses_a_full_out(tmp_path, capsys):
+    photos, masks = _photos_and_masks(tmp_path)
+    (masks / "p1.png").unlink()
+    out = tmp_path / "out"
+    assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out),
+                 "--min-area", "50"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["p0_0.png", "p0_1.png"]
+    assert "1 photos have no mask" in capsys.readouterr().err  # a warning, not an error
+    assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out)]) == 2
+    assert "already holds files: pass --overwrite" in capsys.readouterr().err
+    assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out),
+                 "--min-area", "500", "--overwrite"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["p0_0.png"]  # replaced as a whole
+
+
+@pytest.mark.parametrize("breakage, message", [
+    ("size", r"mask .*p0.png is 40x30 but photo .*p0.jpg is 80x60: expected the same size"),
+    ("corrupt photo", r"image .*p0.jpg cannot be decoded"),
+    ("no masks match", r"no photo of .* has a mask of the same name in .* \(e.g. p0.png for p0.jpg\)"),
+    ("empty photos", r"--images folder .* holds no images"),
+    ("missing masks", r"--masks folder .* does not exist"),
+    ("nothing big enough", r"no object of at least --min-area 5000 px found"),
+    ("category with masks", r"--category applies to --coco only"),
+])
+def test_cli_bad_input(tmp_path, capsys, breakage, message):
+    photos, masks = _photos_and_masks(tmp_path)
+    extra = []
+    if breakage == "size":
+        cv2.imwrite(str(masks / "p0.png"), np.zeros((30, 40), np.uint8))
+    elif breakage == "corrupt photo":
+        (photos / "p0.jpg").write_bytes(b"\xff\xd8 truncated")
+    elif breakage == "no masks match":
+        for p in masks.iterdir():
+            p.rename(p.with_name("x" + p.name))
+    elif breakage == "empty photos":
+        for p in photos.iterdir():
+            p.unlink()
+    elif breakage == "missing masks":
+        masks = tmp_path / "nowhere"
+    elif breakage == "nothing big enough":
+        extra = ["--min-area", "5000"]
+    elif breakage == "category with masks":
+        extra = ["--category", "trunk"]
+    out = tmp_path / "out"
+    assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(message, err[0]), err
+    assert not out.exists()  # nothing half-written
+
+
+def test_cli_coco_file(tiny_coco, tmp_path, capsys):
+    images = tiny_coco.parent / "images"
+    out = tmp_path / "out"
+    assert main(["cutouts", "--images", str(images), "--coco", str(tiny_coco), "--out", str(out)]) == 2
+    assert "has categories post, trunk: pass --category NAME" in capsys.readouterr().err
+    assert main(["cutouts", "--images", str(images), "--coco", str(tiny_coco), "--out", str(out),
+                 "--category", "tree"]) == 2
+    assert "--category tree: " in capsys.readouterr().err
+    assert main(["cutouts", "--images", str(images), "--coco", str(tiny_coco), "--out", str(out),
+                 "--category", "trunk", "--min-area", "10", "--feather", "0"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["img_001_0.png", "img_002_0.png"]
+    cut = fileio.read_image(out / "img_001_0.png", cv2.IMREAD_UNCHANGED)
+    assert cut.shape == (43, 16, 4) and int((cut[..., 3] == 255).sum()) == 8 * 35
+    np.testing.assert_array_equal(cut[20, 8, :3], (30, 60, 120))  # the trunk's colour in the photo
+
+
+def test_cherry_photos_give_one_trunk_cutout_each(shared_data, tmp_path):
+    cherry = shared_data / "trunks" / "cherry"
+    out = tmp_path / "cherry"
+    assert main(["cutouts", "--images", str(cherry / "images"), "--masks", str(cherry / "masks"),
+                 "--out", str(out), "--mask-color", "128,0,0", "--quiet"]) == 0
+    cutouts = sorted(out.iterdir())
+    assert len(cutouts) == 20 and all(p.name.endswith("_0.png") for p in cutouts)
+    for path in cutouts[:5]:
+        cut = fileio.read_image(path, cv2.IMREAD_UNCHANGED)
+        mask = fileio.read_image(cherry / "masks" / path.name.replace("_0.png", ".png"))
+        trunk_px = int(np.all(mask == (0, 0, 128), axis=-1).sum())
+        alpha = cut[..., 3]
+        assert cut.shape[2] == 4 and cut.shape[0] > 3 * cut.shape[1]  # an upright trunk
+        assert (alpha == 0).any() and (alpha == 255).any()
+        assert abs(int((alpha > 0).sum()) - trunk_px) <= 20  # the whole trunk, specks aside

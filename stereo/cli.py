@@ -1,0 +1,397 @@
+"""``stereo`` command line: thin argparse layer over the stereo modules.
+
+Commands (SPEC): calibrate, rectify, disparity, localize, eval-disparity, eval-localization.
+Nothing here imports torch or ``detect``: ``--checkpoint`` is the one path that may, lazily,
+inside ``detection_source``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import logging
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from synthloc import cli
+from synthloc.config import to_dict
+from synthloc.fileio import images_from, write_image_atomic, write_json_atomic, write_yaml_atomic
+
+from . import io as stereo_io
+
+log = logging.getLogger(__name__)
+
+EXAMPLES = {
+    "calibrate": "stereo calibrate --left 'chess/left_*.png' --right 'chess/right_*.png' --board 9x6 "
+                 "--square 0.025 --out calib.yaml",
+    "rectify": "stereo rectify --calib calib.yaml --left raw/left --right raw/right --out rectified",
+    "disparity": "stereo disparity --calib calib.yaml --left left.png --right right.png --out disp.pfm "
+                 "--preset accurate --min-depth 1.5 --colormap disp.png",
+    "localize": "stereo localize --calib calib.yaml --left data/test/images --right data/test/right "
+                "--detections preds.json --out results.json --overlay overlays/ --ply scene.ply",
+    "eval-disparity": "stereo eval-disparity --pred disp.pfm --gt teddy/groundtruth.png --gt-scale 4 "
+                      "--mask teddy/nonocc.png --json figures.json",
+    "eval-localization": "stereo eval-localization --results results.json --gt data/test/annotations.json "
+                         "--json localization.json",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = cli.new_parser(
+        "stereo",
+        "Calibrated stereo: rectification, SGBM disparity and a robust 3D position per detection.",
+        epilog="example:\n  " + EXAMPLES["localize"])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = cli.add_command(sub, "calibrate", "calibrate a stereo rig from chessboard image pairs", EXAMPLES["calibrate"])
+    p.add_argument("--left", required=True, help="glob (quote it) or folder of left chessboard images")
+    p.add_argument("--right", required=True, help="glob or folder of right images (paired by sorted name)")
+    p.add_argument("--board", required=True, help="inner corners per row and column, COLSxROWS, e.g. 9x6")
+    p.add_argument("--square", required=True, type=float, help="side of one chessboard square in metres")
+    p.add_argument("--out", required=True, help="calib.yaml to write")
+
+    p = cli.add_command(sub, "rectify", "rectify pairs (writes left/, right/ and a rectified calib.yaml)",
+                        EXAMPLES["rectify"])
+    _pair_options(p)
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--alpha", type=float, help="stereoRectify free scaling 0 (crop, default) .. 1 (keep all)")
+
+    p = cli.add_command(sub, "disparity", "compute disparity maps (PFM), optionally colour-mapped",
+                        EXAMPLES["disparity"])
+    _pair_options(p)
+    p.add_argument("--out", required=True, help="disp.pfm, or a folder when --left is a folder")
+    _matching_options(p)
+    p.add_argument("--colormap", help="colour PNG with a legend (a folder when --left is a folder)")
+
+    p = cli.add_command(sub, "localize", "attach a 3D position and diameter to every detection", EXAMPLES["localize"])
+    _pair_options(p)
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--detections", help="detect predict results list (COCO results JSON)")
+    source.add_argument("--checkpoint", help="detector checkpoint to run on the left images")
+    p.add_argument("--out", required=True, help="results.json to write")
+    _matching_options(p)
+    p.add_argument("--overlay", help="overlay PNG (a folder, or NAME_<image>.png per pair for several pairs)")
+    p.add_argument("--ply", help="coloured point cloud of the scene (PLY; per pair like --overlay)")
+    p.add_argument("--ply-objects", action="store_true", help="with --ply: also one PLY per detection")
+
+    p = cli.add_command(sub, "eval-disparity", "score a disparity map against ground truth", EXAMPLES["eval-disparity"])
+    p.add_argument("--pred", required=True, help="predicted disparity (PFM, NPY/NPZ, or PNG with --pred-scale)")
+    p.add_argument("--gt", required=True, help="ground truth (PFM, PNG with --gt-scale, NPY/NPZ)")
+    p.add_argument("--gt-scale", type=float, help="PNG ground truth: value / scale = pixels (Middlebury 4/8/16, KITTI 256)")
+    p.add_argument("--pred-scale", type=float, help="PNG prediction: value / scale = pixels")
+    p.add_argument("--mask", help="evaluate only where this mask is 255 (e.g. Middlebury nonocc.png)")
+    p.add_argument("--calib", help="calibration: adds depth figures (RMSE, MAE, iRMSE, iMAE, AbsRel, delta)")
+    p.add_argument("--json", help="also write the figures as JSON")
+
+    p = cli.add_command(sub, "eval-localization", "score results.json against synthgen --stereo ground truth",
+                        EXAMPLES["eval-localization"])
+    p.add_argument("--results", required=True, help="results.json of stereo localize")
+    p.add_argument("--gt", required=True, help="synthgen --stereo annotations.json")
+    p.add_argument("--iou", type=float, default=0.5, help="mask IoU of a match (default 0.5)")
+    p.add_argument("--json", help="also write the figures as JSON")
+    return parser
+
+
+def _pair_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--calib", required=True, help="calibration (calib.yaml, OpenCV, MATLAB, KITTI, Middlebury)")
+    p.add_argument("--left", required=True, help="left image or folder")
+    p.add_argument("--right", required=True, help="right image or folder (pairs matched by sorted name)")
+
+
+def _matching_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--preset", choices=["fast", "accurate"], help="disparity preset (default accurate)")
+    search = p.add_mutually_exclusive_group()
+    search.add_argument("--max-disparity", type=float, help="largest disparity searched, pixels")
+    search.add_argument("--min-depth", type=float, help="nearest depth to resolve, metres (default 1)")
+    p.add_argument("--config", help="YAML config (see configs/stereo/default.yaml); flags override it")
+
+
+# ------------------------------------------------------------------------------------ helpers
+def _output_path(path: Path, stem: str, several: bool, suffix: str) -> Path:
+    """Where a per-pair output goes: PATH itself, PATH/<stem><suffix>, or PATH_<stem><suffix>."""
+    if path.is_dir() or not path.suffix:
+        return path / f"{stem}{suffix}"
+    return path.parent / f"{path.stem}_{stem}{path.suffix}" if several else path
+
+
+def _config(args: argparse.Namespace):
+    from .config import load_stereo_config
+
+    return load_stereo_config(getattr(args, "config", None), preset_name=getattr(args, "preset", None),
+                              max_disparity_px=getattr(args, "max_disparity", None),
+                              min_depth_m=getattr(args, "min_depth", None))
+
+
+def _glob_images(pattern: str, what: str) -> list[Path]:
+    if Path(pattern).is_dir():
+        return images_from(pattern, what=what)
+    files = sorted(Path(p) for p in glob.glob(pattern) if Path(p).is_file())
+    if not files:
+        raise FileNotFoundError(f"{what} {pattern!r} matches no file: expected a glob such as 'chess/left_*.png' "
+                                "or a folder")
+    return files
+
+
+# ----------------------------------------------------------------------------------- commands
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    from .calibrate import board_points, calibrate_stereo, find_corners
+
+    board = cli.parse_size(args.board, what="--board")
+    if not (args.square > 0):
+        raise ValueError(f"--square {args.square}: expected the square size in metres (> 0), e.g. 0.025")
+    if min(board) < 2:
+        raise ValueError(f"--board {args.board}: expected at least 2x2 inner corners, e.g. 9x6")
+    lefts, rights = _glob_images(args.left, "--left"), _glob_images(args.right, "--right")
+    if len(lefts) != len(rights):
+        raise ValueError(f"--left matches {len(lefts)} images but --right {len(rights)}: expected one right image "
+                         "per left image (paired by sorted name)")
+    size = None
+    corners_left, corners_right, unusable = [], [], []
+    for left_path, right_path in cli.progress(list(zip(lefts, rights)), quiet=args.quiet, desc="chessboards"):
+        left, right = stereo_io.read_pair(left_path, right_path)
+        if size is None:
+            size = (left.shape[1], left.shape[0])
+        elif (left.shape[1], left.shape[0]) != size:
+            raise ValueError(f"{left_path} is {left.shape[1]}x{left.shape[0]} but the first pair is "
+                             f"{size[0]}x{size[1]}: expected one image size")
+        found_left, found_right = find_corners(left, board), find_corners(right, board)
+        if found_left is None or found_right is None:
+            missing = [str(p) for p, c in ((left_path, found_left), (right_path, found_right)) if c is None]
+            log.warning("chessboard %s not found in %s: pair skipped", args.board, " and ".join(missing))
+            unusable.append(left_path.name)
+            continue
+        corners_left.append(found_left)
+        corners_right.append(found_right)
+    if len(corners_left) < 3:
+        raise ValueError(f"only {len(corners_left)} of {len(lefts)} pairs show the {args.board} chessboard in both "
+                         f"views (unusable: {', '.join(unusable[:8])}): expected at least 3, better 10-20")
+    result = calibrate_stereo(board_points(board, args.square), corners_left, corners_right, size, source=args.out)
+    extra = {"rms_reprojection_error_px": round(result.rms_px, 4), "pairs_used": result.pairs_used,
+             "board": list(board), "square_m": args.square}
+    stereo_io.write_calibration(args.out, result.calibration, extra)
+    print(f"RMS reprojection error {result.rms_px:.3f} px (left {result.rms_left_px:.3f}, right "
+          f"{result.rms_right_px:.3f}) over {result.pairs_used} pairs; baseline "
+          f"{result.calibration.baseline_m:.4f} m; {len(unusable)} pairs unusable")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_rectify(args: argparse.Namespace) -> int:
+    from .config import RectifyConfig
+    from .rectify import rectification, rectified_calibration, rectify_pair
+
+    alpha = RectifyConfig(**({} if args.alpha is None else {"alpha": args.alpha})).alpha
+    calibration = stereo_io.read_calibration(args.calib)
+    out = Path(args.out)
+    rect = None
+    for left_path, right_path in cli.progress(stereo_io.stereo_pairs(args.left, args.right), quiet=args.quiet,
+                                              desc="rectify", unit="pair"):
+        left, right = stereo_io.read_pair(left_path, right_path)
+        calib = calibration.for_image_size((left.shape[1], left.shape[0]), what=f"images {left_path.name}")
+        if rect is not None and rect.calibration != calib:
+            raise ValueError(f"{left_path} has another size than the first pair: expected one image size")
+        rect = rectification(calib, alpha)
+        left_r, right_r = rectify_pair(rect, left, right)
+        write_image_atomic(out / "left" / left_path.name, left_r)
+        write_image_atomic(out / "right" / right_path.name, right_r)
+    stereo_io.write_calibration(out / "calib.yaml", rectified_calibration(rect))
+    print(f"wrote {out}/left, {out}/right and {out}/calib.yaml (rectified: true)")
+    return 0
+
+
+def cmd_disparity(args: argparse.Namespace) -> int:
+    from .pipeline import process_pair
+    from .visualize import colorize_disparity
+
+    config = _config(args)
+    calibration = stereo_io.read_calibration(args.calib)
+    pairs = stereo_io.stereo_pairs(args.left, args.right)
+    folder = Path(args.left).is_dir()
+    out = Path(args.out)
+    for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="disparity", unit="pair"):
+        left, right = stereo_io.read_pair(left_path, right_path)
+        result = process_pair(left, right, calibration, config)
+        disparity = result.disparity.disparity_px
+        stereo_io.write_disparity(out / f"{left_path.stem}.pfm" if folder else out, disparity)
+        if args.colormap:
+            target = Path(args.colormap)
+            write_image_atomic(target / f"{left_path.stem}.png" if folder else target,
+                               colorize_disparity(disparity, result.disparity.max_disparity_px))
+    if folder:
+        write_yaml_atomic(out / "config.yaml", to_dict(config))
+    print(f"wrote {len(pairs)} disparity map{'s' if len(pairs) != 1 else ''} to {out}")
+    return 0
+
+
+def detection_source(args: argparse.Namespace, left_paths: Sequence[Path]) -> Callable[[Path, np.ndarray], object]:
+    """The one place detections come from: ``--detections`` now, ``--checkpoint`` later (lazily).
+
+    Returns:
+        ``source(left_path, left_image) -> Detections`` on the raw left image.
+    """
+    if args.checkpoint:
+        raise ValueError(f"--checkpoint {args.checkpoint}: running a detector inside stereo localize is not "
+                         "available yet; run `detect predict --checkpoint CKPT --images LEFT --out preds.json` "
+                         "and pass --detections preds.json")
+    entries = stereo_io.read_detections(args.detections)
+    grouped = stereo_io.detections_by_image(entries, left_paths, args.detections)
+
+    def source(left_path: Path, left: np.ndarray):
+        where = f"detections file {args.detections}, image {left_path.name}"
+        return stereo_io.detections_from_entries(grouped[left_path.name], left.shape[1], left.shape[0], where)
+
+    return source
+
+
+def cmd_localize(args: argparse.Namespace) -> int:
+    from .pipeline import process_pair
+    from .ply import scene_points
+    from .rectify import rectify_masks, to_raw_frame
+    from .visualize import draw_localization
+
+    config = _config(args)
+    calibration = stereo_io.read_calibration(args.calib)
+    pairs = stereo_io.stereo_pairs(args.left, args.right)
+    source = detection_source(args, [left for left, _ in pairs])
+    several = len(pairs) > 1
+    images, statuses = [], []
+    for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="localize", unit="pair"):
+        left, right = stereo_io.read_pair(left_path, right_path)
+        detections = source(left_path, left)
+        result = process_pair(left, right, calibration, config, detections)
+        loc = result.localization
+        images.append(stereo_io.image_results(left_path.name, left.shape[1], left.shape[0], detections, loc))
+        statuses += list(loc.status)
+        if args.overlay:
+            picture = draw_localization(left, detections.boxes_xyxy, _drawable_masks(detections), loc,
+                                        detections.categories)
+            write_image_atomic(_output_path(Path(args.overlay), left_path.stem, several, ".png"), picture)
+        if args.ply:
+            rect, disparity = result.rectification, result.disparity.disparity_px
+            max_depth = config.localize.max_depth_m
+            target = _output_path(Path(args.ply), left_path.stem, several, ".ply")
+            points, colors = scene_points(disparity, rect.geometry, result.left, max_depth_m=max_depth)
+            stereo_io.write_ply(target, to_raw_frame(rect, points), colors)
+            if args.ply_objects and detections.masks is not None:
+                object_masks = rectify_masks(rect, _drawable_masks(detections))
+                for k, mask in enumerate(object_masks):
+                    points, colors = scene_points(disparity, rect.geometry, result.left, mask=mask,
+                                                  max_depth_m=max_depth)
+                    stereo_io.write_ply(target.with_name(f"{target.stem}_object{k + 1}.ply"),
+                                        to_raw_frame(rect, points), colors)
+    stereo_io.write_results(args.out, images, {**to_dict(config), "calibration": str(args.calib)})
+    ok = statuses.count("ok")
+    print(f"{len(statuses)} detections in {len(pairs)} pair{'s' if several else ''}: {ok} with 3D"
+          + (f", {len(statuses) - ok} without ({_status_counts(statuses)})" if ok < len(statuses) else ""))
+    print(f"wrote {args.out}")
+    return 0
+
+
+def _drawable_masks(detections) -> np.ndarray | None:
+    """Masks for drawing: real masks, and the box for box-only detections of a mixed file."""
+    if detections.masks is None:
+        return None
+    masks = detections.masks.copy()
+    h, w = masks.shape[1:]
+    for k in np.flatnonzero(~detections.has_mask):
+        x0, y0, x1, y1 = np.clip(np.round(detections.boxes_xyxy[k]), 0, [w, h, w, h]).astype(int)
+        masks[k, y0:y1, x0:x1] = True
+    return masks
+
+
+def _status_counts(statuses: Sequence[str]) -> str:
+    names = sorted(set(statuses) - {"ok"})
+    return ", ".join(f"{statuses.count(n)} {n}" for n in names)
+
+
+def cmd_eval_disparity(args: argparse.Namespace) -> int:
+    from .evaluate import depth_metrics, disparity_metrics
+
+    pred = stereo_io.read_disparity(args.pred, args.pred_scale, what="--pred")
+    gt = stereo_io.read_disparity(args.gt, args.gt_scale, what="--gt")
+    if pred.shape != gt.shape:
+        raise ValueError(f"--pred {args.pred} is {pred.shape[1]}x{pred.shape[0]} but --gt {args.gt} is "
+                         f"{gt.shape[1]}x{gt.shape[0]}: expected one size")
+    mask = stereo_io.read_eval_mask(args.mask, gt.shape) if args.mask else None
+    figures = disparity_metrics(pred, gt, mask)
+    if args.calib:
+        from .rectify import rectification
+
+        calib = stereo_io.read_calibration(args.calib).for_image_size((gt.shape[1], gt.shape[0]),
+                                                                       what=f"--gt {args.gt}")
+        figures["depth"] = depth_metrics(pred, gt, rectification(calib).geometry, mask)
+    print(_disparity_table(figures))
+    if args.json:
+        write_json_atomic(args.json, figures, indent=2)
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _fmt(value, percent: bool = False) -> str:
+    if value is None:
+        return "-"
+    return f"{100 * value:.2f}%" if percent else f"{value:.3f}"
+
+
+def _disparity_table(figures: dict) -> str:
+    keys = ("epe", "rmse", "bad1", "bad2", "bad3", "bad4", "d1")
+    lines = [f"{'':10s}" + "".join(f"{k:>9s}" for k in keys)]
+    for section in ("all", "estimated"):
+        row = figures[section]
+        lines.append(f"{section:10s}" + "".join(f"{_fmt(row[k], k not in ('epe', 'rmse')):>9s}" for k in keys))
+    lines.append(f"density {_fmt(figures['density'], True)} of {figures['pixels']} ground-truth pixels")
+    depth = figures.get("depth")
+    if depth:
+        lines.append("depth: " + ", ".join(f"{k} {_fmt(v)}" for k, v in depth.items() if k != "pixels")
+                     + f" over {depth['pixels']} pixels")
+    return "\n".join(lines)
+
+
+def cmd_eval_localization(args: argparse.Namespace) -> int:
+    from .evaluate import localization_metrics, localization_outcomes
+
+    if not 0.0 < args.iou <= 1.0:
+        raise ValueError(f"--iou {args.iou}: expected a value in (0, 1]")
+    results = stereo_io.read_results(args.results)
+    dataset = stereo_io.read_localization_gt(args.gt)
+    outcomes, false_positives = localization_outcomes(results, dataset, args.iou, where=f"results file {args.results}")
+    figures = localization_metrics(outcomes, false_positives)
+    print(_localization_table(figures))
+    if args.json:
+        write_json_atomic(args.json, figures, indent=2)
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _localization_table(figures: dict) -> str:
+    lines = [f"matched {figures['matched']} of {figures['objects']} objects, missed {figures['missed']} "
+             f"({figures['without_depth']} matched without depth), {figures['false_positives']} false positives",
+             f"depth error: median {_fmt(figures['median_abs_depth_error_m'])} m, mean "
+             f"{_fmt(figures['mean_abs_depth_error_m'])} m, median relative "
+             f"{_fmt(figures['median_rel_depth_error'], True)}",
+             f"3D RMSE: location_3d {_fmt(figures['rmse_location_3d_m'])} m, base_3d "
+             f"{_fmt(figures['rmse_base_3d_m'])} m; diameter error: median "
+             f"{_fmt(figures['median_abs_diameter_error_m'])} m ({_fmt(figures['median_rel_diameter_error'], True)})",
+             f"{'distance':>10s}{'objects':>9s}{'matched':>9s}{'median m':>10s}{'mean m':>9s}{'median %':>10s}"]
+    for name, row in figures["by_distance"].items():
+        lines.append(f"{name + ' m':>10s}{row['objects']:>9d}{row['matched']:>9d}"
+                     f"{_fmt(row['median_abs_depth_error_m']):>10s}{_fmt(row['mean_abs_depth_error_m']):>9s}"
+                     f"{_fmt(row['median_rel_depth_error'], True):>10s}")
+    return "\n".join(lines)
+
+
+COMMANDS = {
+    "calibrate": cmd_calibrate,
+    "rectify": cmd_rectify,
+    "disparity": cmd_disparity,
+    "localize": cmd_localize,
+    "eval-disparity": cmd_eval_disparity,
+    "eval-localization": cmd_eval_localization,
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``stereo`` console script."""
+    return cli.run(build_parser(), argv, lambda args: COMMANDS[args.command](args))

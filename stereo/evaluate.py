@@ -1,0 +1,284 @@
+"""Evaluation figures: disparity (EPE, RMSE, bad-k, D1, density), depth, and 3D localisation.
+
+Disparity figures come twice (SPEC): over ``all`` ground-truth pixels, where a missing estimate
+counts as an error (bad-k and D1 count it as bad; EPE and RMSE take its error as the ground
+truth disparity itself, i.e. as if "no match" meant disparity 0), and over the ``estimated``
+ground-truth pixels only. ``density`` is the share of ground-truth pixels with an estimate.
+D1 is KITTI's outlier rate: error > 3 px and > 5 % of the true disparity. Fractions are 0..1.
+
+Depth figures (with a calibration) follow the depth-estimation literature: RMSE and MAE in
+metres, iRMSE and iMAE of inverse depth in 1/km, AbsRel, and delta_k = share of pixels with
+max(Z/Z*, Z*/Z) < 1.25^k, over pixels where both depths are finite.
+
+Localisation matches detections to ground-truth objects by mask IoU >= 0.5 (greedy, highest
+score first, pycocotools' IoU) and reports depth and 3D errors overall and by distance bins.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from pathlib import Path
+
+import numpy as np
+from pycocotools import mask as mask_utils
+
+from synthloc import coco
+
+from .geometry import StereoGeometry
+
+DISTANCE_BINS_M = (("0-5", 0.0, 5.0), ("5-10", 5.0, 10.0), ("10-20", 10.0, 20.0), (">20", 20.0, np.inf))
+BAD_THRESHOLDS_PX = (1, 2, 3, 4)
+
+
+def _disparity_figures(error: np.ndarray, gt: np.ndarray) -> dict[str, float | None]:
+    """Figures of per-pixel absolute errors (inf = missing estimate) against GT disparities."""
+    if error.size == 0:
+        return {key: None for key in ("epe", "rmse", *(f"bad{t}" for t in BAD_THRESHOLDS_PX), "d1")}
+    finite_error = np.where(np.isfinite(error), error, np.abs(gt))
+    figures: dict[str, float | None] = {
+        "epe": float(np.mean(finite_error)),
+        "rmse": float(np.sqrt(np.mean(finite_error ** 2))),
+    }
+    for t in BAD_THRESHOLDS_PX:
+        figures[f"bad{t}"] = float(np.mean(~(error <= t)))
+    figures["d1"] = float(np.mean(~((error <= 3.0) | (error <= 0.05 * np.abs(gt)))))
+    return figures
+
+
+def disparity_metrics(pred_px: np.ndarray, gt_px: np.ndarray, mask: np.ndarray | None = None) -> dict:
+    """Disparity errors of a prediction against ground truth.
+
+    Args:
+        pred_px: (H, W) float predicted disparity in pixels, NaN/inf = no estimate.
+        gt_px: (H, W) float ground truth, NaN/inf = unknown.
+        mask: optional (H, W) bool, the pixels to evaluate.
+
+    Returns:
+        ``{"all": {...}, "estimated": {...}, "density": float, "pixels": int}`` with ``epe``,
+        ``rmse``, ``bad1``..``bad4``, ``d1`` in each section.
+
+    Raises:
+        ValueError: shapes differ, or no pixel has a known ground truth.
+    """
+    pred, gt = np.asarray(pred_px, np.float64), np.asarray(gt_px, np.float64)
+    if pred.shape != gt.shape:
+        raise ValueError(f"prediction of shape {pred.shape} and ground truth of shape {gt.shape}: expected one size")
+    known = np.isfinite(gt)
+    if mask is not None:
+        if mask.shape != gt.shape:
+            raise ValueError(f"mask of shape {mask.shape}: expected the ground truth's shape {gt.shape}")
+        known &= mask
+    if not known.any():
+        raise ValueError("the ground truth has no known pixel (inside the mask): nothing to evaluate")
+    estimated = known & np.isfinite(pred)
+    error_all = np.where(estimated, np.abs(pred - gt), np.inf)[known]
+    return {
+        "all": _disparity_figures(error_all, gt[known]),
+        "estimated": _disparity_figures(np.abs(pred - gt)[estimated], gt[estimated]),
+        "density": float(estimated.sum() / known.sum()),
+        "pixels": int(known.sum()),
+    }
+
+
+def depth_metrics(pred_px: np.ndarray, gt_px: np.ndarray, geometry: StereoGeometry,
+                  mask: np.ndarray | None = None) -> dict[str, float | None]:
+    """Depth errors of a predicted disparity map against a ground-truth one.
+
+    Args:
+        pred_px, gt_px: (H, W) float disparities in pixels (NaN/inf = none).
+        geometry: the rectified camera (depth = f * B / (d + doffs)).
+        mask: optional (H, W) bool region.
+
+    Returns:
+        ``rmse_m``, ``mae_m``, ``irmse_per_km``, ``imae_per_km``, ``abs_rel``, ``delta1``..``delta3``
+        and ``pixels`` (the count they were computed over; the figures are None when 0).
+    """
+    z_pred = geometry.depth_from_disparity(np.where(np.isfinite(pred_px), pred_px, np.nan))
+    z_gt = geometry.depth_from_disparity(np.where(np.isfinite(gt_px), gt_px, np.nan))
+    both = np.isfinite(z_pred) & np.isfinite(z_gt)
+    if mask is not None:
+        both &= mask
+    keys = ("rmse_m", "mae_m", "irmse_per_km", "imae_per_km", "abs_rel", "delta1", "delta2", "delta3")
+    if not both.any():
+        return {**{k: None for k in keys}, "pixels": 0}
+    zp, zg = z_pred[both], z_gt[both]
+    inverse_error_per_km = 1000.0 * (1.0 / zp - 1.0 / zg)
+    ratio = np.maximum(zp / zg, zg / zp)
+    return {
+        "rmse_m": float(np.sqrt(np.mean((zp - zg) ** 2))),
+        "mae_m": float(np.mean(np.abs(zp - zg))),
+        "irmse_per_km": float(np.sqrt(np.mean(inverse_error_per_km ** 2))),
+        "imae_per_km": float(np.mean(np.abs(inverse_error_per_km))),
+        "abs_rel": float(np.mean(np.abs(zp - zg) / zg)),
+        **{f"delta{k}": float(np.mean(ratio < 1.25 ** k)) for k in (1, 2, 3)},
+        "pixels": int(both.sum()),
+    }
+
+
+# ------------------------------------------------------------------------------ localisation
+def match_by_iou(detections: Sequence[dict], scores: Sequence[float], ground_truth: Sequence[dict],
+                 iou_threshold: float = 0.5) -> list[tuple[int, int, float]]:
+    """Greedy one-to-one matching, highest score first, by mask IoU.
+
+    Args:
+        detections, ground_truth: pycocotools RLEs (one image).
+        scores: a score per detection.
+        iou_threshold: smallest IoU of a match.
+
+    Returns:
+        (detection index, ground-truth index, IoU) per match.
+    """
+    if not detections or not ground_truth:
+        return []
+    iou = np.asarray(mask_utils.iou(list(detections), list(ground_truth), [0] * len(ground_truth)))
+    iou = iou.reshape(len(detections), len(ground_truth))
+    taken = np.zeros(len(ground_truth), bool)
+    matches = []
+    for d in np.argsort(-np.asarray(scores, np.float64), kind="stable"):
+        candidates = np.where(taken, -1.0, iou[d])
+        g = int(np.argmax(candidates))
+        if candidates[g] >= iou_threshold:
+            taken[g] = True
+            matches.append((int(d), g, float(iou[d, g])))
+    return matches
+
+
+@dataclass(frozen=True)
+class ObjectOutcome:
+    """One ground-truth object after matching (3D values None where absent).
+
+    Attributes:
+        gt_depth_m: true depth Z. gt_location_3d, gt_base_3d: true points (metres).
+        gt_width_m: true width (diameter) or None. matched: an IoU match exists.
+        location_3d, base_3d, diameter_m: the matched detection's measurements, or None.
+    """
+
+    gt_depth_m: float
+    gt_location_3d: tuple[float, float, float] | None
+    gt_base_3d: tuple[float, float, float] | None
+    gt_width_m: float | None
+    matched: bool
+    location_3d: tuple[float, float, float] | None = None
+    base_3d: tuple[float, float, float] | None = None
+    diameter_m: float | None = None
+
+
+def _median(values: list[float]) -> float | None:
+    return float(np.median(values)) if values else None
+
+
+def _mean(values: list[float]) -> float | None:
+    return float(np.mean(values)) if values else None
+
+
+def _depth_figures(outcomes: Sequence[ObjectOutcome]) -> dict:
+    measured = [o for o in outcomes if o.matched and o.location_3d is not None]
+    abs_err = [abs(o.location_3d[2] - o.gt_depth_m) for o in measured]
+    rel_err = [abs(o.location_3d[2] - o.gt_depth_m) / o.gt_depth_m for o in measured]
+    return {
+        "objects": len(outcomes),
+        "matched": len(measured),
+        "missed": len(outcomes) - len(measured),
+        "median_abs_depth_error_m": _median(abs_err),
+        "mean_abs_depth_error_m": _mean(abs_err),
+        "median_rel_depth_error": _median(rel_err),
+    }
+
+
+def _rmse(pairs: list[tuple[Sequence[float], Sequence[float]]]) -> float | None:
+    if not pairs:
+        return None
+    diff = np.asarray([np.subtract(a, b) for a, b in pairs], np.float64)
+    return float(np.sqrt(np.mean(np.sum(diff ** 2, axis=1))))
+
+
+def localization_metrics(outcomes: Sequence[ObjectOutcome], false_positives: int = 0) -> dict:
+    """Figures over all ground-truth objects (SPEC's eval-localization JSON).
+
+    Args:
+        outcomes: every ground-truth object of the evaluated images.
+        false_positives: detections that matched no object.
+
+    Returns:
+        ``matched``, ``missed``, ``without_depth`` (matched by IoU, no 3D), ``false_positives``,
+        the depth errors, ``rmse_location_3d_m``, ``rmse_base_3d_m``, the diameter errors and
+        ``by_distance`` (the depth figures per bin of true depth).
+    """
+    figures = _depth_figures(outcomes)
+    measured = [o for o in outcomes if o.matched and o.location_3d is not None]
+    diam = [(o.diameter_m, o.gt_width_m) for o in measured if o.diameter_m is not None and o.gt_width_m]
+    figures.update({
+        "without_depth": sum(1 for o in outcomes if o.matched and o.location_3d is None),
+        "false_positives": int(false_positives),
+        "rmse_location_3d_m": _rmse([(o.location_3d, o.gt_location_3d) for o in measured
+                                     if o.gt_location_3d is not None]),
+        "rmse_base_3d_m": _rmse([(o.base_3d, o.gt_base_3d) for o in measured
+                                 if o.base_3d is not None and o.gt_base_3d is not None]),
+        "median_abs_diameter_error_m": _median([abs(p - g) for p, g in diam]),
+        "median_rel_diameter_error": _median([abs(p - g) / g for p, g in diam]),
+        "by_distance": {name: _depth_figures([o for o in outcomes if lo <= o.gt_depth_m < hi])
+                        for name, lo, hi in DISTANCE_BINS_M},
+    })
+    return figures
+
+
+def _rle(segmentation, bbox, height: int, width: int) -> dict:
+    """One pycocotools RLE of a segmentation, or of the box when there is none."""
+    if segmentation in (None, [], {}):
+        return mask_utils.frPyObjects(np.asarray([bbox], np.float64).reshape(1, 4), height, width)[0]
+    rles = coco.segmentation_to_rles(segmentation, height, width)
+    return mask_utils.merge(rles) if len(rles) > 1 else rles[0]
+
+
+def localization_outcomes(result_images: Sequence[dict], dataset: dict, iou_threshold: float = 0.5,
+                          where: str = "results") -> tuple[list[ObjectOutcome], int]:
+    """Match a results.json's detections to a ground-truth COCO file's objects, per image.
+
+    Images are matched by file-name basename; only ground-truth images present in the results
+    are evaluated (a pair not processed is not a miss).
+
+    Args:
+        result_images: results.json ``images``.
+        dataset: COCO dataset whose annotations carry ``depth_m`` (and ``location_3d``,
+            ``base_3d``, ``width_m``).
+        iou_threshold: smallest mask IoU of a match.
+        where: names the results in error messages.
+
+    Returns:
+        One outcome per evaluated ground-truth object, and the number of unmatched detections.
+
+    Raises:
+        ValueError: a results image that the ground truth does not have, or of another size.
+    """
+    gt_images = {Path(image["file_name"]).name: image for image in dataset["images"]}
+    by_image = coco.annotations_by_image(dataset)
+    outcomes: list[ObjectOutcome] = []
+    false_positives = 0
+    for record in result_images:
+        name = Path(record["file_name"]).name
+        image = gt_images.get(name)
+        if image is None:
+            raise ValueError(f"{where}: image {name!r} is not in the ground truth")
+        h, w = image["height"], image["width"]
+        if (record["width"], record["height"]) != (w, h):
+            raise ValueError(f"{where}: image {name!r} is {record['width']}x{record['height']} but the ground truth "
+                             f"says {w}x{h}")
+        annotations = by_image[image["id"]]
+        detections = record["detections"]
+        try:
+            det_rles = [_rle(d.get("segmentation"), d["bbox"], h, w) for d in detections]
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"{where}: image {name!r}: unreadable detection ({e})") from None
+        gt_rles = [_rle(a.get("segmentation"), a["bbox"], h, w) for a in annotations]
+        matches = match_by_iou(det_rles, [d.get("score", 1.0) for d in detections], gt_rles, iou_threshold)
+        matched = {g: d for d, g, _ in matches}
+        false_positives += len(detections) - len(matches)
+        for g, ann in enumerate(annotations):
+            det = detections[matched[g]] if g in matched else {}
+            outcomes.append(ObjectOutcome(
+                gt_depth_m=float(ann["depth_m"]), gt_location_3d=ann.get("location_3d"),
+                gt_base_3d=ann.get("base_3d"), gt_width_m=ann.get("width_m"), matched=g in matched,
+                location_3d=det.get("location_3d"), base_3d=det.get("base_3d"), diameter_m=det.get("diameter_m")))
+    return outcomes, false_positives

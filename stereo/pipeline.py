@@ -1,0 +1,134 @@
+"""One stereo pair from raw images to disparity and 3D per detection (arrays in, arrays out).
+
+``process_pair`` chains the steps the CLI, the benchmarks and a caller with its own detector
+use: scale the calibration to the images, rectify (cached maps), compute the disparity with the
+configured preset, and attach 3D to detections. Detections are plain arrays
+(``Detections``): boxes and optional masks on the raw left image, scores and labels; they are
+carried onto the rectified grid for the depth lookup, while the 3D results come back in the raw
+left camera's frame (identical to the rectified one for ``rectified: true``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .calib import StereoCalibration
+from .config import StereoConfig
+from .disparity import DisparityMap, compute_disparity, search_range
+from .localize import LocalizeConfig, Localization, localize
+from .rectify import Rectification, rectification, rectify_boxes, rectify_masks, rectify_pair, to_raw_frame
+
+
+@dataclass(frozen=True, eq=False)
+class Detections:
+    """N detections on one raw left image.
+
+    Attributes:
+        boxes_xyxy: (N, 4) float64 boxes ``x0, y0, x1, y1`` in pixels.
+        masks: (N, H, W) bool masks, or None when no detection has one.
+        has_mask: (N,) bool, which detections' masks are real (others use their box).
+        scores: (N,) float64 confidences.
+        category_ids: (N,) int64 category ids.
+        categories: N category names (None where unknown).
+        segmentations: N COCO segmentations as given (None where absent), written back as is.
+    """
+
+    boxes_xyxy: np.ndarray
+    masks: np.ndarray | None
+    has_mask: np.ndarray
+    scores: np.ndarray
+    category_ids: np.ndarray
+    categories: tuple[str | None, ...]
+    segmentations: tuple
+
+    def __len__(self) -> int:
+        return len(self.boxes_xyxy)
+
+
+@dataclass(frozen=True, eq=False)
+class PairResult:
+    """What ``process_pair`` produced for one pair.
+
+    Attributes:
+        rectification: the (cached) rectification used; its geometry is the disparity's camera.
+        left, right: the rectified images.
+        disparity: disparity on the rectified left grid.
+        localization: 3D per detection in the raw left camera frame, or None without detections.
+    """
+
+    rectification: Rectification
+    left: np.ndarray
+    right: np.ndarray
+    disparity: DisparityMap
+    localization: Localization | None
+
+
+def grey_float(image: np.ndarray) -> np.ndarray:
+    """(H, W) float32 grey version of a BGR or grey uint8 image."""
+    grey = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+    return grey.astype(np.float32)
+
+
+def process_pair(left: np.ndarray, right: np.ndarray, calibration: StereoCalibration, config: StereoConfig,
+                 detections: Detections | None = None) -> PairResult:
+    """Rectify, match and (optionally) localise one pair.
+
+    Args:
+        left, right: (H, W, 3) BGR uint8 raw images of one size.
+        calibration: the rig's calibration (rescaled here when the images are a uniform resize).
+        config: the resolved stereo configuration.
+        detections: on the raw left image, or None.
+
+    Raises:
+        ValueError: the images do not match the calibration.
+    """
+    h, w = left.shape[:2]
+    calib = calibration.for_image_size((w, h), what=f"the {w}x{h} images")
+    rect = rectification(calib, config.rectify.alpha)
+    left_r, right_r = rectify_pair(rect, left, right)
+    max_d = search_range(rect.geometry, w, max_disparity_px=config.max_disparity_px, min_depth_m=config.min_depth_m)
+    disparity = compute_disparity(left_r, right_r, config.disparity, max_d)
+    localization = None
+    if detections is not None:
+        localization = attach_3d(rect, disparity, left_r, right_r, detections, config.localize)
+    return PairResult(rect, left_r, right_r, disparity, localization)
+
+
+def attach_3d(rect: Rectification, disparity: DisparityMap, left_rectified: np.ndarray, right_rectified: np.ndarray,
+              detections: Detections, config: LocalizeConfig) -> Localization:
+    """3D per detection, detections given on the raw left image, results in the raw left frame.
+
+    Args:
+        rect: the pair's rectification.
+        disparity: on the rectified left grid.
+        left_rectified, right_rectified: the rectified images (for the sub-pixel refinement).
+        detections: on the raw left image.
+        config: localisation parameters.
+    """
+    images = (grey_float(left_rectified), grey_float(right_rectified)) if config.refine else None
+    n = len(detections)
+    parts: list[tuple[np.ndarray, Localization]] = []
+    for use_mask in (True, False):
+        index = np.flatnonzero(detections.has_mask == use_mask)
+        if index.size == 0:
+            continue
+        masks = rectify_masks(rect, detections.masks[index]) if use_mask else None
+        boxes = rectify_boxes(rect, detections.boxes_xyxy[index])
+        parts.append((index, localize(disparity.disparity_px, rect.geometry, boxes, masks=masks,
+                                      confidence=disparity.confidence, images=images,
+                                      disparity_step_px=disparity.step_px, config=config)))
+    merged = {"location_3d": np.full((n, 3), np.nan), "base_3d": np.full((n, 3), np.nan),
+              "distance_m": np.full(n, np.nan), "diameter_m": np.full(n, np.nan),
+              "depth_std_m": np.full(n, np.nan), "valid_fraction": np.zeros(n)}
+    status = [""] * n
+    for index, part in parts:
+        for key, values in merged.items():
+            values[index] = getattr(part, key)
+        for k, s in zip(index, part.status):
+            status[k] = s
+    merged["location_3d"] = to_raw_frame(rect, merged["location_3d"])
+    merged["base_3d"] = to_raw_frame(rect, merged["base_3d"])
+    return Localization(status=tuple(status), **merged)

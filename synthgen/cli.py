@@ -127,6 +127,14 @@ def build_parser() -> argparse.ArgumentParser:
                         EXAMPLES["labelme2coco"])
     p.add_argument("--labelme", required=True, help="folder of LabelMe .json files (and their images)")
     p.add_argument("--out", required=True, help="COCO annotations JSON to write")
+    p.add_argument("--categories", metavar="A,B",
+                   help="category names (ids 1..K sorted), e.g. trunk, to share ids with a synthetic set; "
+                        "a label outside the list is an error (default: the labels found)")
+    p.add_argument("--images-root", metavar="DIR",
+                   help="folder that file_name values are relative to (default: the deepest folder holding "
+                        "every image); pass it as --images to validate/detect eval")
+    p.add_argument("--mask-format", choices=["polygon", "rle"], default="polygon",
+                   help="segmentation format (default polygon; masks with holes are RLE anyway)")
     return parser
 
 
@@ -282,7 +290,27 @@ def _cutouts(args: argparse.Namespace) -> int:
 
 
 def _labelme2coco(args: argparse.Namespace) -> int:
-    raise NotImplementedError("synthgen labelme2coco")
+    from pathlib import Path
+
+    from synthgen.labelme import convert_folder
+    from synthloc import fileio
+
+    out = Path(args.out)
+    if out.suffix.lower() != ".json" or out.is_dir():
+        raise ValueError(f"--out {out}: expected a .json file name")
+    categories = [c.strip() for c in args.categories.split(",") if c.strip()] if args.categories else None
+    if args.categories is not None and not categories:
+        raise ValueError(f"--categories {args.categories!r}: expected comma-separated names, e.g. trunk")
+    dataset, root = convert_folder(args.labelme, out, categories, args.images_root, args.mask_format)
+    fileio.write_json_atomic(out, dataset)
+    negatives = len(dataset["images"]) - len({a["image_id"] for a in dataset["annotations"]})
+    print(f"wrote {out}: {len(dataset['images'])} images ({negatives} without annotations), "
+          f"{len(dataset['annotations'])} annotations, categories "
+          + ", ".join(f"{c['id']}={c['name']}" for c in dataset["categories"]))
+    defaults = [out.resolve().parent / "images", out.resolve().parent]
+    if root not in defaults:
+        print(f"file names are relative to {root}: pass --images {root} to synthgen validate and detect eval")
+    return 0
 
 
 HANDLERS = {

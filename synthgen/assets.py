@@ -468,40 +468,45 @@ def render_forest(recipe: ForestRecipe) -> np.ndarray:
         image = image * (1 - mask[..., None]) + colour * mask[..., None]
         image = cv2.GaussianBlur(image, (0, 0), 1.2 - 0.5 * layer)
         near_profile = profile
+    # The understory under the near crowns lies in shade.
+    under = _smoothstep(0.0, 1.0, (rows - near_profile[None, :]) / np.maximum(horizon_px - near_profile[None, :], 1.0))
+    image = image * (1.0 - 0.35 * under * (rows <= horizon_px + 2))[..., None]
     trunks = np.zeros((h, w), np.float32)
     for _ in range(recipe.n_far_trunks):
         x = float(rng.uniform(0, w))
         base = horizon_px + rng.uniform(0.0, 0.06) * h
         thick = max(2, int(rng.uniform(0.003, 0.01) * w * (1.0 + 8.0 * (base - horizon_px) / h)))
-        top = near_profile[int(np.clip(x, 0, w - 1))] + rng.uniform(0.0, 0.4) * (base - near_profile[int(np.clip(x, 0, w - 1))])
-        cv2.line(trunks, (int(x), int(top)), (int(x + rng.normal(0, 3)), int(base)), float(rng.uniform(0.6, 1.0)),
+        crown = near_profile[int(np.clip(x, 0, w - 1))]
+        top = crown + rng.uniform(0.15, 0.5) * (base - crown)
+        cv2.line(trunks, (int(x), int(top)), (int(x + rng.normal(0, 3)), int(base)), float(rng.uniform(0.45, 0.85)),
                  thick, cv2.LINE_AA)
     trunks = cv2.GaussianBlur(trunks, (0, 0), float(rng.uniform(1.2, 2.5)))
-    trunk_col = np.asarray(_hsv(rng.uniform(15, 35), 0.25, 0.18), np.float32)
-    trunk_col = trunk_col + (haze_colour - trunk_col) * recipe.haze * 0.7
-    image = image * (1 - trunks[..., None]) + trunk_col * trunks[..., None]
+    trunk_col = np.asarray(_hsv(rng.uniform(15, 35), 0.25, 0.12), np.float32)
+    trunk_col = trunk_col + (haze_colour - trunk_col) * recipe.haze * 0.45
 
     # Ground in perspective: patches of grass and leaf litter and the dappled shadows live on
     # the ground plane, so they flatten towards the horizon; blade detail grows near the camera.
     depth = np.clip((rows - horizon_px) / max(1.0, h - horizon_px), 0.0, 1.0)  # 0 far, 1 near
     plane_u, plane_v = _ground_plane_maps(w, h, horizon_px)
     plane = (512, 512)
-    patches = _remap(_noise(rng, plane, (110, 110), 4), plane_u, plane_v)
+    # Texture far away averages out (it would alias into streaks): fade it towards the horizon.
+    fade = _smoothstep(0.0, 0.12, depth)
+    patches = _remap(_noise(rng, plane, (110, 110), 4), plane_u, plane_v) * fade
     mix = _smoothstep(-0.9, 0.9, patches + (recipe.soil_fraction - 0.5) * 2.5)
     ground = (np.asarray(recipe.grass_colour, np.float32) * (1 - mix[..., None])
               + np.asarray(recipe.soil_colour, np.float32) * mix[..., None])
-    ground = ground * (1.0 + 0.1 * _remap(_noise(rng, plane, (30, 30), 3), plane_u, plane_v))[..., None]
+    ground = ground * (1.0 + 0.1 * fade * _remap(_noise(rng, plane, (30, 30), 3), plane_u, plane_v))[..., None]
     near_detail = _noise(rng, (h, w), (9, 2.5), 3)   # grass blades, vertical-ish
     far_detail = _noise(rng, (h, w), (1.5, 3), 2)
     detail = far_detail * (1 - depth) + near_detail * depth
     ground = ground * (1.0 + (0.08 + 0.2 * depth[..., None]) * detail[..., None])
     if recipe.shadow_strength > 0:
-        dapple = _smoothstep(-0.3, 0.6, _remap(_noise(rng, plane, (70, 70), 4), plane_u, plane_v))
+        dapple = _smoothstep(-0.3, 0.6, _remap(_noise(rng, plane, (70, 70), 4), plane_u, plane_v)) * fade
         ground = ground * (1.0 - recipe.shadow_strength * dapple)[..., None]
-    ground = ground + (haze_colour - ground) * (recipe.haze * 0.7 * (1 - depth[..., None]) ** 4)
-    fringe = horizon_px - 0.012 * h * (1.0 + _noise_1d(rng, w, 6.0, 3))  # grass tufts on the edge
-    ground_mask = np.clip(rows - fringe[None, :], 0.0, 1.0)
+    ground = ground + (haze_colour - ground) * (recipe.haze * 0.5 * (1 - depth[..., None]) ** 4)
+    ground_mask = np.clip((rows - horizon_px) / 1.5, 0.0, 1.0)
     image = image * (1 - ground_mask[..., None]) + ground * ground_mask[..., None]
+    image = image * (1 - trunks[..., None]) + trunk_col * trunks[..., None]  # they stand on the ground
 
     # Overhead canopy hanging in from the top of the frame.
     if recipe.canopy_cover > 0.05:

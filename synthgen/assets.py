@@ -518,13 +518,11 @@ def render_forest(recipe: ForestRecipe) -> np.ndarray:
         image = image * (1 - cover[..., None]) + leaf_col * cover[..., None]
 
     # Lighting: exposure, colour temperature, vignette and sensor noise.
-    image = image * recipe.gain
-    image = image * np.asarray([1.0 - recipe.warmth, 1.0, 1.0 + recipe.warmth], np.float32)
-    if recipe.vignette > 0:
-        xx = np.linspace(-1.0, 1.0, w, dtype=np.float32)[None, :]
-        r2 = xx ** 2 + ((yy - 0.5) * 2.0) ** 2
-        image = image * (1.0 - recipe.vignette * 0.5 * r2)[..., None]
-    image = image + rng.normal(0.0, 0.008, image.shape).astype(np.float32)
+    xx = np.linspace(-1.0, 1.0, w, dtype=np.float32)[None, :]
+    vignette = recipe.gain * (1.0 - recipe.vignette * 0.5 * (xx ** 2 + ((yy - 0.5) * 2.0) ** 2))
+    tint = np.asarray([1.0 - recipe.warmth, 1.0, 1.0 + recipe.warmth], np.float32)
+    image = image * vignette[..., None] * tint
+    image += 0.008 * rng.standard_normal(image.shape, dtype=np.float32)
     return _to_uint8(cv2.GaussianBlur(image.astype(np.float32), (0, 0), 0.5))
 
 

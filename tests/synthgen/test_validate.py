@@ -159,3 +159,29 @@ def test_cli_bad_input(tmp_path, monkeypatch, capsys, setup, args, message):
     assert main(["validate", *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and re.search(message, err[0]), err
+
+
+@pytest.fixture(scope="module")
+def generated(tmp_path_factory):
+    """A small dataset made by synthgen generate from the embedded assets (skips until generate exists)."""
+    pytest.importorskip("synthgen.generate")
+    root = tmp_path_factory.mktemp("generated")
+    assert main(["assets", "--out", str(root / "assets"), "--num-trunks", "3", "--num-backgrounds", "1",
+                 "--num-distractors", "3", "--quiet"]) == 0
+    assert main(["generate", "--foregrounds", str(root / "assets/foregrounds"),
+                 "--backgrounds", str(root / "assets/backgrounds"), "--distractors", str(root / "assets/distractors"),
+                 "--out", str(root / "out"), "--num-images", "6", "--size", "256x192", "--seed", "1",
+                 "--split", "train=0.5,val=0.5", "--quiet"]) == 0
+    return root / "out"
+
+
+def test_generated_dataset_is_valid_and_previews(generated, capsys):
+    for name in ("annotations.json", "annotations_train.json", "annotations_val.json"):
+        assert validate_file(generated / name)[1] == [], name
+    assert main(["validate", str(generated / "annotations.json")]) == 0
+    assert "OK: 6 images" in capsys.readouterr().out
+    assert main(["preview", str(generated), "--quiet"]) == 0
+    assert (generated / "preview.png").is_file()
+    assert main(["stats", str(generated), "--json", str(generated / "stats.json")]) == 0
+    stats = json.loads((generated / "stats.json").read_text())
+    assert stats["images"] == 6 and stats["per_category"]["trunk"]["annotations"] == stats["annotations"]

@@ -89,7 +89,7 @@ def rectification(calibration: StereoCalibration, alpha: float = 0.0) -> Rectifi
     size = calibration.image_size
     R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(
         calibration.k1, calibration.d1, calibration.k2, calibration.d2, size,
-        calibration.r, t, flags=cv2.CALIB_ZERO_DISPARITY, alpha=float(alpha))
+        calibration.r, t.reshape(3, 1), flags=cv2.CALIB_ZERO_DISPARITY, alpha=float(alpha))
     geometry = StereoGeometry.from_projections(P1, P2)
     assert np.allclose(geometry.Q, Q, rtol=1e-6, atol=1e-9), "StereoGeometry disagrees with stereoRectify's Q"
     maps_left = cv2.initUndistortRectifyMap(calibration.k1, calibration.d1, R1, P1, size, cv2.CV_16SC2)

@@ -12,6 +12,7 @@ This is not synthgen (which composites photographs); it is a measuring instrumen
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import cv2
@@ -89,6 +90,7 @@ class View:
     object_id: np.ndarray
 
 
+@functools.lru_cache(maxsize=64)
 def texture(seed: int, size: int = TEXTURE_SIZE) -> np.ndarray:
     """A periodic multi-octave colour noise texture, (size, size, 3) float32 in 0..255."""
     rng = np.random.default_rng(seed)
@@ -148,6 +150,36 @@ def _hit_cylinder(cyl: Cylinder, origin: np.ndarray, rays: np.ndarray):
     return np.where(ok, t, np.inf), u, y
 
 
+def _corners(obj) -> np.ndarray | None:
+    """(8, 3) world corners bounding a finite object, None for an infinite plane."""
+    if isinstance(obj, Cylinder):
+        (cx, cz), r = obj.centre_xz, obj.radius_m
+        return np.array([[x, y, z] for x in (cx - r, cx + r) for y in (obj.y_top, obj.y_bottom) for z in (cz - r, cz + r)])
+    if obj.bounds_uv is None:
+        return None
+    n, u_axis = np.asarray(obj.normal, np.float64), np.asarray(obj.u_axis, np.float64)
+    v_axis = np.cross(n, u_axis)
+    u0, u1, v0, v1 = obj.bounds_uv
+    return np.array([np.asarray(obj.point) + u * u_axis + v * v_axis for u in (u0, u1) for v in (v0, v1)])
+
+
+def _window(obj, camera: Camera) -> tuple[slice, slice]:
+    """The pixel rows and columns an object can cover (the whole image when unsure)."""
+    w, h = camera.size
+    whole = (slice(0, h), slice(0, w))
+    corners = _corners(obj)
+    if corners is None:
+        return whole
+    cam = (corners - np.asarray(camera.centre)) @ np.asarray(camera.R, np.float64).T
+    if np.any(cam[:, 2] <= 0.05):
+        return whole
+    pix = cam[:, :2] / cam[:, 2:] @ np.asarray(camera.K)[:2, :2].T + np.asarray(camera.K)[:2, 2]
+    margin = 3 + (0.06 * max(w, h) if np.any(np.asarray(camera.D) != 0) else 0)  # room for lens distortion
+    x0, y0 = np.floor(pix.min(0) - margin).astype(int)
+    x1, y1 = np.ceil(pix.max(0) + margin).astype(int)
+    return slice(max(0, y0), max(0, min(h, y1))), slice(max(0, x0), max(0, min(w, x1)))
+
+
 def render_view(objects: tuple, camera: Camera) -> View:
     """Ray-cast the scene from one camera (nearest surface wins).
 
@@ -159,24 +191,27 @@ def render_view(objects: tuple, camera: Camera) -> View:
         The rendered view; pixels that hit nothing are mid-grey with depth inf.
     """
     w, h = camera.size
-    rays = camera_rays(camera)
+    all_rays = camera_rays(camera)
     origin = np.asarray(camera.centre, np.float64)
     best_t = np.full((h, w), np.inf)
     object_id = np.full((h, w), -1, np.int32)
     image = np.full((h, w, 3), 128.0, np.float32)
     for index, obj in enumerate(objects):
+        window = _window(obj, camera)
+        rays = all_rays[window]
+        if rays.size == 0:
+            continue
         t, u, v = (_hit_plane if isinstance(obj, Plane) else _hit_cylinder)(obj, origin, rays)
-        nearer = t < best_t
+        nearer = t < best_t[window]
         if not nearer.any():
             continue
-        best_t = np.where(nearer, t, best_t)
-        object_id[nearer] = index
-        tex = texture(obj.texture_seed)
+        best_t[window] = np.where(nearer, t, best_t[window])
+        object_id[window][nearer] = index
         map_x = (np.where(nearer, u, 0.0) / obj.texel_m).astype(np.float32)
         map_y = (np.where(nearer, v, 0.0) / obj.texel_m).astype(np.float32)
-        sampled = cv2.remap(tex, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-        image[nearer] = sampled[nearer]
-    hit = origin + best_t[..., None] * rays
+        sampled = cv2.remap(texture(obj.texture_seed), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        image[window][nearer] = sampled[nearer]
+    hit = origin + best_t[..., None] * all_rays
     depth = np.where(np.isfinite(best_t), (hit - origin) @ np.asarray(camera.R, np.float64)[2], np.inf)
     return View(np.clip(np.round(image), 0, 255).astype(np.uint8), depth, object_id)
 

@@ -139,17 +139,9 @@ def check_dataset(dataset: Any, tolerance_px: float = 0.0) -> list[str]:
     categories: set[int] = set()
     names: set[str] = set()
     for k, category in enumerate(dataset["categories"]):
-        cid = category.get("id") if isinstance(category, Mapping) else None
-        where = f"category {cid}" if _is_int(cid) else f"category #{k}"
-        if not isinstance(category, Mapping):
-            problems.append(f"{where}: not an object")
+        where, _ = _check_record("category", k, category, categories, problems)
+        if where is None:
             continue
-        if not _is_int(cid) or cid < 1:
-            problems.append(f"{where}: id {cid!r}: expected an integer >= 1")
-        elif cid in categories:
-            problems.append(f"{where}: duplicate id")
-        else:
-            categories.add(cid)
         name = category.get("name")
         if not isinstance(name, str) or not name:
             problems.append(f"{where}: name {name!r}: expected a non-empty string")
@@ -158,51 +150,34 @@ def check_dataset(dataset: Any, tolerance_px: float = 0.0) -> list[str]:
         else:
             names.add(name)
 
-    images: dict[int, tuple[int, int]] = {}
+    images: dict[int, tuple[int, int]] = {}  # id -> (height, width) of the usable records
+    image_ids: set[int] = set()
     file_names: dict[str, int] = {}
     for k, image in enumerate(dataset["images"]):
-        iid = image.get("id") if isinstance(image, Mapping) else None
-        where = f"image {iid}" if _is_int(iid) else f"image #{k}"
-        if not isinstance(image, Mapping):
-            problems.append(f"{where}: not an object")
+        where, id_ok = _check_record("image", k, image, image_ids, problems)
+        if where is None:
             continue
-        ok = True
-        if not _is_int(iid) or iid < 1:
-            problems.append(f"{where}: id {iid!r}: expected an integer >= 1")
-            ok = False
-        elif iid in images:
-            problems.append(f"{where}: duplicate id")
-            ok = False
         width, height = image.get("width"), image.get("height")
-        if not (_is_int(width) and _is_int(height) and width > 0 and height > 0):
+        size_ok = _is_int(width) and _is_int(height) and width > 0 and height > 0
+        if not size_ok:
             problems.append(f"{where}: width/height {width!r}x{height!r}: expected positive integers")
-            ok = False
         file_name = image.get("file_name")
         try:
             coco.check_file_name(file_name)
             if file_name in file_names:
                 problems.append(f"{where}: file_name {file_name!r} is also used by image {file_names[file_name]}")
-            file_names[file_name] = iid
+            file_names[file_name] = image.get("id")
         except ValueError as e:
             problems.append(f"{where}: {e}")
-        if ok:
-            images[iid] = (height, width)
+        if id_ok and size_ok:
+            images[image["id"]] = (height, width)
 
     annotation_ids: set[int] = set()
     for k, ann in enumerate(dataset["annotations"]):
-        aid = ann.get("id") if isinstance(ann, Mapping) else None
-        where = f"annotation {aid}" if _is_int(aid) else f"annotation #{k}"
-        if not isinstance(ann, Mapping):
-            problems.append(f"{where}: not an object")
+        iid = ann.get("image_id") if isinstance(ann, Mapping) else None
+        where, _ = _check_record("annotation", k, ann, annotation_ids, problems, f" (image {iid})")
+        if where is None:
             continue
-        iid = ann.get("image_id")
-        where += f" (image {iid})"
-        if not _is_int(aid) or aid < 1:
-            problems.append(f"{where}: id {aid!r}: expected an integer >= 1")
-        elif aid in annotation_ids:
-            problems.append(f"{where}: duplicate id")
-        else:
-            annotation_ids.add(aid)
         if ann.get("category_id") not in categories:
             problems.append(f"{where}: category_id {ann.get('category_id')!r} is not a listed category")
         problems.extend(f"{where}: {p}" for p in _fields_problems(ann))
@@ -211,6 +186,29 @@ def check_dataset(dataset: Any, tolerance_px: float = 0.0) -> list[str]:
             continue
         problems.extend(f"{where}: {p}" for p in _mask_problems(ann, *images[iid], tolerance_px))
     return problems
+
+
+def _check_record(kind: str, k: int, record: Any, seen: set[int], problems: list[str],
+                  suffix: str = "") -> tuple[str | None, bool]:
+    """Name the k-th record of a list in messages and check its id (an integer >= 1, unseen).
+
+    Returns:
+        (its name, e.g. ``"image 3"``, or None when the record is not an object; whether its id
+        is usable, in which case it is added to ``seen``). Problems go to ``problems``.
+    """
+    rid = record.get("id") if isinstance(record, Mapping) else None
+    where = (f"{kind} {rid}" if _is_int(rid) else f"{kind} #{k}") + suffix
+    if not isinstance(record, Mapping):
+        problems.append(f"{where}: not an object")
+        return None, False
+    if not _is_int(rid) or rid < 1:
+        problems.append(f"{where}: id {rid!r}: expected an integer >= 1")
+        return where, False
+    if rid in seen:
+        problems.append(f"{where}: duplicate id")
+        return where, False
+    seen.add(rid)
+    return where, True
 
 
 def _fields_problems(ann: Mapping) -> Iterable[str]:

@@ -30,6 +30,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from synthgen.validate import read_dataset_image
 from synthloc import coco, fileio
 
 log = logging.getLogger(__name__)
@@ -274,11 +275,7 @@ def cutouts_from_coco(coco_path: str | os.PathLike, images_dir: str | os.PathLik
         anns = [a for a in by_image.get(image["id"], []) if a["category_id"] in wanted and not a.get("iscrowd")]
         if not anns:
             continue
-        path = coco.resolve_image_path(coco_path, image["file_name"], images_dir)
-        photo = fileio.read_image(path)
-        if photo.shape[:2] != (image["height"], image["width"]):
-            raise ValueError(f"photo {path} is {photo.shape[1]}x{photo.shape[0]} but {coco_path} says "
-                             f"{image['width']}x{image['height']}")
+        photo = read_dataset_image(coco_path, image, images_dir)
         masks = []
         for ann in anns:
             try:

@@ -15,7 +15,8 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 import cv2
 import numpy as np
 
-from synthloc import coco, fileio
+from synthgen.validate import read_dataset_image
+from synthloc import coco
 from synthloc.draw import draw_instances, image_grid
 
 CELL_WIDTH_PX = 400
@@ -99,11 +100,7 @@ def preview_grid(dataset: Mapping, annotations_path: str | os.PathLike, num: int
     cell = (CELL_WIDTH_PX, max(16, int(round(CELL_WIDTH_PX * aspect))))
     tiles, captions = [], []
     for image in progress(chosen):
-        path = coco.resolve_image_path(annotations_path, image["file_name"], images_dir)
-        pixels = fileio.read_image(path)
-        if pixels.shape[:2] != (image["height"], image["width"]):
-            raise ValueError(f"image {path} is {pixels.shape[1]}x{pixels.shape[0]} but {annotations_path} says "
-                             f"{image['width']}x{image['height']}: run synthgen validate")
+        pixels = read_dataset_image(annotations_path, image, images_dir)
         scale = min(cell[0] / image["width"], cell[1] / image["height"])
         size = (max(1, round(image["width"] * scale)), max(1, round(image["height"] * scale)))
         anns = by_image.get(image["id"], [])

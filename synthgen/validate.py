@@ -23,7 +23,6 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from synthloc import coco, fileio
@@ -258,34 +257,51 @@ def _mask_problems(ann: Mapping, height: int, width: int, tolerance_px: float) -
         yield f"area {area} differs from the mask's {pixels} pixels"
 
 
+def read_dataset_image(annotations_path: str | os.PathLike, image: Mapping,
+                       images_dir: str | os.PathLike | None = None) -> np.ndarray:
+    """Read the image of a COCO image record and check it has the recorded size.
+
+    Args:
+        annotations_path: the COCO file; the image resolves as SPEC says (``images_dir``, else
+            ``images/`` beside the file, else its folder).
+        image: the record (``file_name``, ``width``, ``height``).
+        images_dir: the images folder, when given.
+
+    Returns:
+        (H, W, 3) uint8 BGR image.
+
+    Raises:
+        FileNotFoundError: the file is missing.
+        ValueError: the name escapes the images folder, the file does not decode, or its size
+            differs from the record's (each message names the file).
+    """
+    path = coco.resolve_image_path(annotations_path, image.get("file_name"), images_dir)
+    pixels = fileio.read_image(path)
+    if pixels.shape[:2] != (image.get("height"), image.get("width")):
+        raise ValueError(f"image {path} is {pixels.shape[1]}x{pixels.shape[0]} but {annotations_path} says "
+                         f"{image.get('width')}x{image.get('height')}")
+    return pixels
+
+
 def check_image_files(dataset: Mapping, annotations_path: str | os.PathLike,
                       images_dir: str | os.PathLike | None = None,
                       progress: Callable[[Iterable], Iterable] = lambda it: it) -> list[str]:
     """Problems of the referenced image files: missing, undecodable, or of another size.
 
-    Image paths resolve as SPEC says (``images_dir``, else ``images/`` beside the file, else its
-    folder). Records with an unusable ``file_name`` are left to ``check_dataset``.
+    Records with an unusable ``file_name`` are left to ``check_dataset``.
     """
     problems = []
     for image in progress(dataset.get("images", [])):
         if not isinstance(image, Mapping):
             continue
-        where = f"image {image.get('id')!r}"
         try:
-            path = coco.resolve_image_path(annotations_path, image.get("file_name"), images_dir)
-        except FileNotFoundError as e:
-            problems.append(f"{where}: {e}")
-            continue
+            coco.check_file_name(image.get("file_name"))
         except ValueError:
             continue
         try:
-            array = fileio.read_image(path, cv2.IMREAD_UNCHANGED)
+            read_dataset_image(annotations_path, image, images_dir)
         except (ValueError, FileNotFoundError) as e:
-            problems.append(f"{where}: {e}")
-            continue
-        if (image.get("height"), image.get("width")) != array.shape[:2]:
-            problems.append(f"{where}: {path} is {array.shape[1]}x{array.shape[0]}, the record says "
-                            f"{image.get('width')}x{image.get('height')}")
+            problems.append(f"image {image.get('id')!r}: {e}")
     return problems
 
 

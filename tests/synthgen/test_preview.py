@@ -77,7 +77,7 @@ def test_cli_images_option(tiny_coco, tmp_path):
     ("none", ["--out", "grid.txt"], r"--out grid.txt: expected a .png or .jpg file name"),
     ("missing image", [], r"image 'img_001.png' of .* not found"),
     ("corrupt image", [], r"img_001.png cannot be decoded"),
-    ("wrong size", [], r"img_001.png is 10x10 but .* says 64x48: run synthgen validate"),
+    ("wrong size", [], r"img_001.png is 10x10 but .* says 64x48"),
     ("broken json", [], r"is not valid JSON"),
 ])
 def test_cli_bad_input(tiny_coco, tmp_path, monkeypatch, capsys, breakage, args, message):

@@ -117,7 +117,7 @@ def test_image_file_problems(tiny_coco):
     (images / "img_003.png").write_bytes(b"not a png")
     cv2.imwrite(str(images / "img_001.png"), np.zeros((10, 10, 3), np.uint8))
     _, problems = validate_file(tiny_coco)
-    assert any(p.startswith("image 1:") and "is 10x10, the record says 64x48" in p for p in problems)
+    assert any(p.startswith("image 1:") and "is 10x10 but" in p and "says 64x48" in p for p in problems)
     assert any(p.startswith("image 2:") and "not found" in p for p in problems)
     assert any(p.startswith("image 3:") and "cannot be decoded" in p for p in problems)
     _, skipped = validate_file(tiny_coco, check_images=False)

@@ -201,8 +201,8 @@ def convert_folder(labelme_dir: str | os.PathLike, out_path: str | os.PathLike |
         records.append((path, image_path, height, width, instances(data["shapes"], height, width, str(path))))
 
     root = Path(images_root).resolve() if images_root is not None else Path(
-        os.path.commonpath([str(r[1].parent) for r in records]))
-    labels = sorted({label for r in records for label, _ in r[4]})
+        os.path.commonpath([str(image_path.parent) for _, image_path, *_ in records]))
+    labels = sorted({label for *_, objects in records for label, _ in objects})
     names = sorted(set(categories)) if categories else labels
     unknown = sorted(set(labels) - set(names))
     if unknown:

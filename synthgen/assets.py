@@ -84,10 +84,6 @@ def _hsv(h_deg: float, s: float, v: float) -> tuple[float, float, float]:
     return tuple(float(c) / 255.0 for c in bgr)
 
 
-def _jitter_colour(rng: np.random.Generator, bgr: tuple[float, float, float], amount: float):
-    return tuple(float(np.clip(c * (1.0 + rng.uniform(-amount, amount)), 0.0, 1.0)) for c in bgr)
-
-
 def _to_uint8(image: np.ndarray) -> np.ndarray:
     return np.round(np.clip(image, 0.0, 1.0) * 255.0).astype(np.uint8)
 

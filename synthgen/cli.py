@@ -38,9 +38,9 @@ def build_parser() -> argparse.ArgumentParser:
                         EXAMPLES["assets"])
     p.add_argument("--out", required=True, help="folder to write foregrounds/, backgrounds/, distractors/ into")
     p.add_argument("--seed", type=int, default=0, help="seed of the procedural assets (default 0)")
-    p.add_argument("--num-trunks", type=int, default=24, help="trunk cutouts to draw (default 24)")
-    p.add_argument("--num-backgrounds", type=int, default=12, help="backgrounds to draw (default 12)")
-    p.add_argument("--num-distractors", type=int, default=10, help="distractors to draw (default 10)")
+    p.add_argument("--num-trunks", type=int, help="trunk cutouts to draw (default 24)")
+    p.add_argument("--num-backgrounds", type=int, help="backgrounds to draw (default 12)")
+    p.add_argument("--num-distractors", type=int, help="distractors to draw (default 10)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace DIR/foregrounds/trunk, DIR/backgrounds and DIR/distractors if they hold files")
 
@@ -144,7 +144,7 @@ def _assets(args: argparse.Namespace) -> int:
 
     import cv2
 
-    from synthgen.assets import asset_set
+    from synthgen.assets import DEFAULT_COUNTS, asset_set
     from synthloc import fileio
 
     out = Path(args.out)
@@ -155,7 +155,8 @@ def _assets(args: argparse.Namespace) -> int:
     if taken and not args.overwrite:
         raise FileExistsError(f"{taken[0]} already holds files: pass --overwrite to replace the asset "
                               "folders, or choose another --out")
-    counts = {"trunks": args.num_trunks, "backgrounds": args.num_backgrounds, "distractors": args.num_distractors}
+    given = {"trunks": args.num_trunks, "backgrounds": args.num_backgrounds, "distractors": args.num_distractors}
+    counts = {kind: DEFAULT_COUNTS[kind] if n is None else n for kind, n in given.items()}
     items = asset_set(args.seed, **counts)
     # Each folder is staged and put in place at the end: an interrupted run leaves the previous
     # assets (or nothing), never a partial set.

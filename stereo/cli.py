@@ -259,6 +259,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     images, statuses = [], []
     for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="localize", unit="pair"):
         left, right = stereo_io.read_pair(left_path, right_path)
+        calibration.for_image_size((left.shape[1], left.shape[0]), what=f"images {left_path.name}")  # fail early
         detections = source(left_path, left)
         result = process_pair(left, right, calibration, config, detections)
         loc = result.localization

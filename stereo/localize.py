@@ -269,7 +269,8 @@ def _localize_one(frame: _Frame, shape: np.ndarray, from_box: bool, offset: tupl
 
 
 def refine_disparity(left: np.ndarray, right: np.ndarray, xs: np.ndarray, ys: np.ndarray,
-                     disparity_px: np.ndarray, iterations: int = 10, max_shift_px: float = 1.0) -> np.ndarray | None:
+                     disparity_px: np.ndarray, iterations: int = 10, max_shift_px: float = 1.0,
+                     max_pixels: int = 4096) -> np.ndarray | None:
     """Sub-pixel photometric refinement of one surface's disparities (Gauss-Newton).
 
     SGBM's sub-pixel interpolation is biased towards whole pixels ("pixel locking"), and on a
@@ -285,14 +286,18 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, xs: np.ndarray, ys: np
         disparity_px: (n,) float initial (SGBM) disparities.
         iterations: most Gauss-Newton steps.
         max_shift_px: the refined plane may move at most this far from the initial one.
+        max_pixels: the fit uses at most this many (evenly spread) pixels: five parameters
+            need no more, and the cost stays flat for large objects.
 
     Returns:
         (n,) float64 refined disparities, or None when the fit does not improve the match.
     """
-    u, v = xs - xs.mean(), ys - ys.mean()
-    basis = np.stack([np.ones_like(u), u, v], axis=1)
-    initial, *_ = np.linalg.lstsq(basis, disparity_px, rcond=None)
+    centre = xs.mean(), ys.mean()
+    full_basis = np.stack([np.ones(len(xs)), xs - centre[0], ys - centre[1]], axis=1)
+    initial, *_ = np.linalg.lstsq(full_basis, disparity_px, rcond=None)
     params = np.concatenate([initial, [1.0, 0.0]])  # plane a, b, c; gain; offset
+    pick = np.unique(np.linspace(0, len(xs) - 1, min(len(xs), max_pixels)).astype(np.int64))
+    xs, ys, basis = xs[pick], ys[pick], full_basis[pick]
     target = left[ys, xs].astype(np.float64)
     n = len(xs)
     rows = -(-n // _SAMPLE_COLUMNS)  # cv2.remap maps must stay under 32767 a side: fold into rows
@@ -317,7 +322,7 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, xs: np.ndarray, ys: np
     scale = max(1.0, 1.4826 * float(np.median(np.abs(r))))
     cost0 = _huber_cost(r, scale)
     for _ in range(iterations):
-        gradient = 0.5 * (sample(x + 0.5) - sample(x - 0.5)) * 2.0  # dR/dx by central difference
+        gradient = sample(x + 0.5) - sample(x - 0.5)  # dR/dx, central difference over one pixel
         jac = np.column_stack([params[3] * gradient[:, None] * basis, -warped, -np.ones_like(warped)])
         weight = np.minimum(1.0, 1.345 * scale / np.maximum(np.abs(r), 1e-12))
         jw = jac * weight[:, None]
@@ -329,11 +334,11 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, xs: np.ndarray, ys: np
         r, warped, x = residual(params)
         if abs(step[0]) < 1e-3:
             break
-    moved = np.abs(basis @ (params[:3] - initial))
+    moved = np.abs(full_basis @ (params[:3] - initial))
     if not (np.all(np.isfinite(params)) and moved.max() <= max_shift_px and 0.5 < params[3] < 2.0
             and _huber_cost(r, scale) < cost0):
         return None
-    return basis @ params[:3]
+    return full_basis @ params[:3]
 
 
 def _huber_cost(r: np.ndarray, scale: float) -> float:

@@ -1,0 +1,41 @@
+# stereo disparity / stereo localize configuration: every key with its default.
+# Use with --config FILE; command-line flags override the file, the file overrides the preset.
+preset: accurate          # fast | accurate: fills the disparity section below
+max_disparity_px: null    # largest disparity searched (px); null: from min_depth_m and the calibration
+min_depth_m: 1.0          # nearest depth to resolve (m) when max_disparity_px is null
+
+rectify:
+  alpha: 0.0              # stereoRectify scaling: 0 crop to valid pixels .. 1 keep all; -1 OpenCV default
+
+disparity:                # the accurate preset's values; any key given here overrides the preset
+  scale: 1.0              # matching resolution (fast: 0.5)
+  mode: 3way              # sgbm | hh | 3way | hh4
+  grayscale: true
+  block_size: 5           # odd, 1..11
+  p1_factor: 8            # P1 = p1_factor * channels * block_size^2
+  p2_factor: 32           # P2 = p2_factor * channels * block_size^2
+  uniqueness_ratio: 10
+  speckle_window_size: 100
+  speckle_range: 2
+  disp12_max_diff: 1      # SGBM's own left-right check (px), -1 off
+  pre_filter_cap: 63
+  min_disparity: 0
+  pad_left: true          # pad by the search range so the left border gets estimates
+  wls: true               # right matcher + ximgproc WLS filter (fast: false)
+  wls_lambda: 8000.0
+  wls_sigma_color: 1.5
+  wls_right_scale: 0.5    # resolution of the right matcher (it only feeds the left-right check)
+
+localize:
+  erosion_fraction: 0.15  # erode masks by this share of their width (at most max_erosion_px)
+  max_erosion_px: 6
+  min_confidence: 0.3     # WLS confidence (0..1) a pixel needs
+  min_pixels: 15          # fewest inlier pixels for a measurement
+  outlier_mad: 3.0        # inliers lie within this many robust sigmas of the median depth
+  base_band_fraction: 0.1 # lowest share of mask rows that estimates the ground contact
+  breast_height_m: 1.3    # where the diameter is measured, above the base
+  min_depth_m: 0.1        # depths outside [min_depth_m, max_depth_m] are "out_of_range"
+  max_depth_m: 500.0
+  box_inner_fraction: [0.5, 0.8]  # box-only detections: sampled share of width and height
+  refine: true            # photometric sub-pixel refinement of each detection's disparity
+  refine_iterations: 10

@@ -1,0 +1,244 @@
+"""The stereo command line end to end, and every bad input of SPEC (exit 2, one line on stderr)."""
+
+import json
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from stereo import synthetic
+from stereo.cli import main
+from stereo.io import read_calibration, read_disparity
+from synthloc.fileio import read_pfm, write_pfm
+
+
+def strict_json(path):
+    def refuse(constant):
+        raise AssertionError(f"{path} holds {constant}")
+    return json.loads(path.read_text(), parse_constant=refuse)
+
+
+def run(*argv):
+    return main([*map(str, argv), "--quiet"])
+
+
+def error_line(capsys):
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return err[0]
+
+
+@pytest.mark.parametrize("command", ["calibrate", "rectify", "disparity", "localize", "eval-disparity",
+                                     "eval-localization"])
+def test_every_command_has_help_with_an_example(command, capsys):
+    assert main([command, "--help"]) == 0
+    assert f"example:\n  stereo {command}" in capsys.readouterr().out
+
+
+def test_localize_writes_results_overlay_and_point_clouds(tmp_path, forest_files, forest_trunks):
+    files = forest_files()
+    out, overlay, ply = tmp_path / "results.json", tmp_path / "overlay.png", tmp_path / "scene.ply"
+    assert run("localize", "--calib", files["calib"], "--left", files["left"], "--right", files["right"],
+               "--detections", files["preds"], "--out", out, "--overlay", overlay, "--ply", ply,
+               "--ply-objects", "--max-disparity", 60) == 0
+    results = strict_json(out)
+    (image,) = results["images"]
+    assert (image["file_name"], image["width"], image["height"]) == ("pair.png", 480, 360)
+    assert len(image["detections"]) == len(forest_trunks)
+    keys = ["category_id", "category", "score", "bbox", "segmentation", "location_3d", "base_3d", "distance_m",
+            "diameter_m", "depth_std_m", "valid_fraction", "status"]
+    for det, (trunk, _) in zip(image["detections"], forest_trunks):
+        assert list(det) == keys and det["status"] == "ok" and det["category"] == "trunk"
+        assert det["location_3d"][2] == pytest.approx(trunk.depth_m, rel=0.01)
+    assert results["config"]["preset"] == "accurate" and results["config"]["max_disparity_px"] == 60
+    assert cv2.imread(str(overlay)).shape == (360, 480, 3)
+    header = ply.read_bytes()[:400].split(b"end_header\n")[0].decode()
+    assert "format binary_little_endian 1.0" in header
+    n_points = int(header.split("element vertex ")[1].split()[0])
+    assert n_points > 0.9 * 480 * 360 and ply.stat().st_size > n_points * 15
+    assert len(list(tmp_path.glob("scene_object*.ply"))) == len(forest_trunks)
+
+    loc_json = tmp_path / "loc.json"
+    assert run("eval-localization", "--results", out, "--gt", files["gt"], "--json", loc_json) == 0
+    figures = strict_json(loc_json)
+    assert figures["matched"] == len(forest_trunks) and figures["missed"] == 0
+    assert figures["median_rel_depth_error"] < 0.01
+    assert set(figures) >= {"matched", "missed", "median_abs_depth_error_m", "mean_abs_depth_error_m",
+                            "median_rel_depth_error", "rmse_location_3d_m", "rmse_base_3d_m", "by_distance"}
+
+
+def test_box_only_detections_and_the_fast_preset(tmp_path, forest_files):
+    files = forest_files(box_only=True)
+    out = tmp_path / "results.json"
+    assert run("localize", "--calib", files["calib"], "--left", files["left"] / "pair.png", "--right",
+               files["right"] / "pair.png", "--detections", files["preds"], "--out", out, "--preset", "fast") == 0
+    dets = strict_json(out)["images"][0]["detections"]
+    assert all(d["segmentation"] is None and d["status"] == "ok" for d in dets)
+
+
+def test_disparity_files_folders_and_colormap(tmp_path, forest_files):
+    files = forest_files()
+    assert run("disparity", "--calib", files["calib"], "--left", files["left"] / "pair.png", "--right",
+               files["right"] / "pair.png", "--out", tmp_path / "d.pfm", "--colormap", tmp_path / "d.png",
+               "--preset", "fast", "--min-depth", 1.5) == 0
+    d = read_pfm(tmp_path / "d.pfm")
+    assert d.shape == (360, 480) and np.isfinite(d).mean() > 0.9
+    colour = cv2.imread(str(tmp_path / "d.png"))
+    assert colour.shape[0] == 360 and colour.shape[1] > 480  # the legend
+    assert run("disparity", "--calib", files["calib"], "--left", files["left"], "--right", files["right"],
+               "--out", tmp_path / "maps", "--colormap", tmp_path / "colour") == 0
+    assert (tmp_path / "maps" / "pair.pfm").is_file() and (tmp_path / "colour" / "pair.png").is_file()
+    assert yaml.safe_load((tmp_path / "maps" / "config.yaml").read_text())["preset"] == "accurate"
+
+
+def test_rectify_command_writes_a_rectified_dataset(tmp_path):
+    rig = synthetic.raw_rig((320, 240), 300.0, 0.1)
+    wall = synthetic.Plane((0, 0, 2.0), (0, 0, -1), (1, 0, 0), texel_m=0.01, texture_seed=5)
+    left, right = synthetic.render_pair(synthetic.Scene((wall,)), rig)
+    for side, view in (("l", left), ("r", right)):
+        (tmp_path / side).mkdir()
+        cv2.imwrite(str(tmp_path / side / "a.png"), view.image)
+    (tmp_path / "calib.yaml").write_text(yaml.safe_dump(rig.calibration.to_dict()))
+    assert run("rectify", "--calib", tmp_path / "calib.yaml", "--left", tmp_path / "l", "--right", tmp_path / "r",
+               "--out", tmp_path / "rect") == 0
+    rectified = read_calibration(tmp_path / "rect" / "calib.yaml")
+    assert rectified.rectified and rectified.baseline_m == pytest.approx(0.1)
+    assert cv2.imread(str(tmp_path / "rect" / "left" / "a.png")).shape == (240, 320, 3)
+
+
+def test_eval_disparity_json_and_depth(tmp_path, forest, capsys):
+    rig, _, left, _ = forest
+    gt = rig.calibration.rectified_geometry().disparity_from_depth(left.depth_m).astype(np.float32)
+    np.save(tmp_path / "gt.npy", gt)
+    pred = gt + 0.5
+    pred[:, :10] = np.nan
+    write_pfm(tmp_path / "pred.pfm", pred)
+    (tmp_path / "calib.yaml").write_text(yaml.safe_dump(rig.calibration.to_dict()))
+    assert run("eval-disparity", "--pred", tmp_path / "pred.pfm", "--gt", tmp_path / "gt.npy", "--calib",
+               tmp_path / "calib.yaml", "--json", tmp_path / "f.json") == 0
+    assert "density" in capsys.readouterr().out
+    figures = strict_json(tmp_path / "f.json")
+    assert set(figures["all"]) == set(figures["estimated"]) == {"epe", "rmse", "bad1", "bad2", "bad3", "bad4", "d1"}
+    assert figures["density"] == pytest.approx(1 - 10 / 480)
+    assert figures["estimated"]["epe"] == pytest.approx(0.5, abs=1e-5) and figures["estimated"]["bad1"] == 0
+    assert figures["all"]["bad1"] == pytest.approx(10 / 480)
+    d = gt[:, 10:].astype(np.float64)
+    assert figures["depth"]["abs_rel"] == pytest.approx(np.mean(0.5 / (d + 0.5)), rel=1e-4)  # |Z' - Z| / Z
+
+
+def test_disparity_png_readers(tmp_path):
+    png = np.array([[0, 64, 128]], np.uint16)
+    cv2.imwrite(str(tmp_path / "kitti.png"), png)
+    np.testing.assert_allclose(read_disparity(tmp_path / "kitti.png", 256), [[np.nan, 0.25, 0.5]])
+    with pytest.raises(ValueError, match="needs a scale"):
+        read_disparity(tmp_path / "kitti.png")
+    cv2.imwrite(str(tmp_path / "colour.png"), np.dstack([np.zeros((2, 2)), np.ones((2, 2)), np.zeros((2, 2))]))
+    with pytest.raises(ValueError, match="colour image"):
+        read_disparity(tmp_path / "colour.png", 4)
+
+
+# ---------------------------------------------------------------------------------- bad input
+def localize_args(files, **change):
+    args = {"--calib": files["calib"], "--left": files["left"], "--right": files["right"],
+            "--detections": files["preds"], "--out": files["left"].parent / "results.json"}
+    args.update(change)
+    return ["localize", *[str(v) for kv in args.items() for v in kv]]
+
+
+def expect_error(capsys, argv, *fragments):
+    assert main([*map(str, argv), "--quiet"]) == 2
+    line = error_line(capsys)
+    assert line.startswith("stereo: error: ")
+    for fragment in fragments:
+        assert fragment in line, line
+    return line
+
+
+def test_pair_of_different_sizes(forest_files, capsys):
+    files = forest_files()
+    right = files["right"] / "pair.png"
+    cv2.imwrite(str(right), cv2.resize(cv2.imread(str(right)), (240, 180)))
+    expect_error(capsys, localize_args(files), "is 480x360 but right image", "is 240x180")
+
+
+def test_images_that_do_not_match_the_calibration(forest_files, capsys):
+    files = forest_files()
+    for side in ("left", "right"):
+        path = files[side] / "pair.png"
+        cv2.imwrite(str(path), cv2.imread(str(path))[:300])
+    expect_error(capsys, localize_args(files), "480x360", "uniform resize")
+
+
+def test_missing_calibration_key_and_non_positive_baseline(forest_files, capsys):
+    files = forest_files()
+    data = yaml.safe_load(files["calib"].read_text())
+    del data["K2"]
+    files["calib"].write_text(yaml.safe_dump(data))
+    expect_error(capsys, localize_args(files), str(files["calib"]), "missing K2")
+    data["K2"], data["T"] = data["K1"], [0.0, 0.0, 0.0]
+    files["calib"].write_text(yaml.safe_dump(data))
+    expect_error(capsys, localize_args(files), "baseline 0")
+
+
+def test_detections_of_unknown_files_or_another_size(forest_files, capsys):
+    files = forest_files()
+    preds = json.loads(files["preds"].read_text())
+    preds[0]["file_name"] = "other.png"
+    files["preds"].write_text(json.dumps(preds))
+    expect_error(capsys, localize_args(files), "entry 0", "'other.png' is not one of the left images (pair.png)")
+    preds[0]["file_name"] = "pair.png"
+    preds[0]["segmentation"]["size"] = [720, 960]
+    files["preds"].write_text(json.dumps(preds))
+    expect_error(capsys, localize_args(files), "detection 0", "RLE size [720, 960]", "480x360")
+    preds[0].pop("segmentation")
+    preds[0]["bbox"] = [900, 10, 20, 20]
+    files["preds"].write_text(json.dumps(preds))
+    expect_error(capsys, localize_args(files), "lies outside the 480x360 image")
+    files["preds"].write_text(json.dumps({"not": "a list"}))
+    expect_error(capsys, localize_args(files), "expected a JSON list")
+
+
+def test_empty_masks_keep_their_entry_with_nulls(forest_files, tmp_path):
+    files = forest_files()
+    preds = json.loads(files["preds"].read_text())
+    preds.append({"file_name": "pair.png", "category_id": 1, "bbox": [10, 10, 0, 0], "score": 0.3,
+                  "segmentation": {"size": [360, 480], "counts": "PPb4"}})  # an all-zero RLE
+    files["preds"].write_text(json.dumps(preds))
+    out = tmp_path / "r.json"
+    assert main(localize_args(files, **{"--out": out}) + ["--quiet"]) == 0
+    last = strict_json(out)["images"][0]["detections"][-1]
+    assert last["status"] == "empty_mask" and last["location_3d"] is None and last["valid_fraction"] == 0
+
+
+def test_unreadable_images_and_folders_that_do_not_pair(forest_files, capsys):
+    files = forest_files()
+    (files["left"] / "pair.png").write_bytes(b"not a png")
+    expect_error(capsys, localize_args(files), "pair.png cannot be decoded")
+    shutil.copy(files["right"] / "pair.png", files["right"] / "extra.png")
+    expect_error(capsys, localize_args(files), "holds 1 images but --right", "holds 2")
+
+
+def test_checkpoint_is_not_available_yet(forest_files, capsys):
+    files = forest_files()
+    argv = localize_args(files)
+    i = argv.index("--detections")
+    argv[i:i + 2] = ["--checkpoint", "model.pt"]
+    expect_error(capsys, argv, "--checkpoint model.pt", "detect predict")
+
+
+def test_eval_input_errors(forest_files, tmp_path, capsys):
+    files = forest_files()
+    cv2.imwrite(str(tmp_path / "gt.png"), np.full((4, 4), 40, np.uint8))
+    write_pfm(tmp_path / "p.pfm", np.ones((4, 4), np.float32))
+    expect_error(capsys, ["eval-disparity", "--pred", tmp_path / "p.pfm", "--gt", tmp_path / "gt.png"], "--gt-scale")
+    write_pfm(tmp_path / "q.pfm", np.ones((5, 4), np.float32))
+    expect_error(capsys, ["eval-disparity", "--pred", tmp_path / "q.pfm", "--gt", tmp_path / "p.pfm"], "one size")
+    results = tmp_path / "r.json"
+    results.write_text(json.dumps({"images": [{"file_name": "zzz.png", "width": 4, "height": 4, "detections": []}]}))
+    expect_error(capsys, ["eval-localization", "--results", results, "--gt", files["gt"]], "'zzz.png' is not in")
+    gt = json.loads(files["gt"].read_text())
+    del gt["annotations"][0]["depth_m"]
+    files["gt"].write_text(json.dumps(gt))
+    expect_error(capsys, ["eval-localization", "--results", results, "--gt", files["gt"]], "synthgen --stereo")

@@ -1,0 +1,100 @@
+"""Evaluation figures on hand-computed cases."""
+
+import math
+
+import numpy as np
+import pytest
+
+from stereo.evaluate import ObjectOutcome, depth_metrics, disparity_metrics, localization_metrics, match_by_iou
+from stereo.geometry import StereoGeometry
+from synthloc.coco import encode_rle
+
+NAN = np.nan
+
+
+def test_disparity_metrics_all_counts_missing_estimates_as_errors():
+    pred = np.array([[1.0, 2.0, NAN], [4.0, 10.0, 6.0]])
+    gt = np.array([[1.5, 2.0, 3.0], [NAN, 7.0, 6.1]])
+    m = disparity_metrics(pred, gt)
+    # known pixels: 5; errors 0.5, 0, missing (gt 3), 3, 0.1
+    assert m["pixels"] == 5 and m["density"] == pytest.approx(0.8)
+    a, e = m["all"], m["estimated"]
+    assert a["epe"] == pytest.approx(6.6 / 5)
+    assert a["rmse"] == pytest.approx(math.sqrt(18.26 / 5))
+    assert (a["bad1"], a["bad2"], a["bad3"], a["bad4"], a["d1"]) == pytest.approx((0.4, 0.4, 0.2, 0.2, 0.2))
+    assert e["epe"] == pytest.approx(3.6 / 4)
+    assert (e["bad1"], e["bad2"], e["bad3"], e["bad4"], e["d1"]) == pytest.approx((0.25, 0.25, 0.0, 0.0, 0.0))
+    masked = disparity_metrics(pred, gt, mask=np.array([[True, True, False], [True, True, True]]))
+    assert masked["all"] == masked["estimated"] and masked["density"] == 1.0
+
+
+def test_d1_needs_both_three_pixels_and_five_percent():
+    gt = np.array([[100.0, 10.0]])
+    m = disparity_metrics(np.array([[104.0, 14.0]]), gt)  # 4 px: 4 % of 100 (inlier), 40 % of 10 (outlier)
+    assert m["all"]["d1"] == pytest.approx(0.5)
+
+
+def test_disparity_metrics_errors():
+    with pytest.raises(ValueError, match="one size"):
+        disparity_metrics(np.zeros((2, 2)), np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="no known pixel"):
+        disparity_metrics(np.zeros((2, 2)), np.full((2, 2), NAN))
+
+
+def test_depth_metrics_by_hand():
+    g = StereoGeometry(focal_px=100.0, cx_px=0.0, cy_px=0.0, baseline_m=0.1)  # Z = 10 / d
+    m = depth_metrics(np.array([[10.0, 5.0, NAN]]), np.array([[8.0, 5.0, 3.0]]), g)  # Z 1, 2 vs 1.25, 2
+    assert m["pixels"] == 2
+    assert m["rmse_m"] == pytest.approx(math.sqrt(0.0625 / 2))
+    assert m["mae_m"] == pytest.approx(0.125)
+    assert m["irmse_per_km"] == pytest.approx(math.sqrt(200.0 ** 2 / 2))
+    assert m["imae_per_km"] == pytest.approx(100.0)
+    assert m["abs_rel"] == pytest.approx(0.1)
+    assert (m["delta1"], m["delta2"], m["delta3"]) == pytest.approx((0.5, 1.0, 1.0))
+    empty = depth_metrics(np.full((1, 2), NAN), np.ones((1, 2)), g)
+    assert empty["pixels"] == 0 and empty["rmse_m"] is None
+
+
+def square(y, x, size, shape=(40, 40)):
+    m = np.zeros(shape, bool)
+    m[y:y + size, x:x + size] = True
+    return m
+
+
+def rle(mask):
+    r = encode_rle(mask)
+    return {"size": r["size"], "counts": r["counts"].encode("ascii")}
+
+
+def test_match_by_iou_is_greedy_by_score_and_one_to_one():
+    gt = [rle(square(0, 0, 10)), rle(square(20, 20, 10))]
+    dets = [rle(square(1, 0, 10)),   # IoU 0.82 with gt 0, lower score
+            rle(square(0, 2, 10)),   # IoU 0.67 with gt 0, higher score: wins gt 0
+            rle(square(25, 25, 10))]  # IoU 0.14 with gt 1: below 0.5
+    matches = match_by_iou(dets, [0.5, 0.9, 0.8], gt)
+    assert [(d, g) for d, g, _ in matches] == [(1, 0)]
+    assert matches[0][2] == pytest.approx(80 / 120)
+    assert match_by_iou([], [], gt) == []
+
+
+def test_localization_metrics_by_hand():
+    def outcome(z, err, matched=True, measured=True, base=True):
+        loc = (0.0, 0.0, z + err) if measured else None
+        return ObjectOutcome(gt_depth_m=z, gt_location_3d=(0.0, 0.0, z), gt_base_3d=(0.0, 1.0, z), gt_width_m=0.3,
+                             matched=matched, location_3d=loc, base_3d=(0.0, 1.0, z + err) if base and measured else None,
+                             diameter_m=0.33 if measured else None)
+
+    outcomes = [outcome(3.0, 0.03), outcome(7.0, -0.14), outcome(12.0, 0.6), outcome(25.0, 0.0, matched=False),
+                outcome(8.0, 0.0, measured=False)]
+    m = localization_metrics(outcomes, false_positives=2)
+    assert (m["objects"], m["matched"], m["missed"], m["without_depth"], m["false_positives"]) == (5, 3, 2, 1, 2)
+    assert m["median_abs_depth_error_m"] == pytest.approx(0.14)
+    assert m["mean_abs_depth_error_m"] == pytest.approx((0.03 + 0.14 + 0.6) / 3)
+    assert m["median_rel_depth_error"] == pytest.approx(0.02)  # 0.01, 0.02, 0.05
+    assert m["rmse_location_3d_m"] == pytest.approx(math.sqrt((0.03 ** 2 + 0.14 ** 2 + 0.6 ** 2) / 3))
+    assert m["rmse_base_3d_m"] == pytest.approx(m["rmse_location_3d_m"])
+    assert m["median_rel_diameter_error"] == pytest.approx(0.1)
+    bins = m["by_distance"]
+    assert list(bins) == ["0-5", "5-10", "10-20", ">20"]
+    assert (bins["5-10"]["objects"], bins["5-10"]["matched"], bins["5-10"]["missed"]) == (2, 1, 1)
+    assert bins[">20"]["matched"] == 0 and bins[">20"]["median_abs_depth_error_m"] is None

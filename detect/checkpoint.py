@@ -1,0 +1,114 @@
+"""Checkpoints: one self-describing ``.pt`` file per saved state, written atomically.
+
+A checkpoint is a plain dict (so that ``torch.load(..., weights_only=True)`` reads it without
+running any pickled code) with these keys:
+
+- ``format``: ``"synthloc.detect.checkpoint"``, ``version``: 1
+- ``model_spec``: ``ModelSpec`` fields (the architecture), ``categories``: the training
+  dataset's ``[{"id", "name"}]`` in label order (label i is ``categories[i - 1]``)
+- ``model``: the state dict
+- ``config``: the resolved training config, ``epoch``: completed epochs,
+  ``step_in_epoch``: batches done in the epoch after that (non-zero only for a checkpoint
+  written on Ctrl-C), ``optimizer``, ``scheduler``, ``scaler``, ``rng`` (torch CPU RNG),
+  ``history`` (per-epoch metrics), ``best`` (monitored value, its epoch, epochs without
+  improvement)
+
+``eval``, ``predict``, ``export`` and the Python API need only the first four.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from synthloc.config import from_dict, to_dict
+from synthloc.fileio import atomic_path
+
+from .models import ModelSpec, build_model
+
+FORMAT = "synthloc.detect.checkpoint"
+VERSION = 1
+
+
+def torch_load(path: str | os.PathLike, what: str) -> Any:
+    """``torch.load`` of an untrusted file: tensors and plain containers only (``weights_only``).
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: not a torch file, or one that would need arbitrary code to unpickle.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{what} {path} does not exist")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, AttributeError, IndexError) as e:
+        detail = " ".join(str(e).split())[:160]
+        raise ValueError(f"{what} {path} cannot be read as a torch state dict or checkpoint ({detail})") from None
+
+
+def is_checkpoint(obj: Any) -> bool:
+    """Whether a loaded object is one of our checkpoints."""
+    return isinstance(obj, dict) and obj.get("format") == FORMAT
+
+
+def save_checkpoint(path: str | os.PathLike, payload: dict) -> None:
+    """Write a checkpoint dict atomically (the previous file stays whole until the rename)."""
+    payload = {"format": FORMAT, "version": VERSION, **payload}
+    with atomic_path(path) as tmp:
+        torch.save(payload, tmp)
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict:
+    """Read and check one of our checkpoints.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: not a detect checkpoint (a bare state dict, another tool's file, a newer
+            version), or one whose model description is invalid.
+    """
+    ckpt = torch_load(path, "checkpoint")
+    if not is_checkpoint(ckpt):
+        raise ValueError(f"{path} is not a detect checkpoint (expected a file written by 'detect train', "
+                         "e.g. RUN/best.pt)")
+    if ckpt.get("version") != VERSION:
+        raise ValueError(f"checkpoint {path} has version {ckpt.get('version')}: this detect reads version {VERSION}")
+    for key in ("model_spec", "categories", "model"):
+        if key not in ckpt:
+            raise ValueError(f"checkpoint {path} lacks {key!r}: it was not written by 'detect train'")
+    return ckpt
+
+
+def spec_of(ckpt: dict, path: str | os.PathLike = "checkpoint") -> ModelSpec:
+    """The ``ModelSpec`` stored in a checkpoint."""
+    try:
+        return from_dict(ModelSpec, ckpt["model_spec"], "model_spec")
+    except ValueError as e:
+        raise ValueError(f"checkpoint {path}: {e}") from None
+
+
+def category_names(ckpt: dict) -> list[str]:
+    """Category names in label order (label i is entry i - 1)."""
+    return [c["name"] for c in ckpt["categories"]]
+
+
+def model_from_checkpoint(ckpt: dict, path: str | os.PathLike = "checkpoint") -> tuple[nn.Module, ModelSpec]:
+    """Rebuild the network of a checkpoint and load its weights (CPU, eval mode)."""
+    spec = spec_of(ckpt, path)
+    model = build_model(spec)
+    try:
+        model.load_state_dict(ckpt["model"])
+    except RuntimeError as e:
+        detail = " ".join(str(e).split())[:200]
+        raise ValueError(f"checkpoint {path}: weights do not fit {spec.name}/{spec.backbone} ({detail})") from None
+    return model.eval(), spec
+
+
+def spec_to_dict(spec: ModelSpec) -> dict:
+    """Plain data of a spec, as stored under ``model_spec``."""
+    return to_dict(spec)

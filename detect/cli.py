@@ -1,0 +1,249 @@
+"""``detect`` command line: train, eval, predict and export torchvision detectors.
+
+A thin layer: each handler turns options into config values and paths, calls the package's
+functions, and prints where the results are. torch is imported inside the handlers, so that
+``detect --help`` starts quickly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+
+from synthloc import cli
+
+log = logging.getLogger("detect")
+
+EXAMPLES = {
+    "train": ("detect train --train data/train/annotations_train.json --val data/train/annotations_val.json "
+              "--out runs/trunks --config configs/detect/maskrcnn.yaml --backbone resnet18 --epochs 12"),
+    "eval": "detect eval --checkpoint runs/trunks/best.pt --data real/annotations.json --out real_metrics.json",
+    "predict": ("detect predict --checkpoint runs/trunks/best.pt --images photos/ --out preds.json "
+                "--score-threshold 0.5 --overlays overlays/"),
+    "export": "detect export --checkpoint runs/trunks/best.pt --format onnx --out trunks.onnx",
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = cli.new_parser(
+        "detect", "Train, evaluate, run and export torchvision Mask R-CNN / RetinaNet on COCO datasets.",
+        epilog="example:\n  " + EXAMPLES["train"])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = cli.add_command(sub, "train", "train a detector on a COCO dataset (also under torchrun)", EXAMPLES["train"])
+    p.add_argument("--train", required=True, help="training COCO annotations JSON")
+    p.add_argument("--val", help="validation COCO JSON, scored with COCOeval after every epoch")
+    p.add_argument("--out", required=True, help="run folder for config.yaml, last.pt, best.pt, metrics, curves")
+    p.add_argument("--config", help="YAML config (configs/detect/<model>.yaml); flags override it; "
+                                    "with --resume the run's config.yaml by default")
+    p.add_argument("--model", help="maskrcnn, maskrcnn_v2, retinanet or retinanet_v2")
+    p.add_argument("--backbone", help="resnet18, resnet34, resnet50, resnet101 or mobilenet_v3_large")
+    p.add_argument("--weights", help="DEFAULT (torchvision's pretrained; needs a network or a cached file), "
+                                     "none (from scratch) or PATH (state dict or detect checkpoint)")
+    p.add_argument("--epochs", type=int, help="total epochs")
+    p.add_argument("--batch-size", type=int, help="images per step (and per process)")
+    p.add_argument("--lr", type=float, help="peak learning rate")
+    p.add_argument("--image-size", type=int, help="longer image side the model works at, in pixels")
+    p.add_argument("--device", help="auto (CUDA when present), cpu, cuda or cuda:N")
+    p.add_argument("--workers", type=int, help="DataLoader worker processes")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="any config key, e.g. --set optim.name=adamw --set data.augment.scale_range=[1,1]")
+
+    p = cli.add_command(sub, "eval", "COCO AP of a checkpoint (or of a predictions file) on a dataset",
+                        EXAMPLES["eval"])
+    p.add_argument("--checkpoint", help="detect checkpoint (RUN/best.pt)")
+    p.add_argument("--data", required=True, help="COCO annotations JSON with the ground truth")
+    p.add_argument("--images", help="images folder (default: images/ beside --data, else its folder)")
+    p.add_argument("--out", help="write the metrics as JSON here")
+    p.add_argument("--predictions", help="score this COCO results file instead of running a model")
+    _add_inference_options(p, batch_size=4)
+
+    p = cli.add_command(sub, "predict", "run a checkpoint on an image or a folder; write COCO results",
+                        EXAMPLES["predict"])
+    p.add_argument("--checkpoint", required=True, help="detect checkpoint (RUN/best.pt)")
+    p.add_argument("--images", required=True, help="an image file or a folder of images")
+    p.add_argument("--out", required=True, help="COCO results JSON to write")
+    p.add_argument("--score-threshold", type=float, default=0.5, help="drop detections below this (default 0.5)")
+    p.add_argument("--overlays", help="folder for copies of the images with masks, boxes, labels and scores")
+    p.add_argument("--data", help="COCO JSON the images belong to: adds image_id and uses its category ids")
+    _add_inference_options(p, batch_size=4)
+
+    p = cli.add_command(sub, "export", "export a checkpoint to TorchScript or ONNX, checked against PyTorch",
+                        EXAMPLES["export"])
+    p.add_argument("--checkpoint", required=True, help="detect checkpoint (RUN/best.pt)")
+    p.add_argument("--format", required=True, choices=["torchscript", "onnx"], help="output format")
+    p.add_argument("--out", required=True, help="file to write (.pt / .onnx)")
+    p.add_argument("--image", help="image to compare outputs on (default: a synthetic one)")
+    return parser
+
+
+def _add_inference_options(p: argparse.ArgumentParser, batch_size: int) -> None:
+    p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda or cuda:N")
+    p.add_argument("--batch-size", type=int, default=batch_size, help=f"images per forward pass (default {batch_size})")
+    p.add_argument("--workers", type=int, default=2, help="image-reading worker processes (default 2)")
+
+
+# ------------------------------------------------------------------------------------ train
+def train_config(args: argparse.Namespace):
+    """The resolved ``DetectConfig`` of a ``detect train`` call: defaults < YAML < flags."""
+    import yaml
+
+    from synthloc.config import load_config
+
+    from .config import FLAG_KEYS, DetectConfig
+
+    overrides = {key: getattr(args, flag) for flag, key in FLAG_KEYS.items()}
+    for item in args.set:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE, e.g. optim.name=adamw")
+        try:
+            overrides[key.strip()] = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise ValueError(f"--set {item!r}: the value is not valid YAML") from None
+    config_path = args.config
+    if config_path is None and args.resume and (Path(args.out) / "config.yaml").is_file():
+        config_path = Path(args.out) / "config.yaml"
+    return load_config(DetectConfig, config_path, overrides)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from .train import train
+
+    cfg = train_config(args)
+    result = train(cfg, train_path=args.train, val_path=args.val, out_dir=args.out, resume=args.resume,
+                   quiet=args.quiet)
+    if result.best_epoch is not None and _is_main_process():
+        print(f"{result.run_dir}: {result.epochs} epochs, best {result.monitor} "
+              f"{result.best_value:.4f} at epoch {result.best_epoch} -> {result.run_dir / 'best.pt'}")
+    return 0
+
+
+def _is_main_process() -> bool:
+    import os
+
+    return os.environ.get("RANK", "0") == "0"
+
+
+# ------------------------------------------------------------------------------------- eval
+def _eval(args: argparse.Namespace) -> int:
+    from synthloc.fileio import write_json_atomic
+
+    from .data import load_coco_images
+    from .evaluate import coco_evaluate, format_table, has_masks, read_results
+
+    if (args.checkpoint is None) == (args.predictions is None):
+        raise ValueError("detect eval needs --checkpoint CKPT (run a model) or --predictions FILE "
+                         "(score a results file), not both and not neither")
+    source = load_coco_images(args.data, args.images)
+    if args.predictions is not None:
+        results = read_results(args.predictions, source.dataset, args.data)
+        iou_types = ["bbox"]
+        if results and all("segmentation" in r for r in results) and has_masks(source.dataset):
+            iou_types.append("segm")
+        metrics = coco_evaluate(source.dataset, results, iou_types)
+        what = f"{args.predictions} ({len(results)} detections)"
+    else:
+        from .evaluate import evaluate_predictor
+
+        predictor = _predictor(args, score_threshold=None)
+        wrap = lambda it, total: cli.progress(it, quiet=args.quiet, total=total, desc="eval", unit="batch")  # noqa: E731
+        metrics = evaluate_predictor(predictor, source, workers=args.workers, wrap=wrap)
+        what = f"{args.checkpoint} ({predictor.spec.name}/{predictor.spec.backbone})"
+    print(f"{what} on {args.data} ({len(source.image_ids)} images)")
+    print(format_table(metrics))
+    if args.out:
+        write_json_atomic(args.out, metrics, indent=2)
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _predictor(args: argparse.Namespace, score_threshold: float | None):
+    from .checkpoint import load_checkpoint, model_from_checkpoint
+    from .predict import Predictor
+
+    ckpt = load_checkpoint(args.checkpoint)
+    model, spec = model_from_checkpoint(ckpt, args.checkpoint)
+    threshold = spec.score_threshold if score_threshold is None else score_threshold
+    return Predictor(model, spec, ckpt["categories"], device=args.device, score_threshold=threshold,
+                     batch_size=args.batch_size)
+
+
+# ---------------------------------------------------------------------------------- predict
+def _predict(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from synthloc.draw import draw_instances, palette_bgr
+    from synthloc.fileio import images_from, write_image_atomic, write_json_atomic
+
+    from synthloc.coco import load_dataset
+
+    from .data import category_ids_by_name, load_categories
+    from .evaluate import image_ids_by_file_name, lookup_image_id
+    from .predict import coco_results, predict_files
+
+    if not 0.0 <= args.score_threshold <= 1.0:
+        raise ValueError(f"--score-threshold {args.score_threshold}: expected a value in 0..1")
+    paths = images_from(args.images, what="--images")
+    predictor = _predictor(args, score_threshold=args.score_threshold)
+    id_index, category_map = None, None
+    if args.data is not None:  # only names and ids are needed: its images need not be here
+        dataset = load_dataset(args.data)
+        id_index = image_ids_by_file_name(dataset)
+        by_label = category_ids_by_name([c["name"] for c in predictor.category_list],
+                                        load_categories(dataset, args.data), args.data)
+        category_map = {predictor.category_list[label - 1]["id"]: cat_id for label, cat_id in by_label.items()}
+    root = Path(args.images) if Path(args.images).is_dir() else None
+    overlays = Path(args.overlays) if args.overlays else None
+    results: list[dict] = []
+    wrap = lambda it, total: cli.progress(it, quiet=args.quiet, total=total, desc="predict", unit="batch")  # noqa: E731
+    for index, image_rgb, dets in predict_files(predictor, paths, workers=args.workers, wrap=wrap):
+        path = paths[index]
+        file_name = path.relative_to(root).as_posix() if root is not None else path.name
+        image_id = lookup_image_id(id_index, file_name) if id_index is not None else None
+        results += coco_results(dets, file_name=file_name, image_id=image_id, category_map=category_map)
+        if overlays is not None:
+            image_bgr = np.ascontiguousarray(image_rgb.permute(1, 2, 0).numpy()[:, :, ::-1])
+            drawn = draw_instances(image_bgr, masks=dets.masks, boxes_xyxy=dets.boxes_xyxy,
+                                   labels=[f"{n} {s:.2f}" for n, s in zip(dets.names, dets.scores)],
+                                   colors=palette_bgr(dets.labels))
+            write_image_atomic(overlays / file_name, drawn)
+    write_json_atomic(args.out, results)
+    print(f"wrote {len(results)} detections on {len(paths)} images to {args.out}"
+          + (f", overlays in {overlays}" if overlays is not None else ""))
+    return 0
+
+
+# ----------------------------------------------------------------------------------- export
+def _export(args: argparse.Namespace) -> int:
+    import torch
+
+    from .checkpoint import load_checkpoint, model_from_checkpoint
+    from .export import export_model, synthetic_check_image
+
+    ckpt = load_checkpoint(args.checkpoint)
+    model, spec = model_from_checkpoint(ckpt, args.checkpoint)
+    if args.image:
+        from .data import load_rgb
+
+        image = load_rgb(Path(args.image)).as_subclass(torch.Tensor).float() / 255.0
+    else:
+        image = synthetic_check_image(spec.image_size)
+    report = export_model(model, spec, ckpt["categories"], args.format, args.out, image)
+    if report.detections_compared == 0:
+        log.warning("the check image gave no detections, so only empty outputs were compared: "
+                    "pass --image with an image the model detects something on")
+    print(f"wrote {report.path} ({report.format}); outputs match PyTorch on {report.detections_compared} "
+          "detections of the check image")
+    return 0
+
+
+HANDLERS = {"train": _train, "eval": _eval, "predict": _predict, "export": _export}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``detect`` console script; returns the exit code."""
+    return cli.run(build_parser(), argv, lambda args: HANDLERS[args.command](args))

@@ -1,0 +1,254 @@
+"""COCO data for torchvision detectors: a training dataset, an image-file dataset, collate.
+
+``CocoDetection`` reads any COCO file through ``synthloc.coco`` (structure checks, SPEC's image
+path resolution, polygon and RLE decoding by pycocotools). Everything that does not need pixels
+is converted once, when the dataset is made: image paths resolved (a missing image is reported
+before training starts), boxes converted to ``x0, y0, x1, y1``, category ids mapped onto labels.
+Masks are decoded lazily, per item, in the loader's workers, and only for mask models.
+
+Images without annotations (negatives) stay in the dataset with empty targets; torchvision's
+detectors train on them (every anchor and proposal is background there).
+
+Labels: category i of ``categories`` (sorted by id) gets label i + 1; label 0 is background.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+from torchvision import tv_tensors
+
+from synthloc.coco import (annotations_by_image, boxes_xywh_to_xyxy, decode_segmentation, load_dataset,
+                           mask_bbox_xywh, resolve_image_path)
+from synthloc.fileio import read_image
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ImageRecord:
+    """One image of a dataset with its targets in array form (no pixels)."""
+
+    image_id: int
+    path: Path
+    width: int
+    height: int
+    boxes_xyxy: np.ndarray  # (N, 4) float32 pixels
+    labels: np.ndarray  # (N,) int64, 1..K
+    segmentations: tuple  # N COCO segmentations, decoded on demand
+
+
+def load_categories(dataset: dict, path: str | os.PathLike) -> list[dict]:
+    """The dataset's categories sorted by id, as ``[{"id", "name"}]``.
+
+    Raises:
+        ValueError: there are none, or two share a name (name matching needs unique names).
+    """
+    categories = sorted(({"id": c["id"], "name": c["name"]} for c in dataset["categories"]),
+                        key=lambda c: c["id"])
+    if not categories:
+        raise ValueError(f"{path} has no categories: a detector needs at least one "
+                         "(COCO 'categories': [{\"id\": 1, \"name\": \"trunk\"}])")
+    names = [c["name"] for c in categories]
+    if len(set(names)) != len(names):
+        raise ValueError(f"{path}: category names {names} are not unique")
+    return categories
+
+
+@dataclass(frozen=True)
+class CocoImages:
+    """A COCO file with its images located (SPEC order: ``--images``, ``images/``, its folder).
+
+    Attributes:
+        annotations_path: the COCO JSON.
+        dataset: its checked content (``synthloc.coco.load_dataset``).
+        categories: ``[{"id", "name"}]`` sorted by id (at least one).
+        image_ids: ids of its images, sorted.
+        image_paths: the file of each of those images.
+    """
+
+    annotations_path: Path
+    dataset: dict
+    categories: list[dict]
+    image_ids: list[int]
+    image_paths: list[Path]
+
+
+def load_coco_images(annotations_path: str | os.PathLike,
+                     images_dir: str | os.PathLike | None = None) -> CocoImages:
+    """Read a COCO file and locate every image it references.
+
+    Raises:
+        FileNotFoundError: the file or one of its images is missing.
+        ValueError: malformed COCO file, no images, no categories.
+    """
+    annotations_path = Path(annotations_path)
+    dataset = load_dataset(annotations_path)
+    categories = load_categories(dataset, annotations_path)
+    images = sorted(dataset["images"], key=lambda im: im["id"])
+    if not images:
+        raise ValueError(f"{annotations_path} has no images")
+    paths = [resolve_image_path(annotations_path, im["file_name"], images_dir) for im in images]
+    return CocoImages(annotations_path, dataset, categories, [im["id"] for im in images], paths)
+
+
+class CocoDetection(torch.utils.data.Dataset):
+    """A COCO file as (image, target) pairs for torchvision detectors.
+
+    Args:
+        annotations_path: COCO JSON.
+        images_dir: where images live (default: ``images/`` beside the JSON, else its folder).
+        with_masks: decode masks into ``target["masks"]`` (mask models only).
+        transforms: v2 transform called as ``transforms(image, target)``; None returns the
+            uint8 image.
+
+    Items are ``(image, target)``: ``tv_tensors.Image`` (3, H, W) RGB (uint8, or what the
+    transforms make of it) and a dict with ``boxes`` (N, 4) XYXY ``BoundingBoxes`` in pixels,
+    ``labels`` (N,) int64, ``masks`` (N, H, W) uint8 ``Mask`` when ``with_masks``, and
+    ``image_id``.
+
+    Raises:
+        FileNotFoundError: the COCO file or one of its images is missing.
+        ValueError: malformed COCO file, no categories, an annotation without a usable box, or
+            (with masks) without a segmentation.
+    """
+
+    def __init__(self, annotations_path: str | os.PathLike, images_dir: str | os.PathLike | None = None,
+                 *, with_masks: bool = True, transforms=None) -> None:
+        self.source = load_coco_images(annotations_path, images_dir)
+        self.annotations_path = self.source.annotations_path
+        self.categories = self.source.categories
+        self.with_masks = with_masks
+        self.transforms = transforms
+        label_of = {c["id"]: i + 1 for i, c in enumerate(self.categories)}
+        grouped = annotations_by_image(self.source.dataset)
+        images = {im["id"]: im for im in self.source.dataset["images"]}
+        self.records: list[ImageRecord] = []
+        for image_id, path in zip(self.source.image_ids, self.source.image_paths):
+            image = images[image_id]
+            boxes, labels, segmentations = [], [], []
+            for ann in grouped[image_id]:
+                if ann.get("iscrowd", 0):
+                    continue  # crowd regions are ignored in evaluation and not trained on
+                box = self._box_xywh(ann, image)
+                if box[2] < 1 or box[3] < 1:
+                    continue  # degenerate: nothing to learn a box from
+                if with_masks and not ann.get("segmentation"):
+                    raise ValueError(f"{self.annotations_path}: annotation {ann.get('id')} has no segmentation; "
+                                     "a mask model needs masks (train --model retinanet for boxes only)")
+                boxes.append(box)
+                labels.append(label_of[ann["category_id"]])
+                segmentations.append(ann.get("segmentation"))
+            self.records.append(ImageRecord(
+                image_id=image_id, path=path, width=image["width"], height=image["height"],
+                boxes_xyxy=boxes_xywh_to_xyxy(np.asarray(boxes, dtype=np.float64)).astype(np.float32),
+                labels=np.asarray(labels, dtype=np.int64), segmentations=tuple(segmentations)))
+
+    def _box_xywh(self, ann: dict, image: dict) -> list[float]:
+        box = ann.get("bbox")
+        if box is None and ann.get("segmentation"):
+            return mask_bbox_xywh(decode_segmentation(ann["segmentation"], image["height"], image["width"]))
+        if not isinstance(box, (list, tuple)) or len(box) != 4 or \
+                not all(isinstance(v, (int, float)) and np.isfinite(v) for v in box):
+            raise ValueError(f"{self.annotations_path}: annotation {ann.get('id')} has bbox {box!r}: "
+                             "expected [x, y, w, h] in pixels")
+        return [float(v) for v in box]
+
+    @property
+    def category_names(self) -> list[str]:
+        return [c["name"] for c in self.categories]
+
+    @property
+    def num_negatives(self) -> int:
+        return sum(1 for r in self.records if len(r.labels) == 0)
+
+    def __len__(self) -> int:
+        return len(self.records)
+
+    def __getitem__(self, index: int):
+        record = self.records[index]
+        image = load_rgb(record.path, (record.height, record.width))
+        h, w = record.height, record.width
+        target = {
+            "boxes": tv_tensors.BoundingBoxes(torch.from_numpy(record.boxes_xyxy), format="XYXY",
+                                              canvas_size=(h, w)),
+            "labels": torch.from_numpy(record.labels),
+            "image_id": record.image_id,
+        }
+        if self.with_masks:
+            masks = np.zeros((len(record.segmentations), h, w), dtype=np.uint8)
+            for i, segmentation in enumerate(record.segmentations):
+                masks[i] = decode_segmentation(segmentation, h, w)
+            target["masks"] = tv_tensors.Mask(torch.from_numpy(masks))
+        if self.transforms is not None:
+            image, target = self.transforms(image, target)
+        return image, target
+
+
+def load_rgb(path: Path, expected_hw: tuple[int, int] | None = None) -> tv_tensors.Image:
+    """Read an image file as a (3, H, W) uint8 RGB ``tv_tensors.Image``.
+
+    Raises:
+        FileNotFoundError, ValueError: missing or undecodable file, or a size other than
+            ``expected_hw`` (height, width).
+    """
+    bgr = read_image(path)
+    if expected_hw is not None and bgr.shape[:2] != tuple(expected_hw):
+        raise ValueError(f"image {path} is {bgr.shape[1]}x{bgr.shape[0]} but its COCO record says "
+                         f"{expected_hw[1]}x{expected_hw[0]}")
+    rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+    return tv_tensors.Image(torch.from_numpy(rgb).permute(2, 0, 1).contiguous())
+
+
+class ImageFiles(torch.utils.data.Dataset):
+    """Image files as ``(index, (3, H, W) uint8 RGB tensor)`` items, for batched inference."""
+
+    def __init__(self, paths: Sequence[str | os.PathLike]) -> None:
+        self.paths = [Path(p) for p in paths]
+
+    def __len__(self) -> int:
+        return len(self.paths)
+
+    def __getitem__(self, index: int):
+        return index, load_rgb(self.paths[index]).as_subclass(torch.Tensor)
+
+
+def collate(batch):
+    """Keep images and targets as tuples (detectors take lists of differently sized images)."""
+    return tuple(zip(*batch))
+
+
+def category_ids_by_name(model_names: Sequence[str], categories: Sequence[dict],
+                         where: str) -> dict[int, int]:
+    """Map a model's labels onto a dataset's category ids by category name.
+
+    Args:
+        model_names: the model's category names; label i is ``model_names[i - 1]``.
+        categories: the dataset's ``[{"id", "name"}]``.
+        where: the dataset's name for messages.
+
+    Returns:
+        ``{label: category_id}`` for the names both share.
+
+    Raises:
+        ValueError: they share no name.
+    """
+    id_of = {c["name"]: c["id"] for c in categories}
+    mapping = {i: id_of[name] for i, name in enumerate(model_names, start=1) if name in id_of}
+    if not mapping:
+        raise ValueError(f"{where} has categories {sorted(id_of)} but the model knows {list(model_names)}: "
+                         "categories are matched by name, and none match")
+    unmatched = [n for n in model_names if n not in id_of]
+    if unmatched:
+        log.warning("model categories %s are not in %s; their detections are dropped", unmatched, where)
+    extra = sorted(set(id_of) - set(model_names))
+    if extra:
+        log.warning("categories %s of %s are unknown to the model and are not scored", extra, where)
+    return mapping

@@ -1,0 +1,269 @@
+"""Detection models: torchvision's Mask R-CNN and RetinaNet heads on torchvision FPN backbones.
+
+Two registries, plain dicts: ``MODELS`` (the four detector families) and ``BACKBONES`` (the
+classification networks torchvision's FPN builders take). ``build_model(spec)`` assembles a
+detector from a ``ModelSpec``, the small frozen record every checkpoint carries, so that a
+checkpoint rebuilds exactly the network it was saved from.
+
+On ``resnet50`` the assembly is torchvision's own (``maskrcnn_resnet50_fpn``,
+``maskrcnn_resnet50_fpn_v2``, ``retinanet_resnet50_fpn``, ``retinanet_resnet50_fpn_v2``: same
+modules, same parameter names), which is what lets torchvision's COCO weights load into it. Other
+backbones get the same heads on ``_resnet_fpn_extractor``/``_mobilenet_extractor``; for
+MobileNetV3 the anchors follow torchvision's ``fasterrcnn_mobilenet_v3_large_fpn`` (every anchor
+size on each of its coarse feature maps).
+
+Labels: a model for K categories has ``num_classes = K + 1``; label 0 is background and label i
+is the i-th category of the checkpoint's category list.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from functools import partial
+
+import torch
+import torchvision
+from torch import nn
+from torchvision.models.detection import MaskRCNN, RetinaNet
+from torchvision.models.detection.anchor_utils import AnchorGenerator
+from torchvision.models.detection.backbone_utils import _mobilenet_extractor, _resnet_fpn_extractor
+from torchvision.models.detection.faster_rcnn import FastRCNNConvFCHead
+from torchvision.models.detection.mask_rcnn import MaskRCNNHeads
+from torchvision.models.detection.retinanet import RetinaNetHead
+from torchvision.models.detection.rpn import RPNHead
+from torchvision.ops import FrozenBatchNorm2d, MultiScaleRoIAlign
+from torchvision.ops.feature_pyramid_network import LastLevelP6P7
+
+
+@dataclass(frozen=True)
+class Family:
+    """What distinguishes one detector family from another.
+
+    Attributes:
+        kind: ``"maskrcnn"`` or ``"retinanet"``.
+        v2: torchvision's improved recipe (BatchNorm in FPN and heads, 2-conv RPN head,
+            GroupNorm RetinaNet head with GIoU loss; arXiv 2111.11429 / 1912.02424).
+        coco_weights: torchvision builder whose COCO weights fit this family on resnet50.
+        class_heads: parameter-name prefixes whose shape depends on the number of classes;
+            they are re-initialised when weights come from a model of other categories.
+    """
+
+    kind: str
+    v2: bool
+    coco_weights: str
+    class_heads: tuple[str, ...]
+
+    @property
+    def has_masks(self) -> bool:
+        return self.kind == "maskrcnn"
+
+
+_MASK_HEADS = ("roi_heads.box_predictor.", "roi_heads.mask_predictor.mask_fcn_logits.")
+_RETINA_HEADS = ("head.classification_head.cls_logits.",)
+
+MODELS: dict[str, Family] = {
+    "maskrcnn": Family("maskrcnn", False, "maskrcnn_resnet50_fpn", _MASK_HEADS),
+    "maskrcnn_v2": Family("maskrcnn", True, "maskrcnn_resnet50_fpn_v2", _MASK_HEADS),
+    "retinanet": Family("retinanet", False, "retinanet_resnet50_fpn", _RETINA_HEADS),
+    "retinanet_v2": Family("retinanet", True, "retinanet_resnet50_fpn_v2", _RETINA_HEADS),
+}
+
+
+@dataclass(frozen=True)
+class Backbone:
+    """A classification network torchvision's FPN builders accept.
+
+    Attributes:
+        kind: ``"resnet"`` or ``"mobilenet"`` (which extractor builds the FPN).
+        c5_channels: channels of the last stage (input of RetinaNet v2's P6/P7 block).
+        max_trainable_layers: the extractor's count of trainable stages when nothing is frozen.
+        default_trainable_layers: torchvision's default when starting from pretrained weights.
+    """
+
+    kind: str
+    c5_channels: int
+    max_trainable_layers: int
+    default_trainable_layers: int
+
+
+BACKBONES: dict[str, Backbone] = {
+    "resnet18": Backbone("resnet", 512, 5, 3),
+    "resnet34": Backbone("resnet", 512, 5, 3),
+    "resnet50": Backbone("resnet", 2048, 5, 3),
+    "resnet101": Backbone("resnet", 2048, 5, 3),
+    "mobilenet_v3_large": Backbone("mobilenet", 960, 6, 3),
+}
+
+
+def get_family(name: str) -> Family:
+    """The family registered as ``name``; an unknown name lists the valid ones."""
+    try:
+        return MODELS[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown model {name!r}: expected one of {', '.join(MODELS)}") from None
+
+
+def get_backbone(name: str) -> Backbone:
+    """The backbone registered as ``name``; an unknown name lists the valid ones."""
+    try:
+        return BACKBONES[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown backbone {name!r}: expected one of {', '.join(BACKBONES)}") from None
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """Everything needed to rebuild a detector's architecture (saved in every checkpoint).
+
+    Attributes:
+        name: a ``MODELS`` key.
+        backbone: a ``BACKBONES`` key.
+        num_classes: categories + 1 (background).
+        image_size: the longer image side, in pixels, the model resizes its input to.
+        trainable_backbone_layers: backbone stages left trainable (the rest frozen).
+        frozen_batchnorm: FrozenBatchNorm2d in the backbone (torchvision's choice for v1
+            families on pretrained weights) instead of BatchNorm2d.
+        batchnorm_eps: epsilon of the frozen batch norms (0 for torchvision's legacy COCO_V1).
+        score_threshold: detections below this score are dropped inside the model.
+        detections_per_image: most detections returned per image.
+        proposals_train, proposals_test: RPN proposals kept per image (Mask R-CNN only).
+        roi_samples_per_image: proposals sampled per image for the box/mask head losses (Mask
+            R-CNN only); with few objects per image far fewer than torchvision's 512 suffice,
+            and the box head's cost is proportional to it.
+    """
+
+    name: str
+    backbone: str
+    num_classes: int
+    image_size: int = 512
+    trainable_backbone_layers: int = 5
+    frozen_batchnorm: bool = False
+    batchnorm_eps: float = 1e-5
+    score_threshold: float = 0.05
+    detections_per_image: int = 100
+    proposals_train: int = 2000
+    proposals_test: int = 1000
+    roi_samples_per_image: int = 512
+
+    def __post_init__(self) -> None:
+        get_family(self.name)
+        backbone = get_backbone(self.backbone)
+        if self.num_classes < 2:
+            raise ValueError(f"num_classes {self.num_classes}: a detector needs at least one category + background")
+        if self.image_size < 32:
+            raise ValueError(f"image size {self.image_size}: expected at least 32 pixels")
+        if not 0 <= self.trainable_backbone_layers <= backbone.max_trainable_layers:
+            raise ValueError(
+                f"trainable_backbone_layers {self.trainable_backbone_layers}: expected 0.."
+                f"{backbone.max_trainable_layers} for {self.backbone}")
+        if not 0.0 <= self.score_threshold < 1.0:
+            raise ValueError(f"score threshold {self.score_threshold}: expected a value in [0, 1)")
+        for name in ("detections_per_image", "proposals_train", "proposals_test", "roi_samples_per_image"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} {getattr(self, name)}: expected >= 1")
+
+    @property
+    def family(self) -> Family:
+        return MODELS[self.name]
+
+    @property
+    def has_masks(self) -> bool:
+        return self.family.has_masks
+
+    def replace(self, **changes) -> ModelSpec:
+        return dataclasses.replace(self, **changes)
+
+
+def classification_network(spec: ModelSpec) -> nn.Module:
+    """The bare torchvision classification network of ``spec.backbone`` (ImageNet layout).
+
+    Its state dict is what torchvision's ImageNet weights for that backbone fill.
+    """
+    if spec.frozen_batchnorm:
+        norm_layer = partial(FrozenBatchNorm2d, eps=spec.batchnorm_eps)
+    else:
+        norm_layer = nn.BatchNorm2d
+    return torchvision.models.get_model(spec.backbone, weights=None, norm_layer=norm_layer)
+
+
+def build_model(spec: ModelSpec, network: nn.Module | None = None) -> nn.Module:
+    """Assemble the detector described by ``spec`` (randomly initialised heads).
+
+    Args:
+        spec: the architecture.
+        network: the classification network to build on, e.g. one holding ImageNet weights;
+            by default a fresh ``classification_network(spec)``.
+
+    Returns:
+        A torchvision ``MaskRCNN`` or ``RetinaNet`` in training mode. It takes a list of
+        (3, H, W) float RGB tensors in 0..1 and resizes them so the longer side is
+        ``spec.image_size``.
+    """
+    family = spec.family
+    backbone_info = BACKBONES[spec.backbone]
+    network = classification_network(spec) if network is None else network
+    retina = family.kind == "retinanet"
+    fpn_norm = nn.BatchNorm2d if family.v2 and not retina else None  # as torchvision's v2 builders
+    trainable = spec.trainable_backbone_layers
+    if retina:
+        extra = LastLevelP6P7(backbone_info.c5_channels, 256) if family.v2 else LastLevelP6P7(256, 256)
+    else:
+        extra = None  # the extractor's default LastLevelMaxPool ("pool")
+    if backbone_info.kind == "resnet":
+        body = _resnet_fpn_extractor(network, trainable, returned_layers=[2, 3, 4] if retina else None,
+                                     extra_blocks=extra, norm_layer=fpn_norm)
+    else:
+        body = _mobilenet_extractor(network, True, trainable, extra_blocks=extra, norm_layer=fpn_norm)
+    anchors = _anchor_generator(backbone_info, retina)
+    common = dict(min_size=spec.image_size, max_size=spec.image_size)
+    if retina:
+        head = RetinaNetHead(body.out_channels, anchors.num_anchors_per_location()[0], spec.num_classes,
+                             norm_layer=partial(nn.GroupNorm, 32) if family.v2 else None)
+        if family.v2:
+            head.regression_head._loss_type = "giou"
+        return RetinaNet(body, spec.num_classes, anchor_generator=anchors, head=head,
+                         score_thresh=spec.score_threshold, detections_per_img=spec.detections_per_image,
+                         **common)
+    kwargs = dict(common, rpn_anchor_generator=anchors, box_score_thresh=spec.score_threshold,
+                  box_detections_per_img=spec.detections_per_image,
+                  rpn_post_nms_top_n_train=spec.proposals_train, rpn_post_nms_top_n_test=spec.proposals_test,
+                  box_batch_size_per_image=spec.roi_samples_per_image)
+    if backbone_info.kind == "mobilenet":
+        levels = ["0", "1"]
+        kwargs["box_roi_pool"] = MultiScaleRoIAlign(levels, output_size=7, sampling_ratio=2)
+        kwargs["mask_roi_pool"] = MultiScaleRoIAlign(levels, output_size=14, sampling_ratio=2)
+    if family.v2:
+        channels = body.out_channels
+        kwargs["rpn_head"] = RPNHead(channels, anchors.num_anchors_per_location()[0], conv_depth=2)
+        kwargs["box_head"] = FastRCNNConvFCHead((channels, 7, 7), [256, 256, 256, 256], [1024],
+                                                norm_layer=nn.BatchNorm2d)
+        kwargs["mask_head"] = MaskRCNNHeads(channels, [256, 256, 256, 256], 1, norm_layer=nn.BatchNorm2d)
+    return MaskRCNN(body, num_classes=spec.num_classes, **kwargs)
+
+
+def _anchor_generator(backbone: Backbone, retina: bool) -> AnchorGenerator:
+    if backbone.kind == "mobilenet":
+        # Both returned MobileNetV3 stages have stride 32, so (as torchvision's
+        # fasterrcnn_mobilenet_v3_large_fpn does) every size is offered on every level.
+        levels = 4 if retina else 3  # '0', '1' + ('p6', 'p7') or ('pool',)
+        sizes = ((32, 64, 128, 256, 512),) * levels
+    elif retina:
+        sizes = tuple((x, int(x * 2 ** (1.0 / 3)), int(x * 2 ** (2.0 / 3))) for x in (32, 64, 128, 256, 512))
+    else:
+        sizes = ((32,), (64,), (128,), (256,), (512,))
+    return AnchorGenerator(sizes, ((0.5, 1.0, 2.0),) * len(sizes))
+
+
+def set_score_threshold(model: nn.Module, threshold: float) -> None:
+    """Change the score below which a built detector drops detections."""
+    if isinstance(model, RetinaNet):
+        model.score_thresh = float(threshold)
+    else:
+        model.roi_heads.score_thresh = float(threshold)
+
+
+def count_parameters(model: nn.Module) -> int:
+    """Number of trainable parameters."""
+    return sum(p.numel() for p in model.parameters() if p.requires_grad)
+

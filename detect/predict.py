@@ -1,0 +1,206 @@
+"""Running a trained detector: the Python API and COCO results.
+
+    from detect.predict import Predictor
+
+    predictor = Predictor.from_checkpoint("runs/trunks/best.pt", device="auto", score_threshold=0.5)
+    dets = predictor(image_bgr)          # (H, W, 3) uint8 BGR, as cv2.imread gives
+    dets.boxes_xyxy, dets.scores, dets.labels, dets.masks, dets.names
+    many = predictor([img1, img2])       # a list in, a list out, run in batches
+
+``labels`` are the training dataset's category ids; ``predictor.categories`` maps them to names.
+Importing this module loads no model and touches no file.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import torch
+from torch import nn
+
+from synthloc.coco import boxes_xyxy_to_xywh, encode_rle
+
+from .checkpoint import load_checkpoint, model_from_checkpoint
+from .data import ImageFiles, collate
+from .engine import resolve_device
+from .models import ModelSpec, set_score_threshold
+
+MASK_THRESHOLD = 0.5
+
+
+@dataclass(frozen=True)
+class Detections:
+    """Detections on one image, on its own pixel grid, sorted by decreasing score.
+
+    Attributes:
+        boxes_xyxy: (N, 4) float32 ``x0, y0, x1, y1`` in pixels.
+        scores: (N,) float32 in 0..1.
+        labels: (N,) int64 category ids of the training dataset.
+        masks: (N, H, W) bool for mask models, None for box models.
+        names: N category names.
+    """
+
+    boxes_xyxy: np.ndarray
+    scores: np.ndarray
+    labels: np.ndarray
+    masks: np.ndarray | None
+    names: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return len(self.scores)
+
+
+class Predictor:
+    """A detector ready for inference on numpy images or uint8 tensors.
+
+    Args:
+        model: a torchvision detector built from ``spec``.
+        spec: its architecture.
+        categories: the training dataset's ``[{"id", "name"}]`` in label order.
+        device: ``auto``, ``cpu``, ``cuda``, ``cuda:N`` or a torch device.
+        score_threshold: detections below this score are dropped.
+        batch_size: images per forward pass when called on a list.
+    """
+
+    def __init__(self, model: nn.Module, spec: ModelSpec, categories: Sequence[dict], *,
+                 device: str | torch.device = "auto", score_threshold: float = 0.5, batch_size: int = 4) -> None:
+        if not 0.0 <= score_threshold <= 1.0:
+            raise ValueError(f"score threshold {score_threshold}: expected a value in 0..1")
+        if batch_size < 1:
+            raise ValueError(f"batch size {batch_size}: expected >= 1")
+        self.device = device if isinstance(device, torch.device) else resolve_device(device)
+        self.spec = spec
+        self.category_list = [dict(c) for c in categories]
+        self.categories = {int(c["id"]): str(c["name"]) for c in categories}
+        self._category_of_label = np.array([0] + [int(c["id"]) for c in categories], dtype=np.int64)
+        self._names = np.array([""] + [str(c["name"]) for c in categories], dtype=object)
+        self.score_threshold = float(score_threshold)
+        self.batch_size = batch_size
+        # Dropping low scores inside the model spares it pasting their full-size masks.
+        set_score_threshold(model, self.score_threshold)
+        self.model = model.to(self.device).eval()
+
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike, device: str | torch.device = "auto",
+                        score_threshold: float = 0.5, batch_size: int = 4) -> Predictor:
+        """Load a ``detect train`` checkpoint (``last.pt``/``best.pt``) for inference.
+
+        Raises:
+            FileNotFoundError: no such file.
+            ValueError: not a detect checkpoint, or CUDA asked for where there is none.
+        """
+        ckpt = load_checkpoint(path)
+        model, spec = model_from_checkpoint(ckpt, path)
+        return cls(model, spec, ckpt["categories"], device=device, score_threshold=score_threshold,
+                   batch_size=batch_size)
+
+    @property
+    def has_masks(self) -> bool:
+        return self.spec.has_masks
+
+    def __call__(self, images_bgr: np.ndarray | Sequence[np.ndarray]) -> Detections | list[Detections]:
+        """Detect on one (H, W, 3) uint8 BGR image, or on a list of them (batched).
+
+        Returns:
+            ``Detections`` for one image, a list of them for a list.
+
+        Raises:
+            ValueError: an image is not (H, W, 3) uint8.
+        """
+        single = isinstance(images_bgr, np.ndarray)
+        images = [images_bgr] if single else list(images_bgr)
+        tensors = [_bgr_to_tensor(image, i) for i, image in enumerate(images)]
+        out: list[Detections] = []
+        for start in range(0, len(tensors), self.batch_size):
+            out += self.predict_tensors(tensors[start:start + self.batch_size])
+        return out[0] if single else out
+
+    @torch.inference_mode()
+    def predict_tensors(self, images_rgb: Sequence[torch.Tensor]) -> list[Detections]:
+        """Detect on (3, H, W) uint8 RGB tensors, all in one forward pass."""
+        batch = [image.to(self.device, non_blocking=True).float().div_(255.0) for image in images_rgb]
+        outputs = self.model(batch) if batch else []
+        return [self._detections(o) for o in outputs]
+
+    def _detections(self, output: dict) -> Detections:
+        keep = output["scores"] >= self.score_threshold
+        scores = output["scores"][keep].float().cpu().numpy()
+        boxes = output["boxes"][keep].float().cpu().numpy()
+        labels = output["labels"][keep].cpu().numpy()
+        masks = None
+        if "masks" in output:
+            masks = (output["masks"][keep][:, 0] >= MASK_THRESHOLD).cpu().numpy()
+        return Detections(boxes_xyxy=boxes.astype(np.float32), scores=scores.astype(np.float32),
+                          labels=self._category_of_label[labels], masks=masks,
+                          names=tuple(self._names[labels]))
+
+
+def _bgr_to_tensor(image: np.ndarray, index: int) -> torch.Tensor:
+    image = np.asarray(image)
+    if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3:
+        raise ValueError(f"image {index} has shape {image.shape} and dtype {image.dtype}: "
+                         "expected (H, W, 3) uint8 BGR")
+    rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+    return torch.from_numpy(rgb).permute(2, 0, 1)
+
+
+def coco_results(dets: Detections, *, file_name: str | None = None, image_id: int | None = None,
+                 category_map: dict[int, int] | None = None) -> list[dict]:
+    """COCO results entries (SPEC's ``detect predict`` format) for one image.
+
+    Args:
+        dets: detections on the image.
+        file_name: written as ``file_name`` when given.
+        image_id: written as ``image_id`` when given.
+        category_map: training category id -> output category id; detections of ids not in
+            it are left out. None keeps the training ids.
+
+    Returns:
+        One dict per detection: [``image_id``], [``file_name``], ``category_id``, ``bbox``
+        ``[x, y, w, h]``, ``score`` and, for mask models, ``segmentation`` as RLE (str counts).
+    """
+    boxes_xywh = boxes_xyxy_to_xywh(dets.boxes_xyxy)
+    entries = []
+    for i in range(len(dets)):
+        category_id = int(dets.labels[i])
+        if category_map is not None:
+            if category_id not in category_map:
+                continue
+            category_id = category_map[category_id]
+        entry: dict = {}
+        if image_id is not None:
+            entry["image_id"] = int(image_id)
+        if file_name is not None:
+            entry["file_name"] = file_name
+        entry["category_id"] = category_id
+        entry["bbox"] = [round(float(v), 2) for v in boxes_xywh[i]]
+        entry["score"] = round(float(dets.scores[i]), 5)
+        if dets.masks is not None:
+            entry["segmentation"] = encode_rle(dets.masks[i])
+        entries.append(entry)
+    return entries
+
+
+def predict_files(predictor: Predictor, paths: Sequence[str | os.PathLike], *, workers: int = 0,
+                  wrap=None) -> Iterator[tuple[int, torch.Tensor, Detections]]:
+    """Detect on image files, read by a DataLoader and run ``predictor.batch_size`` at a time.
+
+    Args:
+        predictor: the detector.
+        paths: image files.
+        workers: DataLoader worker processes reading and decoding images.
+        wrap: optional ``wrap(iterable, total)`` around the batches (a progress bar).
+
+    Yields:
+        ``(index into paths, (3, H, W) uint8 RGB image, Detections)`` in order.
+    """
+    loader = torch.utils.data.DataLoader(ImageFiles(paths), batch_size=predictor.batch_size,
+                                         num_workers=workers, collate_fn=collate)
+    batches = wrap(loader, len(loader)) if wrap is not None else loader
+    for indices, images in batches:
+        for index, image, dets in zip(indices, images, predictor.predict_tensors(images)):
+            yield index, image, dets

@@ -1,0 +1,76 @@
+"""The COCO dataset for training: targets, lazy masks, negatives, augmentation, bad input."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from detect.data import CocoDetection, category_ids_by_name, load_coco_images
+from detect.transforms import AugmentConfig, train_transforms
+from synthloc.coco import decode_segmentation
+
+
+def test_items_match_the_coco_file_and_negatives_stay(tiny_coco):
+    data = json.loads(tiny_coco.train.read_text())
+    dataset = CocoDetection(tiny_coco.train)
+    assert len(dataset) == len(data["images"])
+    assert dataset.num_negatives == 1 and dataset.category_names == ["trunk"]
+    for index, record in enumerate(dataset.records):
+        image, target = dataset[index]
+        assert image.shape == (3, 72, 96) and image.dtype == torch.uint8
+        anns = [a for a in data["annotations"] if a["image_id"] == record.image_id]
+        assert target["boxes"].shape == (len(anns), 4) and target["labels"].tolist() == [1] * len(anns)
+        assert target["masks"].shape == (len(anns), 72, 96)
+        for ann, box, mask in zip(anns, target["boxes"], target["masks"]):
+            expected = decode_segmentation(ann["segmentation"], 72, 96)  # polygons and RLE both
+            assert np.array_equal(mask.numpy().astype(bool), expected)
+            x, y, w, h = ann["bbox"]
+            assert box.tolist() == [x, y, x + w, y + h]
+
+
+def test_box_models_skip_mask_decoding(tiny_coco):
+    _, target = CocoDetection(tiny_coco.train, with_masks=False)[0]
+    assert "masks" not in target
+
+
+def test_flip_and_scale_jitter_move_boxes_with_masks(tiny_coco):
+    augment = AugmentConfig(hflip_prob=1.0, scale_range=(0.6, 1.4), photometric_prob=1.0)
+    dataset = CocoDetection(tiny_coco.train, transforms=train_transforms(augment, 96))
+    torch.manual_seed(0)
+    for index in range(len(dataset)):
+        image, target = dataset[index]
+        assert image.shape == (3, 96, 96) and image.dtype == torch.float32 and 0 <= image.min() <= image.max() <= 1
+        for box, mask in zip(target["boxes"], target["masks"]):
+            ys, xs = np.nonzero(mask.numpy())
+            if len(xs):  # the mask's box lies within the (clamped) object box
+                assert box[0] - 1 <= xs.min() and xs.max() + 1 <= box[2] + 1
+                assert box[1] - 1 <= ys.min() and ys.max() + 1 <= box[3] + 1
+
+
+def test_bad_files_are_reported_by_name(tiny_coco, tmp_path):
+    with pytest.raises(FileNotFoundError, match="missing.json does not exist"):
+        CocoDetection(tmp_path / "missing.json")
+    broken = tmp_path / "broken.json"
+    broken.write_text("{not json")
+    with pytest.raises(ValueError, match="broken.json is not valid JSON"):
+        CocoDetection(broken)
+    data = json.loads(tiny_coco.train.read_text())
+    data["images"][0]["file_name"] = "nowhere.png"
+    moved = tiny_coco.root / "moved.json"
+    moved.write_text(json.dumps(data))
+    with pytest.raises(FileNotFoundError, match="image 'nowhere.png' of .*moved.json not found"):
+        CocoDetection(moved)
+    data = json.loads(tiny_coco.train.read_text())
+    data["categories"], data["annotations"] = [], []
+    empty = tiny_coco.root / "no_categories.json"
+    empty.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match="no_categories.json has no categories"):
+        load_coco_images(empty)
+
+
+def test_categories_are_matched_by_name():
+    categories = [{"id": 7, "name": "branch"}, {"id": 3, "name": "trunk"}]
+    assert category_ids_by_name(["trunk"], categories, "real.json") == {1: 3}
+    with pytest.raises(ValueError, match="real.json has categories \\['branch', 'trunk'\\] but the model knows \\['pole'\\]"):
+        category_ids_by_name(["pole"], categories, "real.json")

@@ -1,0 +1,144 @@
+"""detect train: the run folder, every model for an epoch, exact resume, Ctrl-C, DDP."""
+
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+import detect.train as train_module
+from detect.checkpoint import load_checkpoint
+from detect.config import DetectConfig
+from detect.train import train
+from synthloc.config import from_dict, to_dict
+
+ROOT = Path(__file__).resolve().parents[2]
+FAST = {"name": "retinanet", "backbone": "mobilenet_v3_large"}
+
+
+def test_run_folder_holds_everything(tiny_run, make_config):
+    run = tiny_run.dir
+    for name in ("config.yaml", "last.pt", "best.pt", "metrics.csv", "metrics.json", "curves.png"):
+        assert (run / name).is_file(), name
+    cfg = from_dict(DetectConfig, yaml.safe_load((run / "config.yaml").read_text()))
+    assert cfg == make_config(train={"epochs": 2})
+    rows = list(csv.DictReader((run / "metrics.csv").open()))
+    assert [r["epoch"] for r in rows] == ["1", "2"]
+    assert {"loss", "loss_mask", "bbox_AP", "segm_AP", "lr", "time_s"} <= set(rows[0])
+    assert json.loads((run / "metrics.json").read_text())["epochs"][1]["epoch"] == 2
+    assert (run / "curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    last = load_checkpoint(run / "last.pt")  # weights_only=True inside
+    assert last["epoch"] == 2 and last["step_in_epoch"] == 0
+    assert last["categories"] == [{"id": 1, "name": "trunk"}]
+    assert last["model_spec"]["name"] == "maskrcnn" and last["model_spec"]["num_classes"] == 2
+    assert {"optimizer", "scheduler", "scaler", "config", "history", "best"} <= set(last)
+    best = load_checkpoint(run / "best.pt")
+    assert best["epoch"] == tiny_run.result.best_epoch
+
+
+@pytest.mark.parametrize("name,backbone", [("maskrcnn_v2", "mobilenet_v3_large"), ("retinanet", "resnet18"),
+                                           ("retinanet_v2", "mobilenet_v3_large")])
+def test_one_epoch_runs_for_every_model(tiny_coco, tmp_path, make_config, name, backbone):
+    # maskrcnn itself is the tiny_run fixture's model.
+    cfg = make_config(model={"name": name, "backbone": backbone})
+    result = train(cfg, train_path=tiny_coco.train, val_path=tiny_coco.val, out_dir=tmp_path / name, quiet=True)
+    row = result.history[0]
+    assert result.epochs == 1 and row["epoch"] == 1 and row["loss"] > 0
+    assert 0.0 <= row["bbox_AP"] <= 1.0
+    assert ("segm_AP" in row) == name.startswith("maskrcnn")
+    assert (tmp_path / name / "best.pt").is_file()
+
+
+def _interrupt_after(steps: int, monkeypatch):
+    real = train_module.train_steps
+
+    def interrupted(*args, **kwargs):
+        for i, losses in enumerate(real(*args, **kwargs)):
+            yield losses
+            if i + 1 == steps:
+                raise KeyboardInterrupt
+
+    monkeypatch.setattr(train_module, "train_steps", interrupted)
+
+
+def test_resume_after_ctrl_c_continues_exactly(tiny_coco, tmp_path, make_config, monkeypatch):
+    cfg = make_config(model=FAST, train={"epochs": 2})
+    straight = train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "straight", quiet=True)
+
+    with monkeypatch.context() as patch:
+        _interrupt_after(2, patch)
+        with pytest.raises(KeyboardInterrupt):
+            train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "resumed", quiet=True)
+    saved = load_checkpoint(tmp_path / "resumed" / "last.pt")
+    assert (saved["epoch"], saved["step_in_epoch"]) == (0, 2)
+
+    run = train_module._Run(cfg, train_module.distributed.World(), torch.device("cpu"), tiny_coco.train,
+                            tmp_path / "resumed", None, True, True)
+    assert (run.epoch, run.step_in_epoch) == (0, 2)
+    _assert_same_state(run.optimizer.state_dict(), saved["optimizer"])
+    assert run.scheduler.last_epoch == saved["scheduler"]["last_epoch"] == 2
+    resumed = run.run()
+
+    assert [r["epoch"] for r in resumed.history] == [1, 2]
+    final = load_checkpoint(tmp_path / "resumed" / "last.pt")
+    reference = load_checkpoint(tmp_path / "straight" / "last.pt")
+    _assert_same_state(final["model"], reference["model"])
+    _assert_same_state(final["optimizer"], reference["optimizer"])
+    assert straight.epochs == resumed.epochs == 2
+
+
+def _assert_same_state(a, b):
+    if isinstance(a, torch.Tensor):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+    elif isinstance(a, dict):
+        assert a.keys() == b.keys()
+        for key in a:
+            _assert_same_state(a[key], b[key])
+    elif isinstance(a, (list, tuple)):
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            _assert_same_state(x, y)
+    else:
+        assert a == b
+
+
+def test_resume_extends_a_finished_run_from_its_epoch(tiny_run, tmp_path, detect_cli):
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run.dir, run)
+    code, out, err = detect_cli("train", "--train", tiny_run.data.train, "--out", run, "--resume",
+                                "--epochs", "3", "--quiet")
+    assert code == 0, err
+    last = load_checkpoint(run / "last.pt")
+    assert last["epoch"] == 3 and [h["epoch"] for h in last["history"]] == [1, 2, 3]
+    assert yaml.safe_load((run / "config.yaml").read_text())["train"]["epochs"] == 3
+
+
+def test_early_stopping(tiny_coco, tmp_path, make_config):
+    # Nothing counts as better than the first epoch, so patience 1 stops after epoch 2.
+    cfg = make_config(model=FAST, train={"epochs": 5, "early_stopping_patience": 1, "min_delta": 1e9})
+    result = train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "early", quiet=True)
+    assert result.stopped_early and result.epochs == 2 and result.best_epoch == 1
+
+
+@pytest.mark.slow
+def test_torchrun_ddp_with_gloo_on_two_processes(tiny_coco, tmp_path, make_config):
+    cfg = to_dict(make_config(model=FAST))
+    (tmp_path / "cfg.yaml").write_text(yaml.safe_dump(cfg))
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT))
+    command = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
+               "-m", "detect", "train", "--train", str(tiny_coco.train), "--val", str(tiny_coco.val),
+               "--out", str(tmp_path / "ddp"), "--config", str(tmp_path / "cfg.yaml"), "--quiet"]
+    result = subprocess.run(command, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    last = load_checkpoint(tmp_path / "ddp" / "last.pt")
+    assert last["epoch"] == 1
+    # 6 images over 2 processes at batch 2: 2 steps each, and the scheduler counted them once.
+    assert last["scheduler"]["last_epoch"] == 2
+    assert 0.0 <= last["history"][0]["bbox_AP"] <= 1.0
+    assert not any(k.startswith("module.") for k in last["model"])

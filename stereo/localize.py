@@ -28,10 +28,12 @@ import cv2
 import numpy as np
 
 from .geometry import StereoGeometry
+from .regions import box_extent, mask_extent
 
 STATUSES = ("ok", "empty_mask", "no_valid_depth", "too_few_pixels", "out_of_range")
 _MAD_TO_SIGMA = 1.4826
 _SAMPLE_COLUMNS = 1024
+_MAX_SAMPLES = 20000
 
 
 @dataclass(frozen=True)
@@ -114,24 +116,6 @@ def _row_extents(shape: np.ndarray):
     return has, first, last
 
 
-def _crop_of_mask(mask: np.ndarray):
-    rows = np.flatnonzero(mask.any(1))
-    if rows.size == 0:
-        return None
-    cols = np.flatnonzero(mask[rows[0] : rows[-1] + 1].any(0))
-    return int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
-
-
-def _crop_of_box(box: np.ndarray, width: int, height: int):
-    """Pixel rows/cols whose centres lie inside a box (pixel (x, y) covers [x, x+1) x [y, y+1))."""
-    x0, y0, x1, y1 = box
-    c0, c1 = max(0, int(np.ceil(x0 - 0.5))), min(width, int(np.floor(x1 - 0.5)) + 1)
-    r0, r1 = max(0, int(np.ceil(y0 - 0.5))), min(height, int(np.floor(y1 - 0.5)) + 1)
-    if c1 <= c0 or r1 <= r0:
-        return None
-    return r0, r1, c0, c1
-
-
 def _sampling_region(shape: np.ndarray, from_box: bool, config: LocalizeConfig) -> np.ndarray:
     h, w = shape.shape
     if from_box:
@@ -173,7 +157,8 @@ def localize(disparity_px: np.ndarray, geometry: StereoGeometry, boxes_xyxy: np.
         disparity_px: (H, W) float32 disparity in pixels, NaN = no estimate.
         geometry: the rectified camera model.
         boxes_xyxy: (N, 4) float boxes on the rectified grid, pixels.
-        masks: (N, H, W) bool masks on the rectified grid, or None for box-only detections.
+        masks: (N, H, W) bool masks on the rectified grid, or None for box-only detections; a
+            mask is read inside its box plus a 3-pixel margin.
         confidence: (H, W) float 0..1 per-pixel confidence, or None (every estimate counts).
         images: the rectified (left, right) pair as (H, W) float32 grey images, for the
             photometric refinement (skipped when None or ``config.refine`` is off).
@@ -194,7 +179,7 @@ def localize(disparity_px: np.ndarray, geometry: StereoGeometry, boxes_xyxy: np.
            "diameter_m": np.full(n, np.nan), "depth_std_m": np.full(n, np.nan), "valid_fraction": np.zeros(n)}
     status = ["empty_mask"] * n
     for i in range(n):
-        crop = _crop_of_box(boxes[i], w, h) if masks is None else _crop_of_mask(masks[i])
+        crop = box_extent(boxes[i], w, h) if masks is None else mask_extent(masks[i], boxes[i])
         if crop is not None:
             r0, r1, c0, c1 = crop
             shape = np.ones((r1 - r0, c1 - c0), bool) if masks is None else np.ascontiguousarray(masks[i, r0:r1, c0:c1])
@@ -221,6 +206,9 @@ def _localize_one(frame: _Frame, shape: np.ndarray, from_box: bool, offset: tupl
     if n_usable < config.min_pixels:
         return "too_few_pixels"
     ys, xs, d = ys[usable], xs[usable], d[usable]
+    if n_usable > _MAX_SAMPLES:  # evenly spread samples: the statistics need no more, costs stay flat
+        pick = np.linspace(0, n_usable - 1, _MAX_SAMPLES).astype(np.int64)
+        ys, xs, d = ys[pick], xs[pick], d[pick]
     z = geometry.fb / (d + geometry.doffs_px)
     median = np.median(z)
     spread = _MAD_TO_SIGMA * np.median(np.abs(z - median))
@@ -292,12 +280,19 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, xs: np.ndarray, ys: np
     Returns:
         (n,) float64 refined disparities, or None when the fit does not improve the match.
     """
-    centre = xs.mean(), ys.mean()
-    full_basis = np.stack([np.ones(len(xs)), xs - centre[0], ys - centre[1]], axis=1)
-    initial, *_ = np.linalg.lstsq(full_basis, disparity_px, rcond=None)
+    centre_x, centre_y = xs.mean(), ys.mean()
+
+    def plane(p: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        return p[0] + p[1] * (x - centre_x) + p[2] * (y - centre_y)
+
+    if len(xs) > max_pixels:
+        pick = np.linspace(0, len(xs) - 1, max_pixels).astype(np.int64)
+        all_xs, all_ys, xs, ys, disparity_px = xs, ys, xs[pick], ys[pick], disparity_px[pick]
+    else:
+        all_xs, all_ys = xs, ys
+    basis = np.stack([np.ones(len(xs)), xs - centre_x, ys - centre_y], axis=1)
+    initial, *_ = np.linalg.lstsq(basis, disparity_px, rcond=None)
     params = np.concatenate([initial, [1.0, 0.0]])  # plane a, b, c; gain; offset
-    pick = np.unique(np.linspace(0, len(xs) - 1, min(len(xs), max_pixels)).astype(np.int64))
-    xs, ys, basis = xs[pick], ys[pick], full_basis[pick]
     target = left[ys, xs].astype(np.float64)
     n = len(xs)
     rows = -(-n // _SAMPLE_COLUMNS)  # cv2.remap maps must stay under 32767 a side: fold into rows
@@ -334,11 +329,12 @@ def refine_disparity(left: np.ndarray, right: np.ndarray, xs: np.ndarray, ys: np
         r, warped, x = residual(params)
         if abs(step[0]) < 1e-3:
             break
-    moved = np.abs(full_basis @ (params[:3] - initial))
+    refined = plane(params, all_xs, all_ys)
+    moved = np.abs(refined - plane(initial, all_xs, all_ys))
     if not (np.all(np.isfinite(params)) and moved.max() <= max_shift_px and 0.5 < params[3] < 2.0
             and _huber_cost(r, scale) < cost0):
         return None
-    return full_basis @ params[:3]
+    return refined
 
 
 def _huber_cost(r: np.ndarray, scale: float) -> float:

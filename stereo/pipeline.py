@@ -115,7 +115,7 @@ def attach_3d(rect: Rectification, disparity: DisparityMap, left_rectified: np.n
         index = np.flatnonzero(detections.has_mask == use_mask)
         if index.size == 0:
             continue
-        masks = rectify_masks(rect, detections.masks[index]) if use_mask else None
+        masks = rectify_masks(rect, detections.masks[index], detections.boxes_xyxy[index]) if use_mask else None
         boxes = rectify_boxes(rect, detections.boxes_xyxy[index])
         parts.append((index, localize(disparity.disparity_px, rect.geometry, boxes, masks=masks,
                                       confidence=disparity.confidence, images=images,

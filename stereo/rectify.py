@@ -20,6 +20,7 @@ import numpy as np
 
 from .calib import StereoCalibration
 from .geometry import StereoGeometry
+from .regions import mask_extent
 
 
 @dataclass(frozen=True, eq=False)
@@ -151,13 +152,15 @@ def rectify_boxes(rect: Rectification, boxes_xyxy: np.ndarray) -> np.ndarray:
     return np.clip(out, 0.0, [w, h, w, h])
 
 
-def rectify_masks(rect: Rectification, masks: np.ndarray) -> np.ndarray:
+def rectify_masks(rect: Rectification, masks: np.ndarray, boxes_xyxy: np.ndarray | None = None) -> np.ndarray:
     """Carry raw left masks onto the rectified grid (nearest neighbour).
 
     Only the region around each mask is remapped, so this costs little per detection.
 
     Args:
         masks: (N, H, W) bool masks on the raw left image.
+        boxes_xyxy: (N, 4) their boxes, to find each mask without scanning the whole image (a
+            3-pixel margin is kept); None to scan.
 
     Returns:
         (N, H, W) bool masks on the rectified grid.
@@ -169,18 +172,18 @@ def rectify_masks(rect: Rectification, masks: np.ndarray) -> np.ndarray:
     w, h = rect.image_size
     map_x, map_y = rect.mask_maps
     for i, mask in enumerate(masks):
-        rows = np.flatnonzero(mask.any(1))
-        if rows.size == 0:
+        extent = mask_extent(mask, None if boxes_xyxy is None else boxes_xyxy[i])
+        if extent is None:
             continue
-        cols = np.flatnonzero(mask[rows[0] : rows[-1] + 1].any(0))
-        box = rectify_boxes(rect, [[cols[0], rows[0], cols[-1] + 1, rows[-1] + 1]])[0]
+        r0, r1, c0, c1 = extent
+        raw_box = [[c0, r0, c1, r1]]
+        box = rectify_boxes(rect, raw_box)[0]
         x0, y0 = (max(0, int(np.floor(v)) - 2) for v in box[:2])
         x1, y1 = min(w, int(np.ceil(box[2])) + 2), min(h, int(np.ceil(box[3])) + 2)
         if x1 <= x0 or y1 <= y0:
             continue
         crop = cv2.remap(np.ascontiguousarray(mask).view(np.uint8), map_x[y0:y1, x0:x1], map_y[y0:y1, x0:x1],
-                         cv2.INTER_NEAREST,
-                         borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+                         cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
         out[i, y0:y1, x0:x1] = crop.astype(bool)
     return out
 

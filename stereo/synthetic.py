@@ -280,12 +280,13 @@ class Scene:
 
 def forest_scene(rng: np.random.Generator, *, n_trunks: int = 5, depth_range_m: tuple[float, float] = (3.0, 12.0),
                  camera_height_m: float = 1.6, far_m: float = 40.0, round_trunks: bool = False,
-                 focal_px: float = 800.0) -> Scene:
+                 focal_px: float = 800.0, lateral_spread: float = 0.35) -> Scene:
     """Ground plane, a far textured wall and ``n_trunks`` trunks standing on the ground.
 
     Trunks are flat, camera-facing textured rectangles (like synthgen's pasted cutouts: the
     object lies at one depth) or, with ``round_trunks``, vertical cylinders. Texel sizes follow
-    each surface's depth so that textures are sampled without aliasing at ``focal_px``.
+    each surface's depth so that textures are sampled without aliasing at ``focal_px``; a trunk
+    at depth z stands at x in +-``lateral_spread * z``.
     """
     texel = lambda z: 1.6 * z / focal_px  # noqa: E731 - about 1.6 px per texel at depth z
     objects: list = [
@@ -297,7 +298,7 @@ def forest_scene(rng: np.random.Generator, *, n_trunks: int = 5, depth_range_m: 
     for z in depths:
         width = float(rng.uniform(0.15, 0.45))
         height = float(rng.uniform(2.0, 3.5))
-        x = float(rng.uniform(-0.35, 0.35) * z)
+        x = float(rng.uniform(-lateral_spread, lateral_spread) * z)
         top = camera_height_m - height
         seed = int(rng.integers(1 << 30))
         if round_trunks:

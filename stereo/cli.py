@@ -20,6 +20,7 @@ from synthloc.config import to_dict
 from synthloc.fileio import images_from, write_image_atomic, write_json_atomic, write_yaml_atomic
 
 from . import io as stereo_io
+from .pipeline import Detections
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     _matching_options(p)
     p.add_argument("--overlay", help="overlay PNG (a folder, or NAME_<image>.png per pair for several pairs)")
     p.add_argument("--ply", help="coloured point cloud of the scene (PLY; per pair like --overlay)")
-    p.add_argument("--ply-objects", action="store_true", help="with --ply: also one PLY per detection")
+    p.add_argument("--ply-objects", action="store_true", help="with --ply: also one PLY per detection mask")
 
     p = cli.add_command(sub, "eval-disparity", "score a disparity map against ground truth", EXAMPLES["eval-disparity"])
     p.add_argument("--pred", required=True, help="predicted disparity (PFM, NPY/NPZ, or PNG with --pred-scale)")
@@ -225,7 +226,7 @@ def cmd_disparity(args: argparse.Namespace) -> int:
     return 0
 
 
-def detection_source(args: argparse.Namespace, left_paths: Sequence[Path]) -> Callable[[Path, np.ndarray], object]:
+def detection_source(args: argparse.Namespace, left_paths: Sequence[Path]) -> Callable[[Path, np.ndarray], Detections]:
     """The one place detections come from: ``--detections`` now, ``--checkpoint`` later (lazily).
 
     Returns:
@@ -238,7 +239,7 @@ def detection_source(args: argparse.Namespace, left_paths: Sequence[Path]) -> Ca
     entries = stereo_io.read_detections(args.detections)
     grouped = stereo_io.detections_by_image(entries, left_paths, args.detections)
 
-    def source(left_path: Path, left: np.ndarray):
+    def source(left_path: Path, left: np.ndarray) -> Detections:
         where = f"detections file {args.detections}, image {left_path.name}"
         return stereo_io.detections_from_entries(grouped[left_path.name], left.shape[1], left.shape[0], where)
 
@@ -247,8 +248,6 @@ def detection_source(args: argparse.Namespace, left_paths: Sequence[Path]) -> Ca
 
 def cmd_localize(args: argparse.Namespace) -> int:
     from .pipeline import process_pair
-    from .ply import scene_points
-    from .rectify import rectify_masks, to_raw_frame
     from .visualize import draw_localization
 
     config = _config(args)
@@ -270,18 +269,9 @@ def cmd_localize(args: argparse.Namespace) -> int:
                                         detections.categories)
             write_image_atomic(_output_path(Path(args.overlay), left_path.stem, several, ".png"), picture)
         if args.ply:
-            rect, disparity = result.rectification, result.disparity.disparity_px
-            max_depth = config.localize.max_depth_m
-            target = _output_path(Path(args.ply), left_path.stem, several, ".ply")
-            points, colors = scene_points(disparity, rect.geometry, result.left, max_depth_m=max_depth)
-            stereo_io.write_ply(target, to_raw_frame(rect, points), colors)
-            if args.ply_objects and detections.masks is not None:
-                object_masks = rectify_masks(rect, _drawable_masks(detections))
-                for k, mask in enumerate(object_masks):
-                    points, colors = scene_points(disparity, rect.geometry, result.left, mask=mask,
-                                                  max_depth_m=max_depth)
-                    stereo_io.write_ply(target.with_name(f"{target.stem}_object{k + 1}.ply"),
-                                        to_raw_frame(rect, points), colors)
+            _write_point_clouds(_output_path(Path(args.ply), left_path.stem, several, ".ply"), result,
+                                _drawable_masks(detections) if args.ply_objects else None,
+                                config.localize.max_depth_m)
     stereo_io.write_results(args.out, images, {**to_dict(config), "calibration": str(args.calib)})
     ok = statuses.count("ok")
     print(f"{len(statuses)} detections in {len(pairs)} pair{'s' if several else ''}: {ok} with 3D"
@@ -290,7 +280,22 @@ def cmd_localize(args: argparse.Namespace) -> int:
     return 0
 
 
-def _drawable_masks(detections) -> np.ndarray | None:
+def _write_point_clouds(target: Path, result, object_masks: np.ndarray | None, max_depth_m: float) -> None:
+    """The scene's coloured cloud (raw left camera frame), and one per object mask if given."""
+    from .ply import scene_points
+    from .rectify import rectify_masks, to_raw_frame
+
+    rect, disparity = result.rectification, result.disparity.disparity_px
+    points, colors = scene_points(disparity, rect.geometry, result.left, max_depth_m=max_depth_m)
+    stereo_io.write_ply(target, to_raw_frame(rect, points), colors)
+    if object_masks is None:
+        return
+    for k, mask in enumerate(rectify_masks(rect, object_masks)):
+        points, colors = scene_points(disparity, rect.geometry, result.left, mask=mask, max_depth_m=max_depth_m)
+        stereo_io.write_ply(target.with_name(f"{target.stem}_object{k + 1}.ply"), to_raw_frame(rect, points), colors)
+
+
+def _drawable_masks(detections: Detections) -> np.ndarray | None:
     """Masks for drawing: real masks, and the box for box-only detections of a mixed file."""
     if detections.masks is None:
         return None

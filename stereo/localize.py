@@ -8,15 +8,19 @@ box and (for mask models) a mask. For each detection:
 2. Pixels with a finite, confident disparity give depths Z = f * B / (d + doffs); outliers
    further than ``outlier_mad`` robust standard deviations (1.4826 * MAD, at least the
    disparity quantisation's sigma_Z) from the median are dropped.
-3. ``location_3d``: the mask's pixel centroid back-projected at the median inlier depth (the
+3. With the rectified images at hand, the inliers' disparity is refined photometrically
+   (``refine_disparity``): SGBM's sub-pixel values lean towards whole pixels, a bias of 1-2 %
+   of depth on a trunk that no median removes.
+4. ``location_3d``: the mask's pixel centroid back-projected at the median inlier depth (the
    definition synthgen's ground truth uses). ``base_3d``: the bottom edge of the mask's lowest
    rows (their median centre) at the median depth of those rows; None (NaN) when the mask is
    cut by the bottom of the image. ``diameter_m``: the mask's width at breast height (1.3 m
    above the base) when visible, else its 90th-percentile row width, times Z / f.
    ``depth_std_m``: sqrt(spread^2 + sigma_Z^2) with sigma_Z = Z^2 * step / (f * B).
 
-Each detection is a few vectorised operations on its own crop, so 20 detections on a 2-Mpixel
-image take milliseconds. Failures are statuses, never exceptions: ``empty_mask``,
+Each detection is a few vectorised operations on its own crop (its statistics on at most 20000
+evenly spread pixels), so 20 detections on a 2-Mpixel image take about a tenth of a second
+(``benchmarks/bench_stereo_speed.py``). Failures are statuses, never exceptions: ``empty_mask``,
 ``no_valid_depth``, ``too_few_pixels``, ``out_of_range``.
 """
 

@@ -8,7 +8,7 @@ import pytest
 
 from stereo.disparity import PRESETS, compute_disparity
 from stereo.geometry import StereoGeometry
-from stereo.localize import LocalizeConfig, localize
+from stereo.localize import STATUSES, LocalizeConfig, localize
 from synthloc.coco import boxes_xywh_to_xyxy, mask_bbox_xywh
 
 G = StereoGeometry(focal_px=500.0, cx_px=200.0, cy_px=150.0, baseline_m=0.1)
@@ -75,6 +75,7 @@ def test_statuses_and_nothing_is_nan_where_a_value_was_measured():
     confidence[200:260, 100:130] = 0.1  # below min_confidence
     loc = localize(d, G, boxes_of(masks), masks=masks, confidence=confidence, config=LocalizeConfig(max_depth_m=100))
     assert loc.status == ("empty_mask", "no_valid_depth", "too_few_pixels", "out_of_range", "ok", "no_valid_depth")
+    assert set(loc.status) <= set(STATUSES)
     assert loc.valid_fraction[0] == 0 and loc.valid_fraction[1] == 0
     assert np.all(np.isnan(loc.location_3d[[0, 1, 2, 3, 5]])) and np.all(np.isfinite(loc.location_3d[4]))
     assert np.all(np.isnan(loc.base_3d[4]))

@@ -71,6 +71,7 @@ def build_parser() -> argparse.ArgumentParser:
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--detections", help="detect predict results list (COCO results JSON)")
     source.add_argument("--checkpoint", help="detector checkpoint to run on the left images")
+    p.add_argument("--categories", help="COCO file whose categories name the category ids (e.g. the training set)")
     p.add_argument("--out", required=True, help="results.json to write")
     _matching_options(p)
     p.add_argument("--overlay", help="overlay PNG (a folder, or NAME_<image>.png per pair for several pairs)")
@@ -237,6 +238,9 @@ def detection_source(args: argparse.Namespace, left_paths: Sequence[Path]) -> Ca
                          "available yet; run `detect predict --checkpoint CKPT --images LEFT --out preds.json` "
                          "and pass --detections preds.json")
     entries = stereo_io.read_detections(args.detections)
+    if args.categories:
+        names = stereo_io.read_category_names(args.categories)
+        entries = [{**e, "category": names.get(e["category_id"], e.get("category"))} for e in entries]
     grouped = stereo_io.detections_by_image(entries, left_paths, args.detections)
 
     def source(left_path: Path, left: np.ndarray) -> Detections:

@@ -181,6 +181,20 @@ def read_detections(path: str | os.PathLike) -> list[dict]:
     return data
 
 
+def read_category_names(path: str | os.PathLike) -> dict[int, str]:
+    """Category id -> name from a COCO file's ``categories`` (a dataset or a bare category list).
+
+    Raises:
+        FileNotFoundError, ValueError: unreadable, or no valid categories.
+    """
+    data = read_json(path, what="categories file")
+    categories = data.get("categories") if isinstance(data, dict) else data
+    if not isinstance(categories, list) or not all(
+            isinstance(c, dict) and isinstance(c.get("id"), int) and isinstance(c.get("name"), str) for c in categories):
+        raise ValueError(f"categories file {path}: expected a COCO file with \"categories\": [{{\"id\", \"name\"}}, ...]")
+    return {c["id"]: c["name"] for c in categories}
+
+
 def detections_by_image(entries: Sequence[dict], left_paths: Sequence[Path], source: str) -> dict[str, list[dict]]:
     """Entries grouped by the basename of the left image they belong to (every image present).
 

@@ -71,11 +71,14 @@ def test_localize_writes_results_overlay_and_point_clouds(tmp_path, forest_files
 
 def test_box_only_detections_and_the_fast_preset(tmp_path, forest_files):
     files = forest_files(box_only=True)
+    preds = json.loads(files["preds"].read_text())
+    files["preds"].write_text(json.dumps([{k: v for k, v in p.items() if k != "category"} for p in preds]))
     out = tmp_path / "results.json"
     assert run("localize", "--calib", files["calib"], "--left", files["left"] / "pair.png", "--right",
-               files["right"] / "pair.png", "--detections", files["preds"], "--out", out, "--preset", "fast") == 0
+               files["right"] / "pair.png", "--detections", files["preds"], "--out", out, "--preset", "fast",
+               "--categories", files["gt"]) == 0
     dets = strict_json(out)["images"][0]["detections"]
-    assert all(d["segmentation"] is None and d["status"] == "ok" for d in dets)
+    assert all(d["segmentation"] is None and d["status"] == "ok" and d["category"] == "trunk" for d in dets)
 
 
 def test_disparity_files_folders_and_colormap(tmp_path, forest_files):

@@ -163,7 +163,7 @@ def mask_to_polygons(mask: np.ndarray) -> list[list[float]] | None:
     y0, x0 = int(ys[0]), int(xs[0])
     crop = mask[y0 : ys[1] + 1, x0 : xs[1] + 1]
     up = _TRACE_UPSAMPLE
-    big = np.kron(crop.astype(np.uint8), np.ones((up, up), dtype=np.uint8))
+    big = cv2.resize(crop.astype(np.uint8), None, fx=up, fy=up, interpolation=cv2.INTER_NEAREST)
     contours, hierarchy = cv2.findContours(big, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
     if hierarchy is not None and (hierarchy[0][:, 3] >= 0).any():
         return None  # a hole

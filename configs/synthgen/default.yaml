@@ -1,0 +1,74 @@
+# synthgen generate: the default config, for tree trunks standing on the ground.
+#
+# Every key is optional (a missing key keeps the value shown here); an unknown key or a value
+# of the wrong type is an error naming it. Command-line flags override this file:
+#   --num-images, --size WxH, --max-objects (objects.max_count), --seed, --mask-format,
+#   --save-masks, --stereo, --split (splits.fractions).
+# The resolved config is written to OUT/config.yaml and into annotations.json's info block.
+# Sizes are in pixels, fractions in 0..1, angles in degrees.
+
+seed: 0                    # same seed, config and inputs -> byte-identical output
+num_images: 100
+size: [640, 480]           # [width, height] of every image
+mask_format: polygon       # polygon (RLE where a mask has holes) | rle (RLE for every mask)
+save_masks: false          # also write masks/<name>.png: uint16 annotation id per pixel
+stereo: false              # stereo pairs with ground-truth disparity (not available yet)
+
+objects:                   # annotated cutouts, foregrounds/<category>/*.png
+  min_count: 1             # objects per image, uniform in [min_count, max_count]
+  max_count: 8             # --max-objects; also the size of each image's block of annotation ids
+  negative_fraction: 0.05  # images with no annotated object (kept, with zero annotations)
+  category_weights: {}     # e.g. {trunk: 3, post: 1}; categories not named weigh 1
+  height_mode: fraction    # fraction: height_range is a fraction of the image height; pixels: in px
+  height_range: [0.35, 0.95]
+  aspect_jitter: 0.15      # width x factor in [1/(1+j), 1+j] (log-uniform), on top of the cutout's own
+  rotation_deg: 4.0        # uniform in [-r, r]; trunks stand nearly upright
+  flip_probability: 0.5    # mirror left-right
+
+distractors:               # --distractors: pasted like objects (occluding them), never annotated
+  min_count: 0
+  max_count: 3
+  height_mode: fraction
+  height_range: [0.2, 0.7]
+  aspect_jitter: 0.15
+  rotation_deg: 4.0
+  flip_probability: 0.5
+
+appearance:                # per object, applied to the cutout's colour before blending
+  brightness: 0.25         # factor in [1 - v, 1 + v]
+  contrast: 0.2            # factor in [1 - v, 1 + v], about the object's mean colour
+  saturation: 0.2          # factor in [1 - v, 1 + v]
+  hue_deg: 6.0             # shift in [-v, v]
+  blur_probability: 0.25   # Gaussian blur of the colour (not the outline)
+  blur_sigma_range: [0.5, 1.5]
+  noise_probability: 0.25  # additive Gaussian noise, std in 8-bit levels
+  noise_sigma_range: [2.0, 6.0]
+
+blending:                  # one mode per object, drawn with these relative weights
+  hard: 0.3                # alpha thresholded at 0.5: a sharp edge
+  gaussian: 0.35           # alpha feathered by a Gaussian of sigma in feather_sigma_range
+  poisson: 0.1             # cv2.seamlessClone under the thresholded alpha (the costly one)
+  motion: 0.25             # colour and alpha smeared along a line of motion_length_range px
+  feather_sigma_range: [0.6, 2.0]
+  motion_length_range: [3, 9]
+
+placement:
+  mode: ground             # ground: the object's base lands in ground_band; uniform: anywhere
+  ground_band: [0.6, 1.0]  # rows of the base as fractions of the height (> 1: base below the frame)
+  perspective: true        # ground mode: objects lower in the frame are larger ...
+  perspective_scale: [0.55, 1.0]  # ... by this factor at the band's top and bottom
+  max_occlusion: 0.6       # at most this fraction of an earlier object hidden by later ones
+  max_truncation: 0.4      # at most this fraction of an object outside the image (clipped, not rejected)
+  max_tries: 20            # positions tried before an object that breaks max_occlusion is left out
+
+background:                # scaled to cover the image (never stretched), then cropped at random
+  zoom_range: [1.0, 1.5]   # extra zoom into the background
+  flip_probability: 0.5
+
+annotation:                # an object is visible where its share of the pixel colour is > 0.5
+  min_visible_px: 64       # objects with fewer visible pixels get no annotation
+  min_visible_fraction: 0.15  # ... or with a smaller visible fraction of the whole object
+
+splits:
+  fractions: {}            # --split train=0.8,val=0.1,test=0.1 -> annotations_<split>.json
+  disjoint_sources: false  # true: each split uses its own cutouts, backgrounds and distractors

@@ -1,0 +1,278 @@
+"""The per-image recipe: every random choice of one image, drawn first, rendered afterwards.
+
+``sample_recipe`` draws from ``np.random.default_rng([seed, index])`` alone, so an image is the
+same whichever worker or shard makes it. The recipe lists, in paint order (back to front),
+each pasted item's source, transform, appearance, blend and position; rendering it
+(``compose.prepare_layer`` + ``compose.render_image``) is a pure function of the recipe and the
+loaded sources. Sampling needs the layers too (placement checks their footprints), so it
+returns them alongside the recipe instead of making the renderer prepare them again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from .compose import Layer, prepare_layer
+from .config import BLEND_MODES, AppearanceConfig, BlendingConfig, GenerateConfig, PasteConfig
+from .placement import Occupancy, footprint_box, perspective_factor, place, sample_bottom_row
+from .sources import Cutout, Sources
+from .splits import Pool, split_of
+
+_MAX_FITS = 8  # rounds of shrinking a layer that is too large for the image
+
+
+@dataclass(frozen=True)
+class BackgroundRecipe:
+    """Which background and how it is cropped (see ``compose.render_background``)."""
+
+    source: int
+    zoom: float
+    crop_x: float
+    crop_y: float
+    flip: bool
+
+
+@dataclass(frozen=True)
+class AppearanceRecipe:
+    """Colour factors (1 = unchanged), hue shift in degrees, blur and noise (0 = none)."""
+
+    brightness: float = 1.0
+    contrast: float = 1.0
+    saturation: float = 1.0
+    hue_deg: float = 0.0
+    blur_sigma: float = 0.0
+    noise_sigma: float = 0.0
+    noise_seed: int = 0
+
+
+@dataclass(frozen=True)
+class BlendRecipe:
+    """Blend mode (one of ``BLEND_MODES``) and its parameters."""
+
+    mode: str = "hard"
+    feather_sigma: float = 0.0
+    motion_length_px: int = 0
+    motion_angle_deg: float = 0.0
+
+
+@dataclass(frozen=True)
+class LayerRecipe:
+    """How one cutout becomes a layer, independent of where it is pasted.
+
+    Attributes:
+        source: index into ``Sources.cutouts`` (objects) or ``Sources.distractors``.
+        width_px, height_px: size of the cutout's alpha box after scaling, before rotation.
+        flip: mirror left-right.
+        rotation_deg: counter-clockwise rotation about the centre.
+    """
+
+    source: int
+    width_px: int
+    height_px: int
+    flip: bool
+    rotation_deg: float
+    appearance: AppearanceRecipe
+    blend: BlendRecipe
+
+
+@dataclass(frozen=True)
+class ItemRecipe:
+    """One pasted item: an annotated object (``category_id`` >= 1) or a distractor (0).
+
+    ``x_px, y_px`` is the top-left of the layer array in the (left) image.
+    """
+
+    kind: Literal["object", "distractor"]
+    category_id: int
+    layer: LayerRecipe
+    x_px: int
+    y_px: int
+
+
+@dataclass(frozen=True)
+class ImageRecipe:
+    """Everything random about image ``index``; ``items`` are in paint order."""
+
+    index: int
+    width: int
+    height: int
+    split: str | None
+    background: BackgroundRecipe
+    items: tuple[ItemRecipe, ...]
+
+
+def image_rng(seed: int, index: int) -> np.random.Generator:
+    """The generator of image ``index``: depends on ``(seed, index)`` only."""
+    return np.random.default_rng([int(seed), int(index)])
+
+
+def source_of(sources: Sources, item: ItemRecipe) -> Cutout:
+    """The cutout an item is made from."""
+    pool = sources.cutouts if item.kind == "object" else sources.distractors
+    return pool[item.layer.source]
+
+
+def prepare_layers(recipe: ImageRecipe, sources: Sources) -> list[Layer]:
+    """The layers of a recipe's items, in paint order (what ``sample_recipe`` also returns)."""
+    return [prepare_layer(source_of(sources, item).pyramid, item.layer) for item in recipe.items]
+
+
+# ------------------------------------------------------------------------------- sampling
+def sample_appearance(rng: np.random.Generator, config: AppearanceConfig) -> AppearanceRecipe:
+    def factor(v: float) -> float:
+        return float(rng.uniform(1.0 - v, 1.0 + v))
+
+    brightness, contrast, saturation = factor(config.brightness), factor(config.contrast), factor(config.saturation)
+    hue = float(rng.uniform(-config.hue_deg, config.hue_deg))
+    blur = float(rng.uniform(*config.blur_sigma_range)) if rng.random() < config.blur_probability else 0.0
+    noise = float(rng.uniform(*config.noise_sigma_range)) if rng.random() < config.noise_probability else 0.0
+    return AppearanceRecipe(brightness, contrast, saturation, hue, blur, noise, int(rng.integers(2**63)))
+
+
+def sample_blend(rng: np.random.Generator, config: BlendingConfig) -> BlendRecipe:
+    weights = np.array([config.weights()[m] for m in BLEND_MODES], dtype=np.float64)
+    mode = BLEND_MODES[int(rng.choice(len(BLEND_MODES), p=weights / weights.sum()))]
+    sigma = float(rng.uniform(*config.feather_sigma_range))
+    length = int(rng.integers(config.motion_length_range[0], config.motion_length_range[1] + 1))
+    angle = float(rng.uniform(0.0, 180.0))
+    if mode == "gaussian":
+        return BlendRecipe(mode, feather_sigma=sigma)
+    if mode == "motion":
+        return BlendRecipe(mode, motion_length_px=length, motion_angle_deg=angle)
+    return BlendRecipe(mode)
+
+
+def category_probabilities(sources: Sources, config: GenerateConfig) -> np.ndarray:
+    """Sampling probability of each category id - 1, from ``objects.category_weights``.
+
+    Raises:
+        ValueError: a weight names no category, or every weight is 0.
+    """
+    weights = config.objects.category_weights
+    unknown = sorted(set(weights) - set(sources.categories))
+    if unknown:
+        raise ValueError(f"objects.category_weights names {unknown[0]!r}, which is no category "
+                         f"(categories: {', '.join(sources.categories)})")
+    w = np.array([weights.get(name, 1.0) for name in sources.categories], dtype=np.float64)
+    if w.sum() <= 0:
+        raise ValueError("objects.category_weights gives every category weight 0: expected one above 0")
+    return w / w.sum()
+
+
+def _sample_layer(rng: np.random.Generator, source: Cutout, index: int, paste: PasteConfig,
+                  config: GenerateConfig, size_factor: float) -> LayerRecipe:
+    h0, w0 = source.premultiplied_bgra.shape[:2]
+    value = float(rng.uniform(*paste.height_range))
+    height_px = (value * config.height if paste.height_mode == "fraction" else value) * size_factor
+    jitter = math.log1p(paste.aspect_jitter)
+    aspect = math.exp(rng.uniform(-jitter, jitter))
+    width_px = height_px * (w0 / h0) * aspect
+    rotation = float(rng.uniform(-paste.rotation_deg, paste.rotation_deg))
+    flip = bool(rng.random() < paste.flip_probability)
+    appearance = sample_appearance(rng, config.appearance)
+    blend = sample_blend(rng, config.blending)
+    return LayerRecipe(index, max(1, round(width_px)), max(2, round(height_px)), flip, rotation, appearance, blend)
+
+
+def _fit(source: Cutout, layer: LayerRecipe, config: GenerateConfig, bottom_row: int | None):
+    """Prepare a layer, shrinking it until it fits the image (and the ground band's bounds).
+
+    Returns:
+        ``(layer recipe, layer or None when nothing is left above the threshold, bottom row)``.
+    """
+    width, height, t = config.width, config.height, config.placement.max_truncation
+    prepared = None
+    for _ in range(_MAX_FITS):
+        prepared = prepare_layer(source.pyramid, layer)
+        footprint = prepared.footprint
+        if not footprint.any():
+            return layer, None, bottom_row
+        row0, row1, col0, col1 = footprint_box(footprint)
+        box_h, box_w = row1 - row0 + 1, col1 - col0 + 1
+        factor = min(1.0, width / box_w, height / box_h)
+        if bottom_row is not None:
+            # At most half the allowed truncation below the frame; shrink for the part above it.
+            bottom_row = min(bottom_row, height - 1 + int(0.5 * t * box_h))
+            y = bottom_row - row1
+            profile = footprint.sum(axis=1)
+            outside = profile[: max(0, -y)].sum() + profile[max(0, height - y):].sum()
+            if outside > t * profile.sum():
+                factor = min(factor, 0.97 * (bottom_row + 1) / ((1.0 - t) * box_h))
+        if factor >= 1.0:
+            break
+        layer = dataclasses.replace(layer, width_px=max(1, math.floor(layer.width_px * factor)),
+                                    height_px=max(2, math.floor(layer.height_px * factor)))
+    return layer, prepared, bottom_row
+
+
+def sample_recipe(index: int, config: GenerateConfig, sources: Sources, pools: dict[str | None, Pool],
+                  category_p: np.ndarray) -> tuple[ImageRecipe, list[Layer]]:
+    """Draw image ``index``'s recipe and prepare its layers.
+
+    Args:
+        index: 0-based image index.
+        config: the resolved run config.
+        sources: loaded inputs.
+        pools: the input files each split may use (``splits.make_pools``).
+        category_p: ``category_probabilities(sources, config)``.
+
+    Returns:
+        ``(recipe, layers)``, layers in the recipe's paint order.
+    """
+    rng = image_rng(config.seed, index)
+    width, height = config.width, config.height
+    split = split_of(index, config.splits.fractions)
+    pool = pools[split]
+    bg = config.background
+    background = BackgroundRecipe(
+        source=int(pool.backgrounds[rng.integers(len(pool.backgrounds))]),
+        zoom=float(rng.uniform(*bg.zoom_range)), crop_x=float(rng.random()), crop_y=float(rng.random()),
+        flip=bool(rng.random() < bg.flip_probability))
+    negative = rng.random() < config.objects.negative_fraction
+    n_objects = 0 if negative else int(rng.integers(config.objects.min_count, config.objects.max_count + 1))
+    n_distractors = 0
+    if pool.distractors:
+        n_distractors = int(rng.integers(config.distractors.min_count, config.distractors.max_count + 1))
+    kinds = ["object"] * n_objects + ["distractor"] * n_distractors
+    kinds = [kinds[i] for i in rng.permutation(len(kinds))]
+
+    placement = config.placement
+    ground = placement.mode == "ground"
+    drafts = []
+    for kind in kinds:
+        if kind == "object":
+            category_id = int(rng.choice(len(category_p), p=category_p)) + 1
+            members = pool.cutouts_by_category[category_id - 1]
+            source_index = int(members[rng.integers(len(members))])
+            source, paste_config = sources.cutouts[source_index], config.objects
+        else:
+            category_id = 0
+            source_index = int(pool.distractors[rng.integers(len(pool.distractors))])
+            source, paste_config = sources.distractors[source_index], config.distractors
+        bottom_row = sample_bottom_row(rng, placement, height) if ground else None
+        factor = perspective_factor(bottom_row, placement, height) if ground else 1.0
+        layer = _sample_layer(rng, source, source_index, paste_config, config, factor)
+        drafts.append((kind, category_id, source, layer, bottom_row))
+    if ground:  # far (high in the frame) first, near last, as a camera sees the ground
+        drafts.sort(key=lambda d: d[4])
+
+    occupancy = Occupancy(width, height)
+    items, layers = [], []
+    for kind, category_id, source, layer, bottom_row in drafts:
+        layer, prepared, bottom_row = _fit(source, layer, config, bottom_row)
+        if prepared is None:
+            continue
+        footprint = prepared.footprint
+        position = place(rng, footprint, occupancy, placement, bottom_row)
+        if position is None:
+            continue
+        occupancy.add(footprint, *position)
+        items.append(ItemRecipe(kind, category_id, layer, *position))
+        layers.append(prepared)
+    recipe = ImageRecipe(index, width, height, split, background, tuple(items))
+    return recipe, layers

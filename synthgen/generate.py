@@ -1,0 +1,231 @@
+"""A ``synthgen generate`` run: check inputs, render images in workers, assemble the COCO files.
+
+Image ``i`` is a pure function of ``(config, inputs, i)`` (``recipe.sample_recipe`` draws from
+``(seed, i)``), so the output is byte-identical for any number of workers and any shard split.
+Workers write each image, its mask and then its record as soon as it is done; the parent only
+counts. ``--resume`` skips images whose record exists and ends identical to an uninterrupted
+run; the COCO files are streamed from the records at the end, atomically.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+import signal
+from collections import deque
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from synthloc import cli
+from synthloc.coco import categories_from_names
+from synthloc.fileio import write_image_atomic
+
+from . import output
+from .annotate import annotate
+from .compose import render_background, render_image
+from .config import GenerateConfig
+from .recipe import category_probabilities, sample_recipe
+from .sources import BackgroundCache, Sources, load_sources
+from .splits import Pool, make_pools
+
+log = logging.getLogger(__name__)
+
+UINT16_MAX = 65535
+
+
+def parse_shard(text: str) -> tuple[int, int]:
+    """Parse ``--shard I/N`` (1 <= I <= N).
+
+    Raises:
+        ValueError: not two integers ``I/N`` with 1 <= I <= N.
+    """
+    parts = text.split("/")
+    try:
+        k, n = (int(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"--shard {text!r}: expected I/N with integers 1 <= I <= N, e.g. 1/4") from None
+    if not 1 <= k <= n:
+        raise ValueError(f"--shard {text!r}: expected I/N with 1 <= I <= N, e.g. 1/4")
+    return k, n
+
+
+@dataclass
+class Context:
+    """What a worker needs to make images: everything except the image index."""
+
+    config: GenerateConfig
+    sources: Sources
+    pools: dict[str | None, Pool]
+    category_p: np.ndarray
+    out: Path
+    cache: BackgroundCache | None = None
+
+    def backgrounds(self) -> BackgroundCache:
+        if self.cache is None:
+            zoom = self.config.background.zoom_range[1]
+            self.cache = BackgroundCache(self.sources.backgrounds,
+                                         (self.config.width * zoom, self.config.height * zoom))
+        return self.cache
+
+
+@dataclass(frozen=True)
+class RenderedImage:
+    """One finished image before it is written: pixels, id mask, COCO entry and annotations."""
+
+    index: int
+    image_bgr: np.ndarray
+    id_mask: np.ndarray | None
+    entry: dict
+    annotations: list[dict]
+
+
+def render(index: int, context: Context) -> RenderedImage:
+    """Sample, render and annotate image ``index`` (no file is written)."""
+    config = context.config
+    recipe, layers = sample_recipe(index, config, context.sources, context.pools, context.category_p)
+    background = render_background(context.backgrounds().get(recipe.background.source), recipe.background,
+                                   config.width, config.height)
+    image = render_image(background, layers, [(item.x_px, item.y_px) for item in recipe.items])
+    id_mask = np.zeros((config.height, config.width), np.uint16) if config.save_masks else None
+    annotations = annotate(recipe, layers, config, id_mask)
+    name = output.image_stem(index, config.num_images) + ".png"
+    entry = {"id": index + 1, "file_name": name, "width": config.width, "height": config.height}
+    if recipe.split is not None:
+        entry["split"] = recipe.split
+    return RenderedImage(index, image, id_mask, entry, annotations)
+
+
+def write(rendered: RenderedImage, out: Path, num_images: int) -> int:
+    """Write an image, its mask, and last its record (which marks it finished); returns its
+    number of annotations."""
+    name = rendered.entry["file_name"]
+    write_image_atomic(out / output.IMAGES_DIR / name, rendered.image_bgr)
+    if rendered.id_mask is not None:
+        write_image_atomic(out / output.MASKS_DIR / name, rendered.id_mask)
+    output.write_record(out, rendered.index, num_images, rendered.entry, rendered.annotations)
+    return len(rendered.annotations)
+
+
+def make_image(index: int, context: Context) -> int:
+    """Render and write image ``index``; returns its number of annotations."""
+    return write(render(index, context), context.out, context.config.num_images)
+
+
+_WORKER: Context | None = None
+
+
+def _init_worker(context: Context) -> None:
+    global _WORKER
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and stops the pool
+    _WORKER = context
+
+
+def _work(index: int) -> int:
+    assert _WORKER is not None
+    return make_image(index, _WORKER)
+
+
+def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
+             out: str | os.PathLike, distractors: str | os.PathLike | None = None, *, workers: int = 1,
+             shard: tuple[int, int] = (1, 1), resume: bool = False, overwrite: bool = False,
+             quiet: bool = True) -> dict:
+    """Run generate; returns ``{"images", "annotations", "made", "files"}`` figures.
+
+    Args:
+        config: resolved config.
+        foregrounds, backgrounds, distractors: input folders (see ``sources.load_sources``).
+        out: output folder.
+        workers: processes rendering images (the output does not depend on it).
+        shard: ``(I, N)``: only images with ``index mod N == I - 1``.
+        resume: continue the run in ``out``; overwrite: replace ``out``'s earlier output.
+        quiet: no progress bar.
+
+    Raises:
+        ValueError, FileNotFoundError, FileExistsError: bad input (nothing is written then).
+    """
+    if config.stereo:
+        raise ValueError("--stereo: stereo rendering is not available yet (issue 3); run without --stereo")
+    if workers < 1:
+        raise ValueError(f"--workers {workers}: expected an integer >= 1")
+    shard = parse_shard(f"{shard[0]}/{shard[1]}")
+    if config.save_masks and config.num_images * config.objects.max_count > UINT16_MAX:
+        raise ValueError(
+            f"--save-masks stores annotation ids in uint16 PNGs, but num_images ({config.num_images}) x "
+            f"max objects ({config.objects.max_count}) ids exceed {UINT16_MAX}: expected fewer images per run "
+            "or a lower --max-objects")
+    out = Path(out)
+    side = max(config.size) * 2
+    if config.objects.height_mode == "pixels":
+        side = max(side, int(2 * config.objects.height_range[1]))
+    sources = load_sources(foregrounds, backgrounds, distractors, max_side_px=side)
+    category_p = category_probabilities(sources, config)
+    pools = make_pools([sources.category_id(c) for c in sources.cutouts], sources.categories,
+                       len(sources.backgrounds), len(sources.distractors), config.splits, config.seed)
+    categories = categories_from_names(list(sources.categories))
+    manifest = output.new_manifest(config, sources.fingerprint, categories, [list(shard)])
+
+    resuming = output.prepare_output(out, overwrite=overwrite, resume=resume)
+    if resuming:
+        earlier = output.read_manifest(out)
+        differences = output.manifest_differences(earlier, manifest)
+        if earlier["shards"] != manifest["shards"]:
+            differences.append("--shard")
+        if differences:
+            raise ValueError(f"--resume: {out} was generated with other settings ({', '.join(differences)}): "
+                             "expected the same inputs, config and options, or pass --overwrite")
+        output.remove_partial_files(out)
+    else:
+        output.write_run_files(out, manifest)
+
+    context = Context(config, sources, pools, category_p, out)
+    shards = manifest["shards"]
+    todo = sum(1 for i in output.shard_indices(shards, config.num_images)
+               if not output.record_path(out, i, config.num_images).is_file())
+    pending = (i for i in output.shard_indices(shards, config.num_images)
+               if not output.record_path(out, i, config.num_images).is_file())
+    if todo:
+        (out / output.IMAGES_DIR).mkdir(exist_ok=True)
+        if config.save_masks:
+            (out / output.MASKS_DIR).mkdir(exist_ok=True)
+        (out / output.RECORDS_DIR).mkdir(parents=True, exist_ok=True)
+        for _ in cli.progress(_run(pending, context, min(workers, todo)), quiet=quiet, total=todo,
+                              desc="generate", unit="img"):
+            pass
+    records = output.read_records(out, output.shard_indices(shards, config.num_images), config.num_images)
+    counts = output.write_coco_files(out, records, manifest["info"], categories, config.splits.fractions)
+    images, annotations = counts[None]
+    return {"images": images, "annotations": annotations, "made": todo,
+            "files": [str(out / output.annotations_name(s)) for s in counts]}
+
+
+def _run(indices: Iterator[int], context: Context, workers: int) -> Iterator[int]:
+    """Make the images, in this process or in a pool; yields per finished image."""
+    if workers <= 1:
+        # PNG encoding (a third of the time; cv2 releases the GIL) and the writes of image k
+        # overlap the rendering of image k + 1 in one writer thread. Pool workers write
+        # synchronously: there every core is busy anyway.
+        with ThreadPoolExecutor(1, thread_name_prefix="synthgen-writer") as writer:
+            pending: deque = deque()
+            for index in indices:
+                pending.append(writer.submit(write, render(index, context), context.out, context.config.num_images))
+                while len(pending) > 1:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        return
+    # fork shares the loaded cutouts with the workers. OpenCV must be single-threaded before
+    # the fork: a child that reconfigures an inherited OpenCV thread pool can hang.
+    threads = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+        with multiprocessing.get_context(method).Pool(workers, _init_worker, (context,)) as pool:
+            yield from pool.imap_unordered(_work, indices, chunksize=2)
+    finally:
+        cv2.setNumThreads(threads)

@@ -1,0 +1,236 @@
+"""The output folder of ``generate`` and ``merge``: layout, run manifest, per-image records.
+
+Layout (SPEC): ``images/<name>.png``, ``masks/<name>.png`` (``--save-masks``),
+``annotations.json``, ``annotations_<split>.json``; plus ``config.yaml`` (the resolved config)
+and ``.synthgen/``: ``manifest.json`` (config, input fingerprint, shards) and
+``records/<name>.json``, one per finished image (its COCO image entry and annotations),
+written after the image itself. Records are what ``--resume`` skips and what the COCO files
+are assembled from, streaming, in index order, so memory stays flat in the number of images.
+Every file is written atomically.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.metadata
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+from synthloc.config import to_dict
+from synthloc.fileio import atomic_path, read_json, write_json_atomic, write_yaml_atomic
+
+from .config import GenerateConfig
+
+IMAGES_DIR = "images"
+MASKS_DIR = "masks"
+STATE_DIR = ".synthgen"
+RECORDS_DIR = f"{STATE_DIR}/records"
+MANIFEST = f"{STATE_DIR}/manifest.json"
+CONFIG_FILE = "config.yaml"
+ANNOTATIONS = "annotations.json"
+MANIFEST_FORMAT = 1
+# What generate may write (and --overwrite removes); anything else in OUT is left alone.
+OWNED = (IMAGES_DIR, MASKS_DIR, "right", "disparity", STATE_DIR, CONFIG_FILE, "calib.yaml")
+
+
+def image_stem(index: int, num_images: int) -> str:
+    """``000123``: the zero-padded index, wide enough for the whole run."""
+    return f"{index:0{max(6, len(str(num_images - 1)))}d}"
+
+
+def annotations_name(split: str | None) -> str:
+    return ANNOTATIONS if split is None else f"annotations_{split}.json"
+
+
+def shard_indices(shards: list[list[int]], num_images: int) -> Iterator[int]:
+    """Image indices ``i`` (ascending) with ``i mod N == I - 1`` for some shard ``[I, N]``."""
+    for i in range(num_images):
+        if any(i % n == k - 1 for k, n in shards):
+            yield i
+
+
+# --------------------------------------------------------------------------- output folder
+def prepare_output(out: Path, overwrite: bool = False, resume: bool = False) -> bool:
+    """Make ``out`` ready; True when an earlier run in it is to be continued.
+
+    An existing non-empty folder is left untouched unless ``resume`` (continue the run in
+    it) or ``overwrite`` (remove what generate writes, keep anything else).
+
+    Raises:
+        FileExistsError: ``out`` is non-empty and neither flag is given.
+        NotADirectoryError: ``out`` is a file.
+        ValueError: ``resume`` on a folder that holds no synthgen run.
+    """
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"output {out} is a file: expected a folder (new or empty)")
+    if out.is_dir() and any(out.iterdir()):
+        if resume:
+            if not (out / MANIFEST).is_file():
+                raise ValueError(f"--resume: {out} holds no synthgen run to continue (no {MANIFEST}); "
+                                 "expected the OUT of an interrupted generate")
+            return True
+        if not overwrite:
+            raise FileExistsError(f"output folder {out} is not empty: pass --overwrite to replace it "
+                                  "(or --resume to continue the run in it)")
+        remove_owned(out)
+    out.mkdir(parents=True, exist_ok=True)
+    return False
+
+
+def remove_owned(out: Path) -> None:
+    """Remove what generate writes in ``out`` (and nothing else)."""
+    for name in OWNED:
+        path = out / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        elif path.exists() or path.is_symlink():
+            path.unlink()
+    for path in out.glob("annotations*.json"):
+        path.unlink()
+
+
+def remove_partial_files(out: Path) -> None:
+    """Delete temporary files a killed run left behind (``atomic_path``'s ``.name.*.tmp*``)."""
+    for folder in (IMAGES_DIR, MASKS_DIR, RECORDS_DIR, STATE_DIR, "."):
+        directory = out / folder
+        if directory.is_dir():
+            for path in directory.glob(".*.tmp*"):
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+
+
+# -------------------------------------------------------------------------------- manifest
+def new_manifest(config: GenerateConfig, fingerprint: str, categories: list[dict],
+                 shards: list[list[int]]) -> dict:
+    """What identifies a run: config, inputs, categories, shards, and the COCO ``info`` block."""
+    return {"format": MANIFEST_FORMAT, "config": to_dict(config), "sources_sha256": fingerprint,
+            "categories": categories, "shards": normalise_shards(shards, config.num_images),
+            "info": dataset_info(config, fingerprint)}
+
+
+def dataset_info(config: GenerateConfig, fingerprint: str) -> dict:
+    """The ``info`` block of annotations.json: the resolved config and the inputs' hash."""
+    try:
+        version = importlib.metadata.version("synthloc")
+    except importlib.metadata.PackageNotFoundError:  # running from a source tree
+        version = "unknown"
+    return {"description": "synthgen synthetic instance-segmentation dataset",
+            "version": version, "sources_sha256": fingerprint,
+            "visibility": "an object is annotated where its share of the pixel colour is above 0.5",
+            "config": to_dict(config)}
+
+
+def normalise_shards(shards: list[list[int]], num_images: int) -> list[list[int]]:
+    """Sorted, without repeats; ``[[1, 1]]`` when the shards cover every image."""
+    shards = sorted({(int(k), int(n)) for k, n in shards})
+    covered = sum(1 for _ in shard_indices([list(s) for s in shards], num_images))
+    return [[1, 1]] if covered == num_images else [list(s) for s in shards]
+
+
+def read_manifest(out: Path) -> dict:
+    """The manifest of a generate output.
+
+    Raises:
+        ValueError: ``out`` is not a synthgen generate output or has another manifest format.
+    """
+    path = out / MANIFEST
+    if not path.is_file():
+        raise ValueError(f"{out} is not a synthgen generate output (no {MANIFEST})")
+    manifest = read_json(path, "run manifest")
+    if not isinstance(manifest, dict) or manifest.get("format") != MANIFEST_FORMAT:
+        raise ValueError(f"{path}: unknown manifest format (expected format {MANIFEST_FORMAT})")
+    return manifest
+
+
+def manifest_differences(a: dict, b: dict) -> list[str]:
+    """Dotted keys of config, inputs and categories that differ between two manifests."""
+    keys = _dict_differences(a["config"], b["config"], "")
+    if a["sources_sha256"] != b["sources_sha256"]:
+        keys.append("input files (foregrounds, backgrounds or distractors)")
+    if a["categories"] != b["categories"]:
+        keys.append("categories")
+    return keys
+
+
+def _dict_differences(a, b, prefix: str) -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        keys = []
+        for key in list(a) + [k for k in b if k not in a]:
+            keys += _dict_differences(a.get(key), b.get(key), f"{prefix}{key}.")
+        return keys
+    return [] if a == b else [prefix.rstrip(".")]
+
+
+def write_run_files(out: Path, manifest: dict) -> None:
+    """The manifest and the resolved ``config.yaml``."""
+    write_json_atomic(out / MANIFEST, manifest, indent=1)
+    write_yaml_atomic(out / CONFIG_FILE, manifest["config"])
+
+
+# --------------------------------------------------------------------------------- records
+def record_path(out: Path, index: int, num_images: int) -> Path:
+    return out / RECORDS_DIR / f"{image_stem(index, num_images)}.json"
+
+
+def write_record(out: Path, index: int, num_images: int, image: dict, annotations: list[dict]) -> None:
+    """Mark image ``index`` finished: its COCO image entry and annotations."""
+    write_json_atomic(record_path(out, index, num_images), {"image": image, "annotations": annotations})
+
+
+def read_records(out: Path, indices: Iterable[int], num_images: int) -> Iterator[dict]:
+    """Records in the order of ``indices``, read one at a time.
+
+    Raises:
+        ValueError: a record is missing (the run is incomplete).
+    """
+    for index in indices:
+        path = record_path(out, index, num_images)
+        if not path.is_file():
+            raise ValueError(f"{out}: image {index} was never finished (no {path.relative_to(out)}): "
+                             "complete the run with --resume")
+        yield read_json(path, "image record")
+
+
+# ---------------------------------------------------------------------------- COCO assembly
+def write_coco_files(out: Path, records: Iterable[dict], info: dict, categories: list[dict],
+                     splits: Iterable[str]) -> dict[str | None, tuple[int, int]]:
+    """Stream records into ``annotations.json`` and one ``annotations_<split>.json`` per split.
+
+    Images are written as records arrive, annotations go to a side file appended at the end;
+    each output is renamed into place only when complete.
+
+    Returns:
+        ``{split or None: (images, annotations)}`` counts per file.
+    """
+    targets: list[str | None] = [None, *splits]
+    counts: dict[str | None, list[int]] = {t: [0, 0] for t in targets}
+    with contextlib.ExitStack() as stack:
+        files = {}
+        for target in targets:
+            tmp = stack.enter_context(atomic_path(out / annotations_name(target)))
+            main = stack.enter_context(open(tmp, "w", encoding="utf-8"))
+            side = stack.enter_context(tempfile.TemporaryFile("w+", encoding="utf-8", dir=out))
+            main.write('{"info": ' + json.dumps(info, allow_nan=False) + ', "licenses": [], "images": [')
+            files[target] = (main, side)
+        for record in records:
+            image, annotations = record["image"], record["annotations"]
+            for target in (None, image.get("split")) if image.get("split") is not None else (None,):
+                main, side = files[target]
+                n_images, n_annotations = counts[target]
+                main.write((", " if n_images else "") + json.dumps(image, allow_nan=False))
+                for ann in annotations:
+                    side.write((", " if n_annotations else "") + json.dumps(ann, allow_nan=False))
+                    n_annotations += 1
+                counts[target] = [n_images + 1, n_annotations]
+        for target, (main, side) in files.items():
+            main.write('], "annotations": [')
+            side.seek(0)
+            shutil.copyfileobj(side, main)
+            main.write('], "categories": ' + json.dumps(categories) + "}\n")
+            main.flush()
+            os.fsync(main.fileno())
+    return {t: (c[0], c[1]) for t, c in counts.items()}

@@ -1,1 +1,15 @@
-"""stereo package."""
+"""stereo: calibrated stereo pairs -> SGBM disparity -> a robust 3D position per detection.
+
+Modules (core on numpy arrays, ``io`` for files, ``cli`` for the command line):
+
+- ``calib``: ``StereoCalibration`` (validated, frozen) and the parsers of every supported format;
+  ``io.read_calibration(path)`` finds the format of a file.
+- ``geometry``: ``StereoGeometry`` (f, cx, cy, B, doffs; disparity <-> depth, Q).
+- ``rectify``: cached ``rectification(calibration, alpha)``; pairs, points, boxes, masks.
+- ``disparity``: ``PRESETS`` (fast, accurate), ``compute_disparity`` (the only /16).
+- ``localize``: ``localize(disparity, geometry, boxes_xyxy, masks=...)`` -> ``Localization``.
+- ``pipeline``: ``Detections`` and ``process_pair(left, right, calibration, config, detections)``,
+  the whole chain for one raw pair (what a caller with its own detector uses).
+- ``evaluate``: disparity, depth and localisation figures. ``calibrate``: chessboards.
+- ``ply``, ``visualize``: point clouds, colour maps, overlays. ``synthetic``: ray-cast test scenes.
+"""

@@ -77,3 +77,16 @@ def test_list_images_and_yaml_json_errors(tmp_path):
     (tmp_path / "x.json").write_text("{")
     with pytest.raises(ValueError, match="x.json is not valid JSON"):
         fileio.read_json(tmp_path / "x.json")
+
+
+def test_atomic_outputs_get_the_usual_permissions(tmp_path):
+    import os
+    import stat
+
+    umask = os.umask(0)
+    os.umask(umask)
+    fileio.write_text_atomic(tmp_path / "a.txt", "x")
+    assert stat.S_IMODE((tmp_path / "a.txt").stat().st_mode) == 0o666 & ~umask
+    with fileio.atomic_dir(tmp_path / "d") as tmp:
+        (tmp / "f").write_text("x")
+    assert stat.S_IMODE((tmp_path / "d").stat().st_mode) == 0o777 & ~umask

@@ -9,7 +9,6 @@ run; the COCO files are streamed from the records at the end, atomically.
 
 from __future__ import annotations
 
-import logging
 import multiprocessing
 import os
 import signal
@@ -34,8 +33,6 @@ from .recipe import category_probabilities, sample_recipe
 from .sources import BackgroundCache, Sources, load_sources
 from .splits import Pool, make_pools
 
-log = logging.getLogger(__name__)
-
 UINT16_MAX = 65535
 
 
@@ -45,13 +42,18 @@ def parse_shard(text: str) -> tuple[int, int]:
     Raises:
         ValueError: not two integers ``I/N`` with 1 <= I <= N.
     """
-    parts = text.split("/")
     try:
-        k, n = (int(p) for p in parts)
+        k, n = (int(p) for p in text.split("/"))
     except ValueError:
         raise ValueError(f"--shard {text!r}: expected I/N with integers 1 <= I <= N, e.g. 1/4") from None
+    return check_shard((k, n))
+
+
+def check_shard(shard: tuple[int, int]) -> tuple[int, int]:
+    """``(I, N)`` unchanged when 1 <= I <= N; ValueError otherwise."""
+    k, n = shard
     if not 1 <= k <= n:
-        raise ValueError(f"--shard {text!r}: expected I/N with 1 <= I <= N, e.g. 1/4")
+        raise ValueError(f"--shard '{k}/{n}': expected I/N with 1 <= I <= N, e.g. 1/4")
     return k, n
 
 
@@ -153,7 +155,7 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
         raise ValueError("--stereo: stereo rendering is not available yet (issue 3); run without --stereo")
     if workers < 1:
         raise ValueError(f"--workers {workers}: expected an integer >= 1")
-    shard = parse_shard(f"{shard[0]}/{shard[1]}")
+    shard = check_shard(shard)
     if config.save_masks and config.num_images * config.objects.max_count > UINT16_MAX:
         raise ValueError(
             f"--save-masks stores annotation ids in uint16 PNGs, but num_images ({config.num_images}) x "

@@ -141,3 +141,25 @@ def test_annotations_are_exactly_the_visible_masks(config, source_seed):
         first = first_annotation_id(index, config)
         assert ids == list(range(first, first + len(ids)))
         assert (id_mask == 0).sum() == height * width - sum(a["area"] for a in annotations)
+
+
+def test_recipes_draw_only_from_their_split_pool():
+    sources = tiny_sources(0)
+    config = from_dict(GenerateConfig, {
+        "size": [64, 48], "objects": {"max_count": 6, "negative_fraction": 0.0},
+        "distractors": {"min_count": 1, "max_count": 2},
+        "splits": {"fractions": {"train": 0.5, "val": 0.5}, "disjoint_sources": True}})
+    pools = make_pools([sources.category_id(c) for c in sources.cutouts], sources.categories, 4,
+                       len(sources.distractors), config.splits, config.seed)
+    category_p = category_probabilities(sources, config)
+    seen = {"train": set(), "val": set()}
+    for index in range(30):
+        recipe, _ = sample_recipe(index, config, sources, pools, category_p)
+        pool = pools[recipe.split]
+        assert recipe.background.source in pool.backgrounds
+        for item in recipe.items:
+            allowed = pool.cutouts_by_category[item.category_id - 1] if item.kind == "object" else pool.distractors
+            assert item.layer.source in allowed
+            if item.kind == "object":
+                seen[recipe.split].add(item.layer.source)
+    assert seen["train"] and seen["val"] and not seen["train"] & seen["val"]

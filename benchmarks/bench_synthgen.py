@@ -1,0 +1,109 @@
+"""synthgen generate: images/s at 512x512 with up to 15 objects, scaling with --workers, peak
+memory against --num-images, and how exactly annotations match the visible masks.
+
+Inputs are the embedded default assets (``synthgen assets``): bark-textured trunk cutouts,
+forest backgrounds, distractors. Every run is a fresh ``synthgen generate`` process; its wall
+time includes start-up and input checks, so images/s is what a user sees. Peak memory is the
+largest resident set of the run's main process and of its worker processes.
+
+The IoU figures come from a 60-image run with the default config and ``--save-masks``: each
+annotation's segmentation, rasterised by pycocotools, against the visible mask that the same
+run wrote as annotation ids into ``masks/``.
+
+Usage: ``python benchmarks/bench_synthgen.py [--images N] [--keep DIR]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent))
+
+from _common import result  # noqa: E402
+
+from synthloc.coco import decode_segmentation  # noqa: E402
+
+# Runs the CLI and reports its own and its workers' peak resident memory.
+RUNNER = ("import resource, sys; from synthgen.cli import main; code = main(sys.argv[1:]); "
+          "own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss; "
+          "kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss; "
+          "print(f'PEAK_RSS_KIB {own} {kids}', file=sys.stderr); sys.exit(code)")
+
+
+def synthgen(*args: str) -> tuple[float, float, float]:
+    """Run ``synthgen ARGS``; returns (wall seconds, peak RSS MiB of main, of workers)."""
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, "-c", RUNNER, *args], cwd=HERE.parent, capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    if done.returncode != 0:
+        raise SystemExit(f"synthgen {' '.join(args)} failed:\n{done.stderr}")
+    line = next(x for x in done.stderr.splitlines() if x.startswith("PEAK_RSS_KIB"))
+    own, kids = (int(v) / 1024 for v in line.split()[1:])
+    return wall, own, kids
+
+
+def generate(assets: Path, out: Path, n: int, workers: int, *extra: str) -> tuple[float, float, float]:
+    return synthgen("generate", "--foregrounds", str(assets / "foregrounds"), "--backgrounds",
+                    str(assets / "backgrounds"), "--distractors", str(assets / "distractors"), "--out", str(out),
+                    "--num-images", str(n), "--workers", str(workers), "--overwrite", "--quiet", *extra)
+
+
+def iou_figures(out: Path) -> list[float]:
+    data = json.loads((out / "annotations.json").read_text())
+    by_image: dict[int, list[dict]] = {}
+    for ann in data["annotations"]:
+        by_image.setdefault(ann["image_id"], []).append(ann)
+    ious = []
+    for image in data["images"]:
+        ids = cv2.imread(str(out / "masks" / image["file_name"]), cv2.IMREAD_UNCHANGED)
+        for ann in by_image.get(image["id"], []):
+            mask = decode_segmentation(ann["segmentation"], image["height"], image["width"])
+            visible = ids == ann["id"]
+            ious.append(float((mask & visible).sum() / (mask | visible).sum()))
+    return ious
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--images", type=int, default=200, help="images per speed run (default 200)")
+    parser.add_argument("--keep", help="folder to keep the outputs in (default: a temporary one)")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(args.keep or tmp)
+        assets = root / "assets"
+        if not (assets / "foregrounds").is_dir():
+            synthgen("assets", "--out", str(assets), "--quiet")
+        speed = ("--size", "512x512", "--max-objects", "15")
+        n = args.images
+        wall1, own1, _ = generate(assets, root / "w1", n, 1, *speed)
+        result("generate 512x512, up to 15 objects, 1 worker", n / wall1, "images/s")
+        result("peak memory, 1 worker", own1, "MiB")
+        wall2, own2, kids2 = generate(assets, root / "w2", n, 2, *speed)
+        result("generate 512x512, up to 15 objects, 2 workers", n / wall2, "images/s")
+        result("scaling 1 -> 2 workers", wall1 / wall2, "x")
+        result("peak memory, 2 workers (main + largest worker)", own2 + kids2, "MiB")
+        _, own4, _ = generate(assets, root / "w1_4x", 4 * n, 1, *speed)
+        result(f"peak memory, 1 worker, {4 * n} images", own4, "MiB")
+
+        generate(assets, root / "iou", 60, 1, "--save-masks")
+        ious = np.array(iou_figures(root / "iou"))
+        result("annotations on the 60-image IoU run", len(ious), "", fmt="d")
+        result("IoU annotation vs visible mask, mean", float(ious.mean()), "", fmt=".6f")
+        result("IoU annotation vs visible mask, p5", float(np.percentile(ious, 5)), "", fmt=".6f")
+        result("IoU annotation vs visible mask, min", float(ious.min()), "", fmt=".6f")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -176,7 +176,8 @@ def compare_outputs(names: list[str], expected: list[np.ndarray], got: list[np.n
 
 def _export_torchscript(wrapper: nn.Module, path: Path, image: Tensor, info: dict) -> list[np.ndarray]:
     with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=".*(Losses, Detections).*")
+        warnings.filterwarnings("ignore", message=r".*\(Losses, Detections\)")
+        warnings.filterwarnings("ignore", category=FutureWarning, message=".*torch.jit")  # deprecated, still works
         scripted = torch.jit.script(wrapper)
         torch.jit.save(scripted, str(path), _extra_files={"synthloc.json": json.dumps(info)})
         loaded = torch.jit.load(str(path), map_location="cpu")
@@ -231,5 +232,7 @@ def synthetic_check_image(size: int, seed: int = 0) -> Tensor:
 def read_torchscript_metadata(path: str | os.PathLike) -> dict:
     """The ``synthloc.json`` metadata of an exported TorchScript file."""
     extra = {"synthloc.json": ""}
-    torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=FutureWarning, message=".*torch.jit")
+        torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
     return json.loads(extra["synthloc.json"])

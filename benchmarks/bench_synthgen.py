@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
@@ -34,26 +35,37 @@ from _common import result  # noqa: E402
 
 from synthloc.coco import decode_segmentation  # noqa: E402
 
-# Runs the CLI and reports its own and its workers' peak resident memory.
+# Runs the CLI and reports its own and its workers' peak resident memory and CPU time.
 RUNNER = ("import resource, sys; from synthgen.cli import main; code = main(sys.argv[1:]); "
-          "own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss; "
-          "kids = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss; "
-          "print(f'PEAK_RSS_KIB {own} {kids}', file=sys.stderr); sys.exit(code)")
+          "own, kids = (resource.getrusage(who) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)); "
+          "cpu = own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime; "
+          "print(f'USAGE {own.ru_maxrss} {kids.ru_maxrss} {cpu}', file=sys.stderr); sys.exit(code)")
 
 
-def synthgen(*args: str) -> tuple[float, float, float]:
-    """Run ``synthgen ARGS``; returns (wall seconds, peak RSS MiB of main, of workers)."""
+def synthgen(*args: str) -> tuple[float, float, float, float]:
+    """Run ``synthgen ARGS``; returns (wall s, peak RSS MiB of main, of workers, CPU s in all)."""
     start = time.perf_counter()
     done = subprocess.run([sys.executable, "-c", RUNNER, *args], cwd=HERE.parent, capture_output=True, text=True)
     wall = time.perf_counter() - start
     if done.returncode != 0:
         raise SystemExit(f"synthgen {' '.join(args)} failed:\n{done.stderr}")
-    line = next(x for x in done.stderr.splitlines() if x.startswith("PEAK_RSS_KIB"))
-    own, kids = (int(v) / 1024 for v in line.split()[1:])
-    return wall, own, kids
+    fields = next(x for x in done.stderr.splitlines() if x.startswith("USAGE")).split()[1:]
+    return wall, int(fields[0]) / 1024, int(fields[1]) / 1024, float(fields[2])
 
 
-def generate(assets: Path, out: Path, n: int, workers: int, *extra: str) -> tuple[float, float, float]:
+def reference_ms() -> float:
+    """How loaded the machine is: ms to PNG-encode a fixed 512x512 image (about 15 on an idle
+    core of the development machine), measured before the runs."""
+    rng = np.random.default_rng(0)
+    image = cv2.GaussianBlur((rng.random((512, 512, 3)) * 40 + np.linspace(0, 200, 512)[None, :, None])
+                             .astype(np.uint8), (0, 0), 2)
+    start = time.perf_counter()
+    for _ in range(20):
+        cv2.imencode(".png", image)
+    return (time.perf_counter() - start) / 20 * 1000
+
+
+def generate(assets: Path, out: Path, n: int, workers: int, *extra: str) -> tuple[float, float, float, float]:
     return synthgen("generate", "--foregrounds", str(assets / "foregrounds"), "--backgrounds",
                     str(assets / "backgrounds"), "--distractors", str(assets / "distractors"), "--out", str(out),
                     "--num-images", str(n), "--workers", str(workers), "--overwrite", "--quiet", *extra)
@@ -86,14 +98,18 @@ def main() -> int:
             synthgen("assets", "--out", str(assets), "--quiet")
         speed = ("--size", "512x512", "--max-objects", "15")
         n = args.images
-        wall1, own1, _ = generate(assets, root / "w1", n, 1, *speed)
+        result("machine load: load average over 1 min", os.getloadavg()[0], "")
+        result("machine load: PNG encode of a fixed 512x512 image", reference_ms(), "ms")
+        wall1, own1, _, cpu1 = generate(assets, root / "w1", n, 1, *speed)
         result("generate 512x512, up to 15 objects, 1 worker", n / wall1, "images/s")
-        result("peak memory, 1 worker", own1, "MiB")
-        wall2, own2, kids2 = generate(assets, root / "w2", n, 2, *speed)
+        result("CPU time per image, 1 worker (render + writer thread)", 1000 * cpu1 / n, "ms")
+        result(f"peak memory, 1 worker, {n} images", own1, "MiB")
+        wall2, own2, kids2, cpu2 = generate(assets, root / "w2", n, 2, *speed)
         result("generate 512x512, up to 15 objects, 2 workers", n / wall2, "images/s")
         result("scaling 1 -> 2 workers", wall1 / wall2, "x")
+        result("CPU time per image, 2 workers", 1000 * cpu2 / n, "ms")
         result("peak memory, 2 workers (main + largest worker)", own2 + kids2, "MiB")
-        _, own4, _ = generate(assets, root / "w1_4x", 4 * n, 1, *speed)
+        _, own4, _, _ = generate(assets, root / "w1_4x", 4 * n, 1, *speed)
         result(f"peak memory, 1 worker, {4 * n} images", own4, "MiB")
 
         generate(assets, root / "iou", 60, 1, "--save-masks")

@@ -314,38 +314,58 @@ def paste(image_bgr: np.ndarray, layer: Layer, x: int, y: int) -> None:
 # source gradients; growing the mask by this much makes them reach the footprint's edge.
 _POISSON_GROW = 4
 _POISSON_MARGIN = _POISSON_GROW + 2
+# Larger clones solve for the smooth correction at half resolution (4x fewer unknowns).
+_POISSON_FULL_RES_PX = 128 * 128
 
 
 def _paste_poisson(image_bgr, layer, rows, cols, lrows, lcols) -> None:
-    """``cv2.seamlessClone`` on a crop, then kept only under the layer's binary alpha.
+    """Poisson blending (``cv2.seamlessClone``) of a layer, kept exactly on its footprint.
 
-    Inside the footprint the result is the object's texture plus the smooth offset that makes
-    it meet the image at its outline (Poisson blending: colour and brightness adapt, gradients
-    stay). The clone mask is the footprint grown by ``_POISSON_GROW`` px, with the object's
-    colour spread into that ring, so that the object's own gradients cover the whole
-    footprint; the cloned pixels are then taken exactly on the footprint, which is what the
-    annotation counts.
+    Inside the footprint the result is the object's texture plus a smooth correction that
+    makes it meet the image at its outline: colour and brightness adapt, gradients stay. The
+    object's colour is spread a few pixels past its outline first, so that its own gradients
+    reach the footprint's edge. For a large object the correction (harmonic inside the mask,
+    hence smooth) is solved at half resolution and upsampled.
     """
     mask = layer.footprint[lrows, lcols]
     if not mask.any():
         return
+    region = image_bgr[rows, cols]
+    weight = mask.astype(np.float32)
+    sigma = _POISSON_GROW / 2
+    colour = cv2.GaussianBlur(layer.premultiplied_bgr[lrows, lcols], (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
+    colour /= np.maximum(cv2.GaussianBlur(weight, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT), 1e-6)[:, :, None]
+    colour[mask] = layer.premultiplied_bgr[lrows, lcols][mask]
+    h, w = mask.shape
+    if h * w <= _POISSON_FULL_RES_PX:
+        cloned = _seamless_clone(np.clip(colour + 0.5, 0, 255).astype(np.uint8), region, mask).astype(np.float32)
+    else:
+        size = ((w + 1) // 2, (h + 1) // 2)
+        small_colour = cv2.resize(colour, size, interpolation=cv2.INTER_AREA)
+        small_mask = cv2.resize(weight, size, interpolation=cv2.INTER_AREA) > 0.25
+        small_src = np.clip(small_colour + 0.5, 0, 255).astype(np.uint8)
+        small = _seamless_clone(small_src, cv2.resize(region, size, interpolation=cv2.INTER_AREA), small_mask)
+        correction = cv2.resize(small.astype(np.float32) - small_src, (w, h), interpolation=cv2.INTER_LINEAR)
+        cloned = colour + correction
+    out = np.clip(cloned + 0.5, 0, 255).astype(np.uint8)
+    image_bgr[rows, cols] = np.where(mask[:, :, None], out, region)
+
+
+def _seamless_clone(src: np.ndarray, dst: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """``cv2.seamlessClone`` of aligned (h, w, 3) uint8 arrays under a (h, w) bool mask.
+
+    The arrays are padded (the image reflected) so that the grown mask never touches their
+    edge, and the result is cut back to (h, w).
+    """
     m = _POISSON_MARGIN
-    # The clone needs a border of background around the mask; reflect where the image ends.
-    dst = cv2.copyMakeBorder(image_bgr[rows, cols], m, m, m, m, cv2.BORDER_REFLECT)
-    inner = (slice(m, -m), slice(m, -m))
-    weight = np.zeros(dst.shape[:2], np.float32)
-    weight[inner] = mask
-    src = np.zeros(dst.shape, np.float32)
-    src[inner] = layer.premultiplied_bgr[lrows, lcols] * mask[:, :, None]
-    spread = cv2.GaussianBlur(weight, (0, 0), _POISSON_GROW / 2)
-    src = cv2.GaussianBlur(src, (0, 0), _POISSON_GROW / 2) / np.maximum(spread, 1e-6)[:, :, None]
-    src[inner][mask] = layer.premultiplied_bgr[lrows, lcols][mask]
-    src = np.clip(src + 0.5, 0, 255).astype(np.uint8)
-    grown = cv2.dilate((weight > 0).view(np.uint8) * 255, np.ones((3, 3), np.uint8), iterations=_POISSON_GROW)
+    dst = cv2.copyMakeBorder(dst, m, m, m, m, cv2.BORDER_REFLECT)
+    src = cv2.copyMakeBorder(src, m, m, m, m, cv2.BORDER_REPLICATE)
+    grown = cv2.copyMakeBorder(mask.view(np.uint8) * 255, m, m, m, m, cv2.BORDER_CONSTANT, value=0)
+    grown = cv2.dilate(grown, np.ones((3, 3), np.uint8), iterations=_POISSON_GROW)
     bx, by, bw, bh = cv2.boundingRect(grown)
     # With this centre OpenCV lays the source's mask box exactly over the destination's.
     cloned = cv2.seamlessClone(src, dst, grown, (bx + bw // 2, by + bh // 2), cv2.NORMAL_CLONE)
-    image_bgr[rows, cols] = np.where(mask[:, :, None], cloned[inner], image_bgr[rows, cols])
+    return cloned[m:-m, m:-m]
 
 
 def render_image(background_bgr: np.ndarray, layers: list[Layer], positions: list[tuple[int, int]]) -> np.ndarray:

@@ -19,6 +19,7 @@ from typing import Literal
 
 ALPHA_THRESHOLD = 0.5
 BLEND_MODES = ("hard", "gaussian", "poisson", "motion")
+MAX_ITEMS = 10000  # per kind and image (placement indexes items with int16)
 SPLIT_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")
 
 
@@ -61,6 +62,7 @@ class PasteConfig:
     def _validate(self, section: str) -> None:
         _check(0 <= self.min_count <= self.max_count, f"{section}.min_count", self.min_count,
                f"an integer 0 <= min_count <= max_count ({self.max_count})")
+        _check(self.max_count <= MAX_ITEMS, f"{section}.max_count", self.max_count, f"an integer <= {MAX_ITEMS}")
         if self.height_mode == "fraction":
             _check_range(f"{section}.height_range", self.height_range, 0.0, 4.0, strict_low=True)
         else:

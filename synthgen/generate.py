@@ -27,9 +27,9 @@ from synthloc.fileio import write_image_atomic
 
 from . import output
 from .annotate import annotate
-from .compose import render_background, render_image
+from .compose import Layer, render_background, render_image
 from .config import GenerateConfig
-from .recipe import category_probabilities, sample_recipe
+from .recipe import ImageRecipe, category_probabilities, sample_recipe
 from .sources import BackgroundCache, Sources, load_sources
 from .splits import Pool, make_pools
 
@@ -78,45 +78,43 @@ class Context:
 
 @dataclass(frozen=True)
 class RenderedImage:
-    """One finished image before it is written: pixels, id mask, COCO entry and annotations."""
+    """One drawn image before it is annotated and written."""
 
-    index: int
+    recipe: ImageRecipe
+    layers: list[Layer]
     image_bgr: np.ndarray
-    id_mask: np.ndarray | None
-    entry: dict
-    annotations: list[dict]
 
 
 def render(index: int, context: Context) -> RenderedImage:
-    """Sample, render and annotate image ``index`` (no file is written)."""
+    """Sample and draw image ``index``."""
     config = context.config
     recipe, layers = sample_recipe(index, config, context.sources, context.pools, context.category_p)
     background = render_background(context.backgrounds().get(recipe.background.source), recipe.background,
                                    config.width, config.height)
     image = render_image(background, layers, [(item.x_px, item.y_px) for item in recipe.items])
+    return RenderedImage(recipe, layers, image)
+
+
+def annotate_and_write(rendered: RenderedImage, context: Context) -> int:
+    """Annotate a drawn image, then write it, its mask, and last its record (which marks it
+    finished); returns its number of annotations."""
+    config, out, recipe = context.config, context.out, rendered.recipe
     id_mask = np.zeros((config.height, config.width), np.uint16) if config.save_masks else None
-    annotations = annotate(recipe, layers, config, id_mask)
-    name = output.image_stem(index, config.num_images) + ".png"
-    entry = {"id": index + 1, "file_name": name, "width": config.width, "height": config.height}
+    annotations = annotate(recipe, rendered.layers, config, id_mask)
+    name = output.image_stem(recipe.index, config.num_images) + ".png"
+    write_image_atomic(out / output.IMAGES_DIR / name, rendered.image_bgr)
+    if id_mask is not None:
+        write_image_atomic(out / output.MASKS_DIR / name, id_mask)
+    entry = {"id": recipe.index + 1, "file_name": name, "width": config.width, "height": config.height}
     if recipe.split is not None:
         entry["split"] = recipe.split
-    return RenderedImage(index, image, id_mask, entry, annotations)
-
-
-def write(rendered: RenderedImage, out: Path, num_images: int) -> int:
-    """Write an image, its mask, and last its record (which marks it finished); returns its
-    number of annotations."""
-    name = rendered.entry["file_name"]
-    write_image_atomic(out / output.IMAGES_DIR / name, rendered.image_bgr)
-    if rendered.id_mask is not None:
-        write_image_atomic(out / output.MASKS_DIR / name, rendered.id_mask)
-    output.write_record(out, rendered.index, num_images, rendered.entry, rendered.annotations)
-    return len(rendered.annotations)
+    output.write_record(out, recipe.index, config.num_images, entry, annotations)
+    return len(annotations)
 
 
 def make_image(index: int, context: Context) -> int:
-    """Render and write image ``index``; returns its number of annotations."""
-    return write(render(index, context), context.out, context.config.num_images)
+    """Render, annotate and write image ``index``; returns its number of annotations."""
+    return annotate_and_write(render(index, context), context)
 
 
 _WORKER: Context | None = None
@@ -209,13 +207,13 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
 def _run(indices: Iterator[int], context: Context, workers: int) -> Iterator[int]:
     """Make the images, in this process or in a pool; yields per finished image."""
     if workers <= 1:
-        # PNG encoding (a third of the time; cv2 releases the GIL) and the writes of image k
-        # overlap the rendering of image k + 1 in one writer thread. Pool workers write
-        # synchronously: there every core is busy anyway.
+        # Annotating, PNG encoding (cv2 releases the GIL) and writing image k overlap the
+        # drawing of image k + 1 in one writer thread. Pool workers do everything in turn:
+        # there every core is busy anyway.
         with ThreadPoolExecutor(1, thread_name_prefix="synthgen-writer") as writer:
             pending: deque = deque()
             for index in indices:
-                pending.append(writer.submit(write, render(index, context), context.out, context.config.num_images))
+                pending.append(writer.submit(annotate_and_write, render(index, context), context))
                 while len(pending) > 1:
                     yield pending.popleft().result()
             while pending:

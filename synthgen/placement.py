@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 
 from .compose import paste_window
@@ -24,8 +25,8 @@ from .config import PlacementConfig
 
 def footprint_box(footprint: np.ndarray) -> tuple[int, int, int, int]:
     """``(row0, row1, col0, col1)`` inclusive extent of a non-empty footprint (h, w) bool."""
-    rows, cols = np.flatnonzero(footprint.any(axis=1)), np.flatnonzero(footprint.any(axis=0))
-    return int(rows[0]), int(rows[-1]), int(cols[0]), int(cols[-1])
+    x, y, w, h = cv2.boundingRect(footprint.view(np.uint8))
+    return y, y + h - 1, x, x + w - 1
 
 
 def inside_count(footprint: np.ndarray, x: int, y: int, width: int, height: int) -> int:
@@ -68,18 +69,25 @@ class Occupancy:
 
     def __init__(self, width: int, height: int):
         self.width, self.height = width, height
-        self.owner = np.full((height, width), -1, np.int32)
+        self.owner = np.full((height, width), -1, np.int16)  # paint-order index, -1 = none
         self.whole: list[int] = []    # footprint pixels of each layer
         self.inside: list[int] = []   # ... of them inside the image
         self.visible: list[int] = []  # ... of them not covered by a later layer
+        self._last: tuple | None = None  # the latest query, which add() usually repeats
 
     def _covered_counts(self, footprint: np.ndarray, x: int, y: int) -> np.ndarray:
+        last = self._last
+        if last is not None and last[0] is footprint and last[1:3] == (x, y) and last[3] == len(self.whole):
+            return last[4]
         window = paste_window(footprint.shape, x, y, self.width, self.height)
         if window is None or not self.whole:
-            return np.zeros(len(self.whole), np.int64)
-        (rows, cols), (lrows, lcols) = window
-        under = self.owner[rows, cols][footprint[lrows, lcols]]
-        return np.bincount(under[under >= 0], minlength=len(self.whole))
+            covered = np.zeros(len(self.whole), np.int64)
+        else:
+            (rows, cols), (lrows, lcols) = window
+            under = self.owner[rows, cols][footprint[lrows, lcols]]
+            covered = np.bincount(under[under >= 0], minlength=len(self.whole))
+        self._last = (footprint, x, y, len(self.whole), covered)
+        return covered
 
     def occlusion_after(self, footprint: np.ndarray, x: int, y: int) -> float:
         """Largest occluded fraction of any earlier layer if this footprint were added."""
@@ -128,10 +136,11 @@ def place(rng: np.random.Generator, footprint: np.ndarray, occupancy: Occupancy,
     slack_y = int(math.floor(t * (row1 - row0 + 1)))
     x_range = (-col0 - slack_x, width - 1 - col1 + slack_x)
     y_range = (-row0 - slack_y, height - 1 - row1 + slack_y)
+    min_inside = (1.0 - t) * np.count_nonzero(footprint)
     for _ in range(config.max_tries):
         x = int(rng.integers(x_range[0], max(x_range) + 1))
         y = bottom_row - row1 if bottom_row is not None else int(rng.integers(y_range[0], max(y_range) + 1))
-        if truncated_fraction(footprint, x, y, width, height) > t:
+        if inside_count(footprint, x, y, width, height) < min_inside:
             continue
         if occupancy.occlusion_after(footprint, x, y) > config.max_occlusion:
             continue

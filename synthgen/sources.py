@@ -170,7 +170,9 @@ def load_sources(foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
             _add_file(digest, "foreground", name, path)
     background_paths = tuple(list_images(backgrounds, "backgrounds folder"))
     for path in background_paths:
-        read_image(path, cv2.IMREAD_COLOR)  # decodes: a corrupt file fails now, not mid-run
+        # Decoded (at a quarter of the size, which is faster for JPEG) so that a corrupt file
+        # fails now, before anything is written, not in the middle of the run.
+        read_image(path, cv2.IMREAD_REDUCED_COLOR_4)
         _add_file(digest, "background", path.name, path)
     distractor_cutouts = []
     if distractors is not None:

@@ -109,21 +109,23 @@ def test_paste_is_alpha_compositing_clipped_at_the_border():
         np.testing.assert_allclose(out, np.clip(np.rint(canvas[12:42, 10:50]), 0, 255), atol=1)
 
 
-def test_poisson_paste_changes_exactly_the_footprint_and_keeps_the_texture():
+@pytest.mark.parametrize("h, w", [(40, 16), (220, 90)])  # solved at full and at half resolution
+def test_poisson_paste_changes_exactly_the_footprint_and_keeps_the_texture(h, w):
     rng = np.random.default_rng(2)
-    image = cv2.GaussianBlur((rng.random((60, 50, 3)) * 255).astype(np.uint8), (0, 0), 2)
-    striped = np.zeros((44, 20, 4), np.uint8)
+    image = cv2.GaussianBlur((rng.random((h + 20, w + 34, 3)) * 255).astype(np.uint8), (0, 0), 2)
+    striped = np.zeros((h + 4, w + 4, 4), np.uint8)
     striped[2:-2, 2:-2, 3] = 255
-    striped[2:-2, 2:-2, :3] = np.where((np.arange(40) // 3 % 2)[:, None, None], 200, 60)
+    striped[2:-2, 2:-2, :3] = np.where((np.arange(h) // 3 % 2)[:, None, None], 200, 60)
     striped[0, 0, 3] = 1
-    layer = compose.prepare_layer(pyramid(premultiply(striped)), layer_recipe("poisson"))
+    layer = compose.prepare_layer(pyramid(premultiply(striped)), layer_recipe("poisson", w=w + 4, h=h + 4))
     assert layer.poisson
-    for x, y in ((10, 8), (-6, 30)):
+    height, width = image.shape[:2]
+    for x, y in ((10, 8), (-6, height // 2)):
         out = image.copy()
         compose.paste(out, layer, x, y)
         changed = np.any(out != image, axis=2)
-        footprint = np.zeros((60, 50), bool)
-        (rows, cols), (lrows, lcols) = compose.paste_window(layer.shape, x, y, 50, 60)
+        footprint = np.zeros((height, width), bool)
+        (rows, cols), (lrows, lcols) = compose.paste_window(layer.shape, x, y, width, height)
         footprint[rows, cols] = layer.footprint[lrows, lcols]
         assert not (changed & ~footprint).any()
         assert changed[footprint].mean() > 0.9

@@ -108,6 +108,9 @@ def test_annotations_are_exactly_the_visible_masks(config, source_seed):
         by_item = iter(annotations)
         ids = []
         for k, item in enumerate(recipe.items):
+            rows = np.flatnonzero(layers[k].footprint.any(axis=1))
+            cols = np.flatnonzero(layers[k].footprint.any(axis=0))
+            assert rows[-1] - rows[0] < height and cols[-1] - cols[0] < width  # too large: scaled down
             assert inside_count(layers[k].footprint, *positions[k], width, height) >= \
                 (1 - config.placement.max_truncation - 1e-9) * layers[k].footprint.sum()
             full = np.zeros((height, width), bool)

@@ -65,6 +65,28 @@ def reference_ms() -> float:
     return (time.perf_counter() - start) / 20 * 1000
 
 
+def stage_cpu_ms(assets: Path, out: Path, n: int) -> tuple[float, float]:
+    """CPU ms per image of the two halves one worker overlaps: drawing (sampling, layers,
+    pasting) and finishing (annotating, PNG encoding, writing), run here one after the other."""
+    from synthgen.config import GenerateConfig
+    from synthgen.generate import annotate_and_write, make_context, render
+    from synthgen.output import IMAGES_DIR, RECORDS_DIR
+    from synthloc.config import from_dict
+
+    config = from_dict(GenerateConfig, {"num_images": n, "size": [512, 512], "objects": {"max_count": 15}})
+    context = make_context(config, assets / "foregrounds", assets / "backgrounds", assets / "distractors", out)
+    for sub in (IMAGES_DIR, RECORDS_DIR):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+    draw = finish = 0.0
+    for index in range(n):
+        start = time.thread_time()
+        rendered = render(index, context)
+        middle = time.thread_time()
+        annotate_and_write(rendered, context)
+        draw, finish = draw + middle - start, finish + time.thread_time() - middle
+    return 1000 * draw / n, 1000 * finish / n
+
+
 def generate(assets: Path, out: Path, n: int, workers: int, *extra: str) -> tuple[float, float, float, float]:
     return synthgen("generate", "--foregrounds", str(assets / "foregrounds"), "--backgrounds",
                     str(assets / "backgrounds"), "--distractors", str(assets / "distractors"), "--out", str(out),
@@ -104,6 +126,11 @@ def main() -> int:
         result("generate 512x512, up to 15 objects, 1 worker", n / wall1, "images/s")
         result("CPU time per image, 1 worker (render + writer thread)", 1000 * cpu1 / n, "ms")
         result(f"peak memory, 1 worker, {n} images", own1, "MiB")
+        draw_ms, finish_ms = stage_cpu_ms(assets, root / "stages", n)
+        result("CPU per image, drawing (the worker's main thread)", draw_ms, "ms")
+        result("CPU per image, annotating + encoding + writing (its writer thread)", finish_ms, "ms")
+        result("estimate for 1 worker on two idle cores: 1000 / slower half", 1000 / max(draw_ms, finish_ms),
+               "images/s")
         wall2, own2, kids2, cpu2 = generate(assets, root / "w2", n, 2, *speed)
         result("generate 512x512, up to 15 objects, 2 workers", n / wall2, "images/s")
         result("scaling 1 -> 2 workers", wall1 / wall2, "x")

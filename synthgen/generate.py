@@ -85,6 +85,23 @@ class RenderedImage:
     image_bgr: np.ndarray
 
 
+def make_context(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
+                 distractors: str | os.PathLike | None, out: Path) -> Context:
+    """Load and check the inputs and derive what every image needs (nothing is written).
+
+    Raises:
+        FileNotFoundError, ValueError: bad input folders or files, or a config they contradict.
+    """
+    side = max(config.size) * 2  # cutouts are never drawn larger than the image
+    if config.objects.height_mode == "pixels":
+        side = max(side, int(2 * config.objects.height_range[1]))
+    sources = load_sources(foregrounds, backgrounds, distractors, max_side_px=side)
+    category_p = category_probabilities(sources, config)
+    pools = make_pools([sources.category_id(c) for c in sources.cutouts], sources.categories,
+                       len(sources.backgrounds), len(sources.distractors), config.splits, config.seed)
+    return Context(config, sources, pools, category_p, out)
+
+
 def render(index: int, context: Context) -> RenderedImage:
     """Sample and draw image ``index``."""
     config = context.config
@@ -160,15 +177,9 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
             f"max objects ({config.objects.max_count}) ids exceed {UINT16_MAX}: expected fewer images per run "
             "or a lower --max-objects")
     out = Path(out)
-    side = max(config.size) * 2
-    if config.objects.height_mode == "pixels":
-        side = max(side, int(2 * config.objects.height_range[1]))
-    sources = load_sources(foregrounds, backgrounds, distractors, max_side_px=side)
-    category_p = category_probabilities(sources, config)
-    pools = make_pools([sources.category_id(c) for c in sources.cutouts], sources.categories,
-                       len(sources.backgrounds), len(sources.distractors), config.splits, config.seed)
-    categories = categories_from_names(list(sources.categories))
-    manifest = output.new_manifest(config, sources.fingerprint, categories, [list(shard)])
+    context = make_context(config, foregrounds, backgrounds, distractors, out)
+    categories = categories_from_names(list(context.sources.categories))
+    manifest = output.new_manifest(config, context.sources.fingerprint, categories, [list(shard)])
 
     resuming = output.prepare_output(out, overwrite=overwrite, resume=resume)
     if resuming:
@@ -183,7 +194,6 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
     else:
         output.write_run_files(out, manifest)
 
-    context = Context(config, sources, pools, category_p, out)
     shards = manifest["shards"]
     todo = sum(1 for i in output.shard_indices(shards, config.num_images)
                if not output.record_path(out, i, config.num_images).is_file())

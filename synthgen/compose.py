@@ -101,8 +101,8 @@ def _geometry(pyramid: Sequence[np.ndarray], recipe: LayerRecipe, pad: int) -> t
                                borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     elif pad:
         image = cv2.copyMakeBorder(image, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=0)
-    planes = cv2.split(image.astype(np.float32))
-    return cv2.merge(planes[:3]), planes[3] * np.float32(1.0 / 255.0)
+    premultiplied = cv2.cvtColor(image, cv2.COLOR_BGRA2BGR).astype(np.float32)
+    return premultiplied, cv2.extractChannel(image, 3).astype(np.float32) * np.float32(1.0 / 255.0)
 
 
 def _margin(recipe: LayerRecipe) -> int:

@@ -186,8 +186,7 @@ def _fit(source: Cutout, layer: LayerRecipe, config: GenerateConfig, bottom_row:
         ``(layer recipe, layer or None when nothing is left above the threshold, bottom row)``.
     """
     width, height, t = config.width, config.height, config.placement.max_truncation
-    prepared = None
-    for _ in range(_MAX_FITS):
+    for attempt in range(_MAX_FITS):
         prepared = prepare_layer(source.pyramid, layer)
         footprint = prepared.footprint
         if not footprint.any():
@@ -203,11 +202,11 @@ def _fit(source: Cutout, layer: LayerRecipe, config: GenerateConfig, bottom_row:
             outside = profile[: max(0, -y)].sum() + profile[max(0, height - y):].sum()
             if outside > t * profile.sum():
                 factor = min(factor, 0.97 * (bottom_row + 1) / ((1.0 - t) * box_h))
-        if factor >= 1.0:
-            break
+        if factor >= 1.0 or attempt == _MAX_FITS - 1:
+            return layer, prepared, bottom_row  # the recipe always describes the layer returned
         layer = dataclasses.replace(layer, width_px=max(1, math.floor(layer.width_px * factor)),
                                     height_px=max(2, math.floor(layer.height_px * factor)))
-    return layer, prepared, bottom_row
+    raise AssertionError("unreachable")
 
 
 def sample_recipe(index: int, config: GenerateConfig, sources: Sources, pools: dict[str | None, Pool],

@@ -76,21 +76,29 @@ def prepare_output(out: Path, overwrite: bool = False, resume: bool = False) -> 
         if not overwrite:
             raise FileExistsError(f"output folder {out} is not empty: pass --overwrite to replace it "
                                   "(or --resume to continue the run in it)")
+        if not (out / MANIFEST).is_file():
+            # Never delete what synthgen did not write, such as someone's own images/ folder.
+            clash = sorted(p.name for p in _owned_paths(out))
+            if clash:
+                raise FileExistsError(f"--overwrite: {out} holds {', '.join(clash)} but is no synthgen output "
+                                      f"(no {MANIFEST}): expected a generate output folder or a new one")
         remove_owned(out)
     out.mkdir(parents=True, exist_ok=True)
     return False
 
 
+def _owned_paths(out: Path) -> list[Path]:
+    paths = [out / name for name in OWNED if (out / name).exists() or (out / name).is_symlink()]
+    return paths + sorted(out.glob("annotations*.json"))
+
+
 def remove_owned(out: Path) -> None:
     """Remove what generate writes in ``out`` (and nothing else)."""
-    for name in OWNED:
-        path = out / name
+    for path in _owned_paths(out):
         if path.is_dir() and not path.is_symlink():
             shutil.rmtree(path)
-        elif path.exists() or path.is_symlink():
+        else:
             path.unlink()
-    for path in out.glob("annotations*.json"):
-        path.unlink()
 
 
 def remove_partial_files(out: Path) -> None:

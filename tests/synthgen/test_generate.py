@@ -220,6 +220,13 @@ def test_an_existing_output_is_left_alone_unless_overwrite(inputs, tmp_path, cap
     assert code == 0 and len(list((out / "images").iterdir())) == 2  # the old images are gone
     code, _, err = cli(generate_args(inputs, out, "--resume", "--seed", "9"), capsys)
     assert code == 2 and "--resume" in err and "seed" in err
+    # A folder that is no synthgen output keeps its own images/ even with --overwrite.
+    theirs = tmp_path / "theirs"
+    (theirs / "images").mkdir(parents=True)
+    (theirs / "images" / "holiday.jpg").write_bytes(b"jpeg")
+    code, _, err = cli(generate_args(inputs, theirs, "--overwrite"), capsys)
+    assert code == 2 and "holds images but is no synthgen output" in err
+    assert (theirs / "images" / "holiday.jpg").read_bytes() == b"jpeg"
 
 
 def bad_input(root, kind):

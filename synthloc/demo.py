@@ -34,7 +34,7 @@ def main(argv: list[str] | None = None) -> int:
     assets, train = out / "assets", out / "train"
     started = time.perf_counter()
 
-    step("write the embedded default assets", ["synthgen", "assets", "--out", str(assets), "--seed", "0"])
+    step("write the embedded default assets", ["synthgen", "assets", "--out", str(assets), "--seed", "0", "--overwrite"])
     step("generate a synthetic training set with a validation split", [
         "synthgen", "generate", "--foregrounds", str(assets / "foregrounds"),
         "--backgrounds", str(assets / "backgrounds"), "--distractors", str(assets / "distractors"),

@@ -2,6 +2,9 @@
 
 Image ``i`` is a pure function of ``(config, inputs, i)`` (``recipe.sample_recipe`` draws from
 ``(seed, i)``), so the output is byte-identical for any number of workers and any shard split.
+With ``--stereo`` an image is a pair: ``stereo_render`` draws the right view and the left
+ground-truth disparity, ``unrectified`` turns them into a raw pair when asked, and the run
+writes ``calib.yaml`` once at the start.
 Workers write each image, its mask and then its record as soon as it is done; the parent only
 counts. ``--resume`` skips images whose record exists and ends identical to an uninterrupted
 run; the COCO files are streamed from the records at the end, atomically.
@@ -23,15 +26,18 @@ import numpy as np
 
 from synthloc import cli
 from synthloc.coco import categories_from_names
-from synthloc.fileio import write_image_atomic
+from synthloc.fileio import write_image_atomic, write_pfm
 
 from . import output
 from .annotate import annotate
+from .camera import Rig, rig_from_config
 from .compose import Layer, render_background, render_image
 from .config import GenerateConfig
-from .recipe import ImageRecipe, category_probabilities, sample_recipe
+from .recipe import ImageRecipe, category_probabilities, check_category_sizes, sample_recipe
 from .sources import BackgroundCache, Sources, load_sources
 from .splits import Pool, make_pools
+from .stereo_render import background_columns, camera_differences, render_views
+from .unrectified import RawPair, raw_pair
 
 UINT16_MAX = 65535
 
@@ -59,30 +65,47 @@ def check_shard(shard: tuple[int, int]) -> tuple[int, int]:
 
 @dataclass
 class Context:
-    """What a worker needs to make images: everything except the image index."""
+    """What a worker needs to make images: everything except the image index.
+
+    ``rig`` is the camera of the grid recipes are sampled on (camera mode and ``--stereo``),
+    ``raw`` the unrectified pair whose canvas that grid is (``camera.rectified: false``).
+    """
 
     config: GenerateConfig
     sources: Sources
     pools: dict[str | None, Pool]
     category_p: np.ndarray
     out: Path
+    rig: Rig | None = None
+    raw: RawPair | None = None
     cache: BackgroundCache | None = None
 
     def backgrounds(self) -> BackgroundCache:
         if self.cache is None:
             zoom = self.config.background.zoom_range[1]
-            self.cache = BackgroundCache(self.sources.backgrounds,
-                                         (self.config.width * zoom, self.config.height * zoom))
+            width, height = self.config.size if self.rig is None else (self.rig.width, self.rig.height)
+            if self.config.stereo:  # the left background is rendered wider, for the right view
+                width = background_columns(self.rig, self.config.scene.far_depth_range_m[0], self.config.scene.ground)
+            self.cache = BackgroundCache(self.sources.backgrounds, (width * zoom, height * zoom))
         return self.cache
+
+    def calibration(self) -> dict | None:
+        """calib.yaml's mapping (``--stereo``), else None."""
+        if not self.config.stereo:
+            return None
+        return self.raw.calibration if self.raw is not None else self.rig.calibration()
 
 
 @dataclass(frozen=True)
 class RenderedImage:
-    """One drawn image before it is annotated and written."""
+    """One drawn image before it is annotated and written (``--stereo``: with its right view
+    and left ground-truth disparity, as written)."""
 
     recipe: ImageRecipe
     layers: list[Layer]
     image_bgr: np.ndarray
+    right_bgr: np.ndarray | None = None
+    disparity_px: np.ndarray | None = None
 
 
 def make_context(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
@@ -97,32 +120,56 @@ def make_context(config: GenerateConfig, foregrounds: str | os.PathLike, backgro
         side = max(side, int(2 * config.objects.height_range[1]))
     sources = load_sources(foregrounds, backgrounds, distractors, max_side_px=side)
     category_p = category_probabilities(sources, config)
+    check_category_sizes(sources, config)
     pools = make_pools([sources.category_id(c) for c in sources.cutouts], sources.categories,
                        len(sources.backgrounds), len(sources.distractors), config.splits, config.seed)
-    return Context(config, sources, pools, category_p, out)
+    rig, raw = None, None
+    if config.uses_camera:
+        if config.camera.rectified:
+            rig = rig_from_config(config.camera, config.size)
+        else:
+            raw = raw_pair(config)
+            rig = raw.canvas
+    return Context(config, sources, pools, category_p, out, rig, raw)
 
 
 def render(index: int, context: Context) -> RenderedImage:
-    """Sample and draw image ``index``."""
+    """Sample and draw image ``index`` (with ``--stereo`` both views and the disparity)."""
     config = context.config
-    recipe, layers = sample_recipe(index, config, context.sources, context.pools, context.category_p)
-    background = render_background(context.backgrounds().get(recipe.background.source), recipe.background,
-                                   config.width, config.height)
-    image = render_image(background, layers, [(item.x_px, item.y_px) for item in recipe.items])
-    return RenderedImage(recipe, layers, image)
+    recipe, layers = sample_recipe(index, config, context.sources, context.pools, context.category_p, context.rig)
+    photo = context.backgrounds().get(recipe.background.source)
+    if not config.stereo:
+        background = render_background(photo, recipe.background, recipe.width, recipe.height)
+        image = render_image(background, layers, [(item.x_px, item.y_px) for item in recipe.items])
+        return RenderedImage(recipe, layers, image)
+    rig, ground = context.rig, config.scene.ground
+    columns = background_columns(rig, recipe.stereo.far_depth_m, ground)
+    views = render_views(render_background(photo, recipe.background, columns, recipe.height), layers, recipe,
+                         rig, ground)
+    left, right, disparity = views.left_bgr, views.right_bgr, views.disparity_px
+    if context.raw is not None:
+        left, right = context.raw.to_raw(left), context.raw.to_raw(right, right=True)
+        disparity = context.raw.rectified_window(disparity)
+    left, right = camera_differences(left, right, recipe.stereo)
+    return RenderedImage(recipe, layers, left, right, disparity)
 
 
 def annotate_and_write(rendered: RenderedImage, context: Context) -> int:
-    """Annotate a drawn image, then write it, its mask, and last its record (which marks it
-    finished); returns its number of annotations."""
+    """Annotate a drawn image, then write it, its mask, its right view and disparity, and last
+    its record (which marks it finished); returns its number of annotations."""
     config, out, recipe = context.config, context.out, rendered.recipe
     id_mask = np.zeros((config.height, config.width), np.uint16) if config.save_masks else None
-    annotations = annotate(recipe, rendered.layers, config, id_mask)
-    name = output.image_stem(recipe.index, config.num_images) + ".png"
+    annotations = annotate(recipe, rendered.layers, config, id_mask, context.rig, context.raw)
+    stem = output.image_stem(recipe.index, config.num_images)
+    name = stem + ".png"
     write_image_atomic(out / output.IMAGES_DIR / name, rendered.image_bgr)
     if id_mask is not None:
         write_image_atomic(out / output.MASKS_DIR / name, id_mask)
     entry = {"id": recipe.index + 1, "file_name": name, "width": config.width, "height": config.height}
+    if rendered.right_bgr is not None:
+        write_image_atomic(out / output.RIGHT_DIR / name, rendered.right_bgr)
+        write_pfm(out / output.DISPARITY_DIR / f"{stem}.pfm", rendered.disparity_px)
+        entry.update(right_file_name=name, disparity_file_name=f"{stem}.pfm")
     if recipe.split is not None:
         entry["split"] = recipe.split
     output.write_record(out, recipe.index, config.num_images, entry, annotations)
@@ -166,8 +213,6 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
     Raises:
         ValueError, FileNotFoundError, FileExistsError: bad input (nothing is written then).
     """
-    if config.stereo:
-        raise ValueError("--stereo: stereo rendering is not available yet (issue 3); run without --stereo")
     if workers < 1:
         raise ValueError(f"--workers {workers}: expected an integer >= 1")
     shard = check_shard(shard)
@@ -192,7 +237,7 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
                              "expected the same inputs, config and options, or pass --overwrite")
         output.remove_partial_files(out)
     else:
-        output.write_run_files(out, manifest)
+        output.write_run_files(out, manifest, context.calibration())
 
     shards = manifest["shards"]
     todo = sum(1 for i in output.shard_indices(shards, config.num_images)
@@ -200,9 +245,8 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
     pending = (i for i in output.shard_indices(shards, config.num_images)
                if not output.record_path(out, i, config.num_images).is_file())
     if todo:
-        (out / output.IMAGES_DIR).mkdir(exist_ok=True)
-        if config.save_masks:
-            (out / output.MASKS_DIR).mkdir(exist_ok=True)
+        for folder in output.image_folders(config.save_masks, config.stereo):
+            (out / folder).mkdir(exist_ok=True)
         (out / output.RECORDS_DIR).mkdir(parents=True, exist_ok=True)
         for _ in cli.progress(_run(pending, context, min(workers, todo)), quiet=quiet, total=todo,
                               desc="generate", unit="img"):

@@ -2,7 +2,8 @@
 
 Shards are outputs of the same config and inputs with different ``--shard I/N``; image names
 and annotation ids already are those of the full run, so merging is copying (hard links where
-the file system allows) and re-streaming the COCO files from the records in index order.
+the file system allows) and re-streaming the COCO files from the records in index order
+(``--stereo`` outputs: with their right views, disparities and ``calib.yaml``).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from synthloc import cli
+from synthloc.fileio import read_yaml
 
 from . import output
 
@@ -74,18 +76,22 @@ def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *, overwr
         return claims[0] if claims else None
 
     total = sum(1 for index in range(num_images) if owner(index) is not None)  # checks before writing
+    stereo = bool(reference["config"]["stereo"])
+    calibration = None
+    if stereo:  # the same config gives the same calib.yaml in every shard
+        calibration = read_yaml(folders[0] / output.CALIB_FILE, "calibration of the shard")
     output.prepare_output(out, overwrite=overwrite, resume=False)
-    save_masks = bool(reference["config"]["save_masks"])
     shards = [shard for manifest in manifests for shard in manifest["shards"]]
-    output.write_run_files(out, dict(reference, shards=output.normalise_shards(shards, num_images)))
-    for sub in (output.IMAGES_DIR, output.RECORDS_DIR) + ((output.MASKS_DIR,) if save_masks else ()):
+    output.write_run_files(out, dict(reference, shards=output.normalise_shards(shards, num_images)), calibration)
+    folders_per_image = output.image_folders(bool(reference["config"]["save_masks"]), stereo)
+    for sub in (*folders_per_image, output.RECORDS_DIR):
         (out / sub).mkdir(parents=True, exist_ok=True)
     jobs = ((index, folders[k]) for index in range(num_images) if (k := owner(index)) is not None)
     for index, folder in cli.progress(jobs, quiet=quiet, total=total, desc="merge", unit="img"):
-        name = output.image_stem(index, num_images) + ".png"
-        _link_or_copy(folder / output.IMAGES_DIR / name, out / output.IMAGES_DIR / name)
-        if save_masks:
-            _link_or_copy(folder / output.MASKS_DIR / name, out / output.MASKS_DIR / name)
+        stem = output.image_stem(index, num_images)
+        for sub in folders_per_image:
+            name = stem + (".pfm" if sub == output.DISPARITY_DIR else ".png")
+            _link_or_copy(folder / sub / name, out / sub / name)
         _link_or_copy(output.record_path(folder, index, num_images), output.record_path(out, index, num_images))
     merged = (index for index in range(num_images) if owner(index) is not None)
     records = output.read_records(out, merged, num_images)

@@ -1,6 +1,7 @@
 """The output folder of ``generate`` and ``merge``: layout, run manifest, per-image records.
 
 Layout (SPEC): ``images/<name>.png``, ``masks/<name>.png`` (``--save-masks``),
+``right/<name>.png``, ``disparity/<stem>.pfm`` and ``calib.yaml`` (``--stereo``),
 ``annotations.json``, ``annotations_<split>.json``; plus ``config.yaml`` (the resolved config)
 and ``.synthgen/``: ``manifest.json`` (config, input fingerprint, shards) and
 ``records/<name>.json``, one per finished image (its COCO image entry and annotations),
@@ -27,19 +28,27 @@ from .config import GenerateConfig
 
 IMAGES_DIR = "images"
 MASKS_DIR = "masks"
+RIGHT_DIR = "right"
+DISPARITY_DIR = "disparity"
 STATE_DIR = ".synthgen"
 RECORDS_DIR = f"{STATE_DIR}/records"
 MANIFEST = f"{STATE_DIR}/manifest.json"
 CONFIG_FILE = "config.yaml"
+CALIB_FILE = "calib.yaml"
 ANNOTATIONS = "annotations.json"
 MANIFEST_FORMAT = 1
 # What generate may write (and --overwrite removes); anything else in OUT is left alone.
-OWNED = (IMAGES_DIR, MASKS_DIR, "right", "disparity", STATE_DIR, CONFIG_FILE, "calib.yaml")
+OWNED = (IMAGES_DIR, MASKS_DIR, RIGHT_DIR, DISPARITY_DIR, STATE_DIR, CONFIG_FILE, CALIB_FILE)
 
 
 def image_stem(index: int, num_images: int) -> str:
     """``000123``: the zero-padded index, wide enough for the whole run."""
     return f"{index:0{max(6, len(str(num_images - 1)))}d}"
+
+
+def image_folders(save_masks: bool, stereo: bool) -> tuple[str, ...]:
+    """The folders holding one file per image."""
+    return (IMAGES_DIR,) + ((MASKS_DIR,) if save_masks else ()) + ((RIGHT_DIR, DISPARITY_DIR) if stereo else ())
 
 
 def annotations_name(split: str | None) -> str:
@@ -103,7 +112,7 @@ def remove_owned(out: Path) -> None:
 
 def remove_partial_files(out: Path) -> None:
     """Delete temporary files a killed run left behind (``atomic_path``'s ``.name.*.tmp*``)."""
-    for folder in (IMAGES_DIR, MASKS_DIR, RECORDS_DIR, STATE_DIR, "."):
+    for folder in (*image_folders(True, True), RECORDS_DIR, STATE_DIR, "."):
         directory = out / folder
         if directory.is_dir():
             for path in directory.glob(".*.tmp*"):
@@ -173,10 +182,12 @@ def _dict_differences(a, b, prefix: str) -> list[str]:
     return [] if a == b else [prefix.rstrip(".")]
 
 
-def write_run_files(out: Path, manifest: dict) -> None:
-    """The manifest and the resolved ``config.yaml``."""
+def write_run_files(out: Path, manifest: dict, calibration: dict | None = None) -> None:
+    """The manifest, the resolved ``config.yaml`` and, for ``--stereo``, ``calib.yaml``."""
     write_json_atomic(out / MANIFEST, manifest, indent=1)
     write_yaml_atomic(out / CONFIG_FILE, manifest["config"])
+    if calibration is not None:
+        write_yaml_atomic(out / CALIB_FILE, calibration)
 
 
 # --------------------------------------------------------------------------------- records

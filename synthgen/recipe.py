@@ -6,6 +6,15 @@ each pasted item's source, transform, appearance, blend and position; rendering 
 (``compose.prepare_layer`` + ``compose.render_image``) is a pure function of the recipe and the
 loaded sources. Sampling needs the layers too (placement checks their footprints), so it
 returns them alongside the recipe instead of making the renderer prepare them again.
+
+In camera mode (``placement.mode: camera``, always with ``--stereo``) each item draws a depth
+Z, a real height and width (``size_m``) and the usual rotation, flip, appearance and blend;
+its pixel size is ``f * size / Z`` and its base stands on the ground row of Z
+(``camera.base_edge_row``, which makes Z exact for that row). An item whose top and bottom
+would leave the frame by more than half of ``max_truncation`` is moved farther away. Items
+are then painted far to near by their final Z, each placed at a drawn column. ``--stereo``
+then draws the far plane's depth and the two cameras' differences (``StereoRecipe``), last,
+so that a stereo run's left layout is that of the same config in mono camera mode.
 """
 
 from __future__ import annotations
@@ -17,13 +26,15 @@ from typing import Literal
 
 import numpy as np
 
+from .camera import Rig, base_edge_row
 from .compose import Layer, prepare_layer
-from .config import BLEND_MODES, AppearanceConfig, BlendingConfig, GenerateConfig, PasteConfig
+from .config import BLEND_MODES, AppearanceConfig, BlendingConfig, GenerateConfig, PasteConfig, RealSizeConfig
 from .placement import Occupancy, footprint_box, perspective_factor, place, sample_bottom_row
 from .sources import Cutout, Sources
 from .splits import Pool, split_of
 
 _MAX_FITS = 8  # rounds of shrinking a layer that is too large for the image
+_FARTHER = 1.25  # depth factor of each such round in camera mode
 
 
 @dataclass(frozen=True)
@@ -84,7 +95,8 @@ class LayerRecipe:
 class ItemRecipe:
     """One pasted item: an annotated object (``category_id`` >= 1) or a distractor (0).
 
-    ``x_px, y_px`` is the top-left of the layer array in the (left) image.
+    ``x_px, y_px`` is the top-left of the layer array in the (left) image. Placed by the camera
+    model, an item also has its depth Z and true width in metres (None otherwise).
     """
 
     kind: Literal["object", "distractor"]
@@ -92,11 +104,30 @@ class ItemRecipe:
     layer: LayerRecipe
     x_px: int
     y_px: int
+    depth_m: float | None = None
+    width_m: float | None = None
+
+
+@dataclass(frozen=True)
+class StereoRecipe:
+    """What ``--stereo`` draws beyond the left view: the background's far plane and the
+    differences between the two cameras (see ``config.CameraConfig``)."""
+
+    far_depth_m: float
+    right_gain: float
+    right_blur_sigma: float
+    noise_sigma_left: float
+    noise_sigma_right: float
+    noise_seed: int
 
 
 @dataclass(frozen=True)
 class ImageRecipe:
-    """Everything random about image ``index``; ``items`` are in paint order."""
+    """Everything random about image ``index``; ``items`` are in paint order.
+
+    ``width, height`` is the grid the items are placed on: the image, or with an unrectified
+    ``--stereo`` pair the rectified canvas around it (``synthgen.unrectified``).
+    """
 
     index: int
     width: int
@@ -104,6 +135,7 @@ class ImageRecipe:
     split: str | None
     background: BackgroundRecipe
     items: tuple[ItemRecipe, ...]
+    stereo: StereoRecipe | None = None
 
 
 def image_rng(seed: int, index: int) -> np.random.Generator:
@@ -209,8 +241,131 @@ def _fit(source: Cutout, layer: LayerRecipe, config: GenerateConfig, bottom_row:
     raise AssertionError("unreachable")
 
 
+@dataclass(frozen=True)
+class _CameraDraft:
+    """An item's random choices under the camera model, before its depth is final."""
+
+    kind: Literal["object", "distractor"]
+    category_id: int
+    source: Cutout
+    source_index: int
+    depth_m: float
+    height_m: float
+    width_m: float | None  # None: the width follows the cutout's aspect ratio times ``aspect``
+    aspect: float
+    flip: bool
+    rotation_deg: float
+    appearance: AppearanceRecipe
+    blend: BlendRecipe
+
+
+def _sample_camera_draft(rng: np.random.Generator, kind, category_id: int, source: Cutout, index: int,
+                         paste: PasteConfig, size: RealSizeConfig, config: GenerateConfig) -> _CameraDraft:
+    depth = float(rng.uniform(*config.scene.depth_range_m))
+    height_m = float(rng.uniform(*size.height_range_m))
+    width_m = float(rng.uniform(*size.width_range_m)) if size.width_range_m is not None else None
+    jitter = math.log1p(paste.aspect_jitter)
+    aspect = math.exp(rng.uniform(-jitter, jitter))
+    rotation = float(rng.uniform(-paste.rotation_deg, paste.rotation_deg))
+    flip = bool(rng.random() < paste.flip_probability)
+    appearance = sample_appearance(rng, config.appearance)
+    blend = sample_blend(rng, config.blending)
+    return _CameraDraft(kind, category_id, source, index, depth, height_m, width_m, aspect, flip, rotation,
+                        appearance, blend)
+
+
+def _camera_layer(draft: _CameraDraft, depth_m: float, rig: Rig) -> tuple[LayerRecipe, float]:
+    """The layer recipe of a draft at depth Z, and the object's true width in metres."""
+    h0, w0 = draft.source.premultiplied_bgra.shape[:2]
+    f = rig.focal_px
+    height_px = f * draft.height_m / depth_m
+    if draft.width_m is not None:  # the cutout's median row width becomes f * W / Z
+        width_px = f * draft.width_m / depth_m * (w0 / draft.source.median_width_px)
+    else:
+        width_px = height_px * (w0 / h0) * draft.aspect
+    layer = LayerRecipe(draft.source_index, max(1, round(width_px)), max(2, round(height_px)), draft.flip,
+                        draft.rotation_deg, draft.appearance, draft.blend)
+    width_m = draft.source.median_width_px * (layer.width_px / w0) * depth_m / f  # of the rounded size
+    return layer, width_m
+
+
+def _fit_camera(draft: _CameraDraft, config: GenerateConfig, rig: Rig):
+    """Depth, base row and layer of a draft, moved farther until at most half of
+    ``max_truncation`` of it leaves the frame at the top and bottom.
+
+    Returns:
+        ``(layer recipe, layer, depth_m, base row, width_m)``, or None when nothing of the
+        cutout is left above the threshold.
+    """
+    t = config.placement.max_truncation
+    depth = draft.depth_m
+    for attempt in range(_MAX_FITS):
+        bottom_row, depth = base_edge_row(rig, depth)
+        layer, width_m = _camera_layer(draft, depth, rig)
+        prepared = prepare_layer(draft.source.pyramid, layer)
+        footprint = prepared.footprint
+        if not footprint.any():
+            return None
+        y = bottom_row - footprint_box(footprint)[1]
+        profile = footprint.sum(axis=1)
+        outside = profile[: max(0, -y)].sum() + profile[max(0, rig.height - y):].sum()
+        if outside <= 0.5 * t * profile.sum() or attempt == _MAX_FITS - 1:
+            return layer, prepared, depth, bottom_row, width_m
+        depth *= _FARTHER  # smaller, and its base nearer the horizon
+    raise AssertionError("unreachable")
+
+
+def _sample_camera_items(rng: np.random.Generator, kinds: list[str], config: GenerateConfig, sources: Sources,
+                         pool: Pool, category_p: np.ndarray, rig: Rig) -> tuple[list[ItemRecipe], list[Layer]]:
+    """The camera model's items (see ``placement.mode: camera``), far to near."""
+    drafts = []
+    for kind in kinds:
+        if kind == "object":
+            category_id = int(rng.choice(len(category_p), p=category_p)) + 1
+            members = pool.cutouts_by_category[category_id - 1]
+            source_index = int(members[rng.integers(len(members))])
+            source, paste = sources.cutouts[source_index], config.objects
+            size = config.objects.size_of(sources.categories[category_id - 1])
+        else:
+            category_id = 0
+            source_index = int(pool.distractors[rng.integers(len(pool.distractors))])
+            source, paste, size = sources.distractors[source_index], config.distractors, config.distractors.size_m
+        drafts.append(_sample_camera_draft(rng, kind, category_id, source, source_index, paste, size, config))
+    fitted = [(draft, fit) for draft in drafts if (fit := _fit_camera(draft, config, rig)) is not None]
+    fitted.sort(key=lambda pair: -pair[1][2])  # far to near by the final depth (stable)
+    occupancy = Occupancy(rig.width, rig.height)
+    items, layers = [], []
+    for draft, (layer, prepared, depth, bottom_row, width_m) in fitted:
+        position = place(rng, prepared.footprint, occupancy, config.placement, bottom_row)
+        if position is None:
+            continue
+        occupancy.add(prepared.footprint, *position)
+        items.append(ItemRecipe(draft.kind, draft.category_id, layer, *position, depth_m=depth, width_m=width_m))
+        layers.append(prepared)
+    return items, layers
+
+
+def sample_stereo(rng: np.random.Generator, config: GenerateConfig) -> StereoRecipe:
+    camera = config.camera
+    return StereoRecipe(
+        far_depth_m=float(rng.uniform(*config.scene.far_depth_range_m)),
+        right_gain=float(rng.uniform(*camera.gain_range)),
+        right_blur_sigma=float(rng.uniform(*camera.blur_sigma_range)),
+        noise_sigma_left=float(rng.uniform(*camera.noise_sigma_range)),
+        noise_sigma_right=float(rng.uniform(*camera.noise_sigma_range)),
+        noise_seed=int(rng.integers(2**63)))
+
+
+def check_category_sizes(sources: Sources, config: GenerateConfig) -> None:
+    """Raises ValueError when ``objects.category_size_m`` names no category."""
+    unknown = sorted(set(config.objects.category_size_m) - set(sources.categories))
+    if unknown:
+        raise ValueError(f"objects.category_size_m names {unknown[0]!r}, which is no category "
+                         f"(categories: {', '.join(sources.categories)})")
+
+
 def sample_recipe(index: int, config: GenerateConfig, sources: Sources, pools: dict[str | None, Pool],
-                  category_p: np.ndarray) -> tuple[ImageRecipe, list[Layer]]:
+                  category_p: np.ndarray, rig: Rig | None = None) -> tuple[ImageRecipe, list[Layer]]:
     """Draw image ``index``'s recipe and prepare its layers.
 
     Args:
@@ -219,12 +374,13 @@ def sample_recipe(index: int, config: GenerateConfig, sources: Sources, pools: d
         sources: loaded inputs.
         pools: the input files each split may use (``splits.make_pools``).
         category_p: ``category_probabilities(sources, config)``.
+        rig: the camera model's grid and geometry; needed (and used) in camera mode only.
 
     Returns:
         ``(recipe, layers)``, layers in the recipe's paint order.
     """
     rng = image_rng(config.seed, index)
-    width, height = config.width, config.height
+    width, height = (rig.width, rig.height) if config.uses_camera else (config.width, config.height)
     split = split_of(index, config.splits.fractions)
     pool = pools[split]
     bg = config.background
@@ -239,6 +395,11 @@ def sample_recipe(index: int, config: GenerateConfig, sources: Sources, pools: d
         n_distractors = int(rng.integers(config.distractors.min_count, config.distractors.max_count + 1))
     kinds = ["object"] * n_objects + ["distractor"] * n_distractors
     kinds = [kinds[i] for i in rng.permutation(len(kinds))]
+    if config.uses_camera:
+        assert rig is not None, "camera mode samples on a rig"
+        items, layers = _sample_camera_items(rng, kinds, config, sources, pool, category_p, rig)
+        stereo = sample_stereo(rng, config) if config.stereo else None
+        return ImageRecipe(index, width, height, split, background, tuple(items), stereo), layers
 
     placement = config.placement
     ground = placement.mode == "ground"

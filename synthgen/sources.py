@@ -10,6 +10,7 @@ scaled just enough to cover the output, by ``BackgroundCache`` in each worker.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 from collections import OrderedDict
@@ -44,6 +45,13 @@ class Cutout:
     def premultiplied_bgra(self) -> np.ndarray:
         """(h, w, 4) uint8, the full-resolution level."""
         return self.pyramid[0]
+
+    @functools.cached_property
+    def median_width_px(self) -> float:
+        """Median width in pixels of the full-resolution level's rows, counting alpha > 0.5 pixels
+        (a trunk's diameter, unmoved by root flare or branches); what a real width scales."""
+        widths = np.count_nonzero(self.pyramid[0][:, :, 3] > 255 * ALPHA_THRESHOLD, axis=1)
+        return float(np.median(widths[widths > 0])) if widths.any() else float(self.pyramid[0].shape[1])
 
 
 @dataclass(frozen=True)

@@ -5,14 +5,16 @@
 #   --num-images, --size WxH, --max-objects (objects.max_count), --seed, --mask-format,
 #   --save-masks, --stereo, --split (splits.fractions).
 # The resolved config is written to OUT/config.yaml and into annotations.json's info block.
-# Sizes are in pixels, fractions in 0..1, angles in degrees.
+# Sizes are in pixels, fractions in 0..1, angles in degrees; names ending in _m are metres.
+# The camera model (placement.mode camera, and always with --stereo) uses the sections camera
+# and scene and the size_m keys; the other modes ignore them.
 
 seed: 0                    # same seed, config and inputs -> byte-identical output
 num_images: 100
 size: [640, 480]           # [width, height] of every image
 mask_format: polygon       # polygon (RLE where a mask has holes) | rle (RLE for every mask)
 save_masks: false          # also write masks/<name>.png: uint16 annotation id per pixel
-stereo: false              # stereo pairs with ground-truth disparity (not available yet)
+stereo: false              # --stereo: right/ views, disparity/*.pfm, calib.yaml, 3D fields (camera placement)
 
 objects:                   # annotated cutouts, foregrounds/<category>/*.png
   min_count: 1             # objects per image, uniform in [min_count, max_count]
@@ -24,6 +26,11 @@ objects:                   # annotated cutouts, foregrounds/<category>/*.png
   aspect_jitter: 0.15      # width x factor in [1/(1+j), 1+j] (log-uniform), on top of the cutout's own
   rotation_deg: 4.0        # uniform in [-r, r]; trunks stand nearly upright
   flip_probability: 0.5    # mirror left-right
+  size_m:                  # camera model: real size; pixels = focal_px * size / depth (replaces height_*)
+    width_range_m: [0.15, 0.6]   # true width (trunk diameter): the cutout's median row width is scaled to it;
+                                 # null: the width follows the cutout's aspect (x aspect_jitter factor)
+    height_range_m: [1.5, 3.5]   # height of the cutout, base to top
+  category_size_m: {}      # per category, e.g. {post: {width_range_m: [0.08, 0.15], height_range_m: [1.0, 1.6]}}
 
 distractors:               # --distractors: pasted like objects (occluding them), never annotated
   min_count: 0
@@ -33,6 +40,9 @@ distractors:               # --distractors: pasted like objects (occluding them)
   aspect_jitter: 0.15
   rotation_deg: 4.0
   flip_probability: 0.5
+  size_m:                  # camera model (tanks, rocks, posts...): keep each cutout's aspect
+    width_range_m: null
+    height_range_m: [0.4, 2.0]
 
 appearance:                # per object, applied to the cutout's colour before blending
   brightness: 0.25         # factor in [1 - v, 1 + v]
@@ -53,13 +63,36 @@ blending:                  # one mode per object, drawn with these relative weig
   motion_length_range: [3, 9]
 
 placement:
-  mode: ground             # ground: the object's base lands in ground_band; uniform: anywhere
+  mode: ground             # ground: the object's base lands in ground_band; uniform: anywhere;
+                           # camera: depth, real size and the ground plane of the camera section decide
+                           # (--stereo: ground becomes camera, uniform is refused)
   ground_band: [0.6, 1.0]  # rows of the base as fractions of the height (> 1: base below the frame)
   perspective: true        # ground mode: objects lower in the frame are larger ...
   perspective_scale: [0.55, 1.0]  # ... by this factor at the band's top and bottom
   max_occlusion: 0.6       # at most this fraction of an earlier object hidden by later ones
   max_truncation: 0.4      # at most this fraction of an object outside the image (clipped, not rejected)
   max_tries: 20            # positions tried before an object that breaks max_occlusion is left out
+
+camera:                    # the virtual rig of the camera model and of --stereo (OUT/calib.yaml)
+  focal_px: null           # focal length in pixels; null: from hfov_deg and the image width
+  hfov_deg: 90.0           # horizontal field of view (when focal_px is null)
+  principal_point: null    # [cx, cy] in pixels, pixel centres at integers; null: the image centre
+  baseline_m: 0.12         # the right camera's distance to the right of the left one
+  height_m: 1.6            # above the (flat) ground
+  pitch_deg: 0.0           # optical axis below the horizontal (negative: looking up)
+  rectified: true          # false (--stereo): write the raw pair (lens distortion, relative rotation) and
+                           # its raw calibration; disparity/ stays on the rectified grid
+  distortion_left: [-0.12, 0.03, 0.0005, -0.0004, 0.0]     # rectified false: k1 k2 p1 p2 k3 of each camera
+  distortion_right: [-0.108, 0.033, -0.0005, -0.0004, 0.0]
+  rotation_deg: [0.6, -1.2, 0.8]  # rectified false: rotation of the right camera (Rodrigues vector)
+  gain_range: [0.97, 1.03]        # --stereo: right view brightness factor
+  blur_sigma_range: [0.0, 0.0]    # --stereo: right view Gaussian blur sigma in px (0 = none)
+  noise_sigma_range: [0.0, 1.0]   # --stereo: sensor noise std (8-bit levels), drawn for each view
+
+scene:                     # depths of the camera model
+  depth_range_m: [2.0, 20.0]      # depth Z of every object and distractor, uniform
+  far_depth_range_m: [40.0, 80.0] # the background above the horizon: a far plane at a depth drawn per image
+  ground: true                    # the background below the horizon is the ground plane (false: far plane)
 
 background:                # scaled to cover the image (never stretched), then cropped at random
   zoom_range: [1.0, 1.5]   # extra zoom into the background

@@ -51,7 +51,7 @@ def test_unknown_keys_and_wrong_types_are_errors(tmp_path):
     with pytest.raises(ValueError, match=r"c.yaml: config.placement: unknown key 'mdoe' \(valid keys: mode,"):
         load_config(GenerateConfig, path)
     path.write_text("placement:\n  mode: sideways\n")
-    with pytest.raises(ValueError, match=r"'sideways' is not accepted \(expected one of 'uniform', 'ground'\)"):
+    with pytest.raises(ValueError, match=r"'sideways' is not accepted \(expected one of 'uniform', 'ground', 'camera'\)"):
         load_config(GenerateConfig, path)
     path.write_text("num_images: many\n")
     with pytest.raises(ValueError, match=r"config.num_images: expected an integer, got 'many'"):

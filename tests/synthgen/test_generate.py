@@ -304,7 +304,6 @@ def test_bad_input_exits_2_with_one_line_naming_it_and_writes_nothing(tmp_path, 
     (["--shard", "one/two"], r"--shard 'one/two': expected I/N with integers"),
     (["--num-images", "0"], r"num_images 0: expected an integer >= 1"),
     (["--workers", "0"], r"--workers 0: expected an integer >= 1"),
-    (["--stereo"], r"--stereo: stereo rendering is not available yet"),
     (["--resume", "--overwrite"], r"--resume and --overwrite"),
 ])
 def test_bad_options_exit_2_naming_the_value(inputs, tmp_path, capsys, extra, message):

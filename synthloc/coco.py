@@ -15,6 +15,7 @@ uses) and ``boxes_xywh`` (COCO). The conversions below are the only ones in the 
 from __future__ import annotations
 
 import json
+import math
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path, PurePosixPath, PureWindowsPath
@@ -133,10 +134,19 @@ def segmentation_to_rles(segmentation: Any, height: int, width: int) -> list[dic
             raise ValueError("RLE 'counts' must be a str, bytes or a list of ints")
         return [{"size": size, "counts": counts}]
     if isinstance(segmentation, Sequence) and not isinstance(segmentation, (str, bytes)):
-        polygons = [list(map(float, p)) for p in segmentation]
+        try:
+            polygons = [np.asarray(p, dtype=np.float64).ravel() for p in segmentation]
+        except (TypeError, ValueError):
+            raise ValueError("polygon segmentation must be lists of numbers [x0, y0, x1, y1, ...]") from None
         for p in polygons:
             if len(p) < 6 or len(p) % 2:
                 raise ValueError(f"polygon with {len(p)} coordinates: need an even number >= 6")
+            if not np.isfinite(p).all():
+                raise ValueError("polygon with a NaN or infinite coordinate")
+        # pycocotools walks every upsampled pixel between vertices: a stray 1e9 would take all
+        # memory. Clipping to a band around the image keeps the rasterised pixels unchanged.
+        limit = 2.0 * max(height, width) + 2.0
+        polygons = [np.clip(p, -limit, limit).tolist() for p in polygons]
         return mask_utils.frPyObjects(polygons, height, width) if polygons else []
     raise ValueError(f"segmentation of type {type(segmentation).__name__}: expected polygons or RLE")
 
@@ -363,6 +373,14 @@ def load_dataset(path: str | os.PathLike) -> dict:
     for ann in data["annotations"]:
         if not isinstance(ann, dict):
             raise ValueError(f"{path}: annotation {str(ann)[:80]} is not an object")
+        bbox = ann.get("bbox")
+        if not (isinstance(bbox, list) and len(bbox) == 4
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                        for v in bbox)):
+            raise ValueError(f"{path}: annotation {ann.get('id')} needs a 'bbox' of 4 finite numbers [x, y, w, h]")
+        area = ann.get("area")
+        if not isinstance(area, (int, float)) or isinstance(area, bool) or not math.isfinite(area):
+            raise ValueError(f"{path}: annotation {ann.get('id')} needs a finite number 'area'")
         if ann.get("image_id") not in image_ids:
             raise ValueError(f"{path}: annotation {ann.get('id')} refers to unknown image {ann.get('image_id')}")
         if ann.get("category_id") not in category_ids:

@@ -12,7 +12,6 @@ import contextlib
 import json
 import os
 import shutil
-import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -150,10 +149,38 @@ def read_image(path: str | os.PathLike, flags: int = cv2.IMREAD_COLOR) -> np.nda
         raise FileNotFoundError(f"image {path} does not exist")
     # imdecode from bytes: works for non-ASCII paths and never prints libpng warnings as errors.
     data = np.fromfile(str(path), dtype=np.uint8)
-    image = cv2.imdecode(data, flags) if data.size else None
+    image = _decode(data, flags) if data.size else None
+    if image is None and flags in _REDUCED_FLAGS:
+        # Reduced decodes fail on images smaller than the reduction: decode them whole.
+        image = _decode(data, _REDUCED_FLAGS[flags])
     if image is None:
         raise ValueError(f"image {path} cannot be decoded: expected a PNG, JPEG, BMP, TIFF or WebP file")
     return image
+
+
+def _decode(data: np.ndarray, flags: int) -> np.ndarray | None:
+    try:
+        return cv2.imdecode(data, flags)
+    except cv2.error:
+        return None
+
+
+_REDUCED_FLAGS = {
+    cv2.IMREAD_REDUCED_COLOR_2: cv2.IMREAD_COLOR, cv2.IMREAD_REDUCED_COLOR_4: cv2.IMREAD_COLOR,
+    cv2.IMREAD_REDUCED_COLOR_8: cv2.IMREAD_COLOR, cv2.IMREAD_REDUCED_GRAYSCALE_2: cv2.IMREAD_GRAYSCALE,
+    cv2.IMREAD_REDUCED_GRAYSCALE_4: cv2.IMREAD_GRAYSCALE, cv2.IMREAD_REDUCED_GRAYSCALE_8: cv2.IMREAD_GRAYSCALE,
+}
+
+
+def image_size(path: str | os.PathLike) -> tuple[int, int]:
+    """(width, height) of an image as ``read_image`` returns it (EXIF orientation applied).
+
+    JPEG photos from phones often carry an EXIF orientation; OpenCV's colour and grayscale
+    reads rotate them upright, ``IMREAD_UNCHANGED`` does not. Every size check of the project
+    uses this function so that annotation sizes and decoded images always agree.
+    """
+    image = read_image(path, cv2.IMREAD_GRAYSCALE)
+    return int(image.shape[1]), int(image.shape[0])
 
 
 def encode_image(path: str | os.PathLike, image: np.ndarray, params: list[int] | None = None) -> bytes:
@@ -180,7 +207,9 @@ def list_images(folder: str | os.PathLike, what: str = "image folder",
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"{what} {folder} does not exist or is not a folder")
-    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in extensions)
+    # Hidden files (macOS "._x.png" resource forks, editors' temp files) are never inputs.
+    files = sorted(p for p in folder.iterdir()
+                   if p.is_file() and p.suffix.lower() in extensions and not p.name.startswith("."))
     if not files:
         raise ValueError(f"{what} {folder} holds no images (expected {', '.join(extensions)} files)")
     return files
@@ -226,21 +255,25 @@ def read_pfm(path: str | os.PathLike) -> np.ndarray:
         raise FileNotFoundError(f"PFM file {path} does not exist")
     raw = path.read_bytes()
     fields, pos = [], 0
+    # Header tokens: kind, width, height, scale, separated by any whitespace.
+    while len(fields) < 4:
+        while pos < len(raw) and raw[pos : pos + 1].isspace():
+            pos += 1
+        end = pos
+        while end < len(raw) and not raw[end : end + 1].isspace():
+            end += 1
+        if end == pos or end == len(raw):
+            raise ValueError(f"{path} is not a PFM file (missing or truncated 'Pf'/'PF' header)")
+        fields.append(raw[pos:end])
+        pos = end
+    pos += 1  # exactly one whitespace byte ends the header
     try:
-        while len(fields) < 4:  # header tokens: kind, width, height, scale (any whitespace)
-            while raw[pos : pos + 1].isspace():
-                pos += 1
-            end = pos
-            while not raw[end : end + 1].isspace():
-                end += 1
-            fields.append(raw[pos:end].decode("ascii"))
-            pos = end
-        pos += 1  # exactly one whitespace byte ends the header
-        kind, width, height, scale = fields[0], int(fields[1]), int(fields[2]), float(fields[3])
-    except (IndexError, ValueError, UnicodeDecodeError):
+        kind = fields[0].decode("ascii")
+        width, height, scale = int(fields[1]), int(fields[2]), float(fields[3])
+    except (ValueError, UnicodeDecodeError):
         raise ValueError(f"{path} is not a PFM file (expected a 'Pf' or 'PF' header)") from None
-    if kind not in ("Pf", "PF") or width <= 0 or height <= 0 or scale == 0:
-        raise ValueError(f"{path} is not a PFM file (header {fields})")
+    if kind not in ("Pf", "PF") or width <= 0 or height <= 0 or scale == 0 or not np.isfinite(scale):
+        raise ValueError(f"{path} is not a PFM file (header {b' '.join(fields).decode('ascii', 'replace')})")
     channels = 3 if kind == "PF" else 1
     dtype = "<f4" if scale < 0 else ">f4"
     count = width * height * channels
@@ -249,8 +282,3 @@ def read_pfm(path: str | os.PathLike) -> np.ndarray:
     data = np.frombuffer(raw, dtype=dtype, count=count, offset=pos).astype(np.float32)
     shape = (height, width, 3) if channels == 3 else (height, width)
     return np.ascontiguousarray(np.flipud(data.reshape(shape)))
-
-
-def eprint(*args: Any) -> None:
-    """Print to stderr (user-facing one-line messages)."""
-    print(*args, file=sys.stderr)

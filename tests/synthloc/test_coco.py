@@ -151,10 +151,29 @@ def test_load_dataset_errors(tmp_path):
     with pytest.raises(ValueError, match="escapes the images folder"):
         coco.load_dataset(path)
     good["images"][0]["file_name"] = "x.png"
-    good["annotations"] = [{"id": 1, "image_id": 2, "category_id": 1}]
+    good["annotations"] = [{"id": 1, "image_id": 2, "category_id": 1, "bbox": [0, 0, 1, 1], "area": 1}]
     path.write_text(json.dumps(good))
     with pytest.raises(ValueError, match="unknown image 2"):
+        coco.load_dataset(path)
+    good["annotations"] = [{"id": 7, "image_id": 1, "category_id": 1, "area": 1}]
+    path.write_text(json.dumps(good))
+    with pytest.raises(ValueError, match="annotation 7 needs a 'bbox' of 4 finite numbers"):
+        coco.load_dataset(path)
+    good["annotations"] = [{"id": 7, "image_id": 1, "category_id": 1, "bbox": [0, 0, 1, 1]}]
+    path.write_text(json.dumps(good))
+    with pytest.raises(ValueError, match="annotation 7 needs a finite number 'area'"):
         coco.load_dataset(path)
     good["annotations"] = []
     path.write_text(json.dumps(good))
     assert coco.annotations_by_image(coco.load_dataset(path)) == {1: []}
+
+
+def test_polygons_with_nan_or_huge_coordinates_are_refused_or_clipped():
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        coco.decode_segmentation([[float("nan"), 1, 5, 1, 5, 5]], 10, 10)
+    with pytest.raises(ValueError, match="lists of numbers"):
+        coco.decode_segmentation([["a", 1, 5, 1, 5, 5]], 10, 10)
+    huge = coco.decode_segmentation([[1e9, 2, 1e9, 6, 2, 6, 2, 2]], 10, 10)
+    expected = np.zeros((10, 10), bool)
+    expected[2:6, 2:] = True
+    assert np.array_equal(huge, expected)

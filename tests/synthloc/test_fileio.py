@@ -90,3 +90,34 @@ def test_atomic_outputs_get_the_usual_permissions(tmp_path):
     with fileio.atomic_dir(tmp_path / "d") as tmp:
         (tmp / "f").write_text("x")
     assert stat.S_IMODE((tmp_path / "d").stat().st_mode) == 0o777 & ~umask
+
+
+def test_pfm_empty_or_truncated_header_is_an_error_not_a_hang(tmp_path):
+    for i, content in enumerate([b"", b"Pf\n3 ", b"Pf\n3 2\n", b"Pf\n3 2\nnan\n" + b"\0" * 24]):
+        path = tmp_path / f"bad{i}.pfm"
+        path.write_bytes(content)
+        with pytest.raises(ValueError, match="not a PFM file"):
+            fileio.read_pfm(path)
+
+
+def test_tiny_images_decode_with_reduced_flags_and_sizes_follow_exif(tmp_path):
+    import cv2
+
+    tiny = np.full((2, 3, 3), 7, np.uint8)
+    fileio.write_image_atomic(tmp_path / "tiny.png", tiny)
+    assert fileio.read_image(tmp_path / "tiny.png", cv2.IMREAD_REDUCED_COLOR_4).shape[:2] in [(2, 3), (1, 1)]
+    assert fileio.image_size(tmp_path / "tiny.png") == (3, 2)
+    # A JPEG whose EXIF says "rotate 90 degrees": its size is the upright one, as read_image gives.
+    jpeg = bytearray(fileio.encode_image("x.jpg", np.zeros((20, 40, 3), np.uint8)))
+    exif = (b"Exif\0\0" + b"MM\0*\0\0\0\x08" + b"\0\x01" + b"\x01\x12\0\x03\0\0\0\x01\0\x06\0\0"
+            + b"\0\0\0\0")
+    segment = b"\xff\xe1" + (len(exif) + 2).to_bytes(2, "big") + exif
+    (tmp_path / "rot.jpg").write_bytes(bytes(jpeg[:2]) + segment + bytes(jpeg[2:]))
+    assert fileio.read_image(tmp_path / "rot.jpg").shape[:2] == (40, 20)
+    assert fileio.image_size(tmp_path / "rot.jpg") == (20, 40)
+
+
+def test_hidden_files_are_not_inputs(tmp_path):
+    (tmp_path / "._a.png").write_bytes(b"junk")
+    (tmp_path / "a.png").write_bytes(b"")
+    assert [p.name for p in fileio.list_images(tmp_path)] == ["a.png"]

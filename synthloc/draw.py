@@ -5,7 +5,8 @@ every overlay in the project looks the same. Pure numpy/OpenCV on BGR uint8 arra
 
 Colours are deterministic: ``palette_bgr(keys)`` maps any integer key (an instance index or a
 category id) onto a well-spread hue by the golden-ratio sequence, so neighbouring keys get
-clearly different colours and the same key always gets the same colour.
+clearly different colours and the same key always gets the same colour. ``colormap_bgr``
+colours scalar maps (a disparity: near = red, far = blue, unknown = black).
 """
 
 from __future__ import annotations
@@ -179,6 +180,34 @@ def draw_instances(
             if text:
                 draw_label(out, str(text), anchor or (0, 0), colour, font_scale=font_scale)
     return out
+
+
+def colormap_bgr(values: np.ndarray, max_value: float | None = None) -> tuple[np.ndarray, float]:
+    """A TURBO colour map of a scalar image (0 = blue, ``max_value`` and above = red; NaN = black).
+
+    Args:
+        values: (H, W) float array, e.g. a disparity in pixels (large = near = red); NaN and
+            inf mark unknown pixels.
+        max_value: value mapped to the top colour; by default the 99th percentile of the finite
+            values (1 when there are none).
+
+    Returns:
+        ((H, W, 3) uint8 BGR image, the ``max_value`` used).
+
+    Raises:
+        ValueError: ``values`` is not two-dimensional.
+    """
+    data = np.asarray(values, np.float32)
+    if data.ndim != 2:
+        raise ValueError(f"values of shape {data.shape}: expected an (H, W) array")
+    known = np.isfinite(data)
+    if max_value is None:
+        max_value = float(np.percentile(data[known], 99)) if known.any() else 1.0
+    top = max(float(max_value), 1e-6)
+    levels = np.clip(np.where(known, data, 0.0) / top * 255.0, 0, 255).astype(np.uint8)
+    colour = cv2.applyColorMap(levels, cv2.COLORMAP_TURBO)
+    colour[~known] = 0
+    return colour, top
 
 
 def image_grid(

@@ -59,15 +59,18 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
     """Yield an empty temporary folder beside ``path``; put it in place of ``path`` on success.
 
-    For outputs that are a whole folder of files (asset sets, cutouts): an interrupted run
-    leaves the previous folder (or none), never a partly written set. A previous folder at
-    ``path`` is replaced, so callers decide beforehand whether that is allowed.
+    For outputs that are a whole folder of files (asset sets, cutouts): an interrupted or failed
+    run leaves the previous folder (or none), never a partly written set, and removes the
+    parent folders it had to create. A previous folder at ``path`` is replaced, so callers
+    decide beforehand whether that is allowed.
     """
     path = Path(path)
+    created = [parent for parent in path.parents if not parent.exists()]  # deepest first
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
-    os.chmod(tmp, 0o777 & ~_UMASK)  # mkdtemp makes 0700
+    tmp = None
     try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+        os.chmod(tmp, 0o777 & ~_UMASK)  # mkdtemp makes 0700
         yield tmp
         if path.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
@@ -77,8 +80,19 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
         else:
             os.replace(tmp, path)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+        _remove_empty(created)
         raise
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """Remove ``folders`` (deepest first) while they are empty; stop at the first that is not."""
+    for folder in folders:
+        try:
+            folder.rmdir()
+        except OSError:
+            return
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
@@ -181,6 +195,20 @@ def image_size(path: str | os.PathLike) -> tuple[int, int]:
     """
     image = read_image(path, cv2.IMREAD_GRAYSCALE)
     return int(image.shape[1]), int(image.shape[0])
+
+
+def orientation_note(path: str | os.PathLike) -> str:
+    """A clause for size-mismatch messages when an EXIF orientation turns the image, else "".
+
+    A size that matches the stored pixels but not the upright image usually means that a tool
+    ignored the orientation (LabelMe, OpenCV and every synthloc command apply it).
+    """
+    upright = image_size(path)
+    stored = read_image(path, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION).shape[1::-1]
+    if upright == tuple(stored):
+        return ""
+    return (f" (its EXIF orientation turns the stored {stored[0]}x{stored[1]} pixels upright to "
+            f"{upright[0]}x{upright[1]}, the size it is read at)")
 
 
 def encode_image(path: str | os.PathLike, image: np.ndarray, params: list[int] | None = None) -> bytes:

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from synthloc.draw import draw_instances, draw_label, image_grid, palette_bgr
+from synthloc.draw import colormap_bgr, draw_instances, draw_label, image_grid, palette_bgr
 
 
 def _scene():
@@ -112,3 +112,19 @@ def test_image_grid_captions_and_errors():
         image_grid(images, 1, (0, 10))
     with pytest.raises(ValueError, match="1 captions for 2 images"):
         image_grid(images, 1, (10, 10), captions=["x"])
+
+
+def test_colormap_spans_turbo_from_blue_to_red_and_blacks_out_unknown_pixels():
+    values = np.tile(np.linspace(0, 10, 101, dtype=np.float32), (4, 1))
+    values[0, 0] = np.nan
+    values[0, 1] = np.inf
+    colours, top = colormap_bgr(values, max_value=10)
+    assert colours.shape == (4, 101, 3) and colours.dtype == np.uint8 and top == 10
+    assert (colours[0, :2] == 0).all()
+    low, high = colours[1, 0].astype(int), colours[1, -1].astype(int)
+    assert low[0] > low[2] and high[2] > high[0]  # far blue(ish), near red
+    _, default_top = colormap_bgr(values)
+    assert default_top == pytest.approx(np.percentile(values[np.isfinite(values)], 99))
+    assert colormap_bgr(np.full((2, 2), np.nan))[1] == 1.0
+    with pytest.raises(ValueError, match=r"values of shape \(2, 2, 3\): expected an \(H, W\) array"):
+        colormap_bgr(np.zeros((2, 2, 3)))

@@ -121,3 +121,24 @@ def test_hidden_files_are_not_inputs(tmp_path):
     (tmp_path / "._a.png").write_bytes(b"junk")
     (tmp_path / "a.png").write_bytes(b"")
     assert [p.name for p in fileio.list_images(tmp_path)] == ["a.png"]
+
+
+def test_failed_atomic_dir_removes_the_parent_folders_it_created(tmp_path):
+    (tmp_path / "kept").mkdir()
+    with pytest.raises(RuntimeError):
+        with fileio.atomic_dir(tmp_path / "kept" / "new" / "deeper" / "set") as tmp:
+            (tmp / "a.png").write_bytes(b"x")
+            raise RuntimeError("render failed")
+    assert [p.name for p in tmp_path.iterdir()] == ["kept"] and not any((tmp_path / "kept").iterdir())
+
+
+def test_orientation_note_only_for_images_whose_exif_turns_them(tmp_path):
+    fileio.write_image_atomic(tmp_path / "plain.jpg", np.zeros((20, 40, 3), np.uint8))
+    assert fileio.orientation_note(tmp_path / "plain.jpg") == ""
+    jpeg = bytearray(fileio.encode_image("x.jpg", np.zeros((20, 40, 3), np.uint8)))
+    exif = (b"Exif\0\0" + b"MM\0*\0\0\0\x08" + b"\0\x01" + b"\x01\x12\0\x03\0\0\0\x01\0\x06\0\0"
+            + b"\0\0\0\0")
+    segment = b"\xff\xe1" + (len(exif) + 2).to_bytes(2, "big") + exif
+    (tmp_path / "rot.jpg").write_bytes(bytes(jpeg[:2]) + segment + bytes(jpeg[2:]))
+    assert fileio.orientation_note(tmp_path / "rot.jpg") == (
+        " (its EXIF orientation turns the stored 40x20 pixels upright to 20x40, the size it is read at)")

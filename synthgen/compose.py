@@ -164,6 +164,22 @@ def noise_field(shape: tuple[int, int, int], seed: int) -> np.ndarray:
     return _noise_tile()[y:y + h, x:x + w]
 
 
+def tiled_noise(shape: tuple[int, int, int], seed: int | list[int], block_px: int = _NOISE_TILE_PX // 2) -> np.ndarray:
+    """(h, w, 3) float32 unit Gaussian noise of any size, determined by ``seed``: blocks of
+    ``block_px`` squared, each a window of the noise tile at its own seed-given offset (for
+    whole-image sensor noise, where fresh normals would cost 0.15 s per 2-Mpixel image)."""
+    h, w = shape[:2]
+    rng = np.random.default_rng(seed)
+    tile = _noise_tile()
+    out = np.empty((h, w, 3), np.float32)
+    for y0 in range(0, h, block_px):
+        for x0 in range(0, w, block_px):
+            bh, bw = min(block_px, h - y0), min(block_px, w - x0)
+            y, x = (int(v) for v in rng.integers(0, (_NOISE_TILE_PX - bh + 1, _NOISE_TILE_PX - bw + 1)))
+            out[y0:y0 + bh, x0:x0 + bw] = tile[y:y + bh, x:x + bw]
+    return out
+
+
 def apply_appearance(colour: np.ndarray, alpha: np.ndarray, recipe: AppearanceRecipe) -> np.ndarray:
     """Colour jitter, blur and noise of a layer's straight colour.
 

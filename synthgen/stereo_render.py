@@ -31,7 +31,7 @@ import numpy as np
 
 from .annotate import layer_shares
 from .camera import Rig
-from .compose import Layer, render_image
+from .compose import Layer, render_image, tiled_noise
 from .config import ALPHA_THRESHOLD
 from .recipe import ImageRecipe, StereoRecipe
 
@@ -186,7 +186,8 @@ def camera_differences(left_bgr: np.ndarray, right_bgr: np.ndarray, stereo: Ster
         stereo: gain, blur sigma (px), noise std per view (8-bit levels) and the noise seed.
 
     Returns:
-        The two (H, W, 3) uint8 views (the inputs themselves where nothing changes).
+        The two (H, W, 3) uint8 views (rounded and saturated; the inputs themselves where
+        nothing changes).
     """
     out = []
     for k, (image, gain, blur, noise) in enumerate((
@@ -194,11 +195,10 @@ def camera_differences(left_bgr: np.ndarray, right_bgr: np.ndarray, stereo: Ster
             (right_bgr, stereo.right_gain, stereo.right_blur_sigma, stereo.noise_sigma_right))):
         if blur > 0:
             image = cv2.GaussianBlur(image, (0, 0), blur)
-        if gain != 1.0 or noise > 0:
-            values = image.astype(np.float32) * np.float32(gain)
-            if noise > 0:
-                rng = np.random.default_rng([stereo.noise_seed, k])
-                values += rng.standard_normal(image.shape, dtype=np.float32) * np.float32(noise)
-            image = np.clip(values + 0.5, 0, 255).astype(np.uint8)
+        if noise > 0:
+            field = tiled_noise(image.shape, [stereo.noise_seed, k])
+            image = cv2.addWeighted(image, gain, field, noise, 0.0, dtype=cv2.CV_8U)
+        elif gain != 1.0:
+            image = cv2.convertScaleAbs(image, alpha=gain)
         out.append(image)
     return out[0], out[1]

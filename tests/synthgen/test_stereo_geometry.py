@@ -13,10 +13,10 @@ from synthgen.camera import Rig, base_edge_row, rig_from_config
 from synthgen.compose import Layer, paste
 from synthgen.config import CameraConfig, GenerateConfig
 from synthgen.placement import base_point, footprint_box
-from synthgen.recipe import category_probabilities, sample_recipe
+from synthgen.recipe import StereoRecipe, category_probabilities, sample_recipe
 from synthgen.sources import Cutout, Sources, premultiply, pyramid
 from synthgen.splits import make_pools
-from synthgen.stereo_render import disparity_map, shift_layer, warp_background
+from synthgen.stereo_render import camera_differences, disparity_map, shift_layer, warp_background
 from synthloc.config import from_dict
 
 
@@ -184,3 +184,20 @@ def test_disparity_is_that_of_the_largest_share():
     d = disparity_map(shares, background, [5.0, 9.0], np.full(4, 1.5, np.float32))
     # columns 0-1: back only; 2: back's 0.7 beats front's 0.3; 3-4: front; 5: back; 6-7: the background
     assert d[0].tolist() == [5.0, 5.0, 5.0, 9.0, 9.0, 5.0, 1.5, 1.5]
+
+
+def test_camera_differences_are_the_right_gain_and_blur_and_each_views_own_noise():
+    image = np.full((300, 600, 3), 100, np.uint8)
+    stereo = StereoRecipe(far_depth_m=50.0, right_gain=1.1, right_blur_sigma=0.0, noise_sigma_left=2.0,
+                          noise_sigma_right=2.0, noise_seed=123)
+    left, right = camera_differences(image, image, stereo)
+    assert abs(left.mean() - 100) < 0.05 and abs(right.mean() - 110) < 0.05
+    assert np.std(left.astype(np.float64)) == pytest.approx(2.0, rel=0.05)
+    assert abs(np.corrcoef(left.ravel().astype(float), right.ravel().astype(float))[0, 1]) < 0.02  # independent
+    assert all(np.array_equal(a, b) for a, b in zip((left, right), camera_differences(image, image, stereo)))
+    quiet = StereoRecipe(50.0, 1.0, 0.0, 0.0, 0.0, 1)
+    assert all(a is image for a in camera_differences(image, image, quiet))
+    edge = np.zeros((20, 20, 3), np.uint8)
+    edge[:, 10:] = 200
+    blurred = camera_differences(edge, edge, StereoRecipe(50.0, 1.0, 1.5, 0.0, 0.0, 1))[1]
+    assert 0 < blurred[10, 9, 0] < 200 and np.array_equal(camera_differences(edge, edge, quiet)[0], edge)

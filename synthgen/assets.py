@@ -35,6 +35,7 @@ DISTRACTOR_KINDS = ("tank", "post", "woodpile", "rock", "bush", "pole")
 BACKGROUND_SIZES = ((1024, 768), (1024, 1024), (1280, 720), (960, 720), (1152, 864),
                     (768, 1024), (1200, 800), (1024, 576))
 DEFAULT_COUNTS = {"trunks": 24, "backgrounds": 12, "distractors": 10}
+FOLDERS = {"trunks": "foregrounds/trunk", "backgrounds": "backgrounds", "distractors": "distractors"}
 
 # Streams of the seed sequence, so that trunk k is the same whatever the other counts are.
 _STREAM = {"trunk": 1, "background": 2, "distractor": 3}
@@ -806,11 +807,14 @@ def asset_set(seed: int = 0, trunks: int = DEFAULT_COUNTS["trunks"],
     """Every asset of the default set as (relative path, image array), in a fixed order.
 
     Paths: ``foregrounds/trunk/trunk_NNN.png`` (BGRA), ``backgrounds/forest_NNN.jpg`` (BGR),
-    ``distractors/<kind>_NNN.png`` (BGRA). Asset k of a kind depends only on ``(seed, k)``.
+    ``distractors/<kind>_NNN.png`` (BGRA), in the ``FOLDERS`` of their kind. Asset k of a kind
+    depends only on ``(seed, k)``.
 
     Raises:
-        ValueError: a negative count.
+        ValueError: a negative seed or count.
     """
+    if int(seed) < 0:
+        raise ValueError(f"seed {seed}: expected an integer >= 0")
     for name, n in (("trunks", trunks), ("backgrounds", backgrounds), ("distractors", distractors)):
         if n < 0:
             raise ValueError(f"number of {name} {n}: expected >= 0")

@@ -37,10 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = cli.add_command(sub, "assets", "write the embedded default assets (trunks, backgrounds, distractors)",
                         EXAMPLES["assets"])
     p.add_argument("--out", required=True, help="folder to write foregrounds/, backgrounds/, distractors/ into")
-    p.add_argument("--seed", type=int, default=0, help="seed of the procedural assets (default 0)")
-    p.add_argument("--num-trunks", type=int, help="trunk cutouts to draw (default 24)")
-    p.add_argument("--num-backgrounds", type=int, help="backgrounds to draw (default 12)")
-    p.add_argument("--num-distractors", type=int, help="distractors to draw (default 10)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the procedural assets, >= 0 (default 0)")
+    p.add_argument("--num-trunks", type=int, help="trunk cutouts to draw (default 24; 0: leave the folder as it is)")
+    p.add_argument("--num-backgrounds", type=int, help="backgrounds to draw (default 12; 0: leave the folder as it is)")
+    p.add_argument("--num-distractors", type=int, help="distractors to draw (default 10; 0: leave the folder as it is)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace DIR/foregrounds/trunk, DIR/backgrounds and DIR/distractors if they hold files")
 
@@ -86,6 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="grid PNG (default OUT/preview.png)")
     p.add_argument("--seed", type=int, default=0, help="which images to pick")
     p.add_argument("--images", help="images folder (default: images/ beside the JSON, else its folder)")
+    p.add_argument("--stereo", action="store_true",
+                   help="a row per image: annotated left view, right view, disparity (a generate --stereo dataset)")
 
     p = cli.add_command(sub, "stats", "counts per category, objects per image, size and visibility",
                         EXAMPLES["stats"])
@@ -120,8 +122,11 @@ def build_parser() -> argparse.ArgumentParser:
         "every non-zero pixel is object. Colour-coded masks: --mask-color picks the object's colour; a mask\n"
         "with several colours and no --mask-color is refused (the message lists its colours). Instance-id\n"
         "PNGs (uint8/uint16): one cutout per non-zero id (--mask-value picks one class id instead).\n"
+        "--mask-color needs colour masks and --mask-value one-channel ones: a mismatch is an error.\n"
         "Binary and colour masks are split into connected pieces, one cutout each (--keep-together keeps\n"
-        "them whole). Outputs: OUT/<photo>_<k>.png, k = 0 for the largest object.\n\n" + p.epilog)
+        "them whole). Photos and masks are read upright (EXIF orientation applied), so a mask must match\n"
+        "the photo as a viewer shows it. Outputs: OUT/<photo>_<k>.png, k = 0 for the largest object.\n\n"
+        + p.epilog)
 
     p = cli.add_command(sub, "labelme2coco", "convert LabelMe JSON annotations to one COCO file",
                         EXAMPLES["labelme2coco"])
@@ -144,30 +149,40 @@ def _assets(args: argparse.Namespace) -> int:
 
     import cv2
 
-    from synthgen.assets import DEFAULT_COUNTS, asset_set
+    from synthgen.assets import DEFAULT_COUNTS, FOLDERS, asset_set
     from synthloc import fileio
 
     out = Path(args.out)
-    folders = ("foregrounds/trunk", "backgrounds", "distractors")
+    if args.seed < 0:
+        raise ValueError(f"--seed {args.seed}: expected an integer >= 0")
+    given = {"trunks": args.num_trunks, "backgrounds": args.num_backgrounds, "distractors": args.num_distractors}
+    counts = {kind: DEFAULT_COUNTS[kind] if n is None else n for kind, n in given.items()}
+    for kind, n in counts.items():
+        if n < 0:
+            raise ValueError(f"--num-{kind} {n}: expected an integer >= 0 (0 leaves DIR/{FOLDERS[kind]} as it is)")
+    # A kind asked 0 times is neither written nor touched: an empty folder would be a set that
+    # generate refuses, and `--num-trunks 0` is how to add backgrounds to one's own cutouts.
+    folders = [FOLDERS[kind] for kind, n in counts.items() if n > 0]
+    if not folders:
+        raise ValueError("--num-trunks, --num-backgrounds and --num-distractors are all 0: expected at least one "
+                         "asset to write")
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"--out {out} is a file: expected a folder to write the assets into")
     taken = [out / f for f in folders if (out / f).is_dir() and any((out / f).iterdir())]
     if taken and not args.overwrite:
         raise FileExistsError(f"{taken[0]} already holds files: pass --overwrite to replace the asset "
                               "folders, or choose another --out")
-    given = {"trunks": args.num_trunks, "backgrounds": args.num_backgrounds, "distractors": args.num_distractors}
-    counts = {kind: DEFAULT_COUNTS[kind] if n is None else n for kind, n in given.items()}
     items = asset_set(args.seed, **counts)
-    # Each folder is staged and put in place at the end: an interrupted run leaves the previous
-    # assets (or nothing), never a partial set.
+    # Each folder is staged and put in place at the end: an interrupted or failed run leaves the
+    # previous assets (or nothing, not even the folders it created), never a partial set.
     with contextlib.ExitStack() as stack:
         staged = {folder: stack.enter_context(fileio.atomic_dir(out / folder)) for folder in folders}
         for rel, image in cli.progress(items, quiet=args.quiet, total=sum(counts.values()), desc="assets"):
             folder, name = rel.rsplit("/", 1)
             params = [cv2.IMWRITE_JPEG_QUALITY, 92] if name.endswith(".jpg") else None
             fileio.write_image_atomic(staged[folder] / name, image, params)
-    print(f"wrote {counts['trunks']} trunk cutouts to {out / folders[0]}, {counts['backgrounds']} backgrounds "
-          f"to {out / folders[1]}, {counts['distractors']} distractors to {out / folders[2]}")
+    print("wrote " + ", ".join(f"{counts[kind]} {kind} to {out / FOLDERS[kind]}" for kind in counts
+                               if counts[kind] > 0))
     return 0
 
 
@@ -207,8 +222,8 @@ def _merge(args: argparse.Namespace) -> int:
 def _validate(args: argparse.Namespace) -> int:
     from synthgen.validate import summary, validate_file
 
-    if args.tolerance < 0:
-        raise ValueError(f"--tolerance {args.tolerance}: expected a number of pixels >= 0")
+    if not 0 <= args.tolerance < float("inf"):  # NaN would pass every comparison
+        raise ValueError(f"--tolerance {args.tolerance}: expected a finite number of pixels >= 0")
     dataset, problems = validate_file(
         args.annotations, args.images, args.tolerance, check_images=not args.skip_images,
         progress=lambda it: cli.progress(it, quiet=args.quiet, desc="images", unit="img"))
@@ -233,6 +248,7 @@ def _preview(args: argparse.Namespace) -> int:
     if out.suffix.lower() not in (".png", ".jpg", ".jpeg"):
         raise ValueError(f"--out {out}: expected a .png or .jpg file name")
     grid = preview_grid(coco.load_dataset(path), path, num=args.num, seed=args.seed, images_dir=args.images,
+                        stereo=args.stereo,
                         progress=lambda it: cli.progress(it, quiet=args.quiet, desc="preview", unit="img"))
     fileio.write_image_atomic(out, grid)
     print(f"wrote {out} ({grid.shape[1]}x{grid.shape[0]})")
@@ -268,6 +284,13 @@ def _cutouts(args: argparse.Namespace) -> int:
                             mask_value=args.mask_value, keep_together=args.keep_together, min_area_px=args.min_area,
                             margin_px=args.margin, feather_px=args.feather)
     if args.coco:
+        masks_only = [flag for flag, given in (("--mask-mode", args.mask_mode != "auto"),
+                                               ("--mask-color", args.mask_color is not None),
+                                               ("--mask-value", args.mask_value is not None),
+                                               ("--keep-together", args.keep_together)) if given]
+        if masks_only:
+            raise ValueError(f"{', '.join(masks_only)} applies to --masks only: with --coco, each annotation is one "
+                             "object and --category chooses them")
         if not Path(args.images).is_dir():
             raise FileNotFoundError(f"--images folder {args.images} does not exist or is not a folder")
         items = cutouts_from_coco(args.coco, args.images, args.category, options)
@@ -275,6 +298,9 @@ def _cutouts(args: argparse.Namespace) -> int:
         if args.category:
             raise ValueError("--category applies to --coco only: with --masks, choose objects with --mask-color "
                              "or --mask-value")
+        if Path(args.images).resolve() == Path(args.masks).resolve():
+            raise ValueError(f"--images and --masks are the same folder {args.images}: expected the masks in a "
+                             "folder of their own (named like the photos)")
         items = cutouts_from_masks(args.images, args.masks, options)
     written: set[str] = set()
     with fileio.atomic_dir(out) as staged:  # all cutouts or none, never a partial folder

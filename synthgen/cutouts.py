@@ -22,6 +22,7 @@ ramp of ``feather_px`` pixels inside its edge (no background colour bleeds in), 
 from __future__ import annotations
 
 import logging
+import math
 import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -30,12 +31,15 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from synthgen.validate import read_dataset_image
+from synthgen.validate import decode_checked, read_dataset_image
 from synthloc import coco, fileio
 
 log = logging.getLogger(__name__)
 
 MASK_MODES = ("auto", "binary", "color", "instance")
+# Masks keep their depth (uint16 ids) and channels, and turn with their EXIF orientation as the
+# photos do (IMREAD_UNCHANGED would ignore it); an alpha channel is dropped, as masks never need it.
+MASK_READ_FLAGS = cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR
 
 
 @dataclass(frozen=True)
@@ -55,9 +59,18 @@ class CutoutOptions:
             raise ValueError(f"--mask-mode {self.mode!r}: expected one of {', '.join(MASK_MODES)}")
         if self.mask_color_rgb is not None and self.mask_value is not None:
             raise ValueError("--mask-color and --mask-value: expected at most one of them")
-        if self.min_area_px < 1 or self.margin_px < 0 or self.feather_px < 0:
-            raise ValueError(f"--min-area {self.min_area_px}, --margin {self.margin_px}, --feather "
-                             f"{self.feather_px}: expected min-area >= 1, margin >= 0, feather >= 0")
+        if self.mask_color_rgb is not None and self.mode in ("binary", "instance"):
+            raise ValueError(f"--mask-color picks a colour of a colour-coded mask: expected --mask-mode auto or "
+                             f"color with it, not {self.mode}")
+        if self.mask_value is not None and (self.mode == "color" or self.mask_value < 0):
+            raise ValueError(f"--mask-value {self.mask_value} with --mask-mode {self.mode}: expected a value >= 0 "
+                             "of a gray or instance-id mask (--mask-mode auto, binary or instance)")
+        if self.min_area_px < 1:
+            raise ValueError(f"--min-area {self.min_area_px}: expected a number of pixels >= 1")
+        if self.margin_px < 0:
+            raise ValueError(f"--margin {self.margin_px}: expected a number of pixels >= 0")
+        if not (math.isfinite(self.feather_px) and self.feather_px >= 0):
+            raise ValueError(f"--feather {self.feather_px}: expected a number of pixels >= 0")
 
 
 def parse_color(text: str) -> tuple[int, int, int]:
@@ -92,7 +105,8 @@ def object_masks(mask_image: np.ndarray, options: CutoutOptions = CutoutOptions(
     """The objects of one mask image, largest first.
 
     Args:
-        mask_image: (H, W) uint8/uint16 or (H, W, 3|4) uint8 BGR(A) mask as read unchanged.
+        mask_image: (H, W) uint8/uint16 or (H, W, 3|4) uint8 BGR(A) mask as read with
+            ``MASK_READ_FLAGS`` (alpha is ignored).
         options: the mask mode and selection.
         what: the mask's name for error messages (its path).
 
@@ -100,17 +114,24 @@ def object_masks(mask_image: np.ndarray, options: CutoutOptions = CutoutOptions(
         (H, W) bool masks, one per object, each at least ``min_area_px`` pixels.
 
     Raises:
-        ValueError: the mask cannot be read in the requested mode, or a colour mask holds
+        ValueError: the mask cannot be read in the requested mode, ``mask_color`` is given for
+            a one-channel mask or ``mask_value`` for a colour one, or a colour mask holds
             several colours and no ``mask_color`` says which is the object.
     """
     image = np.asarray(mask_image)
     if image.ndim == 3 and image.shape[2] == 4:
         image = image[..., :3]
-    if image.ndim == 3 and image.shape[2] == 3 and (image == image[..., :1]).all():
-        image = image[..., 0]  # a colour file holding a gray mask
     if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] != 3):
         raise ValueError(f"{what}: mask of shape {image.shape}: expected a gray, instance-id or colour image")
+    if options.mask_color_rgb is not None and image.ndim != 3:
+        raise ValueError(f"{what}: --mask-color needs a colour mask, this one has one channel (gray or instance "
+                         "ids): use --mask-value N to take the pixels of one value")
     mode = options.mode
+    if image.ndim == 3 and mode != "color" and options.mask_color_rgb is None and (image == image[..., :1]).all():
+        image = image[..., 0]  # a colour file holding a gray mask
+    if options.mask_value is not None and image.ndim == 3:
+        raise ValueError(f"{what}: --mask-value needs a one-channel (gray or instance-id) mask, this one is "
+                         "colour-coded: use --mask-color R,G,B to take the pixels of one colour")
     if mode == "auto":
         if image.ndim == 3:
             mode = "color"
@@ -191,7 +212,7 @@ def make_cutout(photo_bgr: np.ndarray, mask: np.ndarray, margin_px: int = 4, fea
     if feather_px > 0:
         # Distance to the nearest background pixel; the photo's edge does not count as one
         # (the object continues beyond it), hence the replicated border.
-        pad = int(np.ceil(feather_px)) + 1
+        pad = int(min(np.ceil(feather_px), sum(crop.shape))) + 1  # deeper than any distance in the crop
         padded = cv2.copyMakeBorder(crop, pad, pad, pad, pad, cv2.BORDER_REPLICATE)
         inside = cv2.distanceTransform(padded, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)[pad:-pad, pad:-pad]
         alpha = np.clip(inside / (feather_px + 1.0), 0.0, 1.0)
@@ -235,16 +256,26 @@ def cutouts_from_masks(images_dir: str | os.PathLike, masks_dir: str | os.PathLi
     if missing:
         log.warning("%d photos have no mask in %s and are skipped: %s", len(missing), masks_dir,
                     ", ".join(missing[:5]) + (" ..." if len(missing) > 5 else ""))
+    empty, made = [], 0
     for photo_path, mask_path in pairs:
         if mask_path is None:
             continue
         photo = fileio.read_image(photo_path)
-        mask_image = fileio.read_image(mask_path, cv2.IMREAD_UNCHANGED)
+        mask_image = fileio.read_image(mask_path, MASK_READ_FLAGS)
         if mask_image.shape[:2] != photo.shape[:2]:
-            raise ValueError(f"mask {mask_path} is {mask_image.shape[1]}x{mask_image.shape[0]} but photo "
-                             f"{photo_path} is {photo.shape[1]}x{photo.shape[0]}: expected the same size")
-        for k, mask in enumerate(object_masks(mask_image, options, what=str(mask_path))):
+            raise ValueError(f"mask {mask_path} is {mask_image.shape[1]}x{mask_image.shape[0]}"
+                             f"{fileio.orientation_note(mask_path)} but photo {photo_path} is "
+                             f"{photo.shape[1]}x{photo.shape[0]}{fileio.orientation_note(photo_path)}: expected "
+                             "the same size")
+        objects = object_masks(mask_image, options, what=str(mask_path))
+        if not objects:
+            empty.append(mask_path.name)
+        for k, mask in enumerate(objects):
+            made += 1
             yield f"{photo_path.stem}_{k}.png", make_cutout(photo, mask, options.margin_px, options.feather_px)
+    if empty and made:  # with no cutout at all, the caller's error says it once
+        log.warning("%d masks hold no object of at least %d px with these options: %s", len(empty),
+                    options.min_area_px, ", ".join(empty[:5]) + (" ..." if len(empty) > 5 else ""))
 
 
 def cutouts_from_coco(coco_path: str | os.PathLike, images_dir: str | os.PathLike | None = None,
@@ -279,7 +310,7 @@ def cutouts_from_coco(coco_path: str | os.PathLike, images_dir: str | os.PathLik
         masks = []
         for ann in anns:
             try:
-                mask = coco.decode_segmentation(ann["segmentation"], image["height"], image["width"])
+                mask = decode_checked(ann["segmentation"], image["height"], image["width"])
             except (ValueError, KeyError, TypeError) as e:
                 raise ValueError(f"{coco_path}: annotation {ann.get('id')}: unusable segmentation ({e})") from None
             if np.count_nonzero(mask) >= options.min_area_px:

@@ -193,11 +193,12 @@ def convert_folder(labelme_dir: str | os.PathLike, out_path: str | os.PathLike |
         image_path = (path.parent / data["imagePath"].replace("\\", "/")).resolve()
         if not image_path.is_file():
             raise FileNotFoundError(f"{path}: imagePath {data['imagePath']!r} -> {image_path} does not exist")
-        height, width = fileio.read_image(image_path, cv2.IMREAD_UNCHANGED).shape[:2]
+        width, height = fileio.image_size(image_path)  # upright, as LabelMe shows it and detect reads it
         stated = (data.get("imageHeight"), data.get("imageWidth"))
         if stated != (None, None) and stated != (height, width):
-            raise ValueError(f"{path}: imageHeight/imageWidth {stated[0]}x{stated[1]} differ from {image_path} "
-                             f"({height}x{width})")
+            raise ValueError(f"{path}: imageWidth x imageHeight {stated[1]}x{stated[0]} differs from {image_path}, "
+                             f"which is {width}x{height}{fileio.orientation_note(image_path)}: expected the "
+                             "size of the image the shapes were drawn on")
         records.append((path, image_path, height, width, instances(data["shapes"], height, width, str(path))))
 
     root = Path(images_root).resolve() if images_root is not None else Path(

@@ -10,6 +10,7 @@ Histograms are ``{"bins": [e0, e1, ...], "counts": [...]}`` with count k for ``e
   <= medium < 96² <= large, the split COCOeval's APs/APm/APl use).
 - ``visible_fraction`` and ``occluded_fraction`` histograms, ``truncated`` and ``occluded``
   counts (``occluded_fraction`` > 0), when the annotations carry these synthgen fields.
+- ``depth_m`` and ``width_m`` histograms (metres) of stereo datasets (``generate --stereo``).
 """
 
 from __future__ import annotations
@@ -21,6 +22,15 @@ import numpy as np
 AREA_BINS_PX = (0, 64, 256, 1024, 4096, 16384, 65536, 262144, float("inf"))
 HEIGHT_BINS_PX = (0, 16, 32, 64, 128, 256, 512, 1024, float("inf"))
 FRACTION_BINS = tuple(round(0.1 * k, 1) for k in range(11))
+DEPTH_BINS_M = (0, 2, 5, 10, 15, 20, 30, 50, float("inf"))  # holds eval-localization's 0/5/10/20 m edges
+WIDTH_BINS_M = (0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0, float("inf"))
+# Optional per-annotation fields with a histogram: key -> (bins, title in the text report, unit).
+FIELD_HISTOGRAMS = {
+    "visible_fraction": (FRACTION_BINS, "visible fraction", ""),
+    "occluded_fraction": (FRACTION_BINS, "occluded fraction", ""),
+    "depth_m": (DEPTH_BINS_M, "depth (stereo, m)", " m"),
+    "width_m": (WIDTH_BINS_M, "true width (stereo, m)", " m"),
+}
 COCO_SMALL_PX, COCO_MEDIUM_PX = 32 ** 2, 96 ** 2
 
 
@@ -76,10 +86,11 @@ def dataset_stats(dataset: Mapping) -> dict:
                       "medium": sum(COCO_SMALL_PX <= a < COCO_MEDIUM_PX for a in areas),
                       "large": sum(a >= COCO_MEDIUM_PX for a in areas)},
     }
-    for key in ("visible_fraction", "occluded_fraction"):
-        values = [float(a[key]) for a in annotations if isinstance(a.get(key), (int, float))]
+    for key, (bins, _, _) in FIELD_HISTOGRAMS.items():
+        values = [float(a[key]) for a in annotations
+                  if isinstance(a.get(key), (int, float)) and not isinstance(a[key], bool)]
         if values:
-            stats[key] = {**histogram(values, FRACTION_BINS), **_summary(values)}
+            stats[key] = {**histogram(values, bins), **_summary(values)}
     if any("truncated" in a for a in annotations):
         stats["truncated"] = sum(1 for a in annotations if a.get("truncated") is True)
     if any("occluded_fraction" in a for a in annotations):
@@ -140,10 +151,10 @@ def format_stats(stats: Mapping, title: str = "") -> str:
     lines.append(f"  COCO sizes: small {size['small']}, medium {size['medium']}, large {size['large']}")
     lines.append("")
     lines += _histogram_lines("object height (box, px)", stats["height_px"])
-    for key, title_text in (("visible_fraction", "visible fraction"), ("occluded_fraction", "occluded fraction")):
+    for key, (_, title_text, unit) in FIELD_HISTOGRAMS.items():
         if key in stats:
             lines.append("")
-            lines += _histogram_lines(title_text, stats[key])
+            lines += _histogram_lines(title_text, stats[key], unit)
     extra = []
     if "truncated" in stats:
         extra.append(f"truncated {stats['truncated']} ({_percent(stats['truncated'], n_ann)})")

@@ -11,8 +11,11 @@ well-formed segmentation (polygons with an even number >= 6 of finite coordinate
 image, compressed or uncompressed RLE of the image's size whose runs add up to height x width);
 ``bbox`` inside the image and equal to the tight box of the rasterised mask; ``area`` equal to
 its pixel count; ``iscrowd`` 0/1; the extra fields' ranges (``visible_fraction``,
-``occluded_fraction`` in 0..1, ``truncated`` boolean); referenced image files that exist,
-decode, and have the recorded size.
+``occluded_fraction`` in 0..1, ``truncated`` boolean; stereo ``depth_m`` and ``width_m`` > 0,
+``location_3d`` and ``base_3d`` three numbers in front of the camera, ``depth_m`` the Z of
+``location_3d``); referenced image files that exist, decode, and have the recorded size, and
+for stereo records the right view and the disparity PFM (``right/`` and ``disparity/`` beside
+``images/``), of the image's size.
 """
 
 from __future__ import annotations
@@ -28,6 +31,9 @@ import numpy as np
 from synthloc import coco, fileio
 
 FRACTION_FIELDS = ("visible_fraction", "occluded_fraction")
+# Stereo image fields and the folder beside images/ their files live in (synthgen generate --stereo).
+STEREO_FOLDERS = {"right_file_name": "right", "disparity_file_name": "disparity"}
+POINT_FIELDS = ("location_3d", "base_3d")
 
 
 def _is_int(value: Any) -> bool:
@@ -72,29 +78,51 @@ def rle_run_lengths(counts: str | bytes) -> list[int]:
     return runs
 
 
+def rle_problem(segmentation: Mapping, height: int, width: int) -> str | None:
+    """Why an RLE segmentation (compressed or not) is malformed for an image of height x width, or None."""
+    size = segmentation.get("size")
+    counts = segmentation.get("counts")
+    if not (isinstance(size, Sequence) and len(size) == 2 and all(_is_int(v) for v in size)):
+        return f"RLE 'size' {size!r}: expected [height, width]"
+    if list(size) != [height, width]:
+        return f"RLE size {list(size)} does not match the image's [height, width] [{height}, {width}]"
+    if isinstance(counts, list):
+        if not all(_is_int(c) and c >= 0 for c in counts):
+            return "uncompressed RLE 'counts' must be non-negative integers"
+        runs = counts
+    elif isinstance(counts, (str, bytes)):
+        try:
+            runs = rle_run_lengths(counts)
+        except ValueError as e:
+            return f"RLE counts are corrupt: {e}"
+    else:
+        return f"RLE 'counts' of type {type(counts).__name__}: expected a str or a list of ints"
+    if sum(runs) != height * width:
+        return f"RLE runs cover {sum(runs)} pixels, the image has {height} x {width} = {height * width}"
+    return None
+
+
+def decode_checked(segmentation: Any, height: int, width: int) -> np.ndarray:
+    """``synthloc.coco.decode_segmentation`` that refuses corrupt RLE instead of drawing garbage.
+
+    Returns:
+        (height, width) bool mask.
+
+    Raises:
+        ValueError: a malformed segmentation (RLE whose runs do not cover the image, corrupt
+            counts, a size other than the image's, bad polygons).
+    """
+    if isinstance(segmentation, Mapping):
+        problem = rle_problem(segmentation, height, width)
+        if problem:
+            raise ValueError(problem)
+    return coco.decode_segmentation(segmentation, height, width)
+
+
 def _segmentation_problem(segmentation: Any, height: int, width: int, tolerance_px: float) -> str | None:
     """Why a segmentation is malformed for an image of height x width, or None."""
     if isinstance(segmentation, Mapping):
-        size = segmentation.get("size")
-        counts = segmentation.get("counts")
-        if not (isinstance(size, Sequence) and len(size) == 2 and all(_is_int(v) for v in size)):
-            return f"RLE 'size' {size!r}: expected [height, width]"
-        if list(size) != [height, width]:
-            return f"RLE size {list(size)} does not match the image's [height, width] [{height}, {width}]"
-        if isinstance(counts, list):
-            if not all(_is_int(c) and c >= 0 for c in counts):
-                return "uncompressed RLE 'counts' must be non-negative integers"
-            runs = counts
-        elif isinstance(counts, (str, bytes)):
-            try:
-                runs = rle_run_lengths(counts)
-            except ValueError as e:
-                return f"RLE counts are corrupt: {e}"
-        else:
-            return f"RLE 'counts' of type {type(counts).__name__}: expected a str or a list of ints"
-        if sum(runs) != height * width:
-            return f"RLE runs cover {sum(runs)} pixels, the image has {height} x {width} = {height * width}"
-        return None
+        return rle_problem(segmentation, height, width)
     if isinstance(segmentation, Sequence) and not isinstance(segmentation, (str, bytes)):
         if not segmentation:
             return "empty segmentation (no polygon)"
@@ -168,6 +196,7 @@ def check_dataset(dataset: Any, tolerance_px: float = 0.0) -> list[str]:
             file_names[file_name] = image.get("id")
         except ValueError as e:
             problems.append(f"{where}: {e}")
+        problems.extend(f"{where}: {p}" for p in _stereo_name_problems(image))
         if id_ok and size_ok:
             images[image["id"]] = (height, width)
 
@@ -210,6 +239,22 @@ def _check_record(kind: str, k: int, record: Any, seen: set[int], problems: list
     return where, True
 
 
+def _stereo_name_problem(key: str, file_name: Any) -> str | None:
+    """Why a ``right_file_name``/``disparity_file_name`` value is unusable, or None."""
+    try:
+        coco.check_file_name(file_name)
+    except ValueError:
+        return f"{key} {file_name!r}: expected a relative path inside {STEREO_FOLDERS[key]}/ without '..'"
+    if key == "disparity_file_name" and not file_name.lower().endswith(".pfm"):
+        return f"{key} {file_name!r}: expected a .pfm file"
+    return None
+
+
+def _stereo_name_problems(image: Mapping) -> Iterable[str]:
+    return [problem for key in STEREO_FOLDERS if key in image
+            for problem in [_stereo_name_problem(key, image[key])] if problem]
+
+
 def _fields_problems(ann: Mapping) -> Iterable[str]:
     if ann.get("iscrowd", 0) not in (0, 1) or isinstance(ann.get("iscrowd"), bool):
         yield f"iscrowd {ann.get('iscrowd')!r}: expected 0 or 1"
@@ -218,6 +263,21 @@ def _fields_problems(ann: Mapping) -> Iterable[str]:
             yield f"{key} {ann[key]!r}: expected a number in 0..1"
     if "truncated" in ann and not isinstance(ann["truncated"], bool):
         yield f"truncated {ann['truncated']!r}: expected true or false"
+    bad = set()
+    for key in ("depth_m", "width_m"):
+        if key in ann and not (_is_number(ann[key]) and ann[key] > 0):
+            bad.add(key)
+            yield f"{key} {ann[key]!r}: expected a number of metres > 0"
+    for key in POINT_FIELDS:
+        point = ann.get(key)
+        if key in ann and not (isinstance(point, Sequence) and len(point) == 3 and all(map(_is_number, point))
+                               and point[2] > 0):
+            bad.add(key)
+            yield f"{key} {point!r}: expected [X, Y, Z] in metres with Z > 0 (in front of the camera)"
+    if "depth_m" in ann and "location_3d" in ann and not bad & {"depth_m", "location_3d"}:
+        depth, z = ann["depth_m"], ann["location_3d"][2]
+        if abs(z - depth) > 1e-3 * max(1.0, depth):
+            yield f"depth_m {depth} differs from the Z of location_3d {z}: expected the same depth"
 
 
 def _mask_problems(ann: Mapping, height: int, width: int, tolerance_px: float) -> Iterable[str]:
@@ -278,17 +338,63 @@ def read_dataset_image(annotations_path: str | os.PathLike, image: Mapping,
     path = coco.resolve_image_path(annotations_path, image.get("file_name"), images_dir)
     pixels = fileio.read_image(path)
     if pixels.shape[:2] != (image.get("height"), image.get("width")):
-        raise ValueError(f"image {path} is {pixels.shape[1]}x{pixels.shape[0]} but {annotations_path} says "
-                         f"{image.get('width')}x{image.get('height')}")
+        raise ValueError(f"image {path} is {pixels.shape[1]}x{pixels.shape[0]}{fileio.orientation_note(path)} "
+                         f"but {annotations_path} says {image.get('width')}x{image.get('height')}")
     return pixels
+
+
+def resolve_stereo_path(annotations_path: str | os.PathLike, key: str, file_name: str,
+                        images_dir: str | os.PathLike | None = None) -> Path:
+    """Where the right view or disparity of a stereo image record lives.
+
+    ``right_file_name`` resolves in ``right/`` and ``disparity_file_name`` in ``disparity/``,
+    folders beside ``images/`` as ``synthgen generate --stereo`` writes them: beside
+    ``images_dir`` when given, else beside the annotations file.
+
+    Raises:
+        ValueError: the name escapes its folder (or a disparity name is not a .pfm).
+        FileNotFoundError: no candidate exists (the message lists where it looked).
+    """
+    problem = _stereo_name_problem(key, file_name)
+    if problem:
+        raise ValueError(problem)
+    roots = ([Path(images_dir).parent] if images_dir is not None else []) + [Path(annotations_path).parent]
+    candidates = list(dict.fromkeys(root / STEREO_FOLDERS[key] / file_name for root in roots))
+    for candidate in candidates:
+        if candidate.is_file():
+            return candidate
+    raise FileNotFoundError(f"{key} {file_name!r} of {annotations_path} not found (looked at "
+                            f"{', '.join(map(str, candidates))})")
+
+
+def _stereo_file_problem(annotations_path: str | os.PathLike, image: Mapping, key: str,
+                         images_dir: str | os.PathLike | None) -> str | None:
+    """Why the right view or disparity file of an image record is unusable, or None (an unusable
+    name is left to ``check_dataset``)."""
+    if _stereo_name_problem(key, image[key]):
+        return None
+    try:
+        path = resolve_stereo_path(annotations_path, key, image[key], images_dir)
+        if key == "right_file_name":
+            shape = fileio.read_image(path).shape[:2]
+        else:
+            shape = fileio.read_pfm(path).shape
+    except (ValueError, FileNotFoundError) as e:
+        return str(e)
+    if shape != (image.get("height"), image.get("width")):
+        size = f"{shape[1]}x{shape[0]}" if len(shape) == 2 else f"of shape {shape} (3 channels)"
+        return f"{key} {path} is {size} but {annotations_path} says {image.get('width')}x{image.get('height')}"
+    return None
 
 
 def check_image_files(dataset: Mapping, annotations_path: str | os.PathLike,
                       images_dir: str | os.PathLike | None = None,
                       progress: Callable[[Iterable], Iterable] = lambda it: it) -> list[str]:
-    """Problems of the referenced image files: missing, undecodable, or of another size.
+    """Problems of the referenced files: missing, undecodable, or of another size.
 
-    Records with an unusable ``file_name`` are left to ``check_dataset``.
+    Checks each image and, for stereo records, its right view and its disparity PFM (see
+    ``resolve_stereo_path``). Records with an unusable ``file_name`` are left to
+    ``check_dataset``.
     """
     problems = []
     for image in progress(dataset.get("images", [])):
@@ -302,6 +408,10 @@ def check_image_files(dataset: Mapping, annotations_path: str | os.PathLike,
             read_dataset_image(annotations_path, image, images_dir)
         except (ValueError, FileNotFoundError) as e:
             problems.append(f"image {image.get('id')!r}: {e}")
+        for key in STEREO_FOLDERS:
+            problem = _stereo_file_problem(annotations_path, image, key, images_dir) if key in image else None
+            if problem:
+                problems.append(f"image {image.get('id')!r}: {problem}")
     return problems
 
 

@@ -50,3 +50,23 @@ def make_tiny_dataset(root):
 def tiny_coco(tmp_path):
     """Path of a tiny valid COCO file with its images/ folder beside it (see make_tiny_dataset)."""
     return make_tiny_dataset(tmp_path / "data")
+
+
+def exif_rotated_jpeg(path, stored_bgr):
+    """Write ``stored_bgr`` as a JPEG whose EXIF orientation (6) says "turn 90 degrees clockwise".
+
+    A phone photo as stored: OpenCV (and LabelMe) read it upright, (w, h) instead of (h, w).
+    """
+    ok, jpeg = cv2.imencode(".jpg", stored_bgr, [cv2.IMWRITE_JPEG_QUALITY, 100])
+    assert ok
+    exif = (b"Exif\0\0" + b"MM\0*\0\0\0\x08" + b"\0\x01" + b"\x01\x12\0\x03\0\0\0\x01\0\x06\0\0" + b"\0\0\0\0")
+    segment = b"\xff\xe1" + (len(exif) + 2).to_bytes(2, "big") + exif
+    data = jpeg.tobytes()
+    path.write_bytes(data[:2] + segment + data[2:])
+    return path
+
+
+@pytest.fixture
+def rotated_jpeg():
+    """``exif_rotated_jpeg(path, stored_bgr)``: write a JPEG with EXIF orientation 6."""
+    return exif_rotated_jpeg

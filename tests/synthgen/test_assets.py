@@ -1,5 +1,7 @@
 """synthgen assets: procedural trunks, backgrounds and distractors, deterministic per seed."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -111,14 +113,54 @@ def test_cli_refuses_to_replace_assets_without_overwrite(tmp_path, capsys):
     assert (out / "foregrounds/trunk/trunk_000.png").read_bytes() != before
 
 
-def test_cli_bad_out_and_counts(tmp_path, capsys):
+@pytest.mark.parametrize("args, message", [
+    (["--seed", "-1"], r"--seed -1: expected an integer >= 0"),
+    (["--num-trunks", "-2"], r"--num-trunks -2: expected an integer >= 0 \(0 leaves DIR/foregrounds/trunk as it is\)"),
+    (["--num-backgrounds", "-1"], r"--num-backgrounds -1: expected an integer >= 0"),
+    (["--num-trunks", "0", "--num-backgrounds", "0", "--num-distractors", "0"],
+     r"are all 0: expected at least one asset to write"),
+])
+def test_cli_bad_flags_name_the_flag_and_leave_nothing(tmp_path, capsys, args, message):
+    out = tmp_path / "new" / "set"
+    assert main(["assets", "--out", str(out), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(message, err[0]), err
+    assert list(tmp_path.iterdir()) == []  # not even the folders --out names
+    with pytest.raises(ValueError, match="seed -1: expected an integer >= 0"):
+        assets.asset_set(-1)
+
+
+def test_cli_out_is_a_file(tmp_path, capsys):
     file = tmp_path / "file.txt"
     file.write_text("x")
     assert main(["assets", "--out", str(file)]) == 2
     assert "is a file: expected a folder" in capsys.readouterr().err
-    assert main(["assets", "--out", str(tmp_path / "x"), "--num-trunks", "-2"]) == 2
-    assert "number of trunks -2: expected >= 0" in capsys.readouterr().err
-    assert not any((tmp_path / "x").glob("*/*"))
+
+
+def test_a_kind_asked_zero_times_is_neither_written_nor_touched(tmp_path, capsys):
+    out = tmp_path / "set"
+    assert main(["assets", "--out", str(out), "--num-trunks", "1", "--num-backgrounds", "0",
+                 "--num-distractors", "1", "--quiet"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["distractors", "foregrounds"]  # no empty backgrounds/
+    assert "wrote 1 trunks to" in capsys.readouterr().out
+    # Backgrounds for one's own cutouts: the existing trunks stay as they are, no --overwrite needed.
+    trunk = (out / "foregrounds/trunk/trunk_000.png").read_bytes()
+    assert main(["assets", "--out", str(out), "--num-trunks", "0", "--num-backgrounds", "1",
+                 "--num-distractors", "0", "--seed", "4", "--quiet"]) == 0
+    assert (out / "foregrounds/trunk/trunk_000.png").read_bytes() == trunk
+    assert [p.name for p in (out / "backgrounds").iterdir()] == ["forest_000.jpg"]
+
+
+def test_a_failing_asset_leaves_no_folder_behind(tmp_path, monkeypatch, capsys):
+    def broken(recipe):
+        raise ValueError("cannot draw this distractor")
+
+    monkeypatch.setattr(assets, "render_distractor", broken)
+    out = tmp_path / "new" / "set"
+    assert main(["assets", "--out", str(out), "--num-trunks", "1", "--num-backgrounds", "0",
+                 "--num-distractors", "1", "--quiet"]) == 2
+    assert "cannot draw this distractor" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_interrupted_run_leaves_no_partial_set(tmp_path, monkeypatch):
@@ -134,4 +176,9 @@ def test_interrupted_run_leaves_no_partial_set(tmp_path, monkeypatch):
     monkeypatch.setattr(fileio, "write_image_atomic", flaky)
     out = tmp_path / "set"
     assert _run_assets(out) == 130
-    assert [p for p in out.rglob("*") if p.is_file() or p.name != "foregrounds"] == []  # nothing staged remains
+    assert not out.exists()  # nothing staged remains, nor the folders the run created
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    calls.clear()
+    assert _run_assets(out) == 130
+    assert [p.name for p in out.iterdir()] == ["keep.txt"]  # a folder that was there stays

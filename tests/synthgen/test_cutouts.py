@@ -1,5 +1,6 @@
 """synthgen cutouts: RGBA cutouts from photos with binary, colour or instance masks or a COCO file."""
 
+import json
 import re
 
 import cv2
@@ -69,6 +70,31 @@ def test_mask_mode_errors():
         CutoutOptions(mode="fancy")
     with pytest.raises(ValueError, match="--mask-color and --mask-value: expected at most one"):
         CutoutOptions(mask_color_rgb=(1, 2, 3), mask_value=3)
+    with pytest.raises(ValueError, match="--mask-color picks a colour .*: expected --mask-mode auto or color with "
+                                         "it, not binary"):
+        CutoutOptions(mode="binary", mask_color_rgb=(1, 2, 3))
+    with pytest.raises(ValueError, match=r"--mask-value 3 with --mask-mode color: expected a value >= 0 of a gray"):
+        CutoutOptions(mode="color", mask_value=3)
+    for bad, message in (({"min_area_px": 0}, "--min-area 0: expected"), ({"margin_px": -1}, "--margin -1: expected"),
+                         ({"feather_px": float("nan")}, "--feather nan: expected a number of pixels >= 0")):
+        with pytest.raises(ValueError, match=message):
+            CutoutOptions(**bad)
+
+
+def test_a_colour_is_never_silently_ignored_nor_a_value():
+    gray = _two_blobs()
+    with pytest.raises(ValueError, match=r"g.png: --mask-color needs a colour mask, this one has one channel "
+                                         r"\(gray or instance ids\): use --mask-value N"):
+        object_masks(gray, CutoutOptions(mask_color_rgb=(255, 255, 255)), what="g.png")
+    colour = np.zeros((60, 80, 3), np.uint8)
+    colour[10:50, 5:25] = (0, 0, 128)
+    with pytest.raises(ValueError, match=r"c.png: --mask-value needs a one-channel .* use --mask-color R,G,B"):
+        object_masks(colour, CutoutOptions(mask_value=128), what="c.png")
+    # A gray mask saved with three channels: its colour picks it, and its value too.
+    gray3 = np.dstack([gray] * 3)
+    assert len(object_masks(gray3, CutoutOptions(min_area_px=50, mask_color_rgb=(255, 255, 255)))) == 2
+    assert object_masks(gray3, CutoutOptions(min_area_px=50, mask_color_rgb=(9, 9, 9))) == []
+    assert len(object_masks(gray3, CutoutOptions(min_area_px=50, mask_value=255))) == 2
 
 
 def test_parse_color():
@@ -129,6 +155,11 @@ def test_cli_skips_photos_without_masks_and_refuses_a_full_out(tmp_path, capsys)
     assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out),
                  "--min-area", "500", "--overwrite"]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["p0_0.png"]  # replaced as a whole
+    cv2.imwrite(str(masks / "p1.png"), np.zeros((60, 80), np.uint8))  # a mask without any object
+    capsys.readouterr()
+    assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out),
+                 "--min-area", "500", "--overwrite"]) == 0
+    assert "1 masks hold no object of at least 500 px with these options: p1.png" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("breakage, message", [
@@ -139,6 +170,9 @@ def test_cli_skips_photos_without_masks_and_refuses_a_full_out(tmp_path, capsys)
     ("missing masks", r"--masks folder .* does not exist"),
     ("nothing big enough", r"no object of at least --min-area 5000 px found"),
     ("category with masks", r"--category applies to --coco only"),
+    ("colour of a gray mask", r"p0.png: --mask-color needs a colour mask, this one has one channel"),
+    ("same folder", r"--images and --masks are the same folder"),
+    ("bad feather", r"--feather inf: expected a number of pixels >= 0"),
 ])
 def test_cli_bad_input(tmp_path, capsys, breakage, message):
     photos, masks = _photos_and_masks(tmp_path)
@@ -159,6 +193,12 @@ def test_cli_bad_input(tmp_path, capsys, breakage, message):
         extra = ["--min-area", "5000"]
     elif breakage == "category with masks":
         extra = ["--category", "trunk"]
+    elif breakage == "colour of a gray mask":
+        extra = ["--mask-color", "128,0,0"]
+    elif breakage == "same folder":
+        masks = photos
+    elif breakage == "bad feather":
+        extra = ["--feather", "inf"]
     out = tmp_path / "out"
     assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out), *extra]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -174,6 +214,17 @@ def test_cli_coco_file(tiny_coco, tmp_path, capsys):
     assert main(["cutouts", "--images", str(images), "--coco", str(tiny_coco), "--out", str(out),
                  "--category", "tree"]) == 2
     assert "--category tree: " in capsys.readouterr().err
+    assert main(["cutouts", "--images", str(images), "--coco", str(tiny_coco), "--out", str(out),
+                 "--category", "trunk", "--mask-value", "1", "--keep-together"]) == 2
+    assert ("--mask-value, --keep-together applies to --masks only: with --coco, each annotation is one object"
+            in capsys.readouterr().err)
+    corrupt = tmp_path / "corrupt.json"
+    data = json.loads(tiny_coco.read_text())
+    data["annotations"][1]["segmentation"]["counts"] = "~~~"  # the post: pycocotools decodes it into garbage
+    corrupt.write_text(json.dumps(data))
+    assert main(["cutouts", "--images", str(images), "--coco", str(corrupt), "--out", str(out),
+                 "--category", "post"]) == 2
+    assert "corrupt.json: annotation 2: unusable segmentation (RLE counts are corrupt" in capsys.readouterr().err
     assert main(["cutouts", "--images", str(images), "--coco", str(tiny_coco), "--out", str(out),
                  "--category", "trunk", "--min-area", "10", "--feather", "0"]) == 0
     assert sorted(p.name for p in out.iterdir()) == ["img_001_0.png", "img_002_0.png"]
@@ -197,3 +248,28 @@ def test_cherry_photos_give_one_trunk_cutout_each(shared_data, tmp_path):
         assert cut.shape[2] == 4 and cut.shape[0] > 3 * cut.shape[1]  # an upright trunk
         assert (alpha == 0).any() and (alpha == 255).any()
         assert abs(int((alpha > 0).sum()) - trunk_px) <= 20  # the whole trunk, specks aside
+
+
+def test_exif_rotated_photos_are_cut_upright_and_a_stored_size_mask_is_explained(tmp_path, rotated_jpeg, capsys):
+    photos, masks = tmp_path / "photos", tmp_path / "masks"
+    photos.mkdir()
+    masks.mkdir()
+    stored = np.zeros((60, 80, 3), np.uint8)
+    stored[:, :40] = (0, 0, 250)  # the left half of the stored pixels is red: the top half once upright
+    rotated_jpeg(photos / "phone.jpg", stored)
+    upright = np.zeros((80, 60), np.uint8)  # the mask drawn on the upright photo (60x80)
+    upright[5:30, 20:40] = 255
+    cv2.imwrite(str(masks / "phone.png"), upright)
+    out = tmp_path / "out"
+    assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out), "--min-area", "50",
+                 "--feather", "0", "--margin", "0"]) == 0
+    cut = fileio.read_image(out / "phone_0.png", cv2.IMREAD_UNCHANGED)
+    assert cut.shape == (25, 20, 4) and (cut[..., 3] == 255).all()
+    assert np.abs(cut[..., :3].astype(int) - (0, 0, 250)).max() < 40  # taken from the upright (red) top
+    # A mask of the stored size, made by a tool that ignored the orientation: the message says why.
+    cv2.imwrite(str(masks / "phone.png"), np.zeros((60, 80), np.uint8))
+    capsys.readouterr()
+    assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(tmp_path / "o2")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(r"mask .*phone.png is 80x60 but photo .*phone.jpg is 60x80 \(its EXIF "
+                                       r"orientation turns the stored 80x60 pixels upright to 60x80", err[0]), err

@@ -138,7 +138,7 @@ def test_cli_output_inside_the_labelme_folder_is_not_read_back(tmp_path):
     ("not labelme", r"a.json is not a LabelMe file: expected a JSON object with 'shapes' and 'imagePath'"),
     ("missing image", r"a.json: imagePath 'a.jpg' -> .* does not exist"),
     ("corrupt image", r"image .*a.jpg cannot be decoded"),
-    ("size mismatch", r"a.json: imageHeight/imageWidth 40x60 differ from .*a.jpg \(20x60\)"),
+    ("size mismatch", r"a.json: imageWidth x imageHeight 60x40 differs from .*a.jpg, which is 60x20: expected"),
     ("unlisted label", r"labels 'trunk' are not in --categories tank"),
     ("bad out", r"--out .*out.txt: expected a .json file name"),
     ("bad shape", r"a.json: shape 0 \('trunk'\): polygon with 2 points"),
@@ -171,4 +171,30 @@ def test_cli_bad_input(tmp_path, capsys, breakage, message):
     assert main(["labelme2coco", "--labelme", str(folder), "--out", str(out), *extra]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and re.search(message, err[0]), err
+    assert not out.exists()
+
+
+def test_exif_rotated_photos_take_their_upright_size_as_labelme_writes_it(tmp_path, rotated_jpeg, capsys):
+    folder = tmp_path / "labelled"
+    folder.mkdir()
+    rotated_jpeg(folder / "phone.jpg", np.full((20, 40, 3), 90, np.uint8))  # stored 40x20, upright 20x40
+    trunk = _shape("trunk", [[5, 10], [15, 10], [15, 30], [5, 30]])
+    data = {"version": "5.4.1", "flags": {}, "shapes": [trunk], "imagePath": "phone.jpg", "imageData": None,
+            "imageHeight": 40, "imageWidth": 20}
+    (folder / "phone.json").write_text(json.dumps(data))
+    out = tmp_path / "real.json"
+    assert main(["labelme2coco", "--labelme", str(folder), "--out", str(out)]) == 0
+    image = json.loads(out.read_text())["images"][0]
+    assert (image["width"], image["height"]) == (20, 40)
+    assert validate_file(out, images_dir=folder)[1] == []  # validate and detect read it upright too
+    # A JSON with the stored (unrotated) size was made by a tool that ignored the orientation.
+    data.update(imageHeight=20, imageWidth=40)
+    (folder / "phone.json").write_text(json.dumps(data))
+    out.unlink()
+    capsys.readouterr()
+    assert main(["labelme2coco", "--labelme", str(folder), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(r"phone.json: imageWidth x imageHeight 40x20 differs from .*phone.jpg, which "
+                                       r"is 20x40 \(its EXIF orientation turns the stored 40x20 pixels upright to "
+                                       r"20x40, the size it is read at\)", err[0]), err
     assert not out.exists()

@@ -20,8 +20,10 @@ def test_pick_images_is_deterministic_sorted_and_capped():
     assert [im["id"] for im in a] == sorted(im["id"] for im in a) and len(a) == 5
     assert a != pick_images(dataset, 5, seed=4)
     assert len(pick_images(dataset, 50)) == 20
-    with pytest.raises(ValueError, match="--num 0: expected at least 1 image"):
+    with pytest.raises(ValueError, match="--num 0: expected 1..400 images"):
         pick_images(dataset, 0)
+    with pytest.raises(ValueError, match="--num 401: expected 1..400 images"):
+        pick_images(dataset, 401)
     with pytest.raises(ValueError, match="no images to preview"):
         pick_images({"images": []}, 3)
 
@@ -73,12 +75,18 @@ def test_cli_images_option(tiny_coco, tmp_path):
 
 
 @pytest.mark.parametrize("breakage, args, message", [
-    ("none", ["--num", "0"], r"--num 0: expected at least 1 image"),
+    ("none", ["--num", "0"], r"--num 0: expected 1..400 images"),
     ("none", ["--out", "grid.txt"], r"--out grid.txt: expected a .png or .jpg file name"),
     ("missing image", [], r"image 'img_001.png' of .* not found"),
     ("corrupt image", [], r"img_001.png cannot be decoded"),
     ("wrong size", [], r"img_001.png is 10x10 but .* says 64x48"),
     ("broken json", [], r"is not valid JSON"),
+    ("none", ["--seed", "-1"], r"--seed -1: expected an integer >= 0"),
+    ("none", ["--stereo"], r"--stereo: image 'img_001.png' of .* has no right_file_name and disparity_file_name: "
+                           r"expected a synthgen generate --stereo dataset"),
+    ("no bbox", [], r"annotation 1 needs a 'bbox' of 4 finite numbers"),
+    ("corrupt rle", [], r"annotations.json: annotation 2 \(image 1\): cannot draw its segmentation \(RLE runs cover "
+                        r"100 pixels, the image has 48 x 64 = 3072\)"),
 ])
 def test_cli_bad_input(tiny_coco, tmp_path, monkeypatch, capsys, breakage, args, message):
     monkeypatch.chdir(tmp_path)
@@ -91,6 +99,14 @@ def test_cli_bad_input(tiny_coco, tmp_path, monkeypatch, capsys, breakage, args,
         cv2.imwrite(str(first), np.zeros((10, 10, 3), np.uint8))
     elif breakage == "broken json":
         tiny_coco.write_text(json.dumps({"images": 1})[:-3])
+    elif breakage == "corrupt rle":  # pycocotools would draw garbage for it without a word
+        data = json.loads(tiny_coco.read_text())
+        data["annotations"][1]["segmentation"]["counts"] = "0T3"
+        tiny_coco.write_text(json.dumps(data))
+    elif breakage == "no bbox":
+        data = json.loads(tiny_coco.read_text())
+        del data["annotations"][0]["bbox"]
+        tiny_coco.write_text(json.dumps(data))
     assert main(["preview", str(tiny_coco.parent), *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and re.search(message, err[0]), err

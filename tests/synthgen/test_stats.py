@@ -65,6 +65,11 @@ def test_cli_prints_a_table_and_writes_json(tiny_coco, tmp_path, capsys):
     (lambda p: (p.mkdir(), p)[1], r"holds no annotations.json: expected a synthgen generate output folder"),
     (lambda p: (p.write_text("[1"), p)[1], r"is not valid JSON"),
     (lambda p: (p.write_text('{"images": []}'), p)[1], r"missing or non-list 'annotations'"),
+    (lambda p: (p.write_text(json.dumps({"images": [{"id": 1, "file_name": "a.png", "width": 4, "height": 4}],
+                                         "categories": [{"id": 1, "name": "trunk"}],
+                                         "annotations": [{"id": 1, "image_id": 1, "category_id": 1, "bbox": [0, 0, 1, 1],
+                                                          "segmentation": [[0, 0, 1, 0, 1, 1]]}]})), p)[1],
+     r"annotation 1 needs a finite number 'area'"),
 ])
 def test_cli_bad_input(tmp_path, capsys, make, message):
     target = make(tmp_path / "nothing")

@@ -2,6 +2,7 @@
 
 import json
 import re
+import shutil
 
 import cv2
 import numpy as np
@@ -10,7 +11,7 @@ from pycocotools.coco import COCO
 
 from synthgen.cli import main
 from synthgen.validate import check_dataset, rle_run_lengths, validate_file
-from synthloc import coco
+from synthloc import coco, fileio
 
 
 def _load(path):
@@ -149,7 +150,8 @@ def test_cli_exit_2_prints_problems_and_one_summary_line(tiny_coco, capsys):
     (lambda p: None, ["missing.json"], "COCO file .*missing.json does not exist"),
     (lambda p: p.write_text("{not json"), ["bad.json"], "COCO file .*bad.json is not valid JSON"),
     (lambda p: None, ["x.json", "--images", "nowhere"], "--images nowhere does not exist"),
-    (lambda p: None, ["x.json", "--tolerance", "-1"], r"--tolerance -1.0: expected a number of pixels >= 0"),
+    (lambda p: None, ["x.json", "--tolerance", "-1"], r"--tolerance -1.0: expected a finite number of pixels >= 0"),
+    (lambda p: None, ["x.json", "--tolerance", "nan"], r"--tolerance nan: expected a finite number of pixels >= 0"),
 ])
 def test_cli_bad_input(tmp_path, monkeypatch, capsys, setup, args, message):
     monkeypatch.chdir(tmp_path)
@@ -163,15 +165,14 @@ def test_cli_bad_input(tmp_path, monkeypatch, capsys, setup, args, message):
 
 @pytest.fixture(scope="module")
 def generated(tmp_path_factory):
-    """A small dataset made by synthgen generate from the embedded assets (skips until generate exists)."""
-    pytest.importorskip("synthgen.generate")
+    """A small stereo dataset made by synthgen generate from the embedded assets."""
     root = tmp_path_factory.mktemp("generated")
     assert main(["assets", "--out", str(root / "assets"), "--num-trunks", "3", "--num-backgrounds", "1",
                  "--num-distractors", "3", "--quiet"]) == 0
     assert main(["generate", "--foregrounds", str(root / "assets/foregrounds"),
                  "--backgrounds", str(root / "assets/backgrounds"), "--distractors", str(root / "assets/distractors"),
                  "--out", str(root / "out"), "--num-images", "6", "--size", "256x192", "--seed", "1",
-                 "--split", "train=0.5,val=0.5", "--quiet"]) == 0
+                 "--split", "train=0.5,val=0.5", "--stereo", "--quiet"]) == 0
     return root / "out"
 
 
@@ -182,6 +183,70 @@ def test_generated_dataset_is_valid_and_previews(generated, capsys):
     assert "OK: 6 images" in capsys.readouterr().out
     assert main(["preview", str(generated), "--quiet"]) == 0
     assert (generated / "preview.png").is_file()
+    # Stereo rows: annotated left view, right view, disparity (3 cells of 400x300 and 4 px gaps).
+    assert main(["preview", str(generated), "--stereo", "--num", "2", "--out", str(generated / "s.png"), "--quiet"]) == 0
+    grid = fileio.read_image(generated / "s.png")
+    assert grid.shape == (2 * 304 + 4, 3 * 404 + 4, 3)
+    disparity_cell = grid[4:304, 2 * 404 + 4:3 * 404]
+    assert disparity_cell[-20:, :, 2].mean() > 150  # the near ground at the bottom is red (TURBO top)
     assert main(["stats", str(generated), "--json", str(generated / "stats.json")]) == 0
     stats = json.loads((generated / "stats.json").read_text())
     assert stats["images"] == 6 and stats["per_category"]["trunk"]["annotations"] == stats["annotations"]
+    for key in ("depth_m", "width_m"):  # stereo fields get their own histograms
+        assert sum(stats[key]["counts"]) == stats["annotations"] and stats[key]["min"] > 0
+    assert "depth (stereo, m)" in capsys.readouterr().out
+
+
+def test_generated_stereo_records_are_checked(generated, tmp_path):
+    data = _load(generated / "annotations.json")
+    assert all("right_file_name" in image and "disparity_file_name" in image for image in data["images"])
+    assert any("depth_m" in ann for ann in data["annotations"])
+    out = tmp_path / "run"
+    shutil.copytree(generated, out)
+    (out / "right" / data["images"][0]["right_file_name"]).unlink()
+    fileio.write_pfm(out / "disparity" / data["images"][1]["disparity_file_name"], np.zeros((10, 12), np.float32))
+    _, problems = validate_file(out / "annotations.json")
+    assert any(re.search(r"image 1: right_file_name '000000.png' of .* not found \(looked at .*right/000000.png\)", p)
+               for p in problems), problems
+    assert any(re.search(r"image 2: disparity_file_name .*000001.pfm is 12x10 but .* says 256x192", p)
+               for p in problems), problems
+    assert len(problems) == 2
+    # --images elsewhere: right/ and disparity/ are looked for beside that folder.
+    moved = tmp_path / "moved"
+    shutil.copytree(generated, moved)
+    (moved / "annotations.json").rename(tmp_path / "ann.json")
+    assert validate_file(tmp_path / "ann.json", images_dir=moved / "images")[1] == []
+
+
+STEREO_MUTATIONS = {
+    "escaping right": (lambda d: d["images"][0].update(right_file_name="../x.png"),
+                       r"image 1: right_file_name '../x.png': expected a relative path inside right/ without '..'"),
+    "disparity not pfm": (lambda d: d["images"][0].update(disparity_file_name="000000.png"),
+                          r"image 1: disparity_file_name '000000.png': expected a .pfm file"),
+    "depth": (lambda d: d["annotations"][0].update(depth_m=-1.0), r"depth_m -1.0: expected a number of metres > 0"),
+    "width": (lambda d: d["annotations"][0].update(width_m=None), r"width_m None: expected a number of metres > 0"),
+    "location": (lambda d: d["annotations"][0].update(location_3d=[1.0, 2.0]),
+                 r"location_3d \[1.0, 2.0\]: expected \[X, Y, Z\] in metres with Z > 0"),
+    "behind": (lambda d: d["annotations"][0].update(base_3d=[0.0, 1.6, -3.0]), r"base_3d .* with Z > 0"),
+    "depth not z": (lambda d: d["annotations"][0].update(depth_m=d["annotations"][0]["depth_m"] + 1),
+                    r"depth_m .* differs from the Z of location_3d"),
+}
+
+
+@pytest.mark.parametrize("name", list(STEREO_MUTATIONS))
+def test_each_broken_stereo_field_is_reported(generated, name):
+    mutate, pattern = STEREO_MUTATIONS[name]
+    problems = _mutated(_load(generated / "annotations.json"), mutate)
+    assert problems and all(re.search(pattern, p) for p in problems), problems
+
+
+def test_an_exif_rotated_image_recorded_at_its_stored_size_is_explained(tiny_coco, rotated_jpeg):
+    data = _load(tiny_coco)
+    stored = np.zeros((data["images"][2]["height"], data["images"][2]["width"], 3), np.uint8)  # 64x48 as stored
+    rotated_jpeg(tiny_coco.parent / "images" / "phone.jpg", stored)
+    data["images"][2]["file_name"] = "phone.jpg"  # the negative image: no annotation to misplace
+    tiny_coco.write_text(json.dumps(data))
+    _, problems = validate_file(tiny_coco)
+    assert len(problems) == 1 and re.search(
+        r"image 3: image .*phone.jpg is 48x64 \(its EXIF orientation turns the stored 64x48 pixels upright to "
+        r"48x64, the size it is read at\) but .* says 64x48", problems[0]), problems

@@ -148,9 +148,12 @@ def _eval(args: argparse.Namespace) -> int:
         what = f"{args.predictions} ({len(results)} detections)"
     else:
         from .evaluate import evaluate_predictor
+        from .predict import Predictor
 
-        predictor = _predictor(args, score_threshold=None)
-        wrap = lambda it, total: cli.progress(it, quiet=args.quiet, total=total, desc="eval", unit="batch")  # noqa: E731
+        predictor = Predictor.from_checkpoint(args.checkpoint, args.device, None, args.batch_size)
+        def wrap(batches, total):
+            return cli.progress(batches, quiet=args.quiet, total=total, desc="eval", unit="batch")
+
         metrics = evaluate_predictor(predictor, source, workers=args.workers, wrap=wrap)
         what = f"{args.checkpoint} ({predictor.spec.name}/{predictor.spec.backbone})"
     print(f"{what} on {args.data} ({len(source.image_ids)} images)")
@@ -161,45 +164,37 @@ def _eval(args: argparse.Namespace) -> int:
     return 0
 
 
-def _predictor(args: argparse.Namespace, score_threshold: float | None):
-    from .checkpoint import load_checkpoint, model_from_checkpoint
-    from .predict import Predictor
-
-    ckpt = load_checkpoint(args.checkpoint)
-    model, spec = model_from_checkpoint(ckpt, args.checkpoint)
-    threshold = spec.score_threshold if score_threshold is None else score_threshold
-    return Predictor(model, spec, ckpt["categories"], device=args.device, score_threshold=threshold,
-                     batch_size=args.batch_size)
-
-
 # ---------------------------------------------------------------------------------- predict
 def _predict(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from synthloc.coco import load_dataset
     from synthloc.draw import draw_instances, palette_bgr
     from synthloc.fileio import images_from, write_image_atomic, write_json_atomic
 
-    from synthloc.coco import load_dataset
-
-    from .data import category_ids_by_name, load_categories
+    from .data import load_categories
     from .evaluate import image_ids_by_file_name, lookup_image_id
-    from .predict import coco_results, predict_files
+    from .predict import Predictor, coco_results, predict_files
 
     if not 0.0 <= args.score_threshold <= 1.0:
         raise ValueError(f"--score-threshold {args.score_threshold}: expected a value in 0..1")
     paths = images_from(args.images, what="--images")
-    predictor = _predictor(args, score_threshold=args.score_threshold)
+    predictor = Predictor.from_checkpoint(args.checkpoint, args.device, args.score_threshold, args.batch_size)
     id_index, category_map = None, None
     if args.data is not None:  # only names and ids are needed: its images need not be here
         dataset = load_dataset(args.data)
         id_index = image_ids_by_file_name(dataset)
-        by_label = category_ids_by_name([c["name"] for c in predictor.category_list],
-                                        load_categories(dataset, args.data), args.data)
-        category_map = {predictor.category_list[label - 1]["id"]: cat_id for label, cat_id in by_label.items()}
+        category_map = predictor.category_map(load_categories(dataset, args.data), args.data)
     root = Path(args.images) if Path(args.images).is_dir() else None
     overlays = Path(args.overlays) if args.overlays else None
+    if overlays is not None and overlays.resolve() in {p.parent.resolve() for p in paths}:
+        raise ValueError(f"--overlays {overlays} is the folder of the input images: "
+                         "choose another folder (the drawings would replace the photos)")
     results: list[dict] = []
-    wrap = lambda it, total: cli.progress(it, quiet=args.quiet, total=total, desc="predict", unit="batch")  # noqa: E731
+
+    def wrap(batches, total):
+        return cli.progress(batches, quiet=args.quiet, total=total, desc="predict", unit="batch")
+
     for index, image_rgb, dets in predict_files(predictor, paths, workers=args.workers, wrap=wrap):
         path = paths[index]
         file_name = path.relative_to(root).as_posix() if root is not None else path.name

@@ -7,11 +7,12 @@ the valid ones. The resolved config is saved as ``RUN/config.yaml`` and inside e
 
 from __future__ import annotations
 
+import dataclasses
 import re
 from dataclasses import dataclass, field
 from typing import Literal
 
-from .models import get_backbone, get_family
+from .models import ModelSpec
 from .transforms import AugmentConfig
 
 _DEVICE = re.compile(r"^(auto|cpu|cuda(:\d+)?)$")
@@ -47,14 +48,11 @@ class ModelConfig:
     roi_samples_per_image: int = 512
 
     def __post_init__(self) -> None:
-        get_family(self.name)
-        info = get_backbone(self.backbone)
-        if self.image_size < 32:
-            raise ValueError(f"model.image_size {self.image_size}: expected at least 32 pixels")
-        layers = self.trainable_backbone_layers
-        if layers is not None and not 0 <= layers <= info.max_trainable_layers:
-            raise ValueError(f"model.trainable_backbone_layers {layers}: expected 0..{info.max_trainable_layers} "
-                             f"for {self.backbone} (or null)")
+        # The checks of these fields live in ModelSpec; a trial spec applies them here.
+        fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "weights"}
+        if fields["trainable_backbone_layers"] is None:
+            fields["trainable_backbone_layers"] = 0
+        ModelSpec(num_classes=2, **fields)
 
 
 @dataclass(frozen=True)

@@ -30,7 +30,7 @@ from pycocotools.cocoeval import COCOeval
 from synthloc.coco import decode_segmentation, mask_bbox_xywh, segmentation_to_rles
 from synthloc.fileio import read_json
 
-from .data import CocoImages, category_ids_by_name
+from .data import CocoImages
 from .distributed import World, broadcast, gather_lists
 from .predict import Predictor, coco_results, predict_files
 
@@ -238,9 +238,7 @@ def evaluate_predictor(predictor: Predictor, source: CocoImages, *, world: World
     Returns:
         The metrics dict (``segm`` too for a mask model on a dataset with masks).
     """
-    names = [c["name"] for c in predictor.category_list]
-    by_label = category_ids_by_name(names, source.categories, str(source.annotations_path))
-    category_map = {predictor.category_list[label - 1]["id"]: cat_id for label, cat_id in by_label.items()}
+    category_map = predictor.category_map(source.categories, str(source.annotations_path))
     mine = list(range(world.rank, len(source.image_paths), world.size))
     results: list[dict] = []
     for i, _, dets in predict_files(predictor, [source.image_paths[j] for j in mine], workers=workers, wrap=wrap):
@@ -254,5 +252,5 @@ def evaluate_predictor(predictor: Predictor, source: CocoImages, *, world: World
                 iou_types.append("segm")
             else:
                 log.warning("%s has annotations without segmentation: scoring boxes only", source.annotations_path)
-        metrics = coco_evaluate(source.dataset, results, iou_types, category_ids=sorted(set(by_label.values())))
+        metrics = coco_evaluate(source.dataset, results, iou_types, category_ids=sorted(set(category_map.values())))
     return broadcast(world, metrics)

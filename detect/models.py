@@ -152,13 +152,13 @@ class ModelSpec:
         if self.num_classes < 2:
             raise ValueError(f"num_classes {self.num_classes}: a detector needs at least one category + background")
         if self.image_size < 32:
-            raise ValueError(f"image size {self.image_size}: expected at least 32 pixels")
+            raise ValueError(f"image_size {self.image_size}: expected at least 32 pixels")
         if not 0 <= self.trainable_backbone_layers <= backbone.max_trainable_layers:
             raise ValueError(
                 f"trainable_backbone_layers {self.trainable_backbone_layers}: expected 0.."
                 f"{backbone.max_trainable_layers} for {self.backbone}")
         if not 0.0 <= self.score_threshold < 1.0:
-            raise ValueError(f"score threshold {self.score_threshold}: expected a value in [0, 1)")
+            raise ValueError(f"score_threshold {self.score_threshold}: expected a value in [0, 1)")
         for name in ("detections_per_image", "proposals_train", "proposals_test", "roi_samples_per_image"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} {getattr(self, name)}: expected >= 1")

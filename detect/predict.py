@@ -25,7 +25,7 @@ from torch import nn
 from synthloc.coco import boxes_xyxy_to_xywh, encode_rle
 
 from .checkpoint import load_checkpoint, model_from_checkpoint
-from .data import ImageFiles, collate
+from .data import ImageFiles, category_ids_by_name, collate
 from .engine import resolve_device
 from .models import ModelSpec, set_score_threshold
 
@@ -80,14 +80,18 @@ class Predictor:
         self._names = np.array([""] + [str(c["name"]) for c in categories], dtype=object)
         self.score_threshold = float(score_threshold)
         self.batch_size = batch_size
-        # Dropping low scores inside the model spares it pasting their full-size masks.
-        set_score_threshold(model, self.score_threshold)
+        # Dropping low scores inside the model spares it pasting their full-size masks. The model
+        # keeps scores above its threshold, this class those at or above its own: the largest
+        # float32 below ours makes the two agree.
+        set_score_threshold(model, float(np.nextafter(np.float32(self.score_threshold), np.float32(-1))))
         self.model = model.to(self.device).eval()
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike, device: str | torch.device = "auto",
-                        score_threshold: float = 0.5, batch_size: int = 4) -> Predictor:
+                        score_threshold: float | None = 0.5, batch_size: int = 4) -> Predictor:
         """Load a ``detect train`` checkpoint (``last.pt``/``best.pt``) for inference.
+
+        ``score_threshold=None`` keeps the model's own (low) threshold, as evaluation wants.
 
         Raises:
             FileNotFoundError: no such file.
@@ -95,12 +99,22 @@ class Predictor:
         """
         ckpt = load_checkpoint(path)
         model, spec = model_from_checkpoint(ckpt, path)
-        return cls(model, spec, ckpt["categories"], device=device, score_threshold=score_threshold,
+        threshold = spec.score_threshold if score_threshold is None else score_threshold
+        return cls(model, spec, ckpt["categories"], device=device, score_threshold=threshold,
                    batch_size=batch_size)
 
     @property
     def has_masks(self) -> bool:
         return self.spec.has_masks
+
+    def category_map(self, categories: Sequence[dict], where: str) -> dict[int, int]:
+        """This model's category ids -> the ids of ``categories`` (another dataset's), by name.
+
+        Raises:
+            ValueError: no category name in common.
+        """
+        by_label = category_ids_by_name([c["name"] for c in self.category_list], categories, where)
+        return {self.category_list[label - 1]["id"]: cat_id for label, cat_id in by_label.items()}
 
     def __call__(self, images_bgr: np.ndarray | Sequence[np.ndarray]) -> Detections | list[Detections]:
         """Detect on one (H, W, 3) uint8 BGR image, or on a list of them (batched).

@@ -143,6 +143,12 @@ class _Run:
                 raise ValueError(f"{last} is a checkpoint of {self.spec.name}/{self.spec.backbone}, but the config "
                                  f"asks for {cfg.model.name}/{cfg.model.backbone}: resume with the run's own "
                                  "model (drop --model/--backbone) or start a new run")
+            saved = {k: v for k, v in ckpt.get("config", {}).get("model", {}).items() if k != "weights"}
+            changed = sorted(k for k, v in to_dict(cfg.model).items() if k in saved and saved[k] != v)
+            if changed:
+                keys = ", ".join(f"model.{k}" for k in changed)
+                raise ValueError(f"--resume keeps the run's model settings, but {keys} differ from {last}'s: "
+                                 "drop those options or start a new run")
             if category_names(ckpt) != names:
                 raise ValueError(f"{last} was trained on categories {category_names(ckpt)}, but {train_path} has "
                                  f"{names}: resume on the same training data")

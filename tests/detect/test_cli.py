@@ -24,7 +24,7 @@ def test_help_has_a_worked_example(detect_cli, command):
 
 def _train(detect_cli, tiny_coco, tmp_path, *extra):
     return detect_cli("train", "--train", tiny_coco.train, "--out", tmp_path / "run", "--device", "cpu",
-                      "--workers", "0", "--image-size", "96", "--backbone", "mobilenet_v3_large",
+                      "--workers", "0", "--image-size", "128", "--backbone", "mobilenet_v3_large",
                       "--model", "retinanet", "--quiet", *extra)
 
 
@@ -73,6 +73,9 @@ def test_checkpoint_of_another_model_family(detect_cli, tiny_run, tmp_path):
     code, _, err = detect_cli("train", "--train", tiny_run.data.train, "--out", run, "--resume",
                               "--model", "retinanet")
     one_line_error(code, err, "checkpoint of maskrcnn/resnet18", "asks for retinanet/resnet18")
+    code, _, err = detect_cli("train", "--train", tiny_run.data.train, "--out", run, "--resume",
+                              "--image-size", "256")
+    one_line_error(code, err, "--resume keeps the run's model settings, but model.image_size differ")
     code, _, err = detect_cli("train", "--train", tiny_run.data.train, "--out", tmp_path / "new",
                               "--model", "retinanet", "--backbone", "resnet18", "--weights", run / "best.pt")
     one_line_error(code, err, "is a checkpoint of maskrcnn/resnet18", "--model maskrcnn --backbone resnet18")
@@ -88,7 +91,7 @@ def test_an_existing_run_is_not_overwritten(detect_cli, tiny_run, tmp_path):
 def test_files_that_are_not_checkpoints(detect_cli, tiny_coco, tmp_path):
     text = tmp_path / "notes.pt"
     text.write_text("not a checkpoint")
-    code, _, err = detect_cli("predict", "--checkpoint", text, "--images", tiny_coco.root / "images",
+    code, _, err = detect_cli("predict", "--checkpoint", text, "--images", tiny_coco.images,
                               "--out", tmp_path / "p.json")
     one_line_error(code, err, "notes.pt cannot be read")
     state = tmp_path / "state.pt"

@@ -15,15 +15,17 @@ def test_items_match_the_coco_file_and_negatives_stay(tiny_coco):
     data = json.loads(tiny_coco.train.read_text())
     dataset = CocoDetection(tiny_coco.train)
     assert len(dataset) == len(data["images"])
-    assert dataset.num_negatives == 1 and dataset.category_names == ["trunk"]
+    annotated = {a["image_id"] for a in data["annotations"]}
+    assert dataset.num_negatives == sum(im["id"] not in annotated for im in data["images"]) >= 1
+    assert dataset.category_names == ["trunk"]
     for index, record in enumerate(dataset.records):
         image, target = dataset[index]
-        assert image.shape == (3, 72, 96) and image.dtype == torch.uint8
+        assert image.shape == (3, 96, 128) and image.dtype == torch.uint8
         anns = [a for a in data["annotations"] if a["image_id"] == record.image_id]
         assert target["boxes"].shape == (len(anns), 4) and target["labels"].tolist() == [1] * len(anns)
-        assert target["masks"].shape == (len(anns), 72, 96)
+        assert target["masks"].shape == (len(anns), 96, 128)
         for ann, box, mask in zip(anns, target["boxes"], target["masks"]):
-            expected = decode_segmentation(ann["segmentation"], 72, 96)  # polygons and RLE both
+            expected = decode_segmentation(ann["segmentation"], 96, 128)
             assert np.array_equal(mask.numpy().astype(bool), expected)
             x, y, w, h = ann["bbox"]
             assert box.tolist() == [x, y, x + w, y + h]
@@ -36,11 +38,11 @@ def test_box_models_skip_mask_decoding(tiny_coco):
 
 def test_flip_and_scale_jitter_move_boxes_with_masks(tiny_coco):
     augment = AugmentConfig(hflip_prob=1.0, scale_range=(0.6, 1.4), photometric_prob=1.0)
-    dataset = CocoDetection(tiny_coco.train, transforms=train_transforms(augment, 96))
+    dataset = CocoDetection(tiny_coco.train, transforms=train_transforms(augment, 128))
     torch.manual_seed(0)
     for index in range(len(dataset)):
         image, target = dataset[index]
-        assert image.shape == (3, 96, 96) and image.dtype == torch.float32 and 0 <= image.min() <= image.max() <= 1
+        assert image.shape == (3, 128, 128) and image.dtype == torch.float32 and 0 <= image.min() <= image.max() <= 1
         for box, mask in zip(target["boxes"], target["masks"]):
             ys, xs = np.nonzero(mask.numpy())
             if len(xs):  # the mask's box lies within the (clamped) object box
@@ -72,5 +74,5 @@ def test_bad_files_are_reported_by_name(tiny_coco, tmp_path):
 def test_categories_are_matched_by_name():
     categories = [{"id": 7, "name": "branch"}, {"id": 3, "name": "trunk"}]
     assert category_ids_by_name(["trunk"], categories, "real.json") == {1: 3}
-    with pytest.raises(ValueError, match="real.json has categories \\['branch', 'trunk'\\] but the model knows \\['pole'\\]"):
+    with pytest.raises(ValueError, match=r"real.json has categories \['branch', 'trunk'\] but the model knows"):
         category_ids_by_name(["pole"], categories, "real.json")

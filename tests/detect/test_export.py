@@ -10,14 +10,18 @@ from detect.data import load_rgb
 from detect.export import export_model, read_torchscript_metadata
 
 
+def _val_image(tiny_run):
+    return tiny_run.data.images / tiny_run.data.file_names("val")[0]
+
+
 def _check_image(tiny_run):
-    return load_rgb(tiny_run.data.root / "images" / "val_00.png").as_subclass(torch.Tensor).float() / 255
+    return load_rgb(_val_image(tiny_run)).as_subclass(torch.Tensor).float() / 255
 
 
 def test_torchscript_export_matches(tiny_run, tmp_path, detect_cli):
     out = tmp_path / "model.pt"
     code, stdout, err = detect_cli("export", "--checkpoint", tiny_run.dir / "best.pt", "--format", "torchscript",
-                                   "--out", out, "--image", tiny_run.data.root / "images" / "val_00.png")
+                                   "--out", out, "--image", _val_image(tiny_run))
     assert code == 0, err
     assert "outputs match PyTorch" in stdout
     meta = read_torchscript_metadata(out)
@@ -25,7 +29,7 @@ def test_torchscript_export_matches(tiny_run, tmp_path, detect_cli):
     with pytest.warns(FutureWarning):  # torch.jit is deprecated, but still loads
         scripted = torch.jit.load(str(out))
     boxes, labels, scores, masks = scripted(_check_image(tiny_run))
-    assert boxes.shape[0] > 0 and masks.shape[1:] == (72, 96)
+    assert boxes.shape[0] > 0 and masks.shape[1:] == (96, 128)
 
 
 def test_onnx_export_matches(tiny_run, tmp_path):
@@ -50,7 +54,7 @@ def test_a_mismatch_leaves_no_file(tiny_run, tmp_path, monkeypatch):
     def scripted_wrongly(wrapper, path, image, info):
         path.write_bytes(b"half-checked model")
         return [np.zeros((1, 4), np.float32), np.ones(1, np.int64), np.ones(1, np.float32),
-                np.zeros((1, 72, 96), np.float32)]
+                np.zeros((1, 96, 128), np.float32)]
 
     monkeypatch.setattr(export, "_export_torchscript", scripted_wrongly)
     ckpt = load_checkpoint(tiny_run.dir / "best.pt")

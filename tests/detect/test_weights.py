@@ -8,7 +8,7 @@ from detect.checkpoint import load_checkpoint
 from detect.models import ModelSpec, build_model
 from detect.weights import initial_model, parse_weights, resolve_weights
 
-SMALL = dict(name="retinanet", backbone="mobilenet_v3_large", num_classes=2, image_size=96)
+SMALL = dict(name="retinanet", backbone="mobilenet_v3_large", num_classes=2, image_size=128)
 
 
 def test_keywords_in_any_case():
@@ -26,11 +26,11 @@ def test_a_checkpoint_fine_tunes_with_its_heads_when_categories_agree(tiny_run):
     ckpt = load_checkpoint(tiny_run.dir / "best.pt")
     same = resolve_weights(str(tiny_run.dir / "best.pt"), "maskrcnn", "resnet18", ["trunk"])
     assert same.keep_class_heads and same.pretrained
-    model, spec = initial_model(same, name="maskrcnn", backbone="resnet18", num_classes=2, image_size=96)
+    model, spec = initial_model(same, name="maskrcnn", backbone="resnet18", num_classes=2, image_size=128)
     for key, value in model.state_dict().items():
         torch.testing.assert_close(value, ckpt["model"][key])
     other = resolve_weights(str(tiny_run.dir / "best.pt"), "maskrcnn", "resnet18", ["pole", "trunk"])
-    model, _ = initial_model(other, name="maskrcnn", backbone="resnet18", num_classes=3, image_size=96)
+    model, _ = initial_model(other, name="maskrcnn", backbone="resnet18", num_classes=3, image_size=128)
     state = model.state_dict()
     assert state["roi_heads.box_predictor.cls_score.weight"].shape == (3, 1024)  # re-initialised head
     torch.testing.assert_close(state["backbone.body.layer1.0.conv1.weight"],

@@ -1,43 +1,56 @@
 """A robust 3D position, ground contact and diameter for every detection (pure numpy).
 
 Inputs live on the rectified left grid: the disparity map, its confidence, and per detection a
-box and (for mask models) a mask. For each detection:
+box and (for mask models) a mask, located by its own pixels (``regions.MaskCrop``). For each
+detection:
 
 1. The sampling region: the mask eroded by a fraction of its width (border pixels carry the
    background's disparity), or for a box-only detection the box's central part.
 2. Pixels with a finite, confident disparity give depths Z = f * B / (d + doffs); outliers
-   further than ``outlier_mad`` robust standard deviations (1.4826 * MAD, at least the
-   disparity quantisation's sigma_Z) from the median are dropped.
+   further than ``outlier_mad`` robust standard deviations (1.4826 * MAD, at least one
+   disparity quantisation step in depth) from the median are dropped.
 3. With the rectified images at hand, the inliers' disparity is refined photometrically
-   (``refine_disparity``): SGBM's sub-pixel values lean towards whole pixels, a bias of 1-2 %
-   of depth on a trunk that no median removes.
-4. ``location_3d``: the mask's pixel centroid back-projected at the median inlier depth (the
-   definition synthgen's ground truth uses). ``base_3d``: the bottom edge of the mask's lowest
-   rows (their median centre) at the median depth of those rows; None (NaN) when the mask is
-   cut by the bottom of the image. ``diameter_m``: the mask's width at breast height (1.3 m
-   above the base) when visible, else its 90th-percentile row width, times Z / f.
-   ``depth_std_m``: sqrt(spread^2 + sigma_Z^2) with sigma_Z = Z^2 * step / (f * B).
+   (``refine_disparities``, all detections of an image in one batched Gauss-Newton): SGBM's
+   sub-pixel values lean towards whole pixels, a bias of 1-2 % of depth on a trunk that no
+   median removes.
+4. ``location_3d``: the mask's pixel centroid back-projected at the median depth of the final
+   (refined) points, the definition synthgen's ground truth uses. ``base_3d``: the bottom edge
+   of the mask's lowest rows (their median centre) at the median depth of those rows; NaN when
+   the mask is cut by the bottom of the image or those rows are cut at a side. ``diameter_m``:
+   the mask's width at breast height (1.3 m above the base) when visible, else its
+   90th-percentile row width, times Z / f; rows that end at the image's left or right border
+   (or where the rectified frame shows no raw pixel) are cut and never measured, and when no
+   measurable row remains the diameter is NaN with ``diameter_status`` "cut_by_image_border".
+   ``depth_std_m``: sqrt(spread^2 + sigma_Z^2) of the final points: spread = 1.4826 * MAD of
+   their depths, sigma_Z = Z^2 * sigma_d / (f * B) with sigma_d = step / sqrt(12), the standard
+   deviation of rounding to the map's disparity step.
 
-Each detection is a few vectorised operations on its own crop (its statistics on at most 20000
-evenly spread pixels), so 20 detections on a 2-Mpixel image take about a tenth of a second
-(``benchmarks/bench_stereo_speed.py``). Failures are statuses, never exceptions: ``empty_mask``,
-``no_valid_depth``, ``too_few_pixels``, ``out_of_range``.
+Per detection the work is a few vectorised operations on its own crop (statistics on at most
+``_MAX_SAMPLES`` evenly spread pixels, the refinement on ``_REFINE_PIXELS``); nothing touches
+the full image per detection (``benchmarks/bench_stereo_speed.py`` measures 20 detections on a
+2-Mpixel pair). Failures are statuses, never exceptions: ``empty_mask``, ``no_valid_depth``,
+``too_few_pixels``, ``out_of_range``.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from .geometry import StereoGeometry
-from .regions import box_extent, mask_extent
+from .regions import MaskCrop, box_extent, crop_mask
 
 STATUSES = ("ok", "empty_mask", "no_valid_depth", "too_few_pixels", "out_of_range")
+DIAMETER_CUT = "cut_by_image_border"
 _MAD_TO_SIGMA = 1.4826
+_ROUNDING_SIGMA = 1.0 / math.sqrt(12.0)  # std of a uniform rounding error over one step
 _SAMPLE_COLUMNS = 1024
-_MAX_SAMPLES = 20000
+_MAX_SAMPLES = 4096
+_REFINE_PIXELS = 1024
 
 
 @dataclass(frozen=True)
@@ -101,6 +114,9 @@ class Localization:
         depth_std_m: (N,) depth uncertainty.
         valid_fraction: (N,) share of the sampling region with a usable disparity (0..1).
         status: N strings from ``STATUSES``.
+        diameter_status: N strings: "ok" (diameter measured), ``DIAMETER_CUT`` (the 3D is
+            measured but every usable row of the mask is cut by the image border), or the
+            detection's ``status`` when it has no 3D at all.
     """
 
     location_3d: np.ndarray
@@ -110,6 +126,7 @@ class Localization:
     depth_std_m: np.ndarray
     valid_fraction: np.ndarray
     status: tuple[str, ...]
+    diameter_status: tuple[str, ...]
 
 
 def _row_extents(shape: np.ndarray):
@@ -133,8 +150,10 @@ def _sampling_region(shape: np.ndarray, from_box: bool, config: LocalizeConfig) 
     radius = int(min(config.max_erosion_px, round(config.erosion_fraction * np.median((last - first + 1)[has]))))
     if radius < 1:
         return shape
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
-    eroded = cv2.erode(shape.view(np.uint8), kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0).astype(bool)
+    # Erosion by a disk of the radius: keep pixels farther than it from the background (outside
+    # the crop is background). A distance transform costs the same whatever the radius.
+    padded = cv2.copyMakeBorder(shape.view(np.uint8), 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+    eroded = cv2.distanceTransform(padded, cv2.DIST_L2, 5)[1:-1, 1:-1] > radius
     return eroded if np.count_nonzero(eroded) >= config.min_pixels else shape
 
 
@@ -144,28 +163,52 @@ class _Frame:
 
     disparity_px: np.ndarray
     confidence: np.ndarray | None
-    left: np.ndarray | None
-    right: np.ndarray | None
+    observed: np.ndarray | None
     geometry: StereoGeometry
     step_px: float
     config: LocalizeConfig
 
+    def seen(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        """Which grid pixels (rows, cols int arrays) lie inside the frame and show the scene."""
+        h, w = self.disparity_px.shape
+        inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+        if self.observed is None:
+            return inside
+        seen = inside.copy()
+        seen[inside] = self.observed[rows[inside], cols[inside]]
+        return seen
+
+
+@dataclass(frozen=True, eq=False)
+class _Samples:
+    """One detection's inlier pixels (grid coordinates) with their SGBM disparity and depth."""
+
+    index: int
+    crop: MaskCrop
+    xs: np.ndarray
+    ys: np.ndarray
+    disparity_px: np.ndarray
+    depth_m: np.ndarray
+
 
 def localize(disparity_px: np.ndarray, geometry: StereoGeometry, boxes_xyxy: np.ndarray, *,
-             masks: np.ndarray | None = None, confidence: np.ndarray | None = None,
-             images: tuple[np.ndarray, np.ndarray] | None = None, disparity_step_px: float = 1.0 / 16.0,
-             config: LocalizeConfig = LocalizeConfig()) -> Localization:
+             masks: np.ndarray | Sequence[MaskCrop | None] | None = None, confidence: np.ndarray | None = None,
+             images: tuple[np.ndarray, np.ndarray] | None = None, observed: np.ndarray | None = None,
+             disparity_step_px: float = 1.0 / 16.0, config: LocalizeConfig = LocalizeConfig()) -> Localization:
     """Attach 3D to detections on one rectified left image.
 
     Args:
         disparity_px: (H, W) float32 disparity in pixels, NaN = no estimate.
         geometry: the rectified camera model.
-        boxes_xyxy: (N, 4) float boxes on the rectified grid, pixels.
-        masks: (N, H, W) bool masks on the rectified grid, or None for box-only detections; a
-            mask is read inside its box plus a 3-pixel margin.
+        boxes_xyxy: (N, 4) float boxes on the rectified grid, pixels (used for box-only
+            detections; a mask is located by its own pixels wherever its box is).
+        masks: (N, H, W) bool masks on the rectified grid, or N ``MaskCrop`` (None = empty
+            mask) on it, or None for box-only detections.
         confidence: (H, W) float 0..1 per-pixel confidence, or None (every estimate counts).
         images: the rectified (left, right) pair as (H, W) float32 grey images, for the
             photometric refinement (skipped when None or ``config.refine`` is off).
+        observed: (H, W) bool, the grid pixels that show the scene (``Rectification.observed``);
+            None: all. A mask row ending next to an unobserved pixel is cut, as at the border.
         disparity_step_px: the map's disparity quantisation (for sigma_Z).
         config: parameters.
 
@@ -173,174 +216,243 @@ def localize(disparity_px: np.ndarray, geometry: StereoGeometry, boxes_xyxy: np.
         The per-detection measurements.
     """
     boxes = np.asarray(boxes_xyxy, dtype=np.float64).reshape(-1, 4)
-    n = len(boxes) if masks is None else len(masks)
     h, w = disparity_px.shape
-    assert masks is None or masks.shape[1:] == (h, w), "masks must lie on the disparity grid"
-    left, right = images if images is not None and config.refine else (None, None)
-    frame = _Frame(disparity_px, confidence, left, right, geometry, float(disparity_step_px), config)
-    nan3 = np.full((n, 3), np.nan)
-    out = {"location_3d": nan3.copy(), "base_3d": nan3.copy(), "distance_m": np.full(n, np.nan),
-           "diameter_m": np.full(n, np.nan), "depth_std_m": np.full(n, np.nan), "valid_fraction": np.zeros(n)}
+    if masks is None:
+        crops = [_box_crop(box, w, h) for box in boxes]
+    elif isinstance(masks, np.ndarray):
+        assert masks.shape[1:] == (h, w), "masks must lie on the disparity grid"
+        crops = [crop_mask(m) for m in masks]
+    else:
+        crops = list(masks)
+    n = len(crops)
+    frame = _Frame(disparity_px, confidence, observed, geometry, float(disparity_step_px), config)
+    out = {"location_3d": np.full((n, 3), np.nan), "base_3d": np.full((n, 3), np.nan),
+           "distance_m": np.full(n, np.nan), "diameter_m": np.full(n, np.nan), "depth_std_m": np.full(n, np.nan),
+           "valid_fraction": np.zeros(n)}
     status = ["empty_mask"] * n
-    for i in range(n):
-        crop = box_extent(boxes[i], w, h) if masks is None else mask_extent(masks[i], boxes[i])
+    samples: list[_Samples] = []
+    for i, crop in enumerate(crops):
         if crop is not None:
-            r0, r1, c0, c1 = crop
-            shape = np.ones((r1 - r0, c1 - c0), bool) if masks is None else np.ascontiguousarray(masks[i, r0:r1, c0:c1])
-            status[i] = _localize_one(frame, shape, masks is None, (c0, r0), out, i)
-    return Localization(status=tuple(status), **out)
+            found = _inliers(frame, crop, masks is None, out, i)
+            if isinstance(found, str):
+                status[i] = found
+            else:
+                samples.append(found)
+    refined: list[np.ndarray | None] = [None] * len(samples)
+    if images is not None and config.refine and samples:
+        refined = refine_disparities(images[0], images[1], [(s.xs, s.ys, s.disparity_px) for s in samples],
+                                     iterations=config.refine_iterations)
+    for s, d in zip(samples, refined):
+        status[s.index] = _measure(frame, s, d, out)
+    diameter_status = tuple(DIAMETER_CUT if st == "ok" and np.isnan(out["diameter_m"][i]) else st
+                            for i, st in enumerate(status))
+    return Localization(status=tuple(status), diameter_status=diameter_status, **out)
 
 
-def _localize_one(frame: _Frame, shape: np.ndarray, from_box: bool, offset: tuple[int, int],
-                  out: dict[str, np.ndarray], i: int) -> str:
-    """Fill row ``i`` of ``out`` for one detection; ``shape`` is its crop at ``offset`` (x, y)."""
+def _box_crop(box_xyxy: np.ndarray, width: int, height: int) -> MaskCrop | None:
+    extent = box_extent(box_xyxy, width, height)
+    if extent is None:
+        return None
+    r0, r1, c0, c1 = extent
+    return MaskCrop(r0, c0, np.ones((r1 - r0, c1 - c0), bool))
+
+
+def _robust_sigma(values: np.ndarray, centre: float) -> float:
+    return _MAD_TO_SIGMA * float(np.median(np.abs(values - centre)))
+
+
+def _inliers(frame: _Frame, crop: MaskCrop, from_box: bool, out: dict[str, np.ndarray], i: int) -> _Samples | str:
+    """Steps 1-2 for detection ``i``: its usable pixels without depth outliers, or a status."""
     config, geometry = frame.config, frame.geometry
-    x0, y0 = offset
-    region = _sampling_region(shape, from_box, config)
-    ys, xs = np.nonzero(region)
-    ys, xs = ys + y0, xs + x0
-    d = frame.disparity_px[ys, xs].astype(np.float64)
-    usable = np.isfinite(d) & (d + geometry.doffs_px > 0)
-    if frame.confidence is not None and config.min_confidence > 0:
-        usable &= frame.confidence[ys, xs] >= config.min_confidence
+    r0, r1, c0, c1 = crop.extent
+    region = _sampling_region(crop.mask, from_box, config)
+    d_crop = frame.disparity_px[r0:r1, c0:c1]
+    with np.errstate(invalid="ignore"):
+        usable = region & (d_crop > -geometry.doffs_px) & np.isfinite(d_crop)
+        if frame.confidence is not None and config.min_confidence > 0:
+            usable &= frame.confidence[r0:r1, c0:c1] >= config.min_confidence
     n_usable = int(np.count_nonzero(usable))
-    out["valid_fraction"][i] = n_usable / max(1, len(ys))
+    out["valid_fraction"][i] = n_usable / max(1, int(np.count_nonzero(region)))
     if n_usable == 0:
         return "no_valid_depth"
     if n_usable < config.min_pixels:
         return "too_few_pixels"
-    ys, xs, d = ys[usable], xs[usable], d[usable]
+    flat = np.flatnonzero(usable)
     if n_usable > _MAX_SAMPLES:  # evenly spread samples: the statistics need no more, costs stay flat
-        pick = np.linspace(0, n_usable - 1, _MAX_SAMPLES).astype(np.int64)
-        ys, xs, d = ys[pick], xs[pick], d[pick]
+        flat = flat[np.linspace(0, n_usable - 1, _MAX_SAMPLES).astype(np.int64)]
+    ys, xs = np.divmod(flat, usable.shape[1])
+    d = d_crop[ys, xs].astype(np.float64)
     z = geometry.fb / (d + geometry.doffs_px)
-    median = np.median(z)
-    spread = _MAD_TO_SIGMA * np.median(np.abs(z - median))
-    inlier = np.abs(z - median) <= config.outlier_mad * max(spread, float(geometry.depth_sigma(median, frame.step_px)))
+    median = float(np.median(z))
+    # A depth one quantisation step away is no outlier, however tight the rest of the points.
+    band = config.outlier_mad * max(_robust_sigma(z, median), float(geometry.depth_sigma(median, frame.step_px)))
+    inlier = np.abs(z - median) <= band
     if np.count_nonzero(inlier) < config.min_pixels:
         return "too_few_pixels"
-    ys, xs, d, z = ys[inlier], xs[inlier], d[inlier], z[inlier]
-    spread = _MAD_TO_SIGMA * np.median(np.abs(z - np.median(z)))
-    if frame.left is not None:
-        refined = refine_disparity(frame.left, frame.right, xs, ys, d, iterations=config.refine_iterations)
-        if refined is not None:
-            d = refined
-            z = geometry.fb / np.maximum(d + geometry.doffs_px, 1e-9)
+    return _Samples(i, crop, xs[inlier] + c0, ys[inlier] + r0, d[inlier], z[inlier])
+
+
+def _measure(frame: _Frame, s: _Samples, refined_px: np.ndarray | None, out: dict[str, np.ndarray]) -> str:
+    """Steps 3-4 for one detection with inliers: fill its row of ``out``, return its status."""
+    config, geometry, i = frame.config, frame.geometry, s.index
+    z = s.depth_m if refined_px is None else geometry.fb / np.maximum(refined_px + geometry.doffs_px, 1e-9)
     depth = float(np.median(z))
     if not config.min_depth_m <= depth <= config.max_depth_m:
         return "out_of_range"
-    sy, sx = np.nonzero(shape)
-    location = geometry.backproject(sx.mean() + x0, sy.mean() + y0, depth)
+    shape = s.crop.mask
+    x0, y0 = s.crop.col0, s.crop.row0
+    per_row, per_col = shape.sum(1), shape.sum(0)
+    count = float(per_row.sum())
+    centre_x = float(per_col @ np.arange(shape.shape[1])) / count + x0
+    centre_y = float(per_row @ np.arange(shape.shape[0])) / count + y0
+    location = geometry.backproject(centre_x, centre_y, depth)
 
     has, first, last = _row_extents(shape)
     rows = np.flatnonzero(has)
-    widths = (last - first + 1)[rows]
+    first, last = first[rows], last[rows]
+    widths = last - first + 1
+    grid_rows = rows + y0
+    cut = ~frame.seen(grid_rows, first + x0 - 1) | ~frame.seen(grid_rows, last + x0 + 1)
     top, bottom = int(rows[0]), int(rows[-1])
     band = rows >= bottom - max(2, int(round(config.base_band_fraction * (bottom - top + 1)))) + 1
     band_width = np.median(widths[band])
     base_row = int(rows[band][widths[band] >= 0.5 * band_width].max())
-    in_band = ys - y0 >= rows[band][0]
+    in_band = s.ys - y0 >= rows[band][0]
     base_depth = float(np.median(z[in_band])) if np.count_nonzero(in_band) >= max(5, config.min_pixels // 3) else depth
-    base_u = float(np.median(((first + last) / 2.0)[rows[band]])) + x0
+    base_u = float(np.median((first[band] + last[band]) / 2.0)) + x0
     base_v = base_row + 0.5 + y0
-    base_visible = bottom + y0 < frame.disparity_px.shape[0] - 1  # cut by the image bottom: base unseen
+    below = np.arange(first[-1], last[-1] + 1) + x0
+    # Cut by the image bottom (or an unobserved area below it), or its lowest rows cut at a side:
+    # the ground contact is not seen.
+    base_visible = bool(frame.seen(np.full_like(below, bottom + y0 + 1), below).all()) and not cut[band].any()
     if base_visible:
         out["base_3d"][i] = geometry.backproject(base_u, base_v, base_depth)
     breast_row = base_v - y0 - config.breast_height_m * geometry.focal_px / base_depth
     at_breast = np.abs(rows - breast_row) <= max(1.0, 0.05 * geometry.focal_px / depth)  # +-5 cm
     if base_visible and breast_row >= top and np.any(at_breast):
-        width_px = float(np.median(widths[at_breast]))
-    else:  # the widest reliable row: a high percentile, not the maximum (one stray row)
-        width_px = float(np.percentile(widths, 90))
+        measurable = at_breast & ~cut
+        width_px = float(np.median(widths[measurable])) if measurable.any() else np.nan
+    elif np.any(~cut):  # the widest reliable row: a high percentile, not the maximum (one stray row)
+        width_px = float(np.percentile(widths[~cut], 90))
+    else:
+        width_px = np.nan
 
     out["location_3d"][i] = location
     out["distance_m"][i] = float(np.linalg.norm(location))
     out["diameter_m"][i] = width_px * depth / geometry.focal_px
-    out["depth_std_m"][i] = float(np.hypot(spread, geometry.depth_sigma(depth, frame.step_px)))
+    quantisation = float(geometry.depth_sigma(depth, _ROUNDING_SIGMA * frame.step_px))
+    out["depth_std_m"][i] = math.hypot(_robust_sigma(z, depth), quantisation)
     return "ok"
 
 
-def refine_disparity(left: np.ndarray, right: np.ndarray, xs: np.ndarray, ys: np.ndarray,
-                     disparity_px: np.ndarray, iterations: int = 10, max_shift_px: float = 1.0,
-                     max_pixels: int = 4096) -> np.ndarray | None:
-    """Sub-pixel photometric refinement of one surface's disparities (Gauss-Newton).
+def refine_disparities(left: np.ndarray, right: np.ndarray,
+                       surfaces: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], *, iterations: int = 10,
+                       max_shift_px: float = 1.0, max_pixels: int = _REFINE_PIXELS) -> list[np.ndarray | None]:
+    """Sub-pixel photometric refinement of surfaces' disparities (batched Gauss-Newton).
 
     SGBM's sub-pixel interpolation is biased towards whole pixels ("pixel locking"), and on a
-    surface of nearly constant disparity that bias does not average out. Here the disparity
-    over the pixels is modelled as a plane d = a + b*u + c*v (u, v about their centroid) and,
+    surface of nearly constant disparity that bias does not average out. Here each surface's
+    disparity is modelled as a plane d = a + b*u + c*v (u, v about its pixels' centroid) and,
     with a gain and offset between the views, fitted so that left(x, y) matches
     right(x - d, y), starting from a least-squares plane through SGBM's values; Huber weights
-    keep stray pixels from pulling it.
+    keep stray pixels from pulling it. All surfaces are fitted together (one image lookup per
+    step for all of them); each stops on its own once its plane moves less than 1e-3 px, or
+    is given up once its offset has run more than ``max_shift_px`` from the start.
 
     Args:
         left, right: (H, W) float32 grey rectified images.
-        xs, ys: (n,) int pixel coordinates of the surface on the left image.
-        disparity_px: (n,) float initial (SGBM) disparities.
+        surfaces: per surface, (xs, ys, disparity_px): (n,) int pixel coordinates on the left
+            image and their (n,) float initial (SGBM) disparities, n >= 1.
         iterations: most Gauss-Newton steps.
-        max_shift_px: the refined plane may move at most this far from the initial one.
-        max_pixels: the fit uses at most this many (evenly spread) pixels: five parameters
-            need no more, and the cost stays flat for large objects.
+        max_shift_px: a refined plane may move at most this far from its initial one.
+        max_pixels: a fit uses at most this many (evenly spread) pixels per surface: five
+            parameters need no more, and the cost stays flat for large objects.
 
     Returns:
-        (n,) float64 refined disparities, or None when the fit does not improve the match.
+        Per surface, (n,) float64 refined disparities, or None when the fit does not improve
+        the match (the caller keeps SGBM's values).
     """
-    centre_x, centre_y = xs.mean(), ys.mean()
+    k = len(surfaces)
+    if k == 0:
+        return []
+    centres = np.array([(xs.mean(), ys.mean()) for xs, ys, _ in surfaces], np.float64)
+    picks = [np.linspace(0, len(xs) - 1, max_pixels).astype(np.int64) if len(xs) > max_pixels else slice(None)
+             for xs, _, _ in surfaces]
+    xs = np.concatenate([x[p] for (x, _, _), p in zip(surfaces, picks)]).astype(np.float64)
+    ys = np.concatenate([y[p] for (_, y, _), p in zip(surfaces, picks)]).astype(np.float64)
+    d0 = np.concatenate([d[p] for (_, _, d), p in zip(surfaces, picks)]).astype(np.float64)
+    counts = np.array([len(x[p]) for (x, _, _), p in zip(surfaces, picks)])
+    ends = np.cumsum(counts)
+    bounds = list(zip(ends - counts, ends))
+    seg = np.repeat(np.arange(k), counts)
+    basis = np.stack([np.ones_like(xs), xs - centres[seg, 0], ys - centres[seg, 1]], axis=1)
+    initial = np.stack([np.linalg.lstsq(basis[a:b], d0[a:b], rcond=None)[0] for a, b in bounds])
+    params = np.concatenate([initial, np.ones((k, 1)), np.zeros((k, 1))], axis=1)  # plane a, b, c; gain; offset
+    target = left[ys.astype(np.int64), xs.astype(np.int64)].astype(np.float64)
 
-    def plane(p: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        return p[0] + p[1] * (x - centre_x) + p[2] * (y - centre_y)
-
-    if len(xs) > max_pixels:
-        pick = np.linspace(0, len(xs) - 1, max_pixels).astype(np.int64)
-        all_xs, all_ys, xs, ys, disparity_px = xs, ys, xs[pick], ys[pick], disparity_px[pick]
-    else:
-        all_xs, all_ys = xs, ys
-    basis = np.stack([np.ones(len(xs)), xs - centre_x, ys - centre_y], axis=1)
-    initial, *_ = np.linalg.lstsq(basis, disparity_px, rcond=None)
-    params = np.concatenate([initial, [1.0, 0.0]])  # plane a, b, c; gain; offset
-    target = left[ys, xs].astype(np.float64)
-    n = len(xs)
-    rows = -(-n // _SAMPLE_COLUMNS)  # cv2.remap maps must stay under 32767 a side: fold into rows
-
-    def fold(values: np.ndarray) -> np.ndarray:
-        folded = np.zeros(rows * _SAMPLE_COLUMNS, np.float32)
-        folded[:n] = values
-        return folded.reshape(rows, _SAMPLE_COLUMNS)
-
-    map_y = fold(ys)
-
-    def sample(x: np.ndarray) -> np.ndarray:
-        values = cv2.remap(right, fold(x), map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    def sample(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """right(x, y), bilinear; the points are folded into rows (remap maps stay < 32767 a side)."""
+        n = len(x)
+        rows = -(-n // _SAMPLE_COLUMNS)
+        maps = np.zeros((2, rows * _SAMPLE_COLUMNS), np.float32)
+        maps[0, :n], maps[1, :n] = x, y
+        maps = maps.reshape(2, rows, _SAMPLE_COLUMNS)
+        values = cv2.remap(right, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         return values.reshape(-1)[:n].astype(np.float64)
 
-    def residual(p: np.ndarray):
-        x = xs - basis @ p[:3]
-        warped = sample(x)
-        return target - (p[3] * warped + p[4]), warped, x
+    def residual(p: np.ndarray, at: tuple):
+        """Residuals, warped values and right x of the samples ``at`` (their arrays) under ``p``."""
+        x0, y0, base, value, where = at
+        x = x0 - np.einsum("ij,ij->i", base, p[where, :3])
+        warped = sample(x, y0)
+        return value - (p[where, 3] * warped + p[where, 4]), warped, x
 
-    r, warped, x = residual(params)
-    scale = max(1.0, 1.4826 * float(np.median(np.abs(r))))
-    cost0 = _huber_cost(r, scale)
+    r, warped, x = residual(params, (xs, ys, basis, target, seg))
+    scale = np.array([max(1.0, _MAD_TO_SIGMA * float(np.median(np.abs(r[a:b])))) for a, b in bounds])
+    cost0 = _huber_costs(r, scale, seg, k)
+    active, diverged = np.ones(k, bool), np.zeros(k, bool)
+    ids = np.arange(k)
+    sel = np.arange(len(xs))
+    at = (xs, ys, basis, target, seg)
+    r_s, warped_s, x_s = r.copy(), warped, x
     for _ in range(iterations):
-        gradient = sample(x + 0.5) - sample(x - 0.5)  # dR/dx, central difference over one pixel
-        jac = np.column_stack([params[3] * gradient[:, None] * basis, -warped, -np.ones_like(warped)])
-        weight = np.minimum(1.0, 1.345 * scale / np.maximum(np.abs(r), 1e-12))
-        jw = jac * weight[:, None]
-        try:
-            step = np.linalg.solve(jw.T @ jac + 1e-6 * np.eye(5), -(jw.T @ r))
-        except np.linalg.LinAlgError:
-            return None
+        if len(ids) != np.count_nonzero(active):  # only surfaces still moving are evaluated
+            keep = active[at[4]]
+            ids, sel = np.flatnonzero(active), sel[keep]
+            at = tuple(a[keep] for a in at)
+            r_s, warped_s, x_s = r_s[keep], warped_s[keep], x_s[keep]
+        gradient = sample(x_s + 0.5, at[1]) - sample(x_s - 0.5, at[1])  # dR/dx, central difference over 1 px
+        jac = np.column_stack([(params[at[4], 3] * gradient)[:, None] * at[2], -warped_s, -np.ones_like(warped_s)])
+        jw = jac * np.minimum(1.0, 1.345 * scale[at[4]] / np.maximum(np.abs(r_s), 1e-12))[:, None]
+        step = np.zeros((k, 5))
+        start = 0
+        for j in ids:
+            a, b = start, start + counts[j]
+            start = b
+            try:
+                step[j] = np.linalg.solve(jw[a:b].T @ jac[a:b] + 1e-6 * np.eye(5), -(jw[a:b].T @ r_s[a:b]))
+            except np.linalg.LinAlgError:
+                step[j] = np.nan  # rejected below
         params = params + step
-        r, warped, x = residual(params)
-        if abs(step[0]) < 1e-3:
+        r_s, warped_s, x_s = residual(params, at)
+        r[sel] = r_s
+        # A plane that ran off further than allowed is rejected: its pixels average that shift.
+        diverged |= np.abs(params[:, 0] - initial[:, 0]) > max_shift_px
+        active &= (np.abs(step[:, 0]) >= 1e-3) & ~diverged
+        if not active.any():
             break
-    refined = plane(params, all_xs, all_ys)
-    moved = np.abs(refined - plane(initial, all_xs, all_ys))
-    if not (np.all(np.isfinite(params)) and moved.max() <= max_shift_px and 0.5 < params[3] < 2.0
-            and _huber_cost(r, scale) < cost0):
-        return None
-    return refined
+    cost = _huber_costs(r, scale, seg, k)
+    out: list[np.ndarray | None] = []
+    for j, (sx, sy, _) in enumerate(surfaces):
+        u, v = sx - centres[j, 0], sy - centres[j, 1]
+        refined = params[j, 0] + params[j, 1] * u + params[j, 2] * v
+        moved = np.abs(refined - (initial[j, 0] + initial[j, 1] * u + initial[j, 2] * v))
+        good = (not diverged[j] and np.all(np.isfinite(params[j])) and moved.max() <= max_shift_px and 0.5 < params[j, 3] < 2.0
+                and cost[j] < cost0[j])
+        out.append(refined if good else None)
+    return out
 
 
-def _huber_cost(r: np.ndarray, scale: float) -> float:
-    a = np.abs(r) / scale
-    return float(np.sum(np.where(a <= 1.345, 0.5 * a * a, 1.345 * a - 0.5 * 1.345 ** 2)))
+def _huber_costs(r: np.ndarray, scale: np.ndarray, seg: np.ndarray, k: int) -> np.ndarray:
+    a = np.abs(r) / scale[seg]
+    return np.bincount(seg, np.where(a <= 1.345, 0.5 * a * a, 1.345 * a - 0.5 * 1.345 ** 2), minlength=k)

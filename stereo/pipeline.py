@@ -19,7 +19,8 @@ from .calib import StereoCalibration
 from .config import StereoConfig
 from .disparity import DisparityMap, compute_disparity, search_range
 from .localize import LocalizeConfig, Localization, localize
-from .rectify import Rectification, rectification, rectify_boxes, rectify_masks, rectify_pair, to_raw_frame
+from .rectify import Rectification, rectification, rectify_boxes, rectify_mask_crops, rectify_pair, to_raw_frame
+from .regions import crop_mask
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,6 +102,8 @@ def attach_3d(rect: Rectification, disparity: DisparityMap, left_rectified: np.n
               detections: Detections, config: LocalizeConfig) -> Localization:
     """3D per detection, detections given on the raw left image, results in the raw left frame.
 
+    Masks travel as tight crops (raw crop -> rectified crop): no per-detection full-image array.
+
     Args:
         rect: the pair's rectification.
         disparity: on the rectified left grid.
@@ -110,25 +113,27 @@ def attach_3d(rect: Rectification, disparity: DisparityMap, left_rectified: np.n
     """
     images = (grey_float(left_rectified), grey_float(right_rectified)) if config.refine else None
     n = len(detections)
+    common = {"confidence": disparity.confidence, "images": images, "observed": rect.observed,
+              "disparity_step_px": disparity.step_px, "config": config}
     parts: list[tuple[np.ndarray, Localization]] = []
-    for use_mask in (True, False):
-        index = np.flatnonzero(detections.has_mask == use_mask)
-        if index.size == 0:
-            continue
-        masks = rectify_masks(rect, detections.masks[index], detections.boxes_xyxy[index]) if use_mask else None
-        boxes = rectify_boxes(rect, detections.boxes_xyxy[index])
-        parts.append((index, localize(disparity.disparity_px, rect.geometry, boxes, masks=masks,
-                                      confidence=disparity.confidence, images=images,
-                                      disparity_step_px=disparity.step_px, config=config)))
+    masked = np.flatnonzero(detections.has_mask)
+    if masked.size:
+        crops = rectify_mask_crops(rect, [crop_mask(detections.masks[k], detections.boxes_xyxy[k]) for k in masked])
+        parts.append((masked, localize(disparity.disparity_px, rect.geometry, rectify_boxes(
+            rect, detections.boxes_xyxy[masked]), masks=crops, **common)))
+    boxed = np.flatnonzero(~detections.has_mask)
+    if boxed.size:
+        parts.append((boxed, localize(disparity.disparity_px, rect.geometry,
+                                      rectify_boxes(rect, detections.boxes_xyxy[boxed]), **common)))
     merged = {"location_3d": np.full((n, 3), np.nan), "base_3d": np.full((n, 3), np.nan),
               "distance_m": np.full(n, np.nan), "diameter_m": np.full(n, np.nan),
               "depth_std_m": np.full(n, np.nan), "valid_fraction": np.zeros(n)}
-    status = [""] * n
+    status, diameter_status = [""] * n, [""] * n
     for index, part in parts:
         for key, values in merged.items():
             values[index] = getattr(part, key)
-        for k, s in zip(index, part.status):
-            status[k] = s
+        for k, s, ds in zip(index, part.status, part.diameter_status):
+            status[k], diameter_status[k] = s, ds
     merged["location_3d"] = to_raw_frame(rect, merged["location_3d"])
     merged["base_3d"] = to_raw_frame(rect, merged["base_3d"])
-    return Localization(status=tuple(status), **merged)
+    return Localization(status=tuple(status), diameter_status=tuple(diameter_status), **merged)

@@ -6,8 +6,10 @@ principal point and baseline on the rectified grid are never guessed. A ``rectif
 calibration gets an identity rectification: no remapping, and the input grid is the output grid.
 
 Detections given on the raw left image are carried onto the rectified grid here
-(``rectify_masks``, ``rectify_boxes``), and 3D points come back to the raw left camera frame
-with ``to_raw_frame`` (x_raw = R1^T x_rect).
+(``rectify_mask_crops``/``rectify_masks``, ``rectify_boxes``), and 3D points come back to the raw
+left camera frame with ``to_raw_frame`` (x_raw = R1^T x_rect). ``Rectification.observed`` tells
+which rectified pixels show the raw image at all (with ``alpha`` > 0 the rectified frame has
+borders that no raw pixel reaches): a mask that ends there is cut, like one at the image edge.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np
 
 from .calib import StereoCalibration
 from .geometry import StereoGeometry
-from .regions import mask_extent
+from .regions import MaskCrop, crop_mask
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,6 +39,8 @@ class Rectification:
             table) for the images, None for an already rectified calibration.
         mask_maps: float32 (map_x, map_y) of the left view, for nearest-neighbour mask
             remapping (the fixed-point maps would floor instead of round).
+        observed: (H, W) bool, the rectified left pixels whose source lies inside the raw
+            left image; None when no remapping happens (every pixel is observed).
     """
 
     calibration: StereoCalibration
@@ -48,6 +52,7 @@ class Rectification:
     maps_left: tuple[np.ndarray, np.ndarray] | None
     maps_right: tuple[np.ndarray, np.ndarray] | None
     mask_maps: tuple[np.ndarray, np.ndarray] | None
+    observed: np.ndarray | None
 
     @property
     def identity(self) -> bool:
@@ -77,7 +82,7 @@ def rectification(calibration: StereoCalibration, alpha: float = 0.0) -> Rectifi
         k2 = calibration.k2
         P1 = np.hstack([calibration.k1, np.zeros((3, 1))])
         P2 = np.hstack([k2, [[-geometry.fb], [0.0], [0.0]]])
-        return Rectification(calibration, geometry, np.eye(3), P1, P2, geometry.Q, None, None, None)
+        return Rectification(calibration, geometry, np.eye(3), P1, P2, geometry.Q, None, None, None, None)
     if not (alpha == -1 or 0.0 <= alpha <= 1.0):
         raise ValueError(f"rectification alpha {alpha}: expected a value in 0..1, or -1 for OpenCV's default")
     t = calibration.t_m
@@ -96,7 +101,10 @@ def rectification(calibration: StereoCalibration, alpha: float = 0.0) -> Rectifi
     maps_left = cv2.initUndistortRectifyMap(calibration.k1, calibration.d1, R1, P1, size, cv2.CV_16SC2)
     maps_right = cv2.initUndistortRectifyMap(calibration.k2, calibration.d2, R2, P2, size, cv2.CV_16SC2)
     mask_maps = cv2.initUndistortRectifyMap(calibration.k1, calibration.d1, R1, P1, size, cv2.CV_32FC1)
-    return Rectification(calibration, geometry, R1, P1, P2, Q, maps_left, maps_right, mask_maps)
+    w, h = size
+    map_x, map_y = mask_maps
+    observed = (map_x >= -0.5) & (map_x < w - 0.5) & (map_y >= -0.5) & (map_y < h - 0.5)
+    return Rectification(calibration, geometry, R1, P1, P2, Q, maps_left, maps_right, mask_maps, observed)
 
 
 def rectify_pair(rect: Rectification, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -152,15 +160,48 @@ def rectify_boxes(rect: Rectification, boxes_xyxy: np.ndarray) -> np.ndarray:
     return np.clip(out, 0.0, [w, h, w, h])
 
 
-def rectify_masks(rect: Rectification, masks: np.ndarray, boxes_xyxy: np.ndarray | None = None) -> np.ndarray:
-    """Carry raw left masks onto the rectified grid (nearest neighbour).
+def rectify_mask_crops(rect: Rectification, crops: list[MaskCrop | None]) -> list[MaskCrop | None]:
+    """Carry raw left mask crops onto the rectified grid (nearest neighbour).
 
     Only the region around each mask is remapped, so this costs little per detection.
 
     Args:
+        crops: tight crops (``regions.crop_mask``) of masks on the raw left image; None = empty.
+
+    Returns:
+        The tight crops of the masks on the rectified grid (None where nothing remains).
+    """
+    if rect.identity:
+        return list(crops)
+    w, h = rect.image_size
+    map_x, map_y = rect.mask_maps
+    raw_boxes = [[c0 - 0.5, r0 - 0.5, c1 - 0.5, r1 - 0.5] for r0, r1, c0, c1 in
+                 (crop.extent if crop is not None else (0, 1, 0, 1) for crop in crops)]
+    out: list[MaskCrop | None] = []
+    for crop, box in zip(crops, rectify_boxes(rect, raw_boxes)):
+        if crop is None:
+            out.append(None)
+            continue
+        r0, c0 = crop.row0, crop.col0
+        x0, y0 = (max(0, int(np.floor(v)) - 2) for v in box[:2])
+        x1, y1 = min(w, int(np.ceil(box[2])) + 2), min(h, int(np.ceil(box[3])) + 2)
+        if x1 <= x0 or y1 <= y0:
+            out.append(None)
+            continue
+        # The crop's own coordinates: shift the maps by its corner; outside it is background.
+        region = cv2.remap(crop.mask.view(np.uint8), map_x[y0:y1, x0:x1] - np.float32(c0),
+                           map_y[y0:y1, x0:x1] - np.float32(r0), cv2.INTER_NEAREST,
+                           borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+        tight = crop_mask(region.view(bool))
+        out.append(None if tight is None else MaskCrop(tight.row0 + y0, tight.col0 + x0, tight.mask))
+    return out
+
+
+def rectify_masks(rect: Rectification, masks: np.ndarray) -> np.ndarray:
+    """Carry raw left masks onto the rectified grid (nearest neighbour).
+
+    Args:
         masks: (N, H, W) bool masks on the raw left image.
-        boxes_xyxy: (N, 4) their boxes, to find each mask without scanning the whole image (a
-            3-pixel margin is kept); None to scan.
 
     Returns:
         (N, H, W) bool masks on the rectified grid.
@@ -169,22 +210,10 @@ def rectify_masks(rect: Rectification, masks: np.ndarray, boxes_xyxy: np.ndarray
     if rect.identity or len(masks) == 0:
         return masks
     out = np.zeros_like(masks)
-    w, h = rect.image_size
-    map_x, map_y = rect.mask_maps
-    for i, mask in enumerate(masks):
-        extent = mask_extent(mask, None if boxes_xyxy is None else boxes_xyxy[i])
-        if extent is None:
-            continue
-        r0, r1, c0, c1 = extent
-        raw_box = [[c0, r0, c1, r1]]
-        box = rectify_boxes(rect, raw_box)[0]
-        x0, y0 = (max(0, int(np.floor(v)) - 2) for v in box[:2])
-        x1, y1 = min(w, int(np.ceil(box[2])) + 2), min(h, int(np.ceil(box[3])) + 2)
-        if x1 <= x0 or y1 <= y0:
-            continue
-        crop = cv2.remap(np.ascontiguousarray(mask).view(np.uint8), map_x[y0:y1, x0:x1], map_y[y0:y1, x0:x1],
-                         cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        out[i, y0:y1, x0:x1] = crop.astype(bool)
+    for i, crop in enumerate(rectify_mask_crops(rect, [crop_mask(m) for m in masks])):
+        if crop is not None:
+            r0, r1, c0, c1 = crop.extent
+            out[i, r0:r1, c0:c1] = crop.mask
     return out
 
 

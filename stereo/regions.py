@@ -1,40 +1,80 @@
-"""Where a detection lies on a pixel grid: the crop of a mask or of a box (pixel conventions).
+"""Where a detection lies on a pixel grid: a mask's tight crop, or a box's pixels (conventions).
 
 Pixel (x, y) has its centre at integer coordinates (OpenCV), so it covers [x - 0.5, x + 0.5]; a
 COCO box [x, y, w, h] in pixel-edge coordinates covers the pixels whose centres lie inside it.
+A mask is always located by its own pixels, never by its box: a detection file whose box does
+not enclose its mask must not silently lose part of the mask.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import cv2
 import numpy as np
 
-BOX_MARGIN_PX = 3
+
+@dataclass(frozen=True, eq=False)
+class MaskCrop:
+    """A mask stored as its tight crop on an image grid.
+
+    Attributes:
+        row0, col0: the crop's top-left pixel on the grid.
+        mask: (h, w) bool, C-contiguous; its first/last row and column each hold a pixel.
+    """
+
+    row0: int
+    col0: int
+    mask: np.ndarray
+
+    @property
+    def extent(self) -> tuple[int, int, int, int]:
+        """(row0, row1, col0, col1), ends exclusive."""
+        h, w = self.mask.shape
+        return self.row0, self.row0 + h, self.col0, self.col0 + w
 
 
-def mask_extent(mask: np.ndarray, box_xyxy: np.ndarray | None = None,
-                margin_px: int = BOX_MARGIN_PX) -> tuple[int, int, int, int] | None:
-    """The tight row/column range of a mask's pixels.
+def mask_extent(mask: np.ndarray) -> tuple[int, int, int, int] | None:
+    """The tight row/column range of a mask's pixels (one vectorised scan of the whole mask).
 
     Args:
         mask: (H, W) bool mask.
-        box_xyxy: the detection's box; the mask is searched inside it plus ``margin_px`` (so a
-            large image is not scanned per detection). None scans the whole mask.
 
     Returns:
         (row0, row1, col0, col1), ends exclusive, or None for an empty mask.
     """
-    h, w = mask.shape
+    x, y, w, h = cv2.boundingRect(np.ascontiguousarray(mask).view(np.uint8))
+    if w == 0 or h == 0:
+        return None
+    return y, y + h, x, x + w
+
+
+def crop_mask(mask: np.ndarray, hint_xyxy: np.ndarray | None = None, margin_px: int = 3) -> MaskCrop | None:
+    """The tight crop of a mask, or None when it is empty.
+
+    Args:
+        mask: (H, W) bool mask.
+        hint_xyxy: the detection's box, where the mask most likely lies: when the box plus
+            ``margin_px`` holds every mask pixel (counted on the whole mask, so a mask beyond its
+            box is never cut) only that window is searched; None searches the whole mask.
+    """
+    mask = np.asarray(mask, bool)
     r0 = c0 = 0
     window = mask
-    if box_xyxy is not None:
-        x0, y0, x1, y1 = box_xyxy
-        r0, c0 = max(0, int(np.floor(y0)) - margin_px), max(0, int(np.floor(x0)) - margin_px)
-        window = mask[r0 : min(h, int(np.ceil(y1)) + margin_px), c0 : min(w, int(np.ceil(x1)) + margin_px)]
-    rows = np.flatnonzero(window.any(1))
-    if rows.size == 0:
+    if hint_xyxy is not None and np.all(np.isfinite(hint_xyxy)):
+        h, w = mask.shape
+        x0, y0, x1, y1 = hint_xyxy
+        r0, c0 = min(h, max(0, int(np.floor(y0)) - margin_px)), min(w, max(0, int(np.floor(x0)) - margin_px))
+        r1, c1 = max(r0, min(h, int(np.ceil(y1)) + margin_px)), max(c0, min(w, int(np.ceil(x1)) + margin_px))
+        window = mask[r0:r1, c0:c1]
+        if window.size == 0 or cv2.countNonZero(window.view(np.uint8)) != cv2.countNonZero(mask.view(np.uint8)):
+            r0 = c0 = 0
+            window = mask
+    extent = mask_extent(window)
+    if extent is None:
         return None
-    cols = np.flatnonzero(window[rows[0] : rows[-1] + 1].any(0))
-    return r0 + int(rows[0]), r0 + int(rows[-1]) + 1, c0 + int(cols[0]), c0 + int(cols[-1]) + 1
+    a, b, c, d = extent
+    return MaskCrop(r0 + a, c0 + c, np.ascontiguousarray(window[a:b, c:d]))
 
 
 def box_extent(box_xyxy: np.ndarray, width: int, height: int) -> tuple[int, int, int, int] | None:

@@ -9,6 +9,7 @@ import pytest
 from stereo.disparity import PRESETS, compute_disparity
 from stereo.geometry import StereoGeometry
 from stereo.localize import STATUSES, LocalizeConfig, localize
+from stereo.regions import crop_mask
 from synthloc.coco import boxes_xywh_to_xyxy, mask_bbox_xywh
 
 G = StereoGeometry(focal_px=500.0, cx_px=200.0, cy_px=150.0, baseline_m=0.1)
@@ -49,7 +50,8 @@ def test_outliers_and_holes_do_not_move_the_depth():
     np.testing.assert_allclose(loc.base_3d[0], G.backproject(220.0, 299.5, Z), rtol=1e-3)
     assert loc.diameter_m[0] == pytest.approx(31 * Z / G.focal_px, rel=1e-6)  # width at breast height
     assert 0.6 < loc.valid_fraction[0] < 0.85
-    assert loc.depth_std_m[0] == pytest.approx(Z * Z / 16 / G.fb, rel=0.05)  # all inliers equal: quantisation
+    # All inliers equal: only the quantisation's rounding error, sigma_d = step / sqrt(12).
+    assert loc.depth_std_m[0] == pytest.approx(Z * Z / 16 / np.sqrt(12) / G.fb, rel=0.05)
 
 
 def test_diameter_falls_back_to_the_widest_reliable_row_when_breast_height_is_not_visible():
@@ -123,3 +125,65 @@ def test_twenty_detections_on_two_megapixels_take_milliseconds_not_seconds():
     loc = localize(d, g, boxes_of(masks), masks=masks)
     assert all(s == "ok" for s in loc.status)
     assert time.perf_counter() - start < 2.0  # generous for a shared machine; the benchmark measures it
+
+
+def test_a_mask_cut_by_the_left_or_right_border_has_no_diameter_but_keeps_its_3d():
+    disparity = np.full((H, W), G.disparity_from_depth(Z), np.float32)
+    masks = np.zeros((3, H, W), bool)
+    masks[0, 100:300, 0:30] = True  # cut by the left border
+    masks[1, 100:300, W - 25:W] = True  # cut by the right border
+    masks[2, 100:300, 100:141] = True  # whole
+    loc = localize(disparity, G, boxes_of(masks), masks=masks)
+    assert loc.status == ("ok", "ok", "ok")
+    assert loc.diameter_status == ("cut_by_image_border", "cut_by_image_border", "ok")
+    assert np.isnan(loc.diameter_m[:2]).all() and loc.diameter_m[2] == pytest.approx(41 * Z / G.focal_px)
+    assert np.isfinite(loc.location_3d).all() and np.isnan(loc.base_3d[:2]).all()  # base centre unknown too
+    # Only the cut rows are left out: a trunk whose top leans out of the image keeps its width.
+    leaning = np.zeros((1, H, W), bool)
+    leaning[0, 50:100, 0:30] = True
+    leaning[0, 100:300, 10:51] = True
+    loc = localize(disparity, G, boxes_of(leaning), masks=leaning)
+    assert loc.diameter_status == ("ok",) and loc.diameter_m[0] == pytest.approx(41 * Z / G.focal_px)
+
+
+def test_a_mask_ending_where_the_rectified_frame_shows_no_raw_pixel_is_cut():
+    disparity = np.full((H, W), G.disparity_from_depth(Z), np.float32)
+    observed = np.ones((H, W), bool)
+    observed[:, :20] = False  # alpha > 0: a black band of the rectified frame
+    mask = np.zeros((1, H, W), bool)
+    mask[0, 100:300, 20:60] = True
+    loc = localize(disparity, G, boxes_of(mask), masks=mask, observed=observed)
+    assert loc.diameter_status == ("cut_by_image_border",)
+    assert localize(disparity, G, boxes_of(mask), masks=mask).diameter_status == ("ok",)
+
+
+def test_a_mask_beyond_its_box_is_used_whole():
+    disparity = np.full((H, W), 2.0, np.float32)
+    mask = trunk_mask()
+    disparity[mask] = G.disparity_from_depth(Z)
+    right = boxes_of([mask])
+    small = right.copy()
+    small[0, 1] += 120  # a user-made box that misses the mask's top
+    whole, cropped = (localize(disparity, G, box, masks=mask[None]) for box in (right, small))
+    ys, xs = np.nonzero(mask)
+    np.testing.assert_allclose(cropped.location_3d[0], G.backproject(xs.mean(), ys.mean(), Z), rtol=1e-6)
+    np.testing.assert_allclose(cropped.location_3d, whole.location_3d)
+    crop = crop_mask(mask, small[0])
+    assert crop.extent == (100, 300, 200, 241) and crop.mask.sum() == mask.sum()
+
+
+def test_depth_std_is_the_spread_of_the_refined_points(forest, forest_trunks):
+    rig, _, left, right = forest
+    g = rig.calibration.rectified_geometry()
+    masks = np.stack([m for _, m in forest_trunks])
+    disparity = compute_disparity(left.image, right.image, PRESETS["fast"], 60.0)
+    grey = tuple(cv2.cvtColor(v.image, cv2.COLOR_BGR2GRAY).astype(np.float32) for v in (left, right))
+    std = {refine: localize(disparity.disparity_px, g, boxes_of(masks), masks=masks, images=grey,
+                            disparity_step_px=disparity.step_px, config=LocalizeConfig(refine=refine)).depth_std_m
+           for refine in (False, True)}
+    depth = np.array([t.depth_m for t, _ in forest_trunks])
+    quantisation = g.depth_sigma(depth, disparity.step_px / np.sqrt(12))
+    # Flat trunks facing the camera: the refined plane is (nearly) one depth, so what remains is
+    # about the quantisation; SGBM's raw values scatter more.
+    assert np.all(std[True] >= 0.99 * quantisation) and np.all(std[True] < 2 * quantisation)
+    assert np.sum(std[True] < 0.5 * std[False]) >= 2

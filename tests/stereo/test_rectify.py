@@ -1,11 +1,13 @@
 """Rectification of a known distorted, rotated pair against its exact geometry."""
 
+import dataclasses
+
 import cv2
 import numpy as np
 import pytest
 
 from stereo import synthetic
-from stereo.config import load_stereo_config
+from stereo.config import RectifyConfig, load_stereo_config
 from stereo.pipeline import Detections, process_pair
 from stereo.rectify import rectification, rectified_calibration, rectify_boxes, rectify_masks, rectify_points
 from synthloc.coco import boxes_xywh_to_xyxy, mask_bbox_xywh
@@ -82,3 +84,20 @@ def test_rectified_calibration_describes_the_rectified_grid(raw_pair):
     assert again.identity
     assert again.geometry == rect.geometry
     assert rectification(raw_pair[0].calibration) is rect  # maps are cached per calibration
+
+
+@pytest.mark.parametrize("alpha", [0.0, 1.0])
+def test_a_mask_cut_by_the_raw_image_border_stays_cut_after_rectification(raw_pair, alpha):
+    rig, _, left, right = raw_pair
+    rect = rectification(rig.calibration, alpha)
+    assert rect.observed.shape == (SIZE[1], SIZE[0])
+    assert rect.observed.all() if alpha == 0 else not rect.observed.all()  # alpha 1 keeps black borders
+    masks = np.zeros((2, SIZE[1], SIZE[0]), bool)
+    masks[0, 100:260, 0:90] = True  # on the wall, cut by the raw image's left border
+    masks[1, 100:260, 100:190] = True  # the same piece of wall, whole
+    detections = Detections(boxes_xywh_to_xyxy([mask_bbox_xywh(m) for m in masks]), masks, np.array([True, True]),
+                            np.ones(2), np.ones(2, np.int64), ("wall",) * 2, (None,) * 2)
+    config = dataclasses.replace(load_stereo_config(min_depth_m=1.0), rectify=RectifyConfig(alpha=alpha))
+    loc = process_pair(left.image, right.image, rig.calibration, config, detections).localization
+    assert loc.status == ("ok", "ok")
+    assert loc.diameter_status == ("cut_by_image_border", "ok")

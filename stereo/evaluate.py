@@ -12,13 +12,15 @@ max(Z/Z*, Z*/Z) < 1.25^k, over pixels where both depths are finite.
 
 Localisation matches detections to ground-truth objects by mask IoU >= 0.5 (greedy, highest
 score first, pycocotools' IoU) and reports depth and 3D errors overall and by distance bins.
+An object's distance is the Euclidean norm of its true ``location_3d`` (metres from the left
+camera centre, as results.json's ``distance_m``); its depth Z when the ground truth has no
+``location_3d``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-
 from pathlib import Path
 
 import numpy as np
@@ -164,6 +166,13 @@ class ObjectOutcome:
     base_3d: tuple[float, float, float] | None = None
     diameter_m: float | None = None
 
+    @property
+    def gt_distance_m(self) -> float:
+        """True distance from the left camera centre: |gt_location_3d|, else the depth."""
+        if self.gt_location_3d is None:
+            return self.gt_depth_m
+        return float(np.linalg.norm(self.gt_location_3d))
+
 
 def _median(values: list[float]) -> float | None:
     return float(np.median(values)) if values else None
@@ -204,7 +213,7 @@ def localization_metrics(outcomes: Sequence[ObjectOutcome], false_positives: int
     Returns:
         ``matched``, ``missed``, ``without_depth`` (matched by IoU, no 3D), ``false_positives``,
         the depth errors, ``rmse_location_3d_m``, ``rmse_base_3d_m``, the diameter errors and
-        ``by_distance`` (the depth figures per bin of true depth).
+        ``by_distance`` (the depth figures per bin of true distance, ``gt_distance_m``).
     """
     figures = _depth_figures(outcomes)
     measured = [o for o in outcomes if o.matched and o.location_3d is not None]
@@ -218,22 +227,41 @@ def localization_metrics(outcomes: Sequence[ObjectOutcome], false_positives: int
                                  if o.base_3d is not None and o.gt_base_3d is not None]),
         "median_abs_diameter_error_m": _median([abs(p - g) for p, g in diam]),
         "median_rel_diameter_error": _median([abs(p - g) / g for p, g in diam]),
-        "by_distance": {name: _depth_figures([o for o in outcomes if lo <= o.gt_depth_m < hi])
+        "by_distance": {name: _depth_figures([o for o in outcomes if lo <= o.gt_distance_m < hi])
                         for name, lo, hi in DISTANCE_BINS_M},
     })
     return figures
 
 
 def _rle(segmentation, bbox, height: int, width: int) -> dict:
-    """One pycocotools RLE of a segmentation, or of the box when there is none."""
+    """One pycocotools RLE of a segmentation, or of the box when there is none.
+
+    Raises:
+        ValueError: a segmentation that does not decode on this image.
+    """
     if segmentation in (None, [], {}):
-        return mask_utils.frPyObjects(np.asarray([bbox], np.float64).reshape(1, 4), height, width)[0]
-    rles = coco.segmentation_to_rles(segmentation, height, width)
+        x, y, w, h = (float(v) for v in bbox)
+        segmentation = [[x, y, x + w, y, x + w, y + h, x, y + h]]  # as a polygon: far corners get clipped
+    try:
+        rles = coco.segmentation_to_rles(segmentation, height, width)
+    except (TypeError, KeyError) as e:
+        raise ValueError(f"malformed segmentation ({e})") from None
     return mask_utils.merge(rles) if len(rles) > 1 else rles[0]
 
 
+def _rles(items: Sequence[dict], height: int, width: int, label) -> list[dict]:
+    """The RLE of every detection or annotation of an image; ``label(k, item)`` names one in errors."""
+    out = []
+    for k, item in enumerate(items):
+        try:
+            out.append(_rle(item.get("segmentation"), item["bbox"], height, width))
+        except ValueError as e:
+            raise ValueError(f"{label(k, item)}: {e}") from None
+    return out
+
+
 def localization_outcomes(result_images: Sequence[dict], dataset: dict, iou_threshold: float = 0.5,
-                          where: str = "results") -> tuple[list[ObjectOutcome], int]:
+                          where: str = "results", gt_where: str = "ground truth") -> tuple[list[ObjectOutcome], int]:
     """Match a results.json's detections to a ground-truth COCO file's objects, per image.
 
     Images are matched by file-name basename; only ground-truth images present in the results
@@ -244,13 +272,14 @@ def localization_outcomes(result_images: Sequence[dict], dataset: dict, iou_thre
         dataset: COCO dataset whose annotations carry ``depth_m`` (and ``location_3d``,
             ``base_3d``, ``width_m``).
         iou_threshold: smallest mask IoU of a match.
-        where: names the results in error messages.
+        where, gt_where: name the results and the ground truth in error messages.
 
     Returns:
         One outcome per evaluated ground-truth object, and the number of unmatched detections.
 
     Raises:
-        ValueError: a results image that the ground truth does not have, or of another size.
+        ValueError: a results image that the ground truth does not have, or of another size, or
+            a segmentation (of either) that does not decode on its image.
     """
     gt_images = {Path(image["file_name"]).name: image for image in dataset["images"]}
     by_image = coco.annotations_by_image(dataset)
@@ -267,11 +296,8 @@ def localization_outcomes(result_images: Sequence[dict], dataset: dict, iou_thre
                              f"says {w}x{h}")
         annotations = by_image[image["id"]]
         detections = record["detections"]
-        try:
-            det_rles = [_rle(d.get("segmentation"), d["bbox"], h, w) for d in detections]
-        except (KeyError, TypeError, ValueError) as e:
-            raise ValueError(f"{where}: image {name!r}: unreadable detection ({e})") from None
-        gt_rles = [_rle(a.get("segmentation"), a["bbox"], h, w) for a in annotations]
+        det_rles = _rles(detections, h, w, lambda k, d: f"{where}: image {name!r}, detection {k}")
+        gt_rles = _rles(annotations, h, w, lambda k, a: f"{gt_where}: image {name!r}, annotation {a.get('id')}")
         matches = match_by_iou(det_rles, [d.get("score", 1.0) for d in detections], gt_rles, iou_threshold)
         matched = {g: d for d, g, _ in matches}
         false_positives += len(detections) - len(matches)

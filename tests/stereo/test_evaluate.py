@@ -5,7 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from stereo.evaluate import ObjectOutcome, depth_metrics, disparity_metrics, localization_metrics, match_by_iou
+from stereo.evaluate import (ObjectOutcome, depth_metrics, disparity_metrics, localization_metrics,
+                            localization_outcomes, match_by_iou)
 from stereo.geometry import StereoGeometry
 from synthloc.coco import encode_rle
 
@@ -98,3 +99,33 @@ def test_localization_metrics_by_hand():
     assert list(bins) == ["0-5", "5-10", "10-20", ">20"]
     assert (bins["5-10"]["objects"], bins["5-10"]["matched"], bins["5-10"]["missed"]) == (2, 1, 1)
     assert bins[">20"]["matched"] == 0 and bins[">20"]["median_abs_depth_error_m"] is None
+
+
+def test_distance_bins_use_the_euclidean_distance_of_the_true_location():
+    # Depth 4 m but 3 m to the side: 5 m away, so in the 5-10 m bin (by depth it would be 0-5 m).
+    aside = ObjectOutcome(gt_depth_m=4.0, gt_location_3d=(3.0, 0.0, 4.0), gt_base_3d=None, gt_width_m=None,
+                          matched=True, location_3d=(3.0, 0.0, 4.1))
+    ahead = ObjectOutcome(gt_depth_m=4.0, gt_location_3d=None, gt_base_3d=None, gt_width_m=None, matched=True,
+                          location_3d=(0.0, 0.0, 4.2))  # no location: its depth is the distance
+    assert aside.gt_distance_m == pytest.approx(5.0) and ahead.gt_distance_m == 4.0
+    bins = localization_metrics([aside, ahead])["by_distance"]
+    assert (bins["0-5"]["objects"], bins["5-10"]["objects"]) == (1, 1)
+    assert bins["5-10"]["median_abs_depth_error_m"] == pytest.approx(0.1)
+    assert bins["0-5"]["median_abs_depth_error_m"] == pytest.approx(0.2)
+
+
+def test_unreadable_segmentations_name_the_detection_or_annotation():
+    gt = {"images": [{"id": 1, "file_name": "a.png", "width": 40, "height": 40}],
+          "annotations": [{"id": 7, "image_id": 1, "bbox": [0, 0, 10, 10], "depth_m": 3.0,
+                           "segmentation": [[0, 0, 10, 0, 10, 10]]}], "categories": [{"id": 1, "name": "trunk"}]}
+    det = {"bbox": [0, 0, 10, 10], "segmentation": [[0, 0, float("nan"), 0, 10, 10]], "score": 1.0}
+    results = [{"file_name": "a.png", "width": 40, "height": 40, "detections": [{"bbox": [0, 0, 1e9, 1e9]}, det]}]
+    with pytest.raises(ValueError, match="r.json: image 'a.png', detection 1: polygon with a NaN"):
+        localization_outcomes(results, gt, where="r.json", gt_where="gt.json")
+    results[0]["detections"] = [{"bbox": [0, 0, 1e9, 1e9]}]  # a huge box is clipped, not a crash
+    gt["annotations"][0]["segmentation"] = {"size": [20, 20], "counts": "00"}
+    with pytest.raises(ValueError, match=r"gt.json: image 'a.png', annotation 7: RLE size \[20, 20\]"):
+        localization_outcomes(results, gt, where="r.json", gt_where="gt.json")
+    gt["annotations"][0]["segmentation"] = [[0, 0, 10, 0, 10, 10, 0, 10]]
+    outcomes, false_positives = localization_outcomes(results, gt, where="r.json", gt_where="gt.json")
+    assert outcomes[0].matched is False and false_positives == 1  # the huge box covers the image: IoU 1/16

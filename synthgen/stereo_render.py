@@ -151,6 +151,28 @@ def disparity_map(shares: list, background_share: np.ndarray, disparities_px: li
     return disparity
 
 
+def seen_in_right(disparity_px: np.ndarray, tolerance_px: float = 0.5) -> np.ndarray:
+    """(H, W) bool: left pixels whose match ``x - d`` lies in the right view and is not hidden
+    there by something nearer (Middlebury's "non-occluded"), from a left disparity map.
+
+    Each row's pixels are splatted onto their rounded right columns keeping the largest
+    disparity (a z-buffer); a pixel counts as hidden when a disparity larger than its own by
+    more than ``tolerance_px`` lands on its column or a neighbour.
+
+    Args:
+        disparity_px: (H, W) float disparity of the left view, finite.
+    """
+    h, w = disparity_px.shape
+    target = np.round(np.arange(w)[None, :] - disparity_px).astype(np.int64)
+    rows = np.repeat(np.arange(h)[:, None], w, axis=1)
+    inside = (target >= 0) & (target < w)
+    nearest = np.full((h, w + 2), -np.inf)
+    np.maximum.at(nearest, (rows[inside], target[inside] + 1), disparity_px[inside])
+    t = np.clip(target, 0, w - 1) + 1
+    front = np.maximum(np.maximum(nearest[rows, t - 1], nearest[rows, t]), nearest[rows, t + 1])
+    return inside & (front <= disparity_px + tolerance_px)
+
+
 def render_views(background_bgr: np.ndarray, layers: list[Layer], recipe: ImageRecipe, rig: Rig,
                  ground: bool) -> StereoViews:
     """Left view, right view and left ground-truth disparity of a stereo recipe.

@@ -19,6 +19,7 @@ from synthgen.cli import main
 from synthgen.config import GenerateConfig
 from synthgen.generate import generate
 from synthgen.merge import merge
+from synthgen.stereo_render import seen_in_right
 from synthloc.coco import decode_segmentation
 from synthloc.config import from_dict
 from synthloc.fileio import read_pfm
@@ -133,20 +134,6 @@ def test_ground_truth_disparity_inside_every_visible_mask_is_f_b_over_z(stereo_r
             assert np.allclose(disparity[ids == ann["id"]], expected, rtol=1e-6)
 
 
-def non_occluded(disparity):
-    """Left pixels whose match ``x - d`` is inside the right view and hidden by nothing nearer
-    (a forward z-buffer over each row)."""
-    h, w = disparity.shape
-    target = np.round(np.arange(w)[None, :] - disparity).astype(int)
-    rows = np.repeat(np.arange(h)[:, None], w, axis=1)
-    inside = (target >= 0) & (target < w)
-    nearest = np.full((h, w + 2), -np.inf)
-    np.maximum.at(nearest, (rows[inside], target[inside] + 1), disparity[inside])
-    t = np.clip(target, 0, w - 1) + 1
-    front = np.maximum(np.maximum(nearest[rows, t - 1], nearest[rows, t]), nearest[rows, t + 1])
-    return inside & (front <= disparity + 0.5)
-
-
 def warp_error(left, right, disparity, compared, offset_px=0.0):
     """Per compared pixel, the mean absolute colour difference (8-bit levels) between the left
     view and the right view sampled at ``x - d - offset`` (bicubic)."""
@@ -162,7 +149,7 @@ def test_warping_the_right_view_with_the_ground_truth_reproduces_the_left_view(s
         # Compared where the match is seen and not next to a depth edge (blended outlines).
         edges = cv2.morphologyEx(disparity, cv2.MORPH_GRADIENT, np.ones((3, 3), np.uint8)) > 0.5
         near_edge = cv2.dilate(edges.view(np.uint8), np.ones((5, 5), np.uint8)) > 0
-        compared = non_occluded(disparity) & ~near_edge & (np.arange(disparity.shape[1])[None, :] - disparity >= 2)
+        compared = seen_in_right(disparity) & ~near_edge & (np.arange(disparity.shape[1])[None, :] - disparity >= 2)
         assert compared.mean() > 0.6
         error = warp_error(left, right, disparity, compared)
         assert error.mean() <= 1.0 and np.percentile(error, 95) <= 2.0, (error.mean(), np.percentile(error, 95))
@@ -271,7 +258,7 @@ def test_an_unrectified_pair_rectifies_back_onto_the_ground_truth(inputs, tmp_pa
         map_x = (np.arange(w, dtype=np.float32)[None, :] - disparity).astype(np.float32)
         map_y = np.repeat(np.arange(h, dtype=np.float32)[:, None], w, axis=1)
         warped = cv2.remap(rect_right, map_x, map_y, cv2.INTER_LINEAR)
-        compared = non_occluded(disparity) & (np.arange(w)[None, :] - disparity >= 4)
+        compared = seen_in_right(disparity) & (np.arange(w)[None, :] - disparity >= 4)
         compared[:8], compared[-8:], compared[:, -8:] = False, False, False  # the rectified grid's border
         error = np.abs(warped.astype(np.int16) - rect_left.astype(np.int16)).max(axis=2)[compared]
         assert np.median(error) <= 2, np.median(error)

@@ -16,7 +16,7 @@ from synthgen.placement import base_point, footprint_box
 from synthgen.recipe import StereoRecipe, category_probabilities, sample_recipe
 from synthgen.sources import Cutout, Sources, premultiply, pyramid
 from synthgen.splits import make_pools
-from synthgen.stereo_render import camera_differences, disparity_map, shift_layer, warp_background
+from synthgen.stereo_render import camera_differences, disparity_map, seen_in_right, shift_layer, warp_background
 from synthloc.config import from_dict
 
 
@@ -201,3 +201,13 @@ def test_camera_differences_are_the_right_gain_and_blur_and_each_views_own_noise
     edge[:, 10:] = 200
     blurred = camera_differences(edge, edge, StereoRecipe(50.0, 1.0, 1.5, 0.0, 0.0, 1))[1]
     assert 0 < blurred[10, 9, 0] < 200 and np.array_equal(camera_differences(edge, edge, quiet)[0], edge)
+
+
+def test_seen_in_right_marks_what_a_nearer_object_hides_and_what_leaves_the_view():
+    disparity = np.full((3, 40), 2.0, np.float32)
+    disparity[:, 20:30] = 6.0  # an object: right columns 14..23, hiding background columns 16..19
+    seen = seen_in_right(disparity)
+    hidden = sorted(set(range(40)) - set(np.flatnonzero(seen[1])))
+    # 0-1 leave the view; 16-19 are hidden; 15 lands next to the object (counted hidden)
+    assert hidden == [0, 1, 15, 16, 17, 18, 19]
+    assert np.array_equal(seen[0], seen[2])

@@ -53,6 +53,14 @@ def synthgen(*args: str) -> tuple[float, float, float, float]:
     return wall, int(fields[0]) / 1024, int(fields[1]) / 1024, float(fields[2])
 
 
+def default_assets(root: Path) -> Path:
+    """``root/assets``, the embedded default assets (written there unless already present)."""
+    assets = root / "assets"
+    if not (assets / "foregrounds").is_dir():
+        synthgen("assets", "--out", str(assets), "--quiet")
+    return assets
+
+
 def reference_ms() -> float:
     """How loaded the machine is: ms to PNG-encode a fixed 512x512 image (about 15 on an idle
     core of the development machine), measured before the runs."""
@@ -115,9 +123,7 @@ def main() -> int:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(args.keep or tmp)
-        assets = root / "assets"
-        if not (assets / "foregrounds").is_dir():
-            synthgen("assets", "--out", str(assets), "--quiet")
+        assets = default_assets(root)
         speed = ("--size", "512x512", "--max-objects", "15")
         n = args.images
         result("machine load: load average over 1 min", os.getloadavg()[0], "")

@@ -37,7 +37,7 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
 from _common import result  # noqa: E402
-from bench_synthgen import reference_ms, synthgen  # noqa: E402
+from bench_synthgen import default_assets, reference_ms, synthgen  # noqa: E402
 
 from synthgen.stereo_render import seen_in_right  # noqa: E402
 from synthloc.fileio import read_pfm, read_yaml  # noqa: E402
@@ -164,9 +164,7 @@ def main() -> int:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(args.keep or tmp)
-        assets = root / "assets"
-        if not (assets / "foregrounds").is_dir():
-            synthgen("assets", "--out", str(assets), "--quiet")
+        assets = default_assets(root)
         if not args.sgbm_only:
             speed(assets, root, args.images)
         out = root / "sgbm_check"

@@ -241,6 +241,18 @@ def _fit(source: Cutout, layer: LayerRecipe, config: GenerateConfig, bottom_row:
     raise AssertionError("unreachable")
 
 
+def _sample_source(rng: np.random.Generator, kind: str, config: GenerateConfig, sources: Sources, pool: Pool,
+                   category_p: np.ndarray) -> tuple[int, int, Cutout, PasteConfig]:
+    """An item's category id (0 for a distractor), source index, cutout and paste config."""
+    if kind == "object":
+        category_id = int(rng.choice(len(category_p), p=category_p)) + 1
+        members = pool.cutouts_by_category[category_id - 1]
+        source_index = int(members[rng.integers(len(members))])
+        return category_id, source_index, sources.cutouts[source_index], config.objects
+    source_index = int(pool.distractors[rng.integers(len(pool.distractors))])
+    return 0, source_index, sources.distractors[source_index], config.distractors
+
+
 @dataclass(frozen=True)
 class _CameraDraft:
     """An item's random choices under the camera model, before its depth is final."""
@@ -320,16 +332,9 @@ def _sample_camera_items(rng: np.random.Generator, kinds: list[str], config: Gen
     """The camera model's items (see ``placement.mode: camera``), far to near."""
     drafts = []
     for kind in kinds:
-        if kind == "object":
-            category_id = int(rng.choice(len(category_p), p=category_p)) + 1
-            members = pool.cutouts_by_category[category_id - 1]
-            source_index = int(members[rng.integers(len(members))])
-            source, paste = sources.cutouts[source_index], config.objects
-            size = config.objects.size_of(sources.categories[category_id - 1])
-        else:
-            category_id = 0
-            source_index = int(pool.distractors[rng.integers(len(pool.distractors))])
-            source, paste, size = sources.distractors[source_index], config.distractors, config.distractors.size_m
+        category_id, source_index, source, paste = _sample_source(rng, kind, config, sources, pool, category_p)
+        size = config.distractors.size_m if kind == "distractor" else \
+            config.objects.size_of(sources.categories[category_id - 1])
         drafts.append(_sample_camera_draft(rng, kind, category_id, source, source_index, paste, size, config))
     fitted = [(draft, fit) for draft in drafts if (fit := _fit_camera(draft, config, rig)) is not None]
     fitted.sort(key=lambda pair: -pair[1][2])  # far to near by the final depth (stable)
@@ -405,15 +410,7 @@ def sample_recipe(index: int, config: GenerateConfig, sources: Sources, pools: d
     ground = placement.mode == "ground"
     drafts = []
     for kind in kinds:
-        if kind == "object":
-            category_id = int(rng.choice(len(category_p), p=category_p)) + 1
-            members = pool.cutouts_by_category[category_id - 1]
-            source_index = int(members[rng.integers(len(members))])
-            source, paste_config = sources.cutouts[source_index], config.objects
-        else:
-            category_id = 0
-            source_index = int(pool.distractors[rng.integers(len(pool.distractors))])
-            source, paste_config = sources.distractors[source_index], config.distractors
+        category_id, source_index, source, paste_config = _sample_source(rng, kind, config, sources, pool, category_p)
         bottom_row = sample_bottom_row(rng, placement, height) if ground else None
         factor = perspective_factor(bottom_row, placement, height) if ground else 1.0
         layer = _sample_layer(rng, source, source_index, paste_config, config, factor)

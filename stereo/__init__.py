@@ -7,9 +7,13 @@ Modules (core on numpy arrays, ``io`` for files, ``cli`` for the command line):
 - ``geometry``: ``StereoGeometry`` (f, cx, cy, B, doffs; disparity <-> depth, Q).
 - ``rectify``: cached ``rectification(calibration, alpha)``; pairs, points, boxes, masks.
 - ``disparity``: ``PRESETS`` (fast, accurate), ``compute_disparity`` (the only /16).
+- ``regions``: where a detection lies on a grid (``MaskCrop``, ``crop_mask``, ``box_extent``).
 - ``localize``: ``localize(disparity, geometry, boxes_xyxy, masks=...)`` -> ``Localization``.
 - ``pipeline``: ``Detections`` and ``process_pair(left, right, calibration, config, detections)``,
   the whole chain for one raw pair (what a caller with its own detector uses).
 - ``evaluate``: disparity, depth and localisation figures. ``calibrate``: chessboards.
-- ``ply``, ``visualize``: point clouds, colour maps, overlays. ``synthetic``: ray-cast test scenes.
+- ``ply``, ``visualize``: point clouds, colour maps, overlays.
+- ``synthetic``: ray-cast stereo scenes with exact geometry (textured planes and cylinders seen by
+  a rectified or a distorted rig of your focal length and baseline), to check what a rig and a
+  preset can measure before going to the field; the tests and benchmarks use it.
 """

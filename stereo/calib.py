@@ -146,7 +146,7 @@ class StereoCalibration:
                               baseline_m=-self.T[0], doffs_px=float(k2[0, 2] - k1[0, 2]))
 
     # ------------------------------------------------------------------------------- scaling
-    def for_image_size(self, image_size: tuple[int, int], what: str = "the images") -> StereoCalibration:
+    def for_image_size(self, image_size: tuple[int, int], what: str = "the image") -> StereoCalibration:
         """This calibration for images of ``image_size``, rescaled when they are a uniform resize.
 
         Intrinsics scale about pixel centres (``x' = (x + 0.5) * s - 0.5``, what ``cv2.resize``
@@ -154,7 +154,7 @@ class StereoCalibration:
 
         Args:
             image_size: (width, height) of the images to be processed.
-            what: names the images in the error message.
+            what: names the image in the error message, e.g. ``"left image a.png"``.
 
         Raises:
             ValueError: the size is not a uniform rescale of the calibrated size.
@@ -166,7 +166,7 @@ class StereoCalibration:
         sx, sy = w / cw, h / ch
         if abs(w - cw * sy) > 1.0 or abs(h - ch * sx) > 1.0:
             raise ValueError(
-                f"{what} are {w}x{h} but calibration {self.source} is for {cw}x{ch}: expected "
+                f"{what} is {w}x{h} but calibration {self.source} is for {cw}x{ch}: expected "
                 f"{cw}x{ch} or a uniform resize of it (same aspect ratio)")
         scale = np.array([[sx, sx, sx], [1.0, sy, sy], [1.0, 1.0, 1.0]])
         shift = np.array([[0.0, 0.0, 0.5 * sx - 0.5], [0.0, 0.0, 0.5 * sy - 0.5], [0.0, 0.0, 0.0]])
@@ -255,6 +255,10 @@ _ALIASES = {
     "R": ("R", "RotationOfCamera2"),
     "T": ("T", "TranslationOfCamera2"),
 }
+CALIB_YAML_KEYS = ("image_size", "K1", "D1", "K2", "D2", "R", "T", "rectified")
+# Written next to the calibration by `stereo calibrate` (fit figures) and by `synthgen generate
+# --stereo` for a raw rig (the rectified grid its ground truth lies on); informational here.
+CALIB_YAML_EXTRA_KEYS = ("rms_reprojection_error_px", "pairs_used", "board", "square_m", "rectification")
 _UNITS_M = {"m": 1.0, "meter": 1.0, "meters": 1.0, "metre": 1.0, "metres": 1.0,
             "cm": 0.01, "centimeter": 0.01, "centimeters": 0.01, "centimetre": 0.01, "centimetres": 0.01,
             "mm": 0.001, "millimeter": 0.001, "millimeters": 0.001, "millimetre": 0.001, "millimetres": 0.001}
@@ -305,23 +309,38 @@ def _image_size_from(data: Mapping[str, Any], where: str, rows_cols: bool = Fals
     raise ValueError(f"{where}: missing image_size (the [width, height] in pixels the calibration belongs to)")
 
 
-def from_mapping(data: Any, source: str = "calibration") -> StereoCalibration:
+def from_mapping(data: Any, source: str = "calibration", *, plain: bool = False) -> StereoCalibration:
     """A calibration from parsed YAML/JSON/FileStorage data: calib.yaml, OpenCV names, MATLAB.
 
-    Accepted keys: calib.yaml's (``image_size``, ``K1``, ``D1``, ``K2``, ``D2``, ``R``, ``T``,
-    ``rectified``) or OpenCV's (``M1``/``cameraMatrix1``, ``distCoeffs1``, ...). MATLAB
-    stereoParameters are recognised by ``CameraParameters1``/``RotationOfCamera2`` or by a
-    transposed camera matrix (``convention: matlab`` forces it): K = IntrinsicMatrix^T with the
-    principal point made 0-based, R = RotationOfCamera2^T, image_size read as [rows, cols],
-    T converted from ``WorldUnits`` (default metres).
+    Accepted keys: calib.yaml's (``CALIB_YAML_KEYS``) or OpenCV's (``M1``/``cameraMatrix1``,
+    ``distCoeffs1``, ...). MATLAB stereoParameters are recognised by
+    ``CameraParameters1``/``RotationOfCamera2`` or by a transposed camera matrix
+    (``convention: matlab`` forces it): K = IntrinsicMatrix^T with the principal point made
+    0-based, R = RotationOfCamera2^T, image_size read as [rows, cols], T converted from
+    ``WorldUnits`` (default metres).
+
+    Args:
+        data: the parsed mapping.
+        source: names the calibration in messages (the file).
+        plain: the data is a plain YAML/JSON file (not OpenCV FileStorage). When it is written
+            with calib.yaml's own names (``K1``/``K2``), any other key is an error, so that a typo
+            such as ``rectifed: true`` cannot silently mean "not rectified". Foreign layouts
+            (OpenCV names, MATLAB exports) carry many keys of their own and are read leniently.
 
     Raises:
-        ValueError: a missing key (the message lists its accepted names) or an invalid value.
+        ValueError: a missing key (the message lists its accepted names), an unknown key of a
+            plain calib.yaml (the accepted ones are listed) or an invalid value.
     """
     if not isinstance(data, Mapping):
         raise ValueError(f"{source}: expected a mapping of calibration keys (image_size, K1, D1, ...)")
     if _is_matlab(data):
         return _from_matlab(data, source)
+    if plain and ("K1" in data or "K2" in data):
+        unknown = [str(key) for key in data if key not in CALIB_YAML_KEYS + CALIB_YAML_EXTRA_KEYS]
+        if unknown:
+            raise ValueError(f"{source}: unknown key{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}: "
+                             f"calib.yaml accepts {', '.join(CALIB_YAML_KEYS)} (and {', '.join(CALIB_YAML_EXTRA_KEYS)}, "
+                             "which stereo calibrate and synthgen write alongside)")
     return StereoCalibration(
         image_size=_image_size_from(data, source), K1=_require(data, "K1", source),
         D1=_lookup(data, _ALIASES["D1"]), K2=_require(data, "K2", source), D2=_lookup(data, _ALIASES["D2"]),

@@ -48,13 +48,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = cli.add_command(sub, "calibrate", "calibrate a stereo rig from chessboard image pairs", EXAMPLES["calibrate"])
     p.add_argument("--left", required=True, help="glob (quote it) or folder of left chessboard images")
-    p.add_argument("--right", required=True, help="glob or folder of right images (paired by sorted name)")
+    p.add_argument("--right", required=True, help="glob or folder of right images (paired by name like --left)")
     p.add_argument("--board", required=True, help="inner corners per row and column, COLSxROWS, e.g. 9x6")
     p.add_argument("--square", required=True, type=float, help="side of one chessboard square in metres")
     p.add_argument("--out", required=True, help="calib.yaml to write")
 
-    p = cli.add_command(sub, "rectify", "rectify pairs (writes left/, right/ and a rectified calib.yaml)",
-                        EXAMPLES["rectify"])
+    p = cli.add_command(sub, "rectify", "rectify pairs (writes left/, right/ as lossless PNG and a rectified "
+                        "calib.yaml)", EXAMPLES["rectify"])
     _pair_options(p)
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--alpha", type=float, help="stereoRectify free scaling 0 (crop, default) .. 1 (keep all)")
@@ -62,21 +62,23 @@ def build_parser() -> argparse.ArgumentParser:
     p = cli.add_command(sub, "disparity", "compute disparity maps (PFM), optionally colour-mapped",
                         EXAMPLES["disparity"])
     _pair_options(p)
-    p.add_argument("--out", required=True, help="disp.pfm, or a folder when --left is a folder")
+    p.add_argument("--out", required=True, help="disp.pfm; a folder (one <image>.pfm per pair) when --left is a "
+                   "folder")
     _matching_options(p)
-    p.add_argument("--colormap", help="colour PNG with a legend (a folder when --left is a folder)")
+    p.add_argument("--colormap", help="colour PNG with a legend; a folder when --left is a folder")
 
     p = cli.add_command(sub, "localize", "attach a 3D position and diameter to every detection", EXAMPLES["localize"])
     _pair_options(p)
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--detections", help="detect predict results list (COCO results JSON)")
     source.add_argument("--checkpoint", help="detector checkpoint to run on the left images")
-    p.add_argument("--categories", help="COCO file whose categories name the category ids (e.g. the training set)")
+    p.add_argument("--categories", help="COCO file whose categories name the category ids (e.g. the training set); "
+                   "without it a detection's own 'category', else its id as text")
     p.add_argument("--out", required=True, help="results.json to write")
     _matching_options(p)
-    p.add_argument("--overlay", help="overlay PNG (a folder, or NAME_<image>.png per pair for several pairs)")
-    p.add_argument("--ply", help="coloured point cloud of the scene (PLY; per pair like --overlay)")
-    p.add_argument("--ply-objects", action="store_true", help="with --ply: also one PLY per detection mask")
+    p.add_argument("--overlay", help="overlay PNG; a folder (one <image>.png per pair) when --left is a folder")
+    p.add_argument("--ply", help="coloured point cloud of the scene (PLY); a folder when --left is a folder")
+    p.add_argument("--ply-objects", action="store_true", help="with --ply: also <cloud>_object<k>.ply per detection")
 
     p = cli.add_command(sub, "eval-disparity", "score a disparity map against ground truth", EXAMPLES["eval-disparity"])
     p.add_argument("--pred", required=True, help="predicted disparity (PFM, NPY/NPZ, or PNG with --pred-scale)")
@@ -90,7 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = cli.add_command(sub, "eval-localization", "score results.json against synthgen --stereo ground truth",
                         EXAMPLES["eval-localization"])
     p.add_argument("--results", required=True, help="results.json of stereo localize")
-    p.add_argument("--gt", required=True, help="synthgen --stereo annotations.json")
+    p.add_argument("--gt", required=True, help="synthgen --stereo annotations.json (distance bins: |location_3d| "
+                   "of the ground truth, metres from the left camera)")
     p.add_argument("--iou", type=float, default=0.5, help="mask IoU of a match (default 0.5)")
     p.add_argument("--json", help="also write the figures as JSON")
     return parser
@@ -99,7 +102,8 @@ def build_parser() -> argparse.ArgumentParser:
 def _pair_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--calib", required=True, help="calibration (calib.yaml, OpenCV, MATLAB, KITTI, Middlebury)")
     p.add_argument("--left", required=True, help="left image or folder")
-    p.add_argument("--right", required=True, help="right image or folder (pairs matched by sorted name)")
+    p.add_argument("--right", required=True, help="right image or folder (pairs matched by name: equal names, or "
+                   "names that differ in one same part such as left_001/right_001)")
 
 
 def _matching_options(p: argparse.ArgumentParser) -> None:
@@ -111,11 +115,40 @@ def _matching_options(p: argparse.ArgumentParser) -> None:
 
 
 # ------------------------------------------------------------------------------------ helpers
-def _output_path(path: Path, stem: str, several: bool, suffix: str) -> Path:
-    """Where a per-pair output goes: PATH itself, PATH/<stem><suffix>, or PATH_<stem><suffix>."""
+def _output_path(path: str | Path, stem: str, folder_mode: bool, suffix: str, option: str) -> Path:
+    """Where a per-pair output goes; one rule for ``--out`` (disparity), ``--colormap``,
+    ``--overlay`` and ``--ply``: an existing folder or a path without a suffix is a folder and
+    gets ``<stem><suffix>`` per pair; a file name is only for a single pair.
+
+    Raises:
+        ValueError: a file name with folders of pairs (it would become a folder of that name).
+    """
+    path = Path(path)
     if path.is_dir() or not path.suffix:
         return path / f"{stem}{suffix}"
-    return path.parent / f"{path.stem}_{stem}{path.suffix}" if several else path
+    if folder_mode:
+        raise ValueError(f"{option} {path}: with folders of pairs {option} is a folder (one <image>{suffix} per "
+                         f"pair), not a file name: give a folder such as {path.with_suffix('')}")
+    return path
+
+
+def _check_apart(outputs: Sequence[tuple[str, Path]], pairs: Sequence[tuple[Path, Path]]) -> None:
+    """Refuse outputs that would overwrite an input image (e.g. --colormap given the --left folder)."""
+    inputs = {p.resolve() for pair in pairs for p in pair}
+    for option, path in outputs:
+        if path.resolve() in inputs:
+            raise ValueError(f"{option} would overwrite the input image {path}: expected outputs apart from the inputs")
+
+
+def _pair_sizes(pairs: Sequence[tuple[Path, Path]], calibration, quiet: bool) -> list[tuple[int, int]]:
+    """(width, height) of every pair, both views decoded, of one size and of the calibration's size
+    (or a uniform resize of it): all checked before anything is written."""
+    sizes = []
+    for left_path, right_path in cli.progress(pairs, quiet=quiet, desc="checking", unit="pair"):
+        size = stereo_io.pair_size(left_path, right_path)
+        calibration.for_image_size(size, what=f"left image {left_path}")
+        sizes.append(size)
+    return sizes
 
 
 def _config(args: argparse.Namespace):
@@ -146,12 +179,13 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     if min(board) < 2:
         raise ValueError(f"--board {args.board}: expected at least 2x2 inner corners, e.g. 9x6")
     lefts, rights = _glob_images(args.left, "--left"), _glob_images(args.right, "--right")
-    if len(lefts) != len(rights):
-        raise ValueError(f"--left matches {len(lefts)} images but --right {len(rights)}: expected one right image "
-                         "per left image (paired by sorted name)")
+    if {p.resolve() for p in lefts} & {p.resolve() for p in rights}:
+        raise ValueError(f"--left {args.left!r} and --right {args.right!r} match the same files: expected the left "
+                         "and the right views apart")
+    pairs = stereo_io.pair_by_name(lefts, rights, f"--left {args.left!r}", f"--right {args.right!r}")
     size = None
     corners_left, corners_right, unusable = [], [], []
-    for left_path, right_path in cli.progress(list(zip(lefts, rights)), quiet=args.quiet, desc="chessboards"):
+    for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="chessboards"):
         left, right = stereo_io.read_pair(left_path, right_path)
         if size is None:
             size = (left.shape[1], left.shape[0])
@@ -167,7 +201,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         corners_left.append(found_left)
         corners_right.append(found_right)
     if len(corners_left) < 3:
-        raise ValueError(f"only {len(corners_left)} of {len(lefts)} pairs show the {args.board} chessboard in both "
+        raise ValueError(f"only {len(corners_left)} of {len(pairs)} pairs show the {args.board} chessboard in both "
                          f"views (unusable: {', '.join(unusable[:8])}): expected at least 3, better 10-20")
     result = calibrate_stereo(board_points(board, args.square), corners_left, corners_right, size, source=args.out)
     extra = {"rms_reprojection_error_px": round(result.rms_px, 4), "pairs_used": result.pairs_used,
@@ -186,20 +220,25 @@ def cmd_rectify(args: argparse.Namespace) -> int:
 
     alpha = RectifyConfig(**({} if args.alpha is None else {"alpha": args.alpha})).alpha
     calibration = stereo_io.read_calibration(args.calib)
+    pairs = stereo_io.stereo_pairs(args.left, args.right)
     out = Path(args.out)
-    rect = None
-    for left_path, right_path in cli.progress(stereo_io.stereo_pairs(args.left, args.right), quiet=args.quiet,
-                                              desc="rectify", unit="pair"):
-        left, right = stereo_io.read_pair(left_path, right_path)
-        calib = calibration.for_image_size((left.shape[1], left.shape[0]), what=f"images {left_path.name}")
-        if rect is not None and rect.calibration != calib:
-            raise ValueError(f"{left_path} has another size than the first pair: expected one image size")
-        rect = rectification(calib, alpha)
-        left_r, right_r = rectify_pair(rect, left, right)
-        write_image_atomic(out / "left" / left_path.name, left_r)
-        write_image_atomic(out / "right" / right_path.name, right_r)
+    # Lossless PNG whatever the input format: re-encoding a JPEG would add a second loss.
+    targets = [(out / "left" / f"{left.stem}.png", out / "right" / f"{right.stem}.png") for left, right in pairs]
+    _check_apart([("--out", p) for pair in targets for p in pair], pairs)
+    sizes = _pair_sizes(pairs, calibration, args.quiet)
+    for (left_path, _), size in zip(pairs, sizes):
+        if size != sizes[0]:
+            raise ValueError(f"left image {left_path} is {size[0]}x{size[1]} but {pairs[0][0]} is {sizes[0][0]}x"
+                             f"{sizes[0][1]}: expected one image size (one rectified calib.yaml is written)")
+    rect = rectification(calibration.for_image_size(sizes[0]), alpha)
+    for (left_path, right_path), (left_out, right_out) in cli.progress(list(zip(pairs, targets)), quiet=args.quiet,
+                                                                       desc="rectify", unit="pair"):
+        left_r, right_r = rectify_pair(rect, *stereo_io.read_pair(left_path, right_path))
+        write_image_atomic(left_out, left_r)
+        write_image_atomic(right_out, right_r)
     stereo_io.write_calibration(out / "calib.yaml", rectified_calibration(rect))
-    print(f"wrote {out}/left, {out}/right and {out}/calib.yaml (rectified: true)")
+    print(f"wrote {len(pairs)} rectified pair{'s' if len(pairs) != 1 else ''} (PNG) to {out}/left and {out}/right, "
+          f"and {out}/calib.yaml (rectified: true)")
     return 0
 
 
@@ -211,24 +250,34 @@ def cmd_disparity(args: argparse.Namespace) -> int:
     calibration = stereo_io.read_calibration(args.calib)
     pairs = stereo_io.stereo_pairs(args.left, args.right)
     folder = Path(args.left).is_dir()
-    out = Path(args.out)
-    for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="disparity", unit="pair"):
-        left, right = stereo_io.read_pair(left_path, right_path)
-        result = process_pair(left, right, calibration, config)
+    targets = [(_output_path(args.out, left.stem, folder, ".pfm", "--out"),
+                _output_path(args.colormap, left.stem, folder, ".png", "--colormap") if args.colormap else None)
+               for left, _ in pairs]
+    _check_apart([(option, p) for pair in targets for option, p in zip(("--out", "--colormap"), pair) if p], pairs)
+    _pair_sizes(pairs, calibration, args.quiet)
+    for (left_path, right_path), (pfm, colormap) in cli.progress(list(zip(pairs, targets)), quiet=args.quiet,
+                                                                 desc="disparity", unit="pair"):
+        result = process_pair(*stereo_io.read_pair(left_path, right_path), calibration, config)
         disparity = result.disparity.disparity_px
-        stereo_io.write_disparity(out / f"{left_path.stem}.pfm" if folder else out, disparity)
-        if args.colormap:
-            target = Path(args.colormap)
-            write_image_atomic(target / f"{left_path.stem}.png" if folder else target,
-                               colorize_disparity(disparity, result.disparity.max_disparity_px))
+        stereo_io.write_disparity(pfm, disparity)
+        if colormap is not None:
+            write_image_atomic(colormap, colorize_disparity(disparity, result.disparity.max_disparity_px))
+    out = targets[0][0].parent
     if folder:
         write_yaml_atomic(out / "config.yaml", to_dict(config))
-    print(f"wrote {len(pairs)} disparity map{'s' if len(pairs) != 1 else ''} to {out}")
+    print(f"wrote {len(pairs)} disparity map{'s' if len(pairs) != 1 else ''} to {out if folder else targets[0][0]}")
     return 0
 
 
-def detection_source(args: argparse.Namespace, left_paths: Sequence[Path]) -> Callable[[Path, np.ndarray], Detections]:
+def detection_source(args: argparse.Namespace, left_paths: Sequence[Path],
+                     sizes: Sequence[tuple[int, int]] | None = None) -> Callable[[Path, np.ndarray], Detections]:
     """The one place detections come from: ``--detections`` now, ``--checkpoint`` later (lazily).
+
+    Args:
+        args: the localize arguments.
+        left_paths: the left images.
+        sizes: their (width, height); given, every image's detections are checked against its
+            image before any work (a detections file that does not fit fails up front).
 
     Returns:
         ``source(left_path, left_image) -> Detections`` on the raw left image.
@@ -238,16 +287,19 @@ def detection_source(args: argparse.Namespace, left_paths: Sequence[Path]) -> Ca
                          "available yet; run `detect predict --checkpoint CKPT --images LEFT --out preds.json` "
                          "and pass --detections preds.json")
     entries = stereo_io.read_detections(args.detections)
-    if args.categories:
-        names = stereo_io.read_category_names(args.categories)
-        entries = [{**e, "category": names.get(e["category_id"], e.get("category"))} for e in entries]
+    names = stereo_io.read_category_names(args.categories) if args.categories else None
+    entries = stereo_io.name_categories(entries, names, f"detections file {args.detections}",
+                                        f"--categories {args.categories}")
     grouped = stereo_io.detections_by_image(entries, left_paths, args.detections)
 
-    def source(left_path: Path, left: np.ndarray) -> Detections:
-        where = f"detections file {args.detections}, image {left_path.name}"
-        return stereo_io.detections_from_entries(grouped[left_path.name], left.shape[1], left.shape[0], where)
+    def on_image(left_path: Path, width: int, height: int) -> Detections:
+        numbers = grouped[left_path.name]
+        return stereo_io.detections_from_entries([entries[k] for k in numbers], width, height,
+                                                 f"detections file {args.detections}", numbers)
 
-    return source
+    for left_path, (width, height) in zip(left_paths, sizes or ()):
+        on_image(left_path, width, height)  # decoded once to check, dropped: masks of every image won't fit
+    return lambda left_path, left: on_image(left_path, left.shape[1], left.shape[0])
 
 
 def cmd_localize(args: argparse.Namespace) -> int:
@@ -257,28 +309,32 @@ def cmd_localize(args: argparse.Namespace) -> int:
     config = _config(args)
     calibration = stereo_io.read_calibration(args.calib)
     pairs = stereo_io.stereo_pairs(args.left, args.right)
-    source = detection_source(args, [left for left, _ in pairs])
-    several = len(pairs) > 1
+    folder = Path(args.left).is_dir()
+    overlays = [_output_path(args.overlay, left.stem, folder, ".png", "--overlay") if args.overlay else None
+                for left, _ in pairs]
+    clouds = [_output_path(args.ply, left.stem, folder, ".ply", "--ply") if args.ply else None for left, _ in pairs]
+    _check_apart([("--out", Path(args.out))] + [(option, p) for option, paths in (("--overlay", overlays),
+                                                ("--ply", clouds)) for p in paths if p], pairs)
+    source = detection_source(args, [left for left, _ in pairs], _pair_sizes(pairs, calibration, args.quiet))
     images, statuses = [], []
-    for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="localize", unit="pair"):
+    for (left_path, right_path), overlay, cloud in cli.progress(list(zip(pairs, overlays, clouds)), quiet=args.quiet,
+                                                                desc="localize", unit="pair"):
         left, right = stereo_io.read_pair(left_path, right_path)
-        calibration.for_image_size((left.shape[1], left.shape[0]), what=f"images {left_path.name}")  # fail early
         detections = source(left_path, left)
         result = process_pair(left, right, calibration, config, detections)
         loc = result.localization
         images.append(stereo_io.image_results(left_path.name, left.shape[1], left.shape[0], detections, loc))
         statuses += list(loc.status)
-        if args.overlay:
+        if overlay is not None:
             picture = draw_localization(left, detections.boxes_xyxy, _drawable_masks(detections), loc,
                                         detections.categories)
-            write_image_atomic(_output_path(Path(args.overlay), left_path.stem, several, ".png"), picture)
-        if args.ply:
-            _write_point_clouds(_output_path(Path(args.ply), left_path.stem, several, ".ply"), result,
-                                _drawable_masks(detections) if args.ply_objects else None,
+            write_image_atomic(overlay, picture)
+        if cloud is not None:
+            _write_point_clouds(cloud, result, _drawable_masks(detections) if args.ply_objects else None,
                                 config.localize.max_depth_m)
     stereo_io.write_results(args.out, images, {**to_dict(config), "calibration": str(args.calib)})
     ok = statuses.count("ok")
-    print(f"{len(statuses)} detections in {len(pairs)} pair{'s' if several else ''}: {ok} with 3D"
+    print(f"{len(statuses)} detections in {len(pairs)} pair{'s' if len(pairs) != 1 else ''}: {ok} with 3D"
           + (f", {len(statuses) - ok} without ({_status_counts(statuses)})" if ok < len(statuses) else ""))
     print(f"wrote {args.out}")
     return 0
@@ -366,7 +422,8 @@ def cmd_eval_localization(args: argparse.Namespace) -> int:
         raise ValueError(f"--iou {args.iou}: expected a value in (0, 1]")
     results = stereo_io.read_results(args.results)
     dataset = stereo_io.read_localization_gt(args.gt)
-    outcomes, false_positives = localization_outcomes(results, dataset, args.iou, where=f"results file {args.results}")
+    outcomes, false_positives = localization_outcomes(results, dataset, args.iou, where=f"results file {args.results}",
+                                                      gt_where=f"--gt {args.gt}")
     figures = localization_metrics(outcomes, false_positives)
     print(_localization_table(figures))
     if args.json:

@@ -6,6 +6,7 @@ file (and entry) and what would be accepted; every writer is atomic (``synthloc.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -16,7 +17,7 @@ import cv2
 import numpy as np
 
 from synthloc import coco
-from synthloc.fileio import (images_from, read_image, read_json, read_pfm, read_yaml, write_bytes_atomic,
+from synthloc.fileio import (image_size, images_from, read_image, read_json, read_pfm, read_yaml, write_bytes_atomic,
                              write_json_atomic, write_pfm, write_yaml_atomic)
 
 from . import calib as calib_parsers
@@ -24,6 +25,8 @@ from .calib import StereoCalibration
 from .localize import Localization
 from .pipeline import Detections
 from .ply import encode_ply
+
+log = logging.getLogger(__name__)
 
 CALIBRATION_FORMATS = ("calib.yaml (plain YAML/JSON)", "OpenCV FileStorage .yml/.yaml/.xml/.json",
                        "MATLAB stereoParameters exported to YAML/JSON", "KITTI calib_cam_to_cam.txt",
@@ -69,6 +72,13 @@ def _unwrap_opencv_json(value: Any) -> Any:
     return value
 
 
+def _is_opencv_json(value: Any) -> bool:
+    """Whether parsed JSON holds an OpenCV FileStorage matrix anywhere (then it is not calib.yaml)."""
+    if isinstance(value, Mapping):
+        return value.get("type_id") == "opencv-matrix" or any(_is_opencv_json(v) for v in value.values())
+    return False
+
+
 def read_calibration(path: str | os.PathLike) -> StereoCalibration:
     """Read a stereo calibration in any supported format (see ``CALIBRATION_FORMATS``).
 
@@ -99,11 +109,12 @@ def read_calibration(path: str | os.PathLike) -> StereoCalibration:
         raise ValueError(f"calibration {path}: a .txt file must be a Middlebury calib.txt (cam0=...) "
                          "or a KITTI calib_cam_to_cam.txt (P_rect_02: ...)")
     if suffix == ".json":
-        return calib_parsers.from_mapping(_unwrap_opencv_json(read_json(path, what="calibration")), source)
+        data = read_json(path, what="calibration")
+        return calib_parsers.from_mapping(_unwrap_opencv_json(data), source, plain=not _is_opencv_json(data))
     if suffix in (".yml", ".yaml"):
         if "!!opencv-matrix" in text or text.startswith("%YAML:"):
             return calib_parsers.from_mapping(_read_filestorage(path), source)
-        return calib_parsers.from_mapping(read_yaml(path, what="calibration"), source)
+        return calib_parsers.from_mapping(read_yaml(path, what="calibration"), source, plain=True)
     raise ValueError(f"calibration {path}: unknown extension {path.suffix!r}: expected .yaml/.yml/.json/.xml/.txt "
                      f"({', '.join(CALIBRATION_FORMATS)})")
 
@@ -117,20 +128,88 @@ def write_calibration(path: str | os.PathLike, calibration: StereoCalibration, e
 
 # ------------------------------------------------------------------------------------ pairs
 def stereo_pairs(left: str | os.PathLike, right: str | os.PathLike) -> list[tuple[Path, Path]]:
-    """Left/right image pairs: two files, or two folders matched by sorted name.
+    """Left/right image pairs: two files, or two folders whose images are paired by name.
 
     Raises:
-        FileNotFoundError, ValueError: missing inputs, a file paired with a folder, or folders
-            with different numbers of images.
+        FileNotFoundError, ValueError: missing inputs, a file paired with a folder, the same
+            file or folder on both sides, or folders whose images do not pair (``pair_by_name``).
     """
     left, right = Path(left), Path(right)
     if left.is_dir() != right.is_dir() and left.exists() and right.exists():
         raise ValueError(f"--left {left} and --right {right}: expected two files or two folders")
+    if left.exists() and right.exists() and left.resolve() == right.resolve():
+        kind = "folder" if left.is_dir() else "file"
+        raise ValueError(f"--left {left} and --right {right} are the same {kind}: expected the left and the right "
+                         f"views in two {kind}s")
     lefts, rights = images_from(left, what="--left images"), images_from(right, what="--right images")
-    if len(lefts) != len(rights):
-        raise ValueError(f"--left {left} holds {len(lefts)} images but --right {right} holds {len(rights)}: "
-                         "expected one right image per left image (pairs are matched by sorted name)")
-    return list(zip(lefts, rights))
+    if not left.is_dir():
+        return [(lefts[0], rights[0])]
+    return pair_by_name(lefts, rights, f"--left {left}", f"--right {right}")
+
+
+def _name_difference(a: str, b: str) -> tuple[str, str]:
+    """What differs between two names once their common start and end are removed."""
+    start = len(os.path.commonprefix([a, b]))
+    end = len(os.path.commonprefix([a[start:][::-1], b[start:][::-1]]))
+    return a[start : len(a) - end], b[start : len(b) - end]
+
+
+def pair_by_name(lefts: Sequence[Path], rights: Sequence[Path], left_what: str = "--left",
+                 right_what: str = "--right") -> list[tuple[Path, Path]]:
+    """Pair left and right images by name (file stem), in sorted order.
+
+    Equal stems pair (``a.png`` with ``a.png`` or ``a.jpg``). When the two sides share no stem
+    at all, the names may differ systematically (``left_001``/``right_001``, ``im0``/``im1``):
+    then sorted order pairs them, provided the counts agree and every pair differs in the same
+    part of its names; the pairing is logged. Anything else is refused rather than guessed.
+
+    Args:
+        lefts, rights: image files of each side.
+        left_what, right_what: name the sides in messages (e.g. ``"--left raw/left"``).
+
+    Raises:
+        ValueError: different counts, a stem twice on one side, stems on one side only, or
+            names that differ unsystematically.
+    """
+    sides = []
+    for files, what in ((lefts, left_what), (rights, right_what)):
+        by_stem: dict[str, Path] = {}
+        for path in sorted(files):
+            if path.stem in by_stem:
+                raise ValueError(f"{what} holds {by_stem[path.stem].name} and {path.name}: expected one image per "
+                                 "name (pairs are matched by name)")
+            by_stem[path.stem] = path
+        sides.append(by_stem)
+    left_by, right_by = sides
+    if len(left_by) != len(right_by):
+        raise ValueError(f"{left_what} holds {len(left_by)} images but {right_what} holds {len(right_by)}: "
+                         "expected one right image per left image (pairs are matched by name)")
+    common = left_by.keys() & right_by.keys()
+    if common:
+        if len(common) < len(left_by):
+            lonely = sorted(left_by.keys() - common)
+            raise ValueError(f"{left_what}: {', '.join(left_by[s].name for s in lonely[:3])}"
+                             f"{' ...' if len(lonely) > 3 else ''} {'has' if len(lonely) == 1 else 'have'} no right "
+                             f"image of the same name in {right_what}: expected the same names on both sides")
+        return [(left_by[s], right_by[s]) for s in sorted(common)]
+    pairs = [(left_by[a], right_by[b]) for a, b in zip(sorted(left_by), sorted(right_by))]
+    differences = {_name_difference(a.stem, b.stem) for a, b in pairs}
+    if len(differences) > 1:
+        a, b = pairs[0]
+        raise ValueError(f"{left_what} and {right_what} share no image name and their names do not differ "
+                         f"systematically ({a.name} / {b.name}, ...): expected equal names, or names such as "
+                         "left_001/right_001 that differ in the same part")
+    (left_part, right_part), = differences
+    log.info("%s and %s share no image name: pairing their %d images in sorted order (%s <-> %s%s; names differ "
+             "in %r / %r)", left_what, right_what, len(pairs), pairs[0][0].name, pairs[0][1].name,
+             ", ..." if len(pairs) > 1 else "", left_part, right_part)
+    return pairs
+
+
+def _same_size(left_path: Path, left_size: tuple[int, int], right_path: Path, right_size: tuple[int, int]) -> None:
+    if left_size != right_size:
+        raise ValueError(f"left image {left_path} is {left_size[0]}x{left_size[1]} but right image {right_path} "
+                         f"is {right_size[0]}x{right_size[1]}: expected a pair of one size")
 
 
 def read_pair(left_path: Path, right_path: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -140,10 +219,19 @@ def read_pair(left_path: Path, right_path: Path) -> tuple[np.ndarray, np.ndarray
         FileNotFoundError, ValueError: unreadable image, or sizes that differ.
     """
     left, right = read_image(left_path), read_image(right_path)
-    if left.shape != right.shape:
-        raise ValueError(f"left image {left_path} is {left.shape[1]}x{left.shape[0]} but right image {right_path} "
-                         f"is {right.shape[1]}x{right.shape[0]}: expected a pair of one size")
+    _same_size(left_path, (left.shape[1], left.shape[0]), right_path, (right.shape[1], right.shape[0]))
     return left, right
+
+
+def pair_size(left_path: Path, right_path: Path) -> tuple[int, int]:
+    """(width, height) of a pair, both views decoded and of one size (checks before any work).
+
+    Raises:
+        FileNotFoundError, ValueError: unreadable image, or sizes that differ.
+    """
+    size = image_size(left_path)
+    _same_size(left_path, size, right_path, image_size(right_path))
+    return size
 
 
 # ------------------------------------------------------------------------------- detections
@@ -151,12 +239,19 @@ def _number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
+def _check_box(bbox: Any, where: str) -> None:
+    if not (isinstance(bbox, list) and len(bbox) == 4 and all(_number(v) for v in bbox)
+            and bbox[2] >= 0 and bbox[3] >= 0):
+        raise ValueError(f"{where}: bbox {bbox!r}: expected [x, y, w, h] of finite numbers with w, h >= 0")
+
+
 def read_detections(path: str | os.PathLike) -> list[dict]:
     """Read a ``detect predict`` results list and check every entry's fields.
 
     Each entry needs ``file_name`` (matched by basename), ``bbox`` [x, y, w, h] and
-    ``category_id``; ``score`` defaults to 1, ``segmentation`` (RLE or polygons) is optional,
-    ``category`` (a name) is passed through.
+    ``category_id``; ``score`` defaults to 1, ``segmentation`` (RLE or polygons) is optional
+    (its pixels are checked against the image in ``detections_from_entries``), ``category`` (a
+    name) is passed through.
 
     Raises:
         FileNotFoundError, ValueError: naming the file and the entry.
@@ -170,14 +265,16 @@ def read_detections(path: str | os.PathLike) -> list[dict]:
             raise ValueError(f"{where}: expected an object with file_name, bbox, category_id, score")
         if not isinstance(entry.get("file_name"), str) or not entry["file_name"]:
             raise ValueError(f"{where}: needs a 'file_name' (the left image it belongs to)")
-        bbox = entry.get("bbox")
-        if not (isinstance(bbox, list) and len(bbox) == 4 and all(_number(v) for v in bbox)
-                and bbox[2] >= 0 and bbox[3] >= 0):
-            raise ValueError(f"{where}: bbox {bbox!r}: expected [x, y, w, h] with w, h >= 0")
+        _check_box(entry.get("bbox"), where)
         if not isinstance(entry.get("category_id"), int) or isinstance(entry.get("category_id"), bool):
             raise ValueError(f"{where}: category_id {entry.get('category_id')!r}: expected an integer")
         if "score" in entry and not _number(entry["score"]):
             raise ValueError(f"{where}: score {entry['score']!r}: expected a number")
+        if entry.get("category") is not None and not isinstance(entry["category"], str):
+            raise ValueError(f"{where}: category {entry['category']!r}: expected a name (a string)")
+        if not isinstance(entry.get("segmentation"), (dict, list, type(None))):
+            raise ValueError(f"{where}: segmentation of type {type(entry['segmentation']).__name__}: expected "
+                             "polygons or RLE")
     return data
 
 
@@ -189,42 +286,84 @@ def read_category_names(path: str | os.PathLike) -> dict[int, str]:
     """
     data = read_json(path, what="categories file")
     categories = data.get("categories") if isinstance(data, dict) else data
-    if not isinstance(categories, list) or not all(
+    if not isinstance(categories, list) or not categories or not all(
             isinstance(c, dict) and isinstance(c.get("id"), int) and isinstance(c.get("name"), str) for c in categories):
         raise ValueError(f"categories file {path}: expected a COCO file with \"categories\": [{{\"id\", \"name\"}}, ...]")
     return {c["id"]: c["name"] for c in categories}
 
 
-def detections_by_image(entries: Sequence[dict], left_paths: Sequence[Path], source: str) -> dict[str, list[dict]]:
-    """Entries grouped by the basename of the left image they belong to (every image present).
+def name_categories(entries: Sequence[dict], names: Mapping[int, str] | None = None, source: str = "detections",
+                    names_source: str = "--categories") -> list[dict]:
+    """Entries with a ``category`` name each (results.json never says null for it).
+
+    The name comes from ``names`` (a categories file) when given, else from the entry's own
+    ``category``, else it is the category id written as text (``"1"``): the id is all that is
+    known then, and a name keeps every consumer of results.json on one type.
+
+    Raises:
+        ValueError: ``names`` is given but lacks an entry's category id.
+    """
+    out = []
+    for k, entry in enumerate(entries):
+        cid = entry["category_id"]
+        if names is not None:
+            if cid not in names:
+                known = ", ".join(f"{i} {n}" for i, n in sorted(names.items())[:6])
+                raise ValueError(f"{source}, entry {k}: category_id {cid} is not in {names_source} ({known}): "
+                                 "expected the categories of the model that made the detections")
+            name = names[cid]
+        else:
+            name = entry.get("category") or str(cid)
+        out.append({**entry, "category": name})
+    return out
+
+
+def detections_by_image(entries: Sequence[dict], left_paths: Sequence[Path], source: str) -> dict[str, list[int]]:
+    """Indices of the entries, grouped by the basename of the left image they belong to.
+
+    Every left image has a (possibly empty) list.
 
     Raises:
         ValueError: an entry names a file that is not among the left images.
     """
-    grouped: dict[str, list[dict]] = {p.name: [] for p in left_paths}
+    grouped: dict[str, list[int]] = {p.name: [] for p in left_paths}
     for k, entry in enumerate(entries):
         name = Path(entry["file_name"].replace("\\", "/")).name
         if name not in grouped:
             known = ", ".join(sorted(grouped)[:5]) + (", ..." if len(grouped) > 5 else "")
             raise ValueError(f"detections file {source}, entry {k}: file_name {entry['file_name']!r} is not one of "
                              f"the left images ({known})")
-        grouped[name].append(entry)
+        grouped[name].append(k)
     return grouped
 
 
-def detections_from_entries(entries: Sequence[dict], width: int, height: int, where: str) -> Detections:
+def detections_from_entries(entries: Sequence[dict], width: int, height: int, where: str,
+                            entry_numbers: Sequence[int] | None = None) -> Detections:
     """Arrays of one image's detections (masks decoded on the image grid).
 
+    Args:
+        entries: the image's checked entries (``read_detections``).
+        width, height: the left image's size.
+        where: names the source in messages, e.g. ``"detections file preds.json"``.
+        entry_numbers: each entry's index in that file (for messages); default 0, 1, ...
+
     Raises:
-        ValueError: a segmentation of another image size, or a box outside the image.
+        ValueError: a segmentation that does not decode on this image (another size, NaN
+            coordinates, a malformed RLE), or a box outside the image; the message names the
+            entry and its file_name.
     """
     n = len(entries)
+    numbers = list(range(n)) if entry_numbers is None else list(entry_numbers)
+
+    def at(k: int) -> str:
+        return f"{where}, entry {numbers[k]} ({entries[k]['file_name']})"
+
     boxes_xywh = np.array([e["bbox"] for e in entries], np.float64).reshape(n, 4)
     boxes = coco.boxes_xywh_to_xyxy(boxes_xywh)
     for k, box in enumerate(boxes):
         if box[0] < -1 or box[1] < -1 or box[2] > width + 1 or box[3] > height + 1:
-            raise ValueError(f"{where}, detection {k}: bbox {entries[k]['bbox']} lies outside the {width}x{height} "
-                             "image: detections must come from this image size")
+            raise ValueError(f"{at(k)}: bbox {entries[k]['bbox']} lies outside the {width}x{height} image: "
+                             "detections must come from this image size")
     has_mask = np.array([e.get("segmentation") not in (None, [], {}) for e in entries], bool)
     masks = None
     if has_mask.any():
@@ -232,8 +371,8 @@ def detections_from_entries(entries: Sequence[dict], width: int, height: int, wh
         for k in np.flatnonzero(has_mask):
             try:
                 masks[k] = coco.decode_segmentation(entries[k]["segmentation"], height, width)
-            except ValueError as e:
-                raise ValueError(f"{where}, detection {k}: {e} (the {width}x{height} left image)") from None
+            except (ValueError, TypeError, KeyError) as e:  # pycocotools' own errors on malformed RLEs too
+                raise ValueError(f"{at(k)}: segmentation: {e} (the {width}x{height} left image)") from None
     return Detections(
         boxes_xyxy=boxes, masks=masks, has_mask=has_mask,
         scores=np.array([float(e.get("score", 1.0)) for e in entries]),
@@ -252,7 +391,7 @@ def _point(values: np.ndarray) -> list[float] | None:
 
 
 def image_results(file_name: str, width: int, height: int, detections: Detections, localization: Localization) -> dict:
-    """One image's record of results.json (SPEC field order; NaN becomes null)."""
+    """One image's record of results.json (SPEC field order, then ``diameter_status``; NaN becomes null)."""
     records = []
     boxes = coco.boxes_xyxy_to_xywh(detections.boxes_xyxy)
     for k in range(len(detections)):
@@ -269,6 +408,7 @@ def image_results(file_name: str, width: int, height: int, detections: Detection
             "depth_std_m": _finite(localization.depth_std_m[k], 4),
             "valid_fraction": _finite(localization.valid_fraction[k], 4),
             "status": localization.status[k],
+            "diameter_status": localization.diameter_status[k],
         })
     return {"file_name": file_name, "width": int(width), "height": int(height), "detections": records}
 
@@ -296,6 +436,19 @@ def read_results(path: str | os.PathLike) -> list[dict]:
                 and isinstance(image.get("detections"), list)
                 and isinstance(image.get("width"), int) and isinstance(image.get("height"), int)):
             raise ValueError(f"results file {path}, image {k}: needs file_name, width, height and a detections list")
+        for j, det in enumerate(image["detections"]):
+            where = f"results file {path}, image {image['file_name']!r}, detection {j}"
+            if not isinstance(det, dict):
+                raise ValueError(f"{where}: expected an object with bbox, segmentation, location_3d, ...")
+            _check_box(det.get("bbox"), where)
+            if "score" in det and not _number(det["score"]):
+                raise ValueError(f"{where}: score {det['score']!r}: expected a number")
+            for key in ("location_3d", "base_3d"):
+                value = det.get(key)
+                if value is not None and not (isinstance(value, list) and len(value) == 3 and all(map(_number, value))):
+                    raise ValueError(f"{where}: {key} {value!r}: expected [X, Y, Z] in metres or null")
+            if det.get("diameter_m") is not None and not _number(det["diameter_m"]):
+                raise ValueError(f"{where}: diameter_m {det['diameter_m']!r}: expected metres or null")
     return images
 
 

@@ -7,7 +7,14 @@ with optional lens distortion, so a pair rendered from two cameras is geometrica
 rectified rig the left view's disparity is f * B / Z everywhere, and a distorted, rotated rig
 gives raw images whose calibration is known exactly.
 
-This is not synthgen (which composites photographs); it is a measuring instrument for stereo.
+This is not synthgen (which composites photographs); it is a measuring instrument for stereo:
+what depth error does a rig of this focal length and baseline give with a preset, at 2-15 m?
+
+    rig = synthetic.rectified_rig((1982, 1218), focal_px=991.0, baseline_m=0.12)  # or raw_rig(...)
+    scene = synthetic.forest_scene(np.random.default_rng(0), focal_px=991.0, depth_range_m=(2.0, 15.0))
+    left, right = synthetic.render_pair(scene, rig)
+    # left.image, right.image: the BGR pair; rig.calibration: its calibration; left.depth_m: exact
+    # depth per pixel; left.object_id == trunk.object_index: each trunk's visible mask.
 """
 
 from __future__ import annotations

@@ -36,8 +36,8 @@ def colorize_disparity(disparity_px: np.ndarray, max_disparity_px: float | None 
     (text_w, text_h), _ = cv2.getTextSize(f"{top:.0f} px", _FONT, scale, 1)
     legend_w = max(40, 24 + text_w + 12)
     legend = np.full((h, legend_w, 3), 255, np.uint8)
-    margin = max(text_h + 6, h // 20)
-    bar = np.linspace(255, 0, max(2, h - 2 * margin)).astype(np.uint8)[:, None]
+    margin = min(max(text_h + 6, h // 20), (h - 1) // 2)  # a tiny map still gets a one-row bar
+    bar = np.linspace(255, 0, h - 2 * margin).astype(np.uint8)[:, None]
     legend[margin:h - margin, 6:20] = cv2.applyColorMap(np.repeat(bar, 14, axis=1), cv2.COLORMAP_TURBO)
     for fraction in np.linspace(0.0, 1.0, 5):
         y = int(round(h - margin - fraction * (h - 2 * margin - 1)))
@@ -49,8 +49,11 @@ def colorize_disparity(disparity_px: np.ndarray, max_disparity_px: float | None 
 
 
 def label_3d(location_3d: Sequence[float], diameter_m: float, status: str, category: str | None = None) -> str:
-    """``"trunk 1.23 -0.40 5.61 m, D 31 cm"`` (Hershey fonts have no Ø), or the failure status."""
-    name = f"{category} " if category else ""
+    """``"trunk: 1.23 -0.40 5.61 m, D 31 cm"`` (Hershey fonts have no Ø), or the failure status.
+
+    The colon keeps a name that is only a category id (``"1: 1.23 ..."``) apart from the numbers.
+    """
+    name = f"{category}: " if category else ""
     if status != "ok" or not np.all(np.isfinite(location_3d)):
         return f"{name}{status}"
     x, y, z = location_3d

@@ -179,3 +179,33 @@ def test_uniform_resize_scales_intrinsics_and_other_sizes_are_refused():
     assert calib.for_image_size(SIZE) is calib
     with pytest.raises(ValueError, match="uniform resize"):
         calib.for_image_size((640, 400))
+
+
+@pytest.mark.parametrize("typo", [{"rectifed": True}, {"d1": [0.1, 0, 0, 0, 0]}])
+def test_unknown_keys_of_a_plain_calib_yaml_are_errors_listing_the_accepted_ones(tmp_path, typo):
+    path = write(tmp_path, {**plain(), **typo})
+    key = next(iter(typo))
+    with pytest.raises(ValueError, match=f"unknown key '{key}': calib.yaml accepts image_size, K1, D1, K2, D2, R, T, "
+                                         "rectified") as info:
+        read_calibration(path)
+    assert str(path) in str(info.value)
+    (tmp_path / "calib.json").write_text(json.dumps({**plain(), **typo}))
+    with pytest.raises(ValueError, match=f"unknown key '{key}'"):
+        read_calibration(tmp_path / "calib.json")
+
+
+def test_keys_written_alongside_and_foreign_formats_extra_keys_are_accepted(tmp_path):
+    extra = {"rms_reprojection_error_px": 0.2, "pairs_used": 12, "board": [9, 6], "square_m": 0.025,
+             "rectification": {"note": "synthgen's rectified grid", "alpha": 0.0}}
+    assert_same(read_calibration(write(tmp_path, {**plain(), **extra})))
+    opencv_names = {"M1": K1.tolist(), "D1": D1.tolist(), "M2": K2.tolist(), "D2": D2.tolist(), "R": R.tolist(),
+                    "T": T.tolist(), "image_width": SIZE[0], "image_height": SIZE[1], "rms": 0.3, "E": np.eye(3).tolist()}
+    assert_same(read_calibration(write(tmp_path, opencv_names, "stereo.yaml")))
+    (tmp_path / "matlab.json").write_text(json.dumps({**matlab_flat(), "MeanReprojectionError": 0.1}))
+    assert_same(read_calibration(tmp_path / "matlab.json"))
+
+
+def test_a_size_mismatch_names_the_image_and_the_calibration(tmp_path):
+    calib = read_calibration(write(tmp_path, plain()))
+    with pytest.raises(ValueError, match=r"left image a\.png is 434x383 but calibration .*calib\.yaml is for 640x480"):
+        calib.for_image_size((434, 383), what="left image a.png")

@@ -2,6 +2,7 @@
 
 import json
 import shutil
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -10,8 +11,9 @@ import yaml
 
 from stereo import synthetic
 from stereo.cli import main
-from stereo.io import read_calibration, read_disparity
-from synthloc.fileio import read_pfm, write_pfm
+from stereo.io import pair_by_name, read_calibration, read_disparity
+from stereo.rectify import rectification, rectify_pair
+from synthloc.fileio import read_image, read_pfm, write_pfm
 
 
 def strict_json(path):
@@ -39,26 +41,27 @@ def test_every_command_has_help_with_an_example(command, capsys):
 
 def test_localize_writes_results_overlay_and_point_clouds(tmp_path, forest_files, forest_trunks):
     files = forest_files()
-    out, overlay, ply = tmp_path / "results.json", tmp_path / "overlay.png", tmp_path / "scene.ply"
+    out, overlays, clouds = tmp_path / "results.json", tmp_path / "overlays", tmp_path / "clouds"
     assert run("localize", "--calib", files["calib"], "--left", files["left"], "--right", files["right"],
-               "--detections", files["preds"], "--out", out, "--overlay", overlay, "--ply", ply,
+               "--detections", files["preds"], "--out", out, "--overlay", overlays, "--ply", clouds,
                "--ply-objects", "--max-disparity", 60) == 0
     results = strict_json(out)
     (image,) = results["images"]
     assert (image["file_name"], image["width"], image["height"]) == ("pair.png", 480, 360)
     assert len(image["detections"]) == len(forest_trunks)
     keys = ["category_id", "category", "score", "bbox", "segmentation", "location_3d", "base_3d", "distance_m",
-            "diameter_m", "depth_std_m", "valid_fraction", "status"]
+            "diameter_m", "depth_std_m", "valid_fraction", "status", "diameter_status"]
     for det, (trunk, _) in zip(image["detections"], forest_trunks):
-        assert list(det) == keys and det["status"] == "ok" and det["category"] == "trunk"
+        assert list(det) == keys and det["status"] == det["diameter_status"] == "ok" and det["category"] == "trunk"
         assert det["location_3d"][2] == pytest.approx(trunk.depth_m, rel=0.01)
     assert results["config"]["preset"] == "accurate" and results["config"]["max_disparity_px"] == 60
-    assert cv2.imread(str(overlay)).shape == (360, 480, 3)
+    assert cv2.imread(str(overlays / "pair.png")).shape == (360, 480, 3)
+    ply = clouds / "pair.ply"
     header = ply.read_bytes()[:400].split(b"end_header\n")[0].decode()
     assert "format binary_little_endian 1.0" in header
     n_points = int(header.split("element vertex ")[1].split()[0])
     assert n_points > 0.9 * 480 * 360 and ply.stat().st_size > n_points * 15
-    assert len(list(tmp_path.glob("scene_object*.ply"))) == len(forest_trunks)
+    assert len(list(clouds.glob("pair_object*.ply"))) == len(forest_trunks)
 
     loc_json = tmp_path / "loc.json"
     assert run("eval-localization", "--results", out, "--gt", files["gt"], "--json", loc_json) == 0
@@ -194,7 +197,7 @@ def test_detections_of_unknown_files_or_another_size(forest_files, capsys):
     preds[0]["file_name"] = "pair.png"
     preds[0]["segmentation"]["size"] = [720, 960]
     files["preds"].write_text(json.dumps(preds))
-    expect_error(capsys, localize_args(files), "detection 0", "RLE size [720, 960]", "480x360")
+    expect_error(capsys, localize_args(files), "entry 0 (pair.png)", "RLE size [720, 960]", "480x360")
     preds[0].pop("segmentation")
     preds[0]["bbox"] = [900, 10, 20, 20]
     files["preds"].write_text(json.dumps(preds))
@@ -245,3 +248,126 @@ def test_eval_input_errors(forest_files, tmp_path, capsys):
     del gt["annotations"][0]["depth_m"]
     files["gt"].write_text(json.dumps(gt))
     expect_error(capsys, ["eval-localization", "--results", results, "--gt", files["gt"]], "synthgen --stereo")
+
+
+def test_nan_or_huge_polygon_coordinates_in_detections(forest_files, tmp_path, capsys):
+    files = forest_files()
+    preds = json.loads(files["preds"].read_text())
+    preds[1]["segmentation"] = [[100, 100, float("nan"), 100, 120, 150]]  # json writes NaN, json reads it back
+    files["preds"].write_text(json.dumps(preds))
+    expect_error(capsys, localize_args(files), f"detections file {files['preds']}, entry 1 (pair.png)",
+                 "polygon with a NaN or infinite coordinate")
+    preds[1]["segmentation"] = [[100, 100, 1e12, 100, 120, 150]]  # clipped to the image, not a crash
+    files["preds"].write_text(json.dumps(preds))
+    assert main(localize_args(files, **{"--out": tmp_path / "r.json"}) + ["--quiet"]) == 0
+    results = strict_json(tmp_path / "r.json")
+    results["images"][0]["detections"][0]["segmentation"] = [[1, 1, float("nan"), 1, 5, 5]]
+    (tmp_path / "r.json").write_text(json.dumps(results))
+    expect_error(capsys, ["eval-localization", "--results", tmp_path / "r.json", "--gt", files["gt"]],
+                 f"results file {tmp_path / 'r.json'}: image 'pair.png', detection 0: polygon with a NaN")
+
+
+def folder_of_pairs(files, names=("a", "b", "c")):
+    """The forest pair copied under several names (pair.png removed); returns the left and right folders."""
+    for side in ("left", "right"):
+        for name in names:
+            shutil.copy(files[side] / "pair.png", files[side] / f"{name}.png")
+        (files[side] / "pair.png").unlink()
+    return files["left"], files["right"]
+
+
+def test_a_bad_pair_in_a_folder_fails_before_anything_is_written(forest_files, tmp_path, capsys):
+    files = forest_files()
+    left, right = folder_of_pairs(files)
+    for side in (left, right):  # the last pair has another size than the calibration
+        cv2.imwrite(str(side / "c.png"), cv2.imread(str(side / "c.png"))[:300])
+    pair = ["--calib", files["calib"], "--left", left, "--right", right]
+    mismatch = f"left image {left / 'c.png'} is 480x300 but calibration {files['calib']} is for 480x360"
+    expect_error(capsys, ["disparity", *pair, "--out", tmp_path / "maps", "--colormap", tmp_path / "colour"], mismatch)
+    expect_error(capsys, ["rectify", *pair, "--out", tmp_path / "rect"], mismatch)
+    preds = json.loads(files["preds"].read_text())
+    files["preds"].write_text(json.dumps([{**p, "file_name": name} for p in preds for name in ("a.png", "b.png")]))
+    localize = ["localize", *pair, "--detections", files["preds"], "--out", tmp_path / "r.json",
+                "--overlay", tmp_path / "overlays", "--ply", tmp_path / "clouds"]
+    expect_error(capsys, localize, mismatch)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scene"]  # nothing written, no folder made
+    # Every detection is checked against its image first too: a bad one on the last image.
+    for side in (left, right):
+        shutil.copy(side / "a.png", side / "c.png")
+    bad = {**preds[0], "file_name": "c.png", "segmentation": {"size": [720, 960], "counts": "PPb4"}}
+    files["preds"].write_text(json.dumps([{**p, "file_name": "a.png"} for p in preds] + [bad]))
+    expect_error(capsys, localize, f"entry {len(preds)} (c.png)", "RLE size [720, 960]")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scene"]
+
+
+def test_folder_outputs_are_folders(forest_files, tmp_path, capsys):
+    files = forest_files()
+    pair = ["--calib", files["calib"], "--left", files["left"], "--right", files["right"]]
+    for option, name in (("--out", "do3.pfm"), ("--colormap", "cm.png")):
+        argv = ["disparity", *pair, "--out", tmp_path / "maps", "--preset", "fast", option, tmp_path / name]
+        expect_error(capsys, argv, f"{option} {tmp_path / name}: with folders of pairs {option} is a folder",
+                     f"give a folder such as {tmp_path / Path(name).stem}")
+        assert not (tmp_path / name).exists()
+    expect_error(capsys, localize_args(files, **{"--overlay": tmp_path / "o.png"}), "--overlay", "is a folder")
+    expect_error(capsys, ["disparity", *pair, "--out", tmp_path / "maps", "--colormap", files["left"]],
+                 f"--colormap would overwrite the input image {files['left'] / 'pair.png'}")
+    assert not (tmp_path / "maps").exists()
+    # A single pair may name its files; a folder name (no suffix) works for it too.
+    single = ["--calib", files["calib"], "--left", files["left"] / "pair.png", "--right", files["right"] / "pair.png"]
+    assert run("disparity", *single, "--out", tmp_path / "one", "--preset", "fast") == 0
+    assert (tmp_path / "one" / "pair.pfm").is_file()
+
+
+def test_folders_are_paired_by_name(forest_files, tmp_path, capsys):
+    files = forest_files()
+    left, right = folder_of_pairs(files, ("a", "b"))
+    (right / "a.png").rename(right / "c.png")  # left {a, b}, right {b, c}
+    args = localize_args(files)
+    expect_error(capsys, args, f"--left {left}: a.png has no right image of the same name in --right {right}")
+    expect_error(capsys, localize_args(files, **{"--right": left}), "are the same folder")
+    shutil.copy(right / "c.png", right / "d.png")
+    expect_error(capsys, args, f"--left {left} holds 2 images but --right {right} holds 3")
+
+
+def test_pairing_by_sorted_order_needs_names_that_differ_systematically(tmp_path):
+    def paths(*names):
+        return [tmp_path / n for n in names]
+
+    assert pair_by_name(paths("b.png", "a.png"), paths("a.jpg", "b.jpg")) == list(zip(paths("a.png", "b.png"),
+                                                                                       paths("a.jpg", "b.jpg")))
+    pairs = pair_by_name(paths("left_002.png", "left_001.png"), paths("right_001.png", "right_002.png"))
+    assert [(a.name, b.name) for a, b in pairs] == [("left_001.png", "right_001.png"), ("left_002.png", "right_002.png")]
+    assert len(pair_by_name(paths("x/im0.png"), paths("y/im1.png"))) == 1
+    with pytest.raises(ValueError, match="do not differ systematically .a.png / c.png"):
+        pair_by_name(paths("a.png", "b.png"), paths("c.png", "e.png"))
+    with pytest.raises(ValueError, match="--left holds left_001.jpg and left_001.png: expected one image per name"):
+        pair_by_name(paths("left_001.png", "left_001.jpg"), paths("r1.png", "r2.png"))
+
+
+def test_category_names_never_null(forest_files, tmp_path, capsys):
+    files = forest_files()
+    preds = json.loads(files["preds"].read_text())
+    files["preds"].write_text(json.dumps([{k: v for k, v in p.items() if k != "category"} for p in preds]))
+    out = tmp_path / "r.json"
+    assert main(localize_args(files, **{"--out": out}) + ["--quiet"]) == 0
+    assert {d["category"] for d in strict_json(out)["images"][0]["detections"]} == {"1"}  # the id, as a name
+    (tmp_path / "cats.json").write_text(json.dumps({"categories": [{"id": 2, "name": "post"}]}))
+    expect_error(capsys, localize_args(files, **{"--categories": tmp_path / "cats.json"}),
+                 "entry 0: category_id 1 is not in --categories", "(2 post)")
+
+
+def test_rectify_writes_lossless_png_for_jpeg_inputs(tmp_path):
+    rig = synthetic.raw_rig((320, 240), 300.0, 0.1)
+    wall = synthetic.Plane((0, 0, 2.0), (0, 0, -1), (1, 0, 0), texel_m=0.01, texture_seed=5)
+    left, right = synthetic.render_pair(synthetic.Scene((wall,)), rig)
+    for side, view in (("l", left), ("r", right)):
+        (tmp_path / side).mkdir()
+        cv2.imwrite(str(tmp_path / side / "a.jpg"), view.image)
+    (tmp_path / "calib.yaml").write_text(yaml.safe_dump(rig.calibration.to_dict()))
+    assert run("rectify", "--calib", tmp_path / "calib.yaml", "--left", tmp_path / "l", "--right", tmp_path / "r",
+               "--out", tmp_path / "rect") == 0
+    assert sorted(p.name for p in (tmp_path / "rect" / "left").iterdir()) == ["a.png"]
+    rect = rectification(read_calibration(tmp_path / "calib.yaml"))
+    expected = rectify_pair(rect, read_image(tmp_path / "l" / "a.jpg"), read_image(tmp_path / "r" / "a.jpg"))
+    for side, image in zip(("left", "right"), expected):
+        np.testing.assert_array_equal(read_image(tmp_path / "rect" / side / "a.png"), image)  # no second loss

@@ -271,8 +271,9 @@ class _CameraDraft:
     blend: BlendRecipe
 
 
-def _sample_camera_draft(rng: np.random.Generator, kind, category_id: int, source: Cutout, index: int,
-                         paste: PasteConfig, size: RealSizeConfig, config: GenerateConfig) -> _CameraDraft:
+def _sample_camera_draft(rng: np.random.Generator, kind: Literal["object", "distractor"], category_id: int,
+                         source: Cutout, index: int, paste: PasteConfig, size: RealSizeConfig,
+                         config: GenerateConfig) -> _CameraDraft:
     depth = float(rng.uniform(*config.scene.depth_range_m))
     height_m = float(rng.uniform(*size.height_range_m))
     width_m = float(rng.uniform(*size.width_range_m)) if size.width_range_m is not None else None
@@ -351,6 +352,7 @@ def _sample_camera_items(rng: np.random.Generator, kinds: list[str], config: Gen
 
 
 def sample_stereo(rng: np.random.Generator, config: GenerateConfig) -> StereoRecipe:
+    """The far plane's depth and the two cameras' differences of one ``--stereo`` image."""
     camera = config.camera
     return StereoRecipe(
         far_depth_m=float(rng.uniform(*config.scene.far_depth_range_m)),

@@ -119,7 +119,8 @@ def warp_background(background_bgr: np.ndarray, disparity_rows_px: np.ndarray, w
     d = disparity_rows_px.astype(np.float64)
     whole = np.floor(d).astype(np.int64)
     weights = catmull_rom_weights(d - whole)
-    source = cv2.copyMakeBorder(background_bgr, 0, 0, 1, 0, cv2.BORDER_REPLICATE).astype(np.float32)  # tap x - 1 at x = 0
+    # One replicated column in front: the tap x - 1 of x = 0.
+    source = cv2.copyMakeBorder(background_bgr, 0, 0, 1, 0, cv2.BORDER_REPLICATE).astype(np.float32)
     out = np.empty((len(d), width, 3), np.float32)
     for y, (i, w) in enumerate(zip(whole, weights)):
         row = source[y]
@@ -185,7 +186,8 @@ def render_views(background_bgr: np.ndarray, layers: list[Layer], recipe: ImageR
         ground: the background's lower part is the ground plane (``scene.ground``).
     """
     width, height = recipe.width, recipe.height
-    assert recipe.stereo is not None and background_bgr.shape[1] >= background_columns(rig, recipe.stereo.far_depth_m, ground)
+    assert recipe.stereo is not None
+    assert background_bgr.shape[1] >= background_columns(rig, recipe.stereo.far_depth_m, ground)
     disparity_rows = rig.background_disparity(recipe.stereo.far_depth_m, ground)
     positions = [(item.x_px, item.y_px) for item in recipe.items]
     disparities = [float(rig.disparity_px(item.depth_m)) for item in recipe.items]
@@ -200,7 +202,8 @@ def render_views(background_bgr: np.ndarray, layers: list[Layer], recipe: ImageR
     return StereoViews(left, right, disparity_map(shares, background_share, disparities, disparity_rows))
 
 
-def camera_differences(left_bgr: np.ndarray, right_bgr: np.ndarray, stereo: StereoRecipe) -> tuple[np.ndarray, np.ndarray]:
+def camera_differences(left_bgr: np.ndarray, right_bgr: np.ndarray,
+                       stereo: StereoRecipe) -> tuple[np.ndarray, np.ndarray]:
     """Both views after the cameras' differences: the right one's gain and blur, each one's noise.
 
     Args:

@@ -25,7 +25,8 @@ def test_rig_from_config_focal_length_and_principal_point():
     assert rig.focal_px == pytest.approx(480.0) and (rig.cx_px, rig.cy_px) == (479.5, 299.5)
     rig = rig_from_config(CameraConfig(focal_px=700.0, principal_point=(400.0, 280.0)), (960, 600))
     assert (rig.focal_px, rig.cx_px, rig.cy_px) == (700.0, 400.0, 280.0)
-    assert rig_from_config(CameraConfig(hfov_deg=60.0), (800, 600)).focal_px == pytest.approx(400 / math.tan(math.pi / 6))
+    focal = rig_from_config(CameraConfig(hfov_deg=60.0), (800, 600)).focal_px
+    assert focal == pytest.approx(400 / math.tan(math.pi / 6))
 
 
 @pytest.mark.parametrize("pitch_deg", [0.0, 4.0, -3.0])
@@ -149,7 +150,8 @@ def test_shift_layer_moves_the_layer_by_a_fraction_of_a_pixel(shift):
     moved_centroid = (moved.alpha.sum(axis=0) * xs_moved).sum() / moved.alpha.sum()
     assert moved_centroid == pytest.approx(centroid + shift, abs=2e-3)
     assert moved.alpha.sum() == pytest.approx(layer.alpha.sum(), rel=1e-3)
-    assert np.all(moved.premultiplied_bgr <= 255 * moved.alpha[:, :, None] + 1e-3) and moved.premultiplied_bgr.min() >= 0
+    assert np.all(moved.premultiplied_bgr <= 255 * moved.alpha[:, :, None] + 1e-3)
+    assert moved.premultiplied_bgr.min() >= 0
     if shift == int(shift):
         assert moved is layer and offset == shift
     # Pasted, the shifted layer draws what the input layer draws at the shifted place.

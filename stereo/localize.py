@@ -137,24 +137,35 @@ def _row_extents(shape: np.ndarray):
     return has, first, last
 
 
-def _sampling_region(shape: np.ndarray, from_box: bool, config: LocalizeConfig) -> np.ndarray:
-    h, w = shape.shape
+def _sampling_region(shape: np.ndarray, from_box: bool, config: LocalizeConfig, step: int = 1) -> np.ndarray:
+    """Where a detection's depth is sampled, on its crop's grid taken every ``step`` pixels.
+
+    Args:
+        shape: (h, w) bool crop of the mask (all True for a box-only detection).
+        from_box: sample the box's central part instead of the eroded mask.
+        step: grid stride (large masks are sampled on a coarser grid; radii stay in pixels).
+
+    Returns:
+        (ceil(h / step), ceil(w / step)) bool region.
+    """
+    grid = shape[::step, ::step]
+    h, w = grid.shape
     if from_box:
         fw, fh = config.box_inner_fraction
-        region = np.zeros_like(shape)
+        region = np.zeros_like(grid)
         mw, mh = (w - w * fw) / 2.0, (h - h * fh) / 2.0
         region[int(round(mh)) : max(int(round(mh)) + 1, int(round(h - mh))),
                int(round(mw)) : max(int(round(mw)) + 1, int(round(w - mw)))] = True
         return region
-    has, first, last = _row_extents(shape)
-    radius = int(min(config.max_erosion_px, round(config.erosion_fraction * np.median((last - first + 1)[has]))))
+    has, first, last = _row_extents(grid)
+    radius = min(config.max_erosion_px, round(config.erosion_fraction * step * np.median((last - first + 1)[has])))
     if radius < 1:
-        return shape
+        return grid
     # Erosion by a disk of the radius: keep pixels farther than it from the background (outside
     # the crop is background). A distance transform costs the same whatever the radius.
-    padded = cv2.copyMakeBorder(shape.view(np.uint8), 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
-    eroded = cv2.distanceTransform(padded, cv2.DIST_L2, 5)[1:-1, 1:-1] > radius
-    return eroded if np.count_nonzero(eroded) >= config.min_pixels else shape
+    padded = cv2.copyMakeBorder(np.ascontiguousarray(grid).view(np.uint8), 1, 1, 1, 1, cv2.BORDER_CONSTANT, value=0)
+    eroded = cv2.distanceTransform(padded, cv2.DIST_L2, 5)[1:-1, 1:-1] * step > radius
+    return eroded if np.count_nonzero(eroded) >= config.min_pixels else grid
 
 
 @dataclass(frozen=True, eq=False)
@@ -265,12 +276,15 @@ def _inliers(frame: _Frame, crop: MaskCrop, from_box: bool, out: dict[str, np.nd
     """Steps 1-2 for detection ``i``: its usable pixels without depth outliers, or a status."""
     config, geometry = frame.config, frame.geometry
     r0, r1, c0, c1 = crop.extent
-    region = _sampling_region(crop.mask, from_box, config)
-    d_crop = frame.disparity_px[r0:r1, c0:c1]
+    # A large mask is sampled on a coarser grid: the statistics take _MAX_SAMPLES evenly spread
+    # pixels anyway, and every pass over the crop costs in proportion to its size.
+    step = max(1, int(math.sqrt(crop.mask.size / (4 * _MAX_SAMPLES))))
+    region = _sampling_region(crop.mask, from_box, config, step)
+    d_crop = frame.disparity_px[r0:r1:step, c0:c1:step]
     with np.errstate(invalid="ignore"):
         usable = region & (d_crop > -geometry.doffs_px) & np.isfinite(d_crop)
         if frame.confidence is not None and config.min_confidence > 0:
-            usable &= frame.confidence[r0:r1, c0:c1] >= config.min_confidence
+            usable &= frame.confidence[r0:r1:step, c0:c1:step] >= config.min_confidence
     n_usable = int(np.count_nonzero(usable))
     out["valid_fraction"][i] = n_usable / max(1, int(np.count_nonzero(region)))
     if n_usable == 0:
@@ -282,6 +296,7 @@ def _inliers(frame: _Frame, crop: MaskCrop, from_box: bool, out: dict[str, np.nd
         flat = flat[np.linspace(0, n_usable - 1, _MAX_SAMPLES).astype(np.int64)]
     ys, xs = np.divmod(flat, usable.shape[1])
     d = d_crop[ys, xs].astype(np.float64)
+    ys, xs = ys * step, xs * step
     z = geometry.fb / (d + geometry.doffs_px)
     median = float(np.median(z))
     # A depth one quantisation step away is no outlier, however tight the rest of the points.
@@ -301,10 +316,12 @@ def _measure(frame: _Frame, s: _Samples, refined_px: np.ndarray | None, out: dic
         return "out_of_range"
     shape = s.crop.mask
     x0, y0 = s.crop.col0, s.crop.row0
-    per_row, per_col = shape.sum(1), shape.sum(0)
+    pixels = shape.view(np.uint8)
+    per_row = cv2.reduce(pixels, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()  # a fraction of numpy's bool sums
+    per_col = cv2.reduce(pixels, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()
     count = float(per_row.sum())
-    centre_x = float(per_col @ np.arange(shape.shape[1])) / count + x0
-    centre_y = float(per_row @ np.arange(shape.shape[0])) / count + y0
+    centre_x = float(per_col @ np.arange(len(per_col))) / count + x0
+    centre_y = float(per_row @ np.arange(len(per_row))) / count + y0
     location = geometry.backproject(centre_x, centre_y, depth)
 
     has, first, last = _row_extents(shape)

@@ -9,7 +9,8 @@
    figure is the median relative depth error |Z - depth_m| / depth_m of ``location_3d``, next to
    the thesis' one-pixel method (the disparity at the bottom-centre pixel of the box, an invalid
    pixel replaced by the nearest valid one in the box) on the same ``accurate`` disparity map.
-   Goals: <= 1 %, and at most half the one-pixel error. The scenes come from
+   Goals: <= 1 %, and at most half the one-pixel error; the share of objects off by more than
+   2 % is printed too. The scenes come from
    ``synthgen generate --stereo`` when it works; until then (issue 3) from ``stereo.synthetic``
    (flat textured trunks on a ground plane, which is what synthgen's pasted cutouts are, and
    round trunks, whose surface lies in front of the axis depth the ground truth gives).
@@ -181,6 +182,9 @@ def scenes() -> None:
             for name in ("fast", "accurate"):
                 result(f"{label}: median relative depth error of location_3d, {name} (goal <= 1 %)",
                        100 * medians[name], "%", fmt=".2f")
+                # The median hides a failing minority (a filter pulling trunks to the background did).
+                result(f"{label}: objects with a relative depth error > 2 %, {name}",
+                       100 * float(np.mean(np.asarray(errors[name]) > 0.02)), "%", fmt=".1f")
             result(f"{label}: median relative depth error, one-pixel method (thesis)", 100 * medians["one-pixel"],
                    "%", fmt=".2f")
             result(f"{label}: accurate / one-pixel error (goal <= 0.5)", medians["accurate"] / medians["one-pixel"],

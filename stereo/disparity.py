@@ -12,7 +12,8 @@ Presets (``PRESETS``):
   and speckle filtering, a right matcher (``cv2.ximgproc.createRightMatcher``, run at half
   resolution: it only feeds the left-right check) and the ximgproc WLS filter, which uses the
   left-right consistency to fill and smooth the map and gives a confidence map (0..1) that
-  localisation uses to keep only reliable pixels.
+  localisation uses to keep only reliable pixels; localisation measures on SGBM's own matches
+  (``DisparityMap.matched_px``), not on the filled and smoothed values.
 
 Both pad the pair on the left by the search range before matching: SGBM leaves the first
 ``numDisparities`` columns without estimates otherwise.
@@ -115,16 +116,27 @@ class DisparityMap:
     """A disparity map on the full-resolution rectified left grid.
 
     Attributes:
-        disparity_px: (H, W) float32 disparity in pixels; NaN where there is no estimate.
+        disparity_px: (H, W) float32 disparity in pixels; NaN where there is no estimate (after
+            WLS: filled and smoothed, the map ``stereo disparity`` writes).
         confidence: (H, W) float32 in 0..1 (WLS confidence), or None when not computed.
         step_px: disparity quantisation in pixels (1/16 at full resolution).
         max_disparity_px: upper end of the searched range (pixels).
+        matched_px: (H, W) float32 SGBM's own disparity before the WLS filter (NaN = no match),
+            None when no filter ran. Depth per object is measured on it (``measured_px``): WLS
+            pulls a thin trunk's disparity towards the background around it (on synthgen scenes
+            20 of 57 trunks more than 2 % too far, against 2 of 57 from the matches).
     """
 
     disparity_px: np.ndarray
     confidence: np.ndarray | None
     step_px: float
     max_disparity_px: float
+    matched_px: np.ndarray | None = None
+
+    @property
+    def measured_px(self) -> np.ndarray:
+        """The disparity that measurements use: the matches themselves, never filled values."""
+        return self.disparity_px if self.matched_px is None else self.matched_px
 
 
 def num_disparities(max_disparity_px: float, min_disparity_px: int = 0) -> int:
@@ -240,19 +252,22 @@ def compute_disparity(left: np.ndarray, right: np.ndarray, config: DisparityConf
     channels = 1 if left.ndim == 2 else left.shape[2]
     matcher = create_matcher(config, min_d, n_d, channels)
     raw = matcher.compute(left, right)
-    confidence = None
+    confidence = matched = None
     if config.wls:
         raw_right = _right_disparity(matcher, config, left, right, max_disparity_px * sx, channels)
         wls = cv2.ximgproc.createDisparityWLSFilter(matcher)
         wls.setLambda(config.wls_lambda)
         wls.setSigmaColor(config.wls_sigma_color)
+        matched = disparity_from_sgbm(np.ascontiguousarray(raw[:, pad:]), min_d, n_d)
         raw = wls.filter(raw, left, disparity_map_right=raw_right)
         confidence = wls.getConfidenceMap()[:, pad:] / np.float32(255.0)
     disparity = disparity_from_sgbm(np.ascontiguousarray(raw[:, pad:]), min_d, n_d)
     if small_size != (w, h):
         disparity = _upsample(disparity, (w, h)) / np.float32(sx)
+        if matched is not None:
+            matched = _upsample(matched, (w, h)) / np.float32(sx)
         if confidence is not None:
             confidence = cv2.resize(confidence, (w, h), interpolation=cv2.INTER_LINEAR)
     return DisparityMap(disparity_px=disparity, confidence=confidence, step_px=1.0 / 16.0 / sx,
-                        max_disparity_px=float(max_disparity_px))
+                        max_disparity_px=float(max_disparity_px), matched_px=matched)
 

@@ -29,8 +29,13 @@ def test_presets_recover_the_scene_disparity(forest, name):
         assert result.confidence is not None and result.confidence.shape == d.shape
         assert 0.0 <= result.confidence.min() and result.confidence.max() <= 1.0
         assert result.step_px == pytest.approx(1 / 16)
+        # Measurements use SGBM's own matches: exactly the unfiltered map of the same matcher.
+        unfiltered = compute_disparity(left.image, right.image, dataclasses.replace(PRESETS[name], wls=False), 60.0)
+        np.testing.assert_array_equal(result.measured_px, unfiltered.disparity_px)
+        assert np.isnan(result.measured_px).mean() > np.isnan(d).mean()  # WLS fills, the matches do not
     else:
         assert result.confidence is None and result.step_px == pytest.approx(1 / 8)
+        assert result.matched_px is None and result.measured_px is d
 
 
 def test_config_values_are_checked():

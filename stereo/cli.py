@@ -31,7 +31,7 @@ EXAMPLES = {
     "disparity": "stereo disparity --calib calib.yaml --left left.png --right right.png --out disp.pfm "
                  "--preset accurate --min-depth 1.5 --colormap disp.png",
     "localize": "stereo localize --calib calib.yaml --left data/test/images --right data/test/right "
-                "--detections preds.json --out results.json --overlay overlays/ --ply scene.ply",
+                "--detections preds.json --out results.json --overlay overlays/ --ply clouds/",
     "eval-disparity": "stereo eval-disparity --pred disp.pfm --gt teddy/groundtruth.png --gt-scale 4 "
                       "--mask teddy/nonocc.png --json figures.json",
     "eval-localization": "stereo eval-localization --results results.json --gt data/test/annotations.json "

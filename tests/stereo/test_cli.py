@@ -99,19 +99,24 @@ def test_disparity_files_folders_and_colormap(tmp_path, forest_files):
     assert yaml.safe_load((tmp_path / "maps" / "config.yaml").read_text())["preset"] == "accurate"
 
 
-def test_rectify_command_writes_a_rectified_dataset(tmp_path):
+@pytest.mark.parametrize("suffix", [".png", ".jpg"])
+def test_rectify_command_writes_a_rectified_dataset_as_lossless_png(tmp_path, suffix):
     rig = synthetic.raw_rig((320, 240), 300.0, 0.1)
     wall = synthetic.Plane((0, 0, 2.0), (0, 0, -1), (1, 0, 0), texel_m=0.01, texture_seed=5)
     left, right = synthetic.render_pair(synthetic.Scene((wall,)), rig)
     for side, view in (("l", left), ("r", right)):
         (tmp_path / side).mkdir()
-        cv2.imwrite(str(tmp_path / side / "a.png"), view.image)
+        cv2.imwrite(str(tmp_path / side / f"a{suffix}"), view.image)
     (tmp_path / "calib.yaml").write_text(yaml.safe_dump(rig.calibration.to_dict()))
     assert run("rectify", "--calib", tmp_path / "calib.yaml", "--left", tmp_path / "l", "--right", tmp_path / "r",
                "--out", tmp_path / "rect") == 0
     rectified = read_calibration(tmp_path / "rect" / "calib.yaml")
     assert rectified.rectified and rectified.baseline_m == pytest.approx(0.1)
-    assert cv2.imread(str(tmp_path / "rect" / "left" / "a.png")).shape == (240, 320, 3)
+    assert sorted(p.name for p in (tmp_path / "rect" / "left").iterdir()) == ["a.png"]
+    rect = rectification(read_calibration(tmp_path / "calib.yaml"))
+    expected = rectify_pair(rect, read_image(tmp_path / "l" / f"a{suffix}"), read_image(tmp_path / "r" / f"a{suffix}"))
+    for side, image in zip(("left", "right"), expected):  # a JPEG input is not compressed a second time
+        np.testing.assert_array_equal(read_image(tmp_path / "rect" / side / "a.png"), image)
 
 
 def test_eval_disparity_json_and_depth(tmp_path, forest, capsys):
@@ -354,20 +359,3 @@ def test_category_names_never_null(forest_files, tmp_path, capsys):
     (tmp_path / "cats.json").write_text(json.dumps({"categories": [{"id": 2, "name": "post"}]}))
     expect_error(capsys, localize_args(files, **{"--categories": tmp_path / "cats.json"}),
                  "entry 0: category_id 1 is not in --categories", "(2 post)")
-
-
-def test_rectify_writes_lossless_png_for_jpeg_inputs(tmp_path):
-    rig = synthetic.raw_rig((320, 240), 300.0, 0.1)
-    wall = synthetic.Plane((0, 0, 2.0), (0, 0, -1), (1, 0, 0), texel_m=0.01, texture_seed=5)
-    left, right = synthetic.render_pair(synthetic.Scene((wall,)), rig)
-    for side, view in (("l", left), ("r", right)):
-        (tmp_path / side).mkdir()
-        cv2.imwrite(str(tmp_path / side / "a.jpg"), view.image)
-    (tmp_path / "calib.yaml").write_text(yaml.safe_dump(rig.calibration.to_dict()))
-    assert run("rectify", "--calib", tmp_path / "calib.yaml", "--left", tmp_path / "l", "--right", tmp_path / "r",
-               "--out", tmp_path / "rect") == 0
-    assert sorted(p.name for p in (tmp_path / "rect" / "left").iterdir()) == ["a.png"]
-    rect = rectification(read_calibration(tmp_path / "calib.yaml"))
-    expected = rectify_pair(rect, read_image(tmp_path / "l" / "a.jpg"), read_image(tmp_path / "r" / "a.jpg"))
-    for side, image in zip(("left", "right"), expected):
-        np.testing.assert_array_equal(read_image(tmp_path / "rect" / side / "a.png"), image)  # no second loss

@@ -2,7 +2,7 @@
 
 Commands (SPEC): calibrate, rectify, disparity, localize, eval-disparity, eval-localization.
 Nothing here imports torch or ``detect``: ``--checkpoint`` is the one path that may, lazily,
-inside ``detection_source``.
+inside ``_checkpoint_source``.
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from synthloc import cli
+from synthloc.coco import encode_rle
 from synthloc.config import to_dict
 from synthloc.fileio import images_from, write_image_atomic, write_json_atomic, write_yaml_atomic
 
@@ -31,7 +32,7 @@ EXAMPLES = {
     "disparity": "stereo disparity --calib calib.yaml --left left.png --right right.png --out disp.pfm "
                  "--preset accurate --min-depth 1.5 --colormap disp.png",
     "localize": "stereo localize --calib calib.yaml --left data/test/images --right data/test/right "
-                "--detections preds.json --out results.json --overlay overlays/ --ply clouds/",
+                "--checkpoint runs/trunks/best.pt --out results.json --overlay overlays/ --ply clouds/",
     "eval-disparity": "stereo eval-disparity --pred disp.pfm --gt teddy/groundtruth.png --gt-scale 4 "
                       "--mask teddy/nonocc.png --json figures.json",
     "eval-localization": "stereo eval-localization --results results.json --gt data/test/annotations.json "
@@ -71,9 +72,13 @@ def build_parser() -> argparse.ArgumentParser:
     _pair_options(p)
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--detections", help="detect predict results list (COCO results JSON)")
-    source.add_argument("--checkpoint", help="detector checkpoint to run on the left images")
+    source.add_argument("--checkpoint", help="detect train checkpoint (best.pt) to run on the raw left images; "
+                        "imports torch")
     p.add_argument("--categories", help="COCO file whose categories name the category ids (e.g. the training set); "
-                   "without it a detection's own 'category', else its id as text")
+                   "without it a detection's own 'category', else its id as text (with --detections)")
+    p.add_argument("--score-threshold", type=float, default=0.5,
+                   help="with --checkpoint: keep detections scoring at least this (default 0.5)")
+    p.add_argument("--device", default="auto", help="with --checkpoint: auto, cpu or cuda (default auto)")
     p.add_argument("--out", required=True, help="results.json to write")
     _matching_options(p)
     p.add_argument("--overlay", help="overlay PNG; a folder (one <image>.png per pair) when --left is a folder")
@@ -271,7 +276,7 @@ def cmd_disparity(args: argparse.Namespace) -> int:
 
 def detection_source(args: argparse.Namespace, left_paths: Sequence[Path],
                      sizes: Sequence[tuple[int, int]] | None = None) -> Callable[[Path, np.ndarray], Detections]:
-    """The one place detections come from: ``--detections`` now, ``--checkpoint`` later (lazily).
+    """The one place detections come from: a ``--detections`` file or a ``--checkpoint``.
 
     Args:
         args: the localize arguments.
@@ -283,9 +288,10 @@ def detection_source(args: argparse.Namespace, left_paths: Sequence[Path],
         ``source(left_path, left_image) -> Detections`` on the raw left image.
     """
     if args.checkpoint:
-        raise ValueError(f"--checkpoint {args.checkpoint}: running a detector inside stereo localize is not "
-                         "available yet; run `detect predict --checkpoint CKPT --images LEFT --out preds.json` "
-                         "and pass --detections preds.json")
+        if args.categories:
+            raise ValueError(f"--categories {args.categories}: a checkpoint carries its own category names; "
+                             "use --categories only with --detections")
+        return _checkpoint_source(args.checkpoint, args.device, args.score_threshold)
     entries = stereo_io.read_detections(args.detections)
     names = stereo_io.read_category_names(args.categories) if args.categories else None
     entries = stereo_io.name_categories(entries, names, f"detections file {args.detections}",
@@ -300,6 +306,34 @@ def detection_source(args: argparse.Namespace, left_paths: Sequence[Path],
     for left_path, (width, height) in zip(left_paths, sizes or ()):
         on_image(left_path, width, height)  # decoded once to check, dropped: masks of every image won't fit
     return lambda left_path, left: on_image(left_path, left.shape[1], left.shape[0])
+
+
+def _checkpoint_source(checkpoint: str, device: str, score_threshold: float
+                       ) -> Callable[[Path, np.ndarray], Detections]:
+    """Detections from a ``detect train`` checkpoint, run on each raw left image.
+
+    This is the one place where stereo meets the detector, so ``detect`` (and torch) are
+    imported here only. The model is loaded once and used for every pair; it sees the raw left
+    image, exactly as ``detect predict`` would, so results are the same as going through a
+    predictions file.
+    """
+    from detect.predict import Predictor  # lazy: torch is imported on this path only
+
+    if not 0.0 <= score_threshold <= 1.0:
+        raise ValueError(f"--score-threshold {score_threshold}: expected a value in 0..1")
+    predictor = Predictor.from_checkpoint(checkpoint, device=device, score_threshold=score_threshold)
+
+    def on_image(left_path: Path, left: np.ndarray) -> Detections:
+        found = predictor(left)
+        n = len(found)
+        masks = found.masks if found.masks is not None and n else None
+        return Detections(
+            boxes_xyxy=found.boxes_xyxy.astype(np.float64), masks=masks,
+            has_mask=np.full(n, masks is not None), scores=found.scores.astype(np.float64),
+            category_ids=found.labels.astype(np.int64), categories=tuple(found.names),
+            segmentations=tuple(encode_rle(m) for m in masks) if masks is not None else (None,) * n)
+
+    return on_image
 
 
 def cmd_localize(args: argparse.Namespace) -> int:

@@ -231,12 +231,15 @@ def test_unreadable_images_and_folders_that_do_not_pair(forest_files, capsys):
     expect_error(capsys, localize_args(files), "holds 1 images but --right", "holds 2")
 
 
-def test_checkpoint_is_not_available_yet(forest_files, capsys):
+def test_checkpoint_input_errors(forest_files, tmp_path, capsys):
     files = forest_files()
     argv = localize_args(files)
     i = argv.index("--detections")
-    argv[i:i + 2] = ["--checkpoint", "model.pt"]
-    expect_error(capsys, argv, "--checkpoint model.pt", "detect predict")
+    argv[i:i + 2] = ["--checkpoint", str(tmp_path / "model.pt")]
+    expect_error(capsys, argv, "model.pt")
+    expect_error(capsys, [*argv, "--categories", files["gt"]], "--categories", "only with --detections")
+    expect_error(capsys, [*argv, "--score-threshold", "1.5"], "--score-threshold 1.5", "0..1")
+    assert not (files["left"].parent / "results.json").exists()
 
 
 def test_eval_input_errors(forest_files, tmp_path, capsys):

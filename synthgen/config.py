@@ -218,8 +218,9 @@ class PlacementConfig:
     total; a new cutout is re-positioned up to ``max_tries`` times and left out if it cannot
     respect the bound. ``max_truncation`` bounds the fraction of a cutout outside the image: it
     is clipped, never rejected. A cutout larger than the image is scaled down to fit (in camera
-    mode: moved farther away, until at most half of ``max_truncation`` leaves the frame at the
-    top and bottom).
+    mode: moved farther away, until it is no wider than the image and at most half of
+    ``max_truncation`` leaves the frame at the top and bottom); however large it is asked to be,
+    it is drawn at most about twice the image's size before that.
     """
 
     mode: Literal["uniform", "ground", "camera"] = "ground"

@@ -53,12 +53,6 @@ def inside_count(footprint: np.ndarray, x: int, y: int, width: int, height: int)
     return int(np.count_nonzero(footprint[lrows, lcols]))
 
 
-def truncated_fraction(footprint: np.ndarray, x: int, y: int, width: int, height: int) -> float:
-    """Fraction of the footprint outside the image when its top-left is at ``(x, y)``."""
-    whole = int(np.count_nonzero(footprint))
-    return 1.0 - inside_count(footprint, x, y, width, height) / whole if whole else 1.0
-
-
 def sample_bottom_row(rng: np.random.Generator, config: PlacementConfig, height: int) -> int:
     """Image row (may exceed ``height - 1``) on which a ground-anchored object's base lands."""
     low, high = config.ground_band

@@ -35,6 +35,10 @@ from .splits import Pool, split_of
 
 _MAX_FITS = 8  # rounds of shrinking a layer that is too large for the image
 _FARTHER = 1.25  # depth factor of each such round in camera mode
+# A layer is first drawn at most this many times the canvas (its rotated box, each way); the
+# rounds of shrinking then fit it exactly. Without the bound a 30:1 log would be drawn tens of
+# thousands of pixels long before being shrunk (or exhaust memory).
+_MAX_DRAWN = 2.0
 
 
 @dataclass(frozen=True)
@@ -143,17 +147,6 @@ def image_rng(seed: int, index: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), int(index)])
 
 
-def source_of(sources: Sources, item: ItemRecipe) -> Cutout:
-    """The cutout an item is made from."""
-    pool = sources.cutouts if item.kind == "object" else sources.distractors
-    return pool[item.layer.source]
-
-
-def prepare_layers(recipe: ImageRecipe, sources: Sources) -> list[Layer]:
-    """The layers of a recipe's items, in paint order (what ``sample_recipe`` also returns)."""
-    return [prepare_layer(source_of(sources, item).pyramid, item.layer) for item in recipe.items]
-
-
 # ------------------------------------------------------------------------------- sampling
 def sample_appearance(rng: np.random.Generator, config: AppearanceConfig) -> AppearanceRecipe:
     def factor(v: float) -> float:
@@ -208,7 +201,22 @@ def _sample_layer(rng: np.random.Generator, source: Cutout, index: int, paste: P
     flip = bool(rng.random() < paste.flip_probability)
     appearance = sample_appearance(rng, config.appearance)
     blend = sample_blend(rng, config.blending)
+    factor = _canvas_factor(width_px, height_px, rotation, config.width, config.height)
+    width_px, height_px = width_px * factor, height_px * factor
     return LayerRecipe(index, max(1, round(width_px)), max(2, round(height_px)), flip, rotation, appearance, blend)
+
+
+def _canvas_factor(width_px: float, height_px: float, rotation_deg: float, width: int, height: int) -> float:
+    """Scale factor (<= 1) that keeps a layer's rotated box within ``_MAX_DRAWN`` times the canvas.
+
+    Args:
+        width_px, height_px: the layer's size before rotation (pixels).
+        rotation_deg: its rotation.
+        width, height: the canvas (image or camera grid) in pixels.
+    """
+    c, s = abs(math.cos(math.radians(rotation_deg))), abs(math.sin(math.radians(rotation_deg)))
+    box_w, box_h = width_px * c + height_px * s, width_px * s + height_px * c
+    return min(1.0, _MAX_DRAWN * width / box_w, _MAX_DRAWN * height / box_h)
 
 
 def _fit(source: Cutout, layer: LayerRecipe, config: GenerateConfig, bottom_row: int | None):
@@ -303,8 +311,8 @@ def _camera_layer(draft: _CameraDraft, depth_m: float, rig: Rig) -> tuple[LayerR
 
 
 def _fit_camera(draft: _CameraDraft, config: GenerateConfig, rig: Rig):
-    """Depth, base row and layer of a draft, moved farther until at most half of
-    ``max_truncation`` of it leaves the frame at the top and bottom.
+    """Depth, base row and layer of a draft, moved farther until it is no wider than the frame
+    and at most half of ``max_truncation`` of it leaves the frame at the top and bottom.
 
     Returns:
         ``(layer recipe, layer, depth_m, base row, width_m)``, or None when nothing of the
@@ -312,6 +320,8 @@ def _fit_camera(draft: _CameraDraft, config: GenerateConfig, rig: Rig):
     """
     t = config.placement.max_truncation
     depth = draft.depth_m
+    size, _ = _camera_layer(draft, depth, rig)  # pixel size is f * size / Z: bound it before drawing
+    depth /= _canvas_factor(size.width_px, size.height_px, draft.rotation_deg, rig.width, rig.height)
     for attempt in range(_MAX_FITS):
         bottom_row, depth = base_edge_row(rig, depth)
         layer, width_m = _camera_layer(draft, depth, rig)
@@ -319,12 +329,14 @@ def _fit_camera(draft: _CameraDraft, config: GenerateConfig, rig: Rig):
         footprint = prepared.footprint
         if not footprint.any():
             return None
-        y = bottom_row - footprint_box(footprint)[1]
+        row0, row1, col0, col1 = footprint_box(footprint)
+        y = bottom_row - row1
         profile = footprint.sum(axis=1)
         outside = profile[: max(0, -y)].sum() + profile[max(0, rig.height - y):].sum()
-        if outside <= 0.5 * t * profile.sum() or attempt == _MAX_FITS - 1:
+        fits = outside <= 0.5 * t * profile.sum() and col1 - col0 + 1 <= rig.width
+        if fits or attempt == _MAX_FITS - 1:
             return layer, prepared, depth, bottom_row, width_m
-        depth *= _FARTHER  # smaller, and its base nearer the horizon
+        depth *= max(_FARTHER, (col1 - col0 + 1) / rig.width)  # smaller, and its base nearer the horizon
     raise AssertionError("unreachable")
 
 

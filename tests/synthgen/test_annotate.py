@@ -11,10 +11,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from synthgen.annotate import annotate, first_annotation_id, visible_masks
-from synthgen.compose import render_background, render_image
+from synthgen.compose import prepare_layer, render_background, render_image
 from synthgen.config import BLEND_MODES, GenerateConfig
 from synthgen.placement import inside_count
-from synthgen.recipe import category_probabilities, prepare_layers, sample_recipe
+from synthgen.recipe import category_probabilities, sample_recipe
 from synthgen.sources import Cutout, Sources, premultiply, pyramid
 from synthgen.splits import make_pools
 from synthloc.coco import decode_segmentation
@@ -95,7 +95,9 @@ def test_annotations_are_exactly_the_visible_masks(config, source_seed):
         recipe, layers = sample_recipe(index, config, sources, pools, category_p)
         again, _ = sample_recipe(index, config, sources, pools, category_p)
         assert again == recipe  # a pure function of (seed, index)
-        for layer, fresh in zip(layers, prepare_layers(recipe, sources)):  # render needs only the recipe
+        for item, layer in zip(recipe.items, layers):  # render needs only the recipe
+            pool = sources.cutouts if item.kind == "object" else sources.distractors
+            fresh = prepare_layer(pool[item.layer.source].pyramid, item.layer)
             assert np.array_equal(layer.alpha, fresh.alpha)
             assert np.array_equal(layer.premultiplied_bgr, fresh.premultiplied_bgr)
         assert sum(item.kind == "object" for item in recipe.items) <= config.objects.max_count

@@ -6,16 +6,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from synthgen.config import PlacementConfig
-from synthgen.placement import (Occupancy, inside_count, perspective_factor, place, sample_bottom_row,
-                                truncated_fraction)
+from synthgen.placement import Occupancy, inside_count, perspective_factor, place, sample_bottom_row
 
 
-def test_truncated_fraction_counts_footprint_pixels_outside():
+def test_inside_count_counts_footprint_pixels_inside_the_image():
     footprint = np.ones((10, 4), bool)
-    assert truncated_fraction(footprint, 0, 0, 20, 20) == 0.0
-    assert truncated_fraction(footprint, -2, 0, 20, 20) == pytest.approx(0.5)
-    assert truncated_fraction(footprint, 0, 15, 20, 20) == pytest.approx(0.5)
-    assert truncated_fraction(footprint, 30, 0, 20, 20) == 1.0
+    assert inside_count(footprint, 0, 0, 20, 20) == 40
+    assert inside_count(footprint, -2, 0, 20, 20) == 20
+    assert inside_count(footprint, 0, 15, 20, 20) == 20
+    assert inside_count(footprint, 30, 0, 20, 20) == 0
     assert inside_count(footprint, -1, -5, 20, 20) == 15
 
 
@@ -50,7 +49,7 @@ def test_placed_layers_respect_both_bounds(seed, max_truncation, max_occlusion, 
         if position is None:
             continue
         x, y = position
-        assert truncated_fraction(footprint, x, y, width, height) <= max_truncation + 1e-9
+        assert inside_count(footprint, x, y, width, height) >= (1 - max_truncation - 1e-9) * footprint.sum()
         if ground:
             assert y + np.flatnonzero(footprint.any(axis=1))[-1] == bottom
         occupancy.add(footprint, x, y)

@@ -54,10 +54,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", help="image size WxH, e.g. 640x480")
     p.add_argument("--max-objects", type=int, help="most annotated objects per image")
     p.add_argument("--seed", type=int, help="random seed; same seed and config give identical output")
-    p.add_argument("--workers", type=int, default=1, help="parallel worker processes (output is identical)")
+    p.add_argument("--workers", type=int, default=1,
+                   help="parallel worker processes, at most the CPUs available (output is identical)")
     p.add_argument("--mask-format", choices=["polygon", "rle"], help="segmentation format (default polygon)")
     p.add_argument("--save-masks", action="store_true", default=None,
-                   help="also write masks/<name>.png (uint16 annotation ids)")
+                   help="also write masks/<name>.png (uint16 annotation ids); as image i owns ids i*K+1..i*K+K "
+                        "(K = --max-objects), a run may have at most 65535 // K images (8191 with the default 8)")
     p.add_argument("--stereo", action="store_true", default=None,
                    help="render a stereo pair: right/, disparity/*.pfm, calib.yaml, 3D fields")
     p.add_argument("--split", help="train=0.8,val=0.1,test=0.1: also write annotations_<split>.json")
@@ -66,9 +68,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shard", help="I/N: generate only images whose index i has i mod N = I - 1")
 
     p = cli.add_command(sub, "merge", "merge generate outputs (shards) into one dataset", EXAMPLES["merge"])
-    p.add_argument("inputs", nargs="+", help="generate output folders")
+    p.add_argument("inputs", nargs="+", help="generate output folders (every shard of one run)")
     p.add_argument("--out", required=True, help="merged output folder")
     p.add_argument("--overwrite", action="store_true", help="replace an existing non-empty OUT")
+    p.add_argument("--partial", action="store_true",
+                   help="merge although some shards of the run are missing (a warning names them); the result "
+                        "can later be merged with the rest")
 
     p = cli.add_command(sub, "validate", "check a COCO file against the COCO conventions", EXAMPLES["validate"])
     p.add_argument("annotations", help="COCO annotations JSON")
@@ -213,7 +218,7 @@ def _generate(args: argparse.Namespace) -> int:
 def _merge(args: argparse.Namespace) -> int:
     from synthgen.merge import merge
 
-    summary = merge(args.inputs, args.out, overwrite=args.overwrite, quiet=args.quiet)
+    summary = merge(args.inputs, args.out, overwrite=args.overwrite, partial=args.partial, quiet=args.quiet)
     print(f"merged {len(args.inputs)} outputs: {summary['images']} images, {summary['annotations']} "
           "annotations: " + ", ".join(summary["files"]))
     return 0

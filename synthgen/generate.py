@@ -12,6 +12,7 @@ run; the COCO files are streamed from the records at the end, atomically.
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import os
 import signal
@@ -40,6 +41,8 @@ from .stereo_render import background_columns, camera_differences, render_views
 from .unrectified import RawPair, raw_pair
 
 UINT16_MAX = 65535
+
+logger = logging.getLogger(__name__)
 
 
 def parse_shard(text: str) -> tuple[int, int]:
@@ -205,7 +208,7 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
         config: resolved config.
         foregrounds, backgrounds, distractors: input folders (see ``sources.load_sources``).
         out: output folder.
-        workers: processes rendering images (the output does not depend on it).
+        workers: processes rendering images, at most ``available_cpus()`` (the output does not depend on it).
         shard: ``(I, N)``: only images with ``index mod N == I - 1``.
         resume: continue the run in ``out``; overwrite: replace ``out``'s earlier output.
         quiet: no progress bar.
@@ -215,12 +218,17 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
     """
     if workers < 1:
         raise ValueError(f"--workers {workers}: expected an integer >= 1")
+    cpus = available_cpus()
+    if workers > cpus:  # more processes than CPUs only add memory and switching
+        logger.warning("--workers %d: %d CPU(s) available, using %d worker(s)", workers, cpus, cpus)
+        workers = cpus
     shard = check_shard(shard)
     if config.save_masks and config.num_images * config.objects.max_count > UINT16_MAX:
         raise ValueError(
             f"--save-masks stores annotation ids in uint16 PNGs, but num_images ({config.num_images}) x "
-            f"max objects ({config.objects.max_count}) ids exceed {UINT16_MAX}: expected fewer images per run "
-            "or a lower --max-objects")
+            f"max objects ({config.objects.max_count}) ids exceed {UINT16_MAX}: expected at most "
+            f"{UINT16_MAX // config.objects.max_count} images per run with --max-objects {config.objects.max_count} "
+            "(or a lower --max-objects, or no --save-masks)")
     out = Path(out)
     context = make_context(config, foregrounds, backgrounds, distractors, out)
     categories = categories_from_names(list(context.sources.categories))
@@ -229,6 +237,12 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
     resuming = output.prepare_output(out, overwrite=overwrite, resume=resume)
     if resuming:
         earlier = output.read_manifest(out)
+        extra, lacking = output.unshared_settings(earlier, manifest)
+        if extra or lacking:
+            what = "; ".join(([f"its config has no {', '.join(lacking)}"] if lacking else [])
+                             + ([f"it has {', '.join(extra)}, unknown to this version"] if extra else []))
+            raise ValueError(f"--resume: {out} was made by another synthgen version ({what}): it cannot be "
+                             "continued; expected an output of this version, or pass --overwrite to start afresh")
         differences = output.manifest_differences(earlier, manifest)
         if earlier["shards"] != manifest["shards"]:
             differences.append("--shard")
@@ -256,6 +270,14 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
     images, annotations = counts[None]
     return {"images": images, "annotations": annotations, "made": todo,
             "files": [str(out / output.annotations_name(s)) for s in counts]}
+
+
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the system has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
 
 
 def _run(indices: Iterator[int], context: Context, workers: int) -> Iterator[int]:

@@ -4,11 +4,16 @@ Shards are outputs of the same config and inputs with different ``--shard I/N``;
 and annotation ids already are those of the full run, so merging is copying (hard links where
 the file system allows) and re-streaming the COCO files from the records in index order
 (``--stereo`` outputs: with their right views, disparities and ``calib.yaml``).
+
+Merging only some of the shards is refused unless asked for (``partial``): a forgotten shard
+would otherwise pass as a complete, smaller dataset. A partial merge is itself a shard set
+(its manifest lists the shards it holds), so merging it later with the rest gives the run.
 """
 
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import shutil
 from collections.abc import Sequence
@@ -18,6 +23,8 @@ from synthloc import cli
 from synthloc.fileio import read_yaml
 
 from . import output
+
+logger = logging.getLogger(__name__)
 
 
 def _link_or_copy(src: Path, dst: Path) -> None:
@@ -32,12 +39,14 @@ def _link_or_copy(src: Path, dst: Path) -> None:
 
 
 def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *, overwrite: bool = False,
-          quiet: bool = True) -> dict:
+          partial: bool = False, quiet: bool = True) -> dict:
     """Merge generate outputs of one run (its shards) into ``out``.
 
     Args:
         inputs: generate output folders, each complete (every image of its shard finished).
         out: output folder (new or empty, or any with ``overwrite``).
+        partial: accept inputs that do not cover every image of the run (a warning names
+            the missing shards).
         quiet: no progress bar.
 
     Returns:
@@ -45,7 +54,9 @@ def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *, overwr
 
     Raises:
         ValueError: an input is not a generate output, is incomplete, was made with another
-            config or other inputs, or overlaps another input; ``out`` is one of the inputs.
+            config, other inputs or another synthgen version, or overlaps another input;
+            ``out`` is one of the inputs; without ``partial``, some images of the run are in
+            no input.
         FileExistsError: ``out`` is not empty and ``overwrite`` is not given.
     """
     folders = [Path(p) for p in inputs]
@@ -58,6 +69,11 @@ def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *, overwr
     manifests = [output.read_manifest(folder) for folder in folders]
     reference = manifests[0]
     for folder, manifest in zip(folders[1:], manifests[1:]):
+        only_first, only_this = output.unshared_settings(reference, manifest)
+        if only_first or only_this:
+            raise ValueError(f"merge: {folder} and {folders[0]} were made by different synthgen versions (only one "
+                             f"of their configs has {', '.join(only_first + only_this)}): expected shards of one "
+                             "generate run")
         differences = output.manifest_differences(reference, manifest)
         if differences:
             raise ValueError(f"merge: {folder} and {folders[0]} come from different runs "
@@ -75,13 +91,20 @@ def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *, overwr
                              "with synthgen generate ... --resume")
         return claims[0] if claims else None
 
-    total = sum(1 for index in range(num_images) if owner(index) is not None)  # checks before writing
+    missing = [index for index in range(num_images) if owner(index) is None]  # checks before writing
+    total = num_images - len(missing)
+    shards = [shard for manifest in manifests for shard in manifest["shards"]]
+    if missing:
+        what = (f"{total} of the run's {num_images} images are in the inputs; "
+                f"{_missing_shards(shards, missing, num_images)}")
+        if not partial:
+            raise ValueError(f"merge: {what}: expected every shard of the run (or --partial to merge these alone)")
+        logger.warning("merge --partial: %s", what)
     stereo = bool(reference["config"]["stereo"])
     calibration = None
     if stereo:  # the same config gives the same calib.yaml in every shard
         calibration = read_yaml(folders[0] / output.CALIB_FILE, "calibration of the shard")
     output.prepare_output(out, overwrite=overwrite, resume=False)
-    shards = [shard for manifest in manifests for shard in manifest["shards"]]
     output.write_run_files(out, dict(reference, shards=output.normalise_shards(shards, num_images)), calibration)
     folders_per_image = output.image_folders(bool(reference["config"]["save_masks"]), stereo)
     for sub in (*folders_per_image, output.RECORDS_DIR):
@@ -100,3 +123,14 @@ def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *, overwr
     images, annotations = counts[None]
     return {"images": images, "annotations": annotations,
             "files": [str(out / output.annotations_name(s)) for s in counts]}
+
+
+def _missing_shards(shards: list[list[int]], missing: list[int], num_images: int) -> str:
+    """Which shards (or, with shards of different N, which images) no input holds."""
+    counts = {n for _, n in shards}
+    if len(counts) == 1:
+        n = counts.pop()
+        absent = [f"{k}/{n}" for k in range(1, min(n, num_images) + 1) if [k, n] not in shards]
+        return f"missing: shard{'s' if len(absent) > 1 else ''} {', '.join(absent)}"
+    shown = ", ".join(str(i) for i in missing[:5]) + (", ..." if len(missing) > 5 else "")
+    return f"missing: images {shown} (0-based indices)"

@@ -13,11 +13,13 @@ Every file is written atomically.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import importlib.metadata
 import json
 import os
 import shutil
 import tempfile
+import typing
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
@@ -164,8 +166,9 @@ def read_manifest(out: Path) -> dict:
 
 
 def manifest_differences(a: dict, b: dict) -> list[str]:
-    """Dotted keys of config, inputs and categories that differ between two manifests."""
-    keys = _dict_differences(a["config"], b["config"], "")
+    """Dotted keys of config, inputs and categories that differ between two manifests
+    (settings that only one of the configs has: see ``unshared_settings``)."""
+    keys = _config_differences(a["config"], b["config"])[0]
     if a["sources_sha256"] != b["sources_sha256"]:
         keys.append("input files (foregrounds, backgrounds or distractors)")
     if a["categories"] != b["categories"]:
@@ -173,13 +176,39 @@ def manifest_differences(a: dict, b: dict) -> list[str]:
     return keys
 
 
-def _dict_differences(a, b, prefix: str) -> list[str]:
-    if isinstance(a, dict) and isinstance(b, dict):
-        keys = []
-        for key in list(a) + [k for k in b if k not in a]:
-            keys += _dict_differences(a.get(key), b.get(key), f"{prefix}{key}.")
-        return keys
-    return [] if a == b else [prefix.rstrip(".")]
+def unshared_settings(a: dict, b: dict) -> tuple[list[str], list[str]]:
+    """Dotted config keys only ``a``'s manifest has, and those only ``b``'s has.
+
+    Either list non-empty means that the runs were made by different synthgen versions (a
+    version that added ``camera`` writes it into every config it resolves); their outputs can
+    neither continue nor be merged with each other.
+    """
+    _, only_a, only_b = _config_differences(a["config"], b["config"])
+    return only_a, only_b
+
+
+def _config_differences(a: dict, b: dict, section: type = GenerateConfig,
+                        prefix: str = "") -> tuple[list[str], list[str], list[str]]:
+    """``(keys whose values differ, keys only a has, keys only b has)`` of two resolved configs.
+
+    Sections (nested config dataclasses) are compared key by key; any other value, mappings
+    such as ``splits.fractions`` included, as a whole.
+    """
+    kinds = typing.get_type_hints(section)
+    changed, only_a, only_b = [], [], []
+    for name in list(a) + [k for k in b if k not in a]:
+        key = prefix + name
+        if name not in b:
+            only_a.append(key)
+        elif name not in a:
+            only_b.append(key)
+        elif dataclasses.is_dataclass(kinds.get(name)) and isinstance(a[name], dict) and isinstance(b[name], dict):
+            for part, more in zip((changed, only_a, only_b),
+                                  _config_differences(a[name], b[name], kinds[name], key + ".")):
+                part += more
+        elif a[name] != b[name]:
+            changed.append(key)
+    return changed, only_a, only_b
 
 
 def write_run_files(out: Path, manifest: dict, calibration: dict | None = None) -> None:

@@ -136,13 +136,6 @@ def premultiply(bgra: np.ndarray) -> np.ndarray:
     return out
 
 
-def _cutout_files(folder: Path, what: str) -> list[Path]:
-    files = sorted(p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS)
-    if not files:
-        raise ValueError(f"{what} {folder} holds no images: expected RGBA .png cutouts")
-    return files
-
-
 def load_sources(foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
                  distractors: str | os.PathLike | None = None,
                  max_side_px: int | None = None) -> Sources:
@@ -162,7 +155,10 @@ def load_sources(foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
     foregrounds = Path(foregrounds)
     if not foregrounds.is_dir():
         raise FileNotFoundError(f"foregrounds folder {foregrounds} does not exist or is not a folder")
-    loose = sorted(p.name for p in foregrounds.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS)
+    # Hidden files and folders (macOS "._x.png" resource forks, ".thumbnails") are never inputs,
+    # here as in synthloc.fileio.list_images.
+    loose = sorted(p.name for p in foregrounds.iterdir()
+                   if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS and not p.name.startswith("."))
     if loose:
         raise ValueError(f"foregrounds folder {foregrounds} holds images directly ({loose[0]}, ...): "
                          "expected one sub-folder per category, foregrounds/<category>/*.png")
@@ -172,7 +168,7 @@ def load_sources(foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
                          "expected foregrounds/<category>/*.png")
     cutouts = []
     for folder in category_dirs:
-        for path in _cutout_files(folder, "category folder"):
+        for path in list_images(folder, "category folder"):
             name = f"{folder.name}/{path.name}"
             cutouts.append(load_cutout(path, name, folder.name, max_side_px))
             _add_file(digest, "foreground", name, path)
@@ -184,10 +180,7 @@ def load_sources(foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
         _add_file(digest, "background", path.name, path)
     distractor_cutouts = []
     if distractors is not None:
-        distractors = Path(distractors)
-        if not distractors.is_dir():
-            raise FileNotFoundError(f"distractors folder {distractors} does not exist or is not a folder")
-        for path in _cutout_files(distractors, "distractors folder"):
+        for path in list_images(distractors, "distractors folder"):
             distractor_cutouts.append(load_cutout(path, path.name, None, max_side_px))
             _add_file(digest, "distractor", path.name, path)
     return Sources(tuple(p.name for p in category_dirs), tuple(cutouts), background_paths,

@@ -14,6 +14,7 @@ num_images: 100
 size: [640, 480]           # [width, height] of every image
 mask_format: polygon       # polygon (RLE where a mask has holes) | rle (RLE for every mask)
 save_masks: false          # also write masks/<name>.png: uint16 annotation id per pixel
+                           # (at most 65535 // objects.max_count images per run: 8191 with max_count 8)
 stereo: false              # --stereo: right/ views, disparity/*.pfm, calib.yaml, 3D fields (camera placement)
 
 objects:                   # annotated cutouts, foregrounds/<category>/*.png

@@ -4,6 +4,7 @@ Inputs are drawn here: RGBA cutouts in two categories, backgrounds of odd sizes,
 """
 
 import json
+import logging
 import os
 import re
 import signal
@@ -18,6 +19,7 @@ import pytest
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
+import synthgen.generate as generate_module
 from synthgen.cli import main
 from synthgen.config import GenerateConfig
 from synthgen.generate import generate
@@ -100,6 +102,26 @@ def test_workers_and_shards_are_byte_identical_and_merge_equals_one_run(inputs, 
     assert [im["id"] for im in first["images"]] == [1, 4, 7, 10]  # indices 0, 3, 6, 9: ids of the full run
     merge(shards, tmp_path / "merged")
     assert_same_tree(tmp_path / "one", tmp_path / "merged")
+    # A partial merge is a shard set too: merged with the rest, it gives the run.
+    merge(shards[:2], tmp_path / "first_two", partial=True)
+    merge([shards[2], tmp_path / "first_two"], tmp_path / "merged_later")
+    assert_same_tree(tmp_path / "one", tmp_path / "merged_later")
+
+
+def test_workers_are_capped_at_the_cpus_available(inputs, tmp_path, monkeypatch, caplog):
+    monkeypatch.setattr(generate_module, "available_cpus", lambda: 1)
+    pools = []
+    original = generate_module._run
+
+    def recording(indices, context, workers):
+        pools.append(workers)
+        return original(indices, context, workers)
+
+    monkeypatch.setattr(generate_module, "_run", recording)
+    with caplog.at_level(logging.WARNING, logger="synthgen.generate"):
+        run(inputs, tmp_path / "capped", config=small_config(num_images=3), workers=8)
+    assert pools == [1]
+    assert "--workers 8: 1 CPU(s) available, using 1 worker(s)" in caplog.text
 
 
 def test_resume_continues_an_interrupted_run_identically(inputs, tmp_path):
@@ -293,6 +315,51 @@ def test_bad_input_exits_2_with_one_line_naming_it_and_writes_nothing(tmp_path, 
     assert not out.exists()
 
 
+def awkward_input(root, kind):
+    """Make ``root`` hold valid but awkward input; returns extra CLI args."""
+    fg, bg, dis = root / "fg", root / "bg", root / "dis"
+    if kind == "hidden files":  # macOS resource forks and thumbnail folders are not inputs
+        for folder in (fg, fg / "trunk", bg, dis):
+            (folder / "._x.png").write_bytes(b"\0\5\26\7 AppleDouble")
+        (fg / ".thumbnails").mkdir()
+        (fg / ".thumbnails" / "t.png").write_bytes(b"not an image")
+        return []
+    if kind == "tiny backgrounds":
+        for path in bg.iterdir():
+            path.unlink()
+        for name, (h, w) in (("a.png", (1, 1)), ("b.jpg", (3, 2)), ("c.png", (2, 3))):
+            cv2.imwrite(str(bg / name), np.full((h, w, 3), 90, np.uint8))
+        return []
+    if kind == "extreme cutouts":  # a 3 x 3000 log, a 3000 x 3 pole, a 30:1 distractor, drawn large
+        for path, (h, w) in ((fg / "trunk" / "log.png", (3, 3000)), (fg / "post" / "pole.png", (3000, 3)),
+                             (dis / "log.png", (40, 1200))):
+            bgra = np.full((h, w, 4), 200, np.uint8)
+            bgra[0, 0, 3] = 0
+            cv2.imwrite(str(path), bgra)
+        (root / "c.yaml").write_text("objects:\n  height_mode: pixels\n  height_range: [10, 3000]\n"
+                                     "  rotation_deg: 20\ndistractors:\n  height_range: [0.5, 2.0]\n")
+        return ["--config", str(root / "c.yaml")]
+    raise AssertionError(kind)
+
+
+@pytest.mark.parametrize("stereo", [[], ["--stereo"]])
+@pytest.mark.parametrize("kind", ["hidden files", "tiny backgrounds", "extreme cutouts"])
+def test_awkward_but_valid_inputs_give_a_working_run(tmp_path, capsys, kind, stereo):
+    root = write_inputs(tmp_path / "in")
+    extra = awkward_input(root, kind)
+    out = tmp_path / "out"
+    code, _, err = cli(generate_args(root, out, "--distractors", str(root / "dis"), "--num-images", "4", *extra,
+                                     *stereo), capsys)
+    assert code == 0, err
+    data = json.loads((out / "annotations.json").read_text())
+    assert len(data["images"]) == 4 and (data["annotations"] or stereo)  # 48x40 stereo: objects of a few px
+    if kind == "hidden files":  # exactly the run without them
+        clean = write_inputs(tmp_path / "clean")
+        assert cli(generate_args(clean, tmp_path / "clean_out", "--distractors", str(clean / "dis"),
+                                 "--num-images", "4", *stereo), capsys)[0] == 0
+        assert_same_tree(tmp_path / "clean_out", out)
+
+
 @pytest.mark.parametrize("extra, message", [
     (["--size", "64x"], r"--size '64x': expected WIDTHxHEIGHT"),
     (["--size", "0x40"], r"--size '0x40': width and height must be positive"),
@@ -304,6 +371,8 @@ def test_bad_input_exits_2_with_one_line_naming_it_and_writes_nothing(tmp_path, 
     (["--shard", "one/two"], r"--shard 'one/two': expected I/N with integers"),
     (["--num-images", "0"], r"num_images 0: expected an integer >= 1"),
     (["--workers", "0"], r"--workers 0: expected an integer >= 1"),
+    (["--save-masks", "--num-images", "9000"], r"exceed 65535: expected at most 8191 images per run with "
+                                                r"--max-objects 8"),
     (["--resume", "--overwrite"], r"--resume and --overwrite"),
 ])
 def test_bad_options_exit_2_naming_the_value(inputs, tmp_path, capsys, extra, message):
@@ -313,9 +382,13 @@ def test_bad_options_exit_2_naming_the_value(inputs, tmp_path, capsys, extra, me
     assert not (tmp_path / "out").exists()
 
 
-def test_cli_help_has_a_worked_example(capsys):
+def test_cli_help_has_a_worked_example_and_the_limits(capsys):
     assert main(["generate", "--help"]) == 0
-    assert "example:\n  synthgen generate --foregrounds" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "example:\n  synthgen generate --foregrounds" in text
+    assert "at most 65535 // K images (8191 with the default 8)" in " ".join(text.split())
+    assert main(["merge", "--help"]) == 0
+    assert "--partial" in capsys.readouterr().out
 
 
 # ---------------------------------------------------------------------------------- merge
@@ -338,10 +411,39 @@ def test_merge_refuses_what_is_not_shards_of_one_run(inputs, tmp_path, capsys):
     assert not (tmp_path / "m").exists()
 
 
-def test_merge_of_some_shards_is_a_partial_dataset(inputs, tmp_path, capsys):
+def test_merge_of_some_shards_is_refused_unless_partial(inputs, tmp_path, capsys):
     a = tmp_path / "a"
     run(inputs, a, shard=(2, 3))
-    code, out, err = cli(["merge", str(a), "--out", str(tmp_path / "m"), "--quiet"], capsys)
+    code, _, err = cli(["merge", str(a), "--out", str(tmp_path / "m"), "--quiet"], capsys)
+    assert code == 2 and err.count("\n") == 1
+    assert "4 of the run's 12 images are in the inputs; missing: shards 1/3, 3/3" in err and "--partial" in err
+    assert not (tmp_path / "m").exists()
+    code, _, err = cli(["merge", str(a), "--out", str(tmp_path / "m"), "--partial", "--quiet"], capsys)
     assert code == 0, err
+    assert "WARNING" in err and "missing: shards 1/3, 3/3" in err
     data = json.loads((tmp_path / "m" / "annotations.json").read_text())
     assert [im["id"] for im in data["images"]] == [2, 5, 8, 11]
+    b = tmp_path / "b"
+    run(inputs, b, shard=(1, 6))  # shards of different N: the missing images are named
+    code, _, err = cli(["merge", str(a), str(b), "--out", str(tmp_path / "m2"), "--quiet"], capsys)
+    assert code == 2 and "6 of the run's 12 images are in the inputs; missing: images 2, 3, 5, 8, 9, ..." in err
+
+
+def test_outputs_of_another_synthgen_version_are_refused_naming_the_settings(inputs, tmp_path, capsys):
+    a, b = tmp_path / "a", tmp_path / "b"
+    run(inputs, a, shard=(1, 2))
+    run(inputs, b, shard=(2, 2))
+    manifest_path = a / ".synthgen" / "manifest.json"
+    manifest = json.loads(manifest_path.read_text())
+    for section in ("camera", "scene"):  # what a config of a version before --stereo lacked
+        del manifest["config"][section]
+    del manifest["config"]["objects"]["size_m"]
+    manifest["config"]["placement"]["retired_knob"] = 1
+    manifest_path.write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match=re.escape(
+            "was made by another synthgen version (its config has no objects.size_m, camera, scene; it has "
+            "placement.retired_knob, unknown to this version): it cannot be continued")):
+        run(inputs, a, shard=(1, 2), resume=True)
+    code, _, err = cli(["merge", str(a), str(b), "--out", str(tmp_path / "m")], capsys)
+    assert code == 2 and "were made by different synthgen versions (only one of their configs has" in err
+    assert "camera, scene" in err

@@ -297,6 +297,6 @@ def test_bad_stereo_config_exits_2_with_one_line_and_writes_nothing(inputs, tmp_
 def test_merge_refuses_a_stereo_shard_without_its_calibration(inputs, tmp_path, capsys):
     run(inputs, tmp_path / "a", config(num_images=2), shard=(1, 2))
     (tmp_path / "a" / "calib.yaml").unlink()
-    code = main(["merge", str(tmp_path / "a"), "--out", str(tmp_path / "m"), "--quiet"])
+    code = main(["merge", str(tmp_path / "a"), "--out", str(tmp_path / "m"), "--partial", "--quiet"])
     assert code == 2 and "calib.yaml does not exist" in capsys.readouterr().err
     assert not (tmp_path / "m").exists()

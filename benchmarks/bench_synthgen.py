@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -32,45 +30,10 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
 from _common import result  # noqa: E402
+from _synthgen_common import default_assets, report_machine_load  # noqa: E402
+from _synthgen_common import generate as generate_run  # noqa: E402
 
-from synthloc.coco import decode_segmentation  # noqa: E402
-
-# Runs the CLI and reports its own and its workers' peak resident memory and CPU time.
-RUNNER = ("import resource, sys; from synthgen.cli import main; code = main(sys.argv[1:]); "
-          "own, kids = (resource.getrusage(who) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)); "
-          "cpu = own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime; "
-          "print(f'USAGE {own.ru_maxrss} {kids.ru_maxrss} {cpu}', file=sys.stderr); sys.exit(code)")
-
-
-def synthgen(*args: str) -> tuple[float, float, float, float]:
-    """Run ``synthgen ARGS``; returns (wall s, peak RSS MiB of main, of workers, CPU s in all)."""
-    start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", RUNNER, *args], cwd=HERE.parent, capture_output=True, text=True)
-    wall = time.perf_counter() - start
-    if done.returncode != 0:
-        raise SystemExit(f"synthgen {' '.join(args)} failed:\n{done.stderr}")
-    fields = next(x for x in done.stderr.splitlines() if x.startswith("USAGE")).split()[1:]
-    return wall, int(fields[0]) / 1024, int(fields[1]) / 1024, float(fields[2])
-
-
-def default_assets(root: Path) -> Path:
-    """``root/assets``, the embedded default assets (written there unless already present)."""
-    assets = root / "assets"
-    if not (assets / "foregrounds").is_dir():
-        synthgen("assets", "--out", str(assets), "--quiet")
-    return assets
-
-
-def reference_ms() -> float:
-    """How loaded the machine is: ms to PNG-encode a fixed 512x512 image (about 15 on an idle
-    core of the development machine), measured before the runs."""
-    rng = np.random.default_rng(0)
-    image = cv2.GaussianBlur((rng.random((512, 512, 3)) * 40 + np.linspace(0, 200, 512)[None, :, None])
-                             .astype(np.uint8), (0, 0), 2)
-    start = time.perf_counter()
-    for _ in range(20):
-        cv2.imencode(".png", image)
-    return (time.perf_counter() - start) / 20 * 1000
+from synthloc.coco import annotations_by_image, decode_segmentation  # noqa: E402
 
 
 def stage_cpu_ms(assets: Path, out: Path, n: int) -> tuple[float, float]:
@@ -96,16 +59,12 @@ def stage_cpu_ms(assets: Path, out: Path, n: int) -> tuple[float, float]:
 
 
 def generate(assets: Path, out: Path, n: int, workers: int, *extra: str) -> tuple[float, float, float, float]:
-    return synthgen("generate", "--foregrounds", str(assets / "foregrounds"), "--backgrounds",
-                    str(assets / "backgrounds"), "--distractors", str(assets / "distractors"), "--out", str(out),
-                    "--num-images", str(n), "--workers", str(workers), "--overwrite", "--quiet", *extra)
+    return generate_run(assets, out, n, "--workers", str(workers), *extra)
 
 
 def iou_figures(out: Path) -> list[float]:
     data = json.loads((out / "annotations.json").read_text())
-    by_image: dict[int, list[dict]] = {}
-    for ann in data["annotations"]:
-        by_image.setdefault(ann["image_id"], []).append(ann)
+    by_image = annotations_by_image(data)
     ious = []
     for image in data["images"]:
         ids = cv2.imread(str(out / "masks" / image["file_name"]), cv2.IMREAD_UNCHANGED)
@@ -126,8 +85,7 @@ def main() -> int:
         assets = default_assets(root)
         speed = ("--size", "512x512", "--max-objects", "15")
         n = args.images
-        result("machine load: load average over 1 min", os.getloadavg()[0], "")
-        result("machine load: PNG encode of a fixed 512x512 image", reference_ms(), "ms")
+        report_machine_load()
         wall1, own1, _, cpu1 = generate(assets, root / "w1", n, 1, *speed)
         result("generate 512x512, up to 15 objects, 1 worker", n / wall1, "images/s")
         result("CPU time per image, 1 worker (render + writer thread)", 1000 * cpu1 / n, "ms")

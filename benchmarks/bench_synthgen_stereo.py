@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import subprocess
 import sys
 import tempfile
@@ -37,9 +36,11 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
 from _common import result  # noqa: E402
-from bench_synthgen import default_assets, reference_ms, synthgen  # noqa: E402
+from _synthgen_common import default_assets, report_machine_load  # noqa: E402
+from _synthgen_common import generate as generate_run  # noqa: E402
 
 from synthgen.stereo_render import seen_in_right  # noqa: E402
+from synthloc.coco import annotations_by_image  # noqa: E402
 from synthloc.fileio import read_pfm, read_yaml  # noqa: E402
 
 SGBM_PAIRS, SGBM_SIZE = 12, "960x600"
@@ -47,14 +48,11 @@ MIN_PIXELS = 30
 
 
 def generate(assets: Path, out: Path, n: int, size: str, *extra: str) -> tuple[float, float, float, float]:
-    return synthgen("generate", "--foregrounds", str(assets / "foregrounds"), "--backgrounds",
-                    str(assets / "backgrounds"), "--distractors", str(assets / "distractors"), "--out", str(out),
-                    "--num-images", str(n), "--size", size, "--stereo", "--overwrite", "--quiet", *extra)
+    return generate_run(assets, out, n, "--size", size, "--stereo", *extra)
 
 
 def speed(assets: Path, root: Path, n: int) -> None:
-    result("machine load: load average over 1 min", os.getloadavg()[0], "")
-    result("machine load: PNG encode of a fixed 512x512 image", reference_ms(), "ms")
+    report_machine_load()
     for size, count in (("1982x1218", n), ("960x600", 2 * n)):
         wall, own, _, cpu = generate(assets, root / f"speed_{size}", count, size)
         result(f"generate --stereo {size}, 1 worker ({count} pairs)", count / wall, "pairs/s")
@@ -74,9 +72,7 @@ def sgbm_check(out: Path) -> None:
     calib = read_yaml(out / "calib.yaml", "calibration")
     fb = calib["K1"][0][0] * -calib["T"][0]
     data = json.loads((out / "annotations.json").read_text())
-    by_image: dict[int, list[dict]] = {}
-    for ann in data["annotations"]:
-        by_image.setdefault(ann["image_id"], []).append(ann)
+    by_image = annotations_by_image(data)
     errors, seen_errors, unmeasured, epe = [], [], 0, []
     print(f"{'image':>10s}{'ann':>6s}{'depth m':>9s}{'width px':>9s}{'pixels':>8s}{'in right':>9s}{'GT px':>8s}"
           f"{'SGBM px':>9s}{'error px':>9s}")

@@ -76,3 +76,16 @@ def test_cli_on_one_file_without_dataset_has_no_image_id(tiny_run, tmp_path, det
     assert code == 0, err
     results = json.loads(out.read_text())
     assert results and all(r["file_name"] == name and "image_id" not in r for r in results)
+
+
+def test_cli_with_nothing_above_the_threshold(tiny_run, tmp_path, detect_cli):
+    out = tmp_path / "none.json"
+    code, _, err = detect_cli("predict", "--checkpoint", tiny_run.dir / "best.pt", "--images", tiny_run.data.images,
+                              "--out", out, "--score-threshold", "1.0", "--overlays", tmp_path / "overlays",
+                              "--workers", "0", "--quiet")
+    assert code == 0, err
+    assert json.loads(out.read_text()) == []
+    assert len(list((tmp_path / "overlays").iterdir())) == len(list(tiny_run.data.images.iterdir()))
+    code, _, err = detect_cli("predict", "--checkpoint", tiny_run.dir / "best.pt", "--images", tiny_run.data.images,
+                              "--out", out, "--overlays", tiny_run.data.images)
+    assert code == 2 and "is the folder of the input images" in err

@@ -26,7 +26,7 @@ from typing import Any
 import torch
 from torch import nn
 
-from synthloc.config import from_dict, to_dict
+from synthloc.config import from_dict
 from synthloc.fileio import atomic_path
 
 from .models import ModelSpec, build_model
@@ -107,8 +107,3 @@ def model_from_checkpoint(ckpt: dict, path: str | os.PathLike = "checkpoint") ->
         detail = " ".join(str(e).split())[:200]
         raise ValueError(f"checkpoint {path}: weights do not fit {spec.name}/{spec.backbone} ({detail})") from None
     return model.eval(), spec
-
-
-def spec_to_dict(spec: ModelSpec) -> dict:
-    """Plain data of a spec, as stored under ``model_spec``."""
-    return to_dict(spec)

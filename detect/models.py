@@ -22,7 +22,6 @@ import dataclasses
 from dataclasses import dataclass
 from functools import partial
 
-import torch
 import torchvision
 from torch import nn
 from torchvision.models.detection import MaskRCNN, RetinaNet
@@ -261,9 +260,3 @@ def set_score_threshold(model: nn.Module, threshold: float) -> None:
         model.score_thresh = float(threshold)
     else:
         model.roi_heads.score_thresh = float(threshold)
-
-
-def count_parameters(model: nn.Module) -> int:
-    """Number of trainable parameters."""
-    return sum(p.numel() for p in model.parameters() if p.requires_grad)
-

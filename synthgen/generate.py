@@ -41,6 +41,7 @@ from .stereo_render import background_columns, camera_differences, render_views
 from .unrectified import RawPair, raw_pair
 
 UINT16_MAX = 65535
+WRITE_AHEAD_BYTES = 64 << 20
 
 logger = logging.getLogger(__name__)
 
@@ -272,6 +273,14 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
             "files": [str(out / output.annotations_name(s)) for s in counts]}
 
 
+def write_ahead(config: GenerateConfig) -> int:
+    """How many drawn images may wait for the writer thread (one worker): a few, so that an image
+    slow to draw (Poisson clones) and one slow to finish (many annotations) even out instead of
+    stalling each other, within ``WRITE_AHEAD_BYTES`` of views and disparity."""
+    per_image = config.width * config.height * (3 + 7 * config.stereo)  # left (+ right, float32 disparity)
+    return int(np.clip(WRITE_AHEAD_BYTES // per_image, 1, 4))
+
+
 def available_cpus() -> int:
     """CPUs this process may run on (its affinity mask where the system has one)."""
     try:
@@ -284,13 +293,14 @@ def _run(indices: Iterator[int], context: Context, workers: int) -> Iterator[int
     """Make the images, in this process or in a pool; yields per finished image."""
     if workers <= 1:
         # Annotating, PNG encoding (cv2 releases the GIL) and writing image k overlap the
-        # drawing of image k + 1 in one writer thread. Pool workers do everything in turn:
+        # drawing of the next images in one writer thread. Pool workers do everything in turn:
         # there every core is busy anyway.
+        ahead = write_ahead(context.config)
         with ThreadPoolExecutor(1, thread_name_prefix="synthgen-writer") as writer:
             pending: deque = deque()
             for index in indices:
                 pending.append(writer.submit(annotate_and_write, render(index, context), context))
-                while len(pending) > 1:
+                while len(pending) > ahead:
                     yield pending.popleft().result()
             while pending:
                 yield pending.popleft().result()

@@ -108,6 +108,14 @@ def test_workers_and_shards_are_byte_identical_and_merge_equals_one_run(inputs, 
     assert_same_tree(tmp_path / "one", tmp_path / "merged_later")
 
 
+def test_one_worker_writes_a_few_images_behind_within_a_memory_bound():
+    for size, stereo, expected in (((512, 512), False, 4), ((1982, 1218), True, 2), ((16384, 16384), False, 1)):
+        config = from_dict(GenerateConfig, {"size": list(size), "stereo": stereo})
+        ahead = generate_module.write_ahead(config)
+        assert ahead == expected
+        assert ahead == 1 or ahead * size[0] * size[1] * (3 + 7 * stereo) <= generate_module.WRITE_AHEAD_BYTES
+
+
 def test_workers_are_capped_at_the_cpus_available(inputs, tmp_path, monkeypatch, caplog):
     monkeypatch.setattr(generate_module, "available_cpus", lambda: 1)
     pools = []

@@ -41,7 +41,7 @@ from .stereo_render import background_columns, camera_differences, render_views
 from .unrectified import RawPair, raw_pair
 
 UINT16_MAX = 65535
-WRITE_AHEAD_BYTES = 64 << 20
+WRITE_AHEAD_BYTES = 16 << 20
 
 logger = logging.getLogger(__name__)
 

@@ -109,7 +109,7 @@ def test_workers_and_shards_are_byte_identical_and_merge_equals_one_run(inputs, 
 
 
 def test_one_worker_writes_a_few_images_behind_within_a_memory_bound():
-    for size, stereo, expected in (((512, 512), False, 4), ((1982, 1218), True, 2), ((16384, 16384), False, 1)):
+    for size, stereo, expected in (((512, 512), False, 4), ((960, 600), True, 2), ((1982, 1218), True, 1)):
         config = from_dict(GenerateConfig, {"size": list(size), "stereo": stereo})
         ahead = generate_module.write_ahead(config)
         assert ahead == expected

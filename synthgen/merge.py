@@ -127,9 +127,9 @@ def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *, overwr
 
 def _missing_shards(shards: list[list[int]], missing: list[int], num_images: int) -> str:
     """Which shards (or, with shards of different N, which images) no input holds."""
-    counts = {n for _, n in shards}
-    if len(counts) == 1:
-        n = counts.pop()
+    denominators = {n for _, n in shards}
+    if len(denominators) == 1:
+        n = denominators.pop()
         absent = [f"{k}/{n}" for k in range(1, min(n, num_images) + 1) if [k, n] not in shards]
         return f"missing: shard{'s' if len(absent) > 1 else ''} {', '.join(absent)}"
     shown = ", ".join(str(i) for i in missing[:5]) + (", ..." if len(missing) > 5 else "")

@@ -20,6 +20,8 @@ import sys
 import time
 from pathlib import Path
 
+from synthloc.fileio import atomic_path
+
 HERE = Path(__file__).resolve().parent
 
 
@@ -41,7 +43,7 @@ def machine() -> str:
             gpu = torch.cuda.get_device_name(0)
     except ImportError:
         pass
-    return f"{cpu}, {os.cpu_count()} cores, {gpu}, Python {platform.python_version()}"
+    return f"{cpu}, {os.cpu_count()} cores, {gpu}"
 
 
 def parse_results(stdout: str) -> list[tuple[str, str, str]]:
@@ -51,6 +53,35 @@ def parse_results(stdout: str) -> list[tuple[str, str, str]]:
             parts = line.split("\t")[1:] + ["", "", ""]
             rows.append((parts[0], parts[1], parts[2]))
     return rows
+
+
+README = HERE.parent / "README.md"
+BEGIN, END = "<!-- bench-results -->", "<!-- /bench-results -->"
+
+
+def read_table(path: Path) -> list[tuple[str, ...]]:
+    """Rows (figure, value, unit, benchmark, machine) of an earlier RESULTS.md, if any."""
+    rows = []
+    if path.is_file():
+        for line in path.read_text(encoding="utf-8").splitlines():
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if len(cells) == 5 and cells[4].startswith("`"):
+                rows.append((cells[0], cells[1], cells[2], cells[4].strip("`"), cells[3]))
+    return rows
+
+
+def update_readme(table: str) -> bool:
+    """Put ``table`` between the README's bench-results markers; False when it has none."""
+    if not README.is_file():
+        return False
+    text = README.read_text(encoding="utf-8")
+    if BEGIN not in text or END not in text:
+        return False
+    head, rest = text.split(BEGIN, 1)
+    _, tail = rest.split(END, 1)
+    with atomic_path(README) as tmp:
+        tmp.write_text(f"{head}{BEGIN}\n{table}\n{END}{tail}", encoding="utf-8")
+    return True
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -76,18 +107,25 @@ def main(argv: list[str] | None = None) -> int:
         for figure, value, unit in parse_results(result.stdout):
             table.append((figure, value, unit, script.stem))
         print(f"   ({time.perf_counter() - start:.0f} s)")
-    lines = [
+    if args.only:  # keep the other benchmarks' rows of the last full run
+        table = [row for row in read_table(Path(args.out)) if row[3] not in {s.stem for s in scripts}] + table
+    rows = [f"| {f} | {v} | {u} | {where if m is None else m} | `{s}` |" for f, v, u, s, m in
+            ((*row[:4], row[4] if len(row) > 4 else None) for row in table)]
+    body = "\n".join(["| figure | value | unit | machine | benchmark |", "|---|---|---|---|---|", *rows])
+    text = "\n".join([
         "# Benchmark results",
         "",
-        f"Measured {datetime.date.today().isoformat()} on: {where}.",
-        "Produced by `make bench` (`python benchmarks/run_all.py`); each figure comes from the named script.",
+        f"Measured {datetime.date.today().isoformat()} with Python {platform.python_version()}. Produced by `make bench` (`python benchmarks/run_all.py`);",
+        "each figure comes from the named script, which prints how it measured it.",
         "",
-        "| figure | value | unit | benchmark |",
-        "|---|---|---|---|",
-    ]
-    lines += [f"| {f} | {v} | {u} | `{s}` |" for f, v, u, s in table]
-    Path(args.out).write_text("\n".join(lines) + "\n", encoding="utf-8")
+        body,
+        "",
+    ])
+    with atomic_path(args.out) as tmp:
+        tmp.write_text(text, encoding="utf-8")
     print(f"wrote {args.out}")
+    if Path(args.out).resolve() == (HERE / "RESULTS.md").resolve() and update_readme(body):
+        print(f"updated the table in {README}")
     if failed:
         print(f"failed: {', '.join(failed)}", file=sys.stderr)
         return 1

@@ -1,20 +1,57 @@
-"""``make demo``: the whole synthloc flow on the embedded default assets, printed as it runs.
+"""``make demo``: the whole synthloc flow on the embedded default assets, CPU only, in minutes.
 
-Each step is the real command a user would type (shown before it runs), so the demo is also a
-worked example. Usage: ``python -m synthloc.demo --out demo_out``.
+assets -> a mono training set with a validation split -> a ``--stereo`` test set -> a small
+Mask R-CNN trained from scratch for a fixed short budget -> ``detect eval`` on the validation
+split -> ``stereo localize --checkpoint`` on the stereo test pairs -> ``stereo eval-localization``
+against their ground truth, then a summary of the figures this run measured.
+
+Each step is the real command a user would type (printed before it runs), so the demo is also a
+worked example. Both datasets come from the same virtual camera (``placement.mode: camera``), so
+the detector trains on objects of the sizes and places it meets in the stereo pairs. The budget
+is fixed in images and epochs, not in seconds, so the demo gives the same figures on every
+machine with the same library versions; a detector trained for minutes on a CPU from scratch is
+weak (AP of a few hundredths), and the summary says what it got, not what a real run would get.
+
+Usage: ``python -m synthloc.demo --out demo_out`` (``--help`` for the knobs).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import shlex
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import yaml
 
-def step(title: str, argv: list[str]) -> None:
+from synthloc.fileio import atomic_path
+
+# The synthgen config both datasets share (on top of configs/synthgen/default.yaml's defaults):
+# trunks placed by a 60 degree camera at 2.5-7 m, so that they are large enough for a detector
+# working at 160 px, and a few per image.
+SYNTHGEN_CONFIG = {
+    "objects": {"min_count": 1, "max_count": 4, "negative_fraction": 0.05},
+    "distractors": {"min_count": 0, "max_count": 2},
+    "placement": {"mode": "camera"},
+    "camera": {"hfov_deg": 60.0},
+    "scene": {"depth_range_m": [2.5, 7.0]},
+}
+
+# detect train: resnet18 FPN Mask R-CNN from scratch at 160 px, AdamW with a short warm-up and a
+# cosine decay (the best of the short CPU schedules we tried), fewer proposals than torchvision's
+# defaults (the images hold at most 4 trunks).
+TRAIN_SETTINGS = [
+    "optim.name=adamw", "optim.lr=0.001", "optim.warmup_iters=20", "optim.schedule=cosine",
+    "model.proposals_train=300", "model.proposals_test=150", "model.roi_samples_per_image=64",
+    "model.detections_per_image=20", "data.augment.scale_range=[0.9,1.1]",
+]
+
+
+def step(title: str, argv: list[str]) -> float:
     """Run one synthloc command in a subprocess, echoing it; stop the demo if it fails."""
     shown = " ".join(shlex.quote(a) for a in argv)
     print(f"\n== {title}\n$ {shown}", flush=True)
@@ -22,31 +59,82 @@ def step(title: str, argv: list[str]) -> None:
     result = subprocess.run([sys.executable, "-m", *argv])
     if result.returncode != 0:
         raise SystemExit(f"demo: step '{title}' failed with exit code {result.returncode}")
-    print(f"   ({time.perf_counter() - start:.1f} s)", flush=True)
+    seconds = time.perf_counter() - start
+    print(f"   ({seconds:.1f} s)", flush=True)
+    return seconds
+
+
+def _fmt(value: float | None, scale: float = 1.0, digits: int = 3, unit: str = "") -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "n/a"
+    return f"{value * scale:.{digits}f}{unit}"
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="demo_out", help="folder for everything the demo writes")
-    parser.add_argument("--num-images", type=int, default=120, help="synthetic training images")
+    parser.add_argument("--num-images", type=int, default=200, help="synthetic mono images (85%% train, 15%% val)")
+    parser.add_argument("--num-pairs", type=int, default=12, help="synthetic stereo test pairs")
+    parser.add_argument("--epochs", type=int, default=2, help="training epochs over the training split")
+    parser.add_argument("--score-threshold", type=float, default=0.3,
+                        help="detections kept for 3D (a short from-scratch run scores low)")
     args = parser.parse_args(argv)
     out = Path(args.out)
-    assets, train = out / "assets", out / "train"
+    assets, train, test, run = out / "assets", out / "train", out / "test", out / "run"
+    out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
 
-    step("write the embedded default assets", ["synthgen", "assets", "--out", str(assets), "--seed", "0", "--overwrite"])
-    step("generate a synthetic training set with a validation split", [
-        "synthgen", "generate", "--foregrounds", str(assets / "foregrounds"),
-        "--backgrounds", str(assets / "backgrounds"), "--distractors", str(assets / "distractors"),
-        "--out", str(train), "--num-images", str(args.num_images), "--size", "320x240",
-        "--split", "train=0.85,val=0.15", "--workers", "2", "--seed", "0", "--overwrite"])
-    step("check it against the COCO conventions", ["synthgen", "validate", str(train / "annotations.json")])
-    step("draw a preview grid", ["synthgen", "preview", str(train), "--num", "16",
-                                 "--out", str(train / "preview.png")])
+    config = out / "synthgen_demo.yaml"
+    with atomic_path(config) as tmp:
+        tmp.write_text("# synthloc demo: overrides of configs/synthgen/default.yaml\n"
+                       + yaml.safe_dump(SYNTHGEN_CONFIG, sort_keys=False))
+    sources = ["--foregrounds", str(assets / "foregrounds"), "--backgrounds", str(assets / "backgrounds"),
+               "--distractors", str(assets / "distractors"), "--config", str(config)]
 
-    print(f"\ndemo finished in {time.perf_counter() - started:.0f} s")
-    print(f"  dataset:  {train / 'annotations.json'} (+ annotations_train.json, annotations_val.json)")
-    print(f"  preview:  {train / 'preview.png'}")
+    step("write the embedded default assets", ["synthgen", "assets", "--out", str(assets), "--seed", "0", "--overwrite"])
+    step("generate a mono training set with a validation split", [
+        "synthgen", "generate", *sources, "--out", str(train), "--num-images", str(args.num_images),
+        "--size", "160x100", "--split", "train=0.85,val=0.15", "--workers", "2", "--seed", "0", "--overwrite"])
+    step("check it against the COCO conventions", ["synthgen", "validate", str(train / "annotations.json")])
+    step("draw a preview grid", ["synthgen", "preview", str(train), "--num", "16", "--out", str(train / "preview.png")])
+    step("render stereo test pairs with ground-truth disparity and 3D", [
+        "synthgen", "generate", *sources, "--stereo", "--out", str(test), "--num-images", str(args.num_pairs),
+        "--size", "640x400", "--workers", "2", "--seed", "1", "--overwrite"])
+    train_s = step("train a small Mask R-CNN from scratch (CPU, fixed short budget)", [
+        "detect", "train", "--train", str(train / "annotations_train.json"), "--out", str(run),
+        "--model", "maskrcnn", "--backbone", "resnet18", "--weights", "none", "--image-size", "160",
+        "--epochs", str(args.epochs), "--batch-size", "4", "--workers", "0", "--device", "cpu",
+        *[a for s in TRAIN_SETTINGS for a in ("--set", s)]])
+    step("score it on the validation split (COCO AP)", [
+        "detect", "eval", "--checkpoint", str(run / "best.pt"), "--data", str(train / "annotations_val.json"),
+        "--out", str(run / "val_metrics.json"), "--device", "cpu", "--workers", "0"])
+    step("detect trunks in the stereo test pairs and attach 3D", [
+        "stereo", "localize", "--calib", str(test / "calib.yaml"), "--left", str(test / "images"),
+        "--right", str(test / "right"), "--checkpoint", str(run / "best.pt"), "--device", "cpu",
+        "--score-threshold", str(args.score_threshold), "--out", str(out / "results.json"),
+        "--overlay", str(out / "overlays")])
+    step("score the 3D positions against the ground truth", [
+        "stereo", "eval-localization", "--results", str(out / "results.json"),
+        "--gt", str(test / "annotations.json"), "--json", str(out / "localization.json")])
+
+    ap = json.loads((run / "val_metrics.json").read_text())
+    loc = json.loads((out / "localization.json").read_text())
+    total = loc["matched"] + loc["missed"]
+    print(f"\n== demo summary (figures measured by this run; {time.perf_counter() - started:.0f} s, "
+          f"training {train_s:.0f} s)")
+    for kind in ("segm", "bbox"):
+        if kind in ap:
+            print(f"  {kind:4s} AP {_fmt(ap[kind]['AP'])}  AP50 {_fmt(ap[kind]['AP50'])}"
+                  f"   (validation split, {args.epochs} epochs from scratch)")
+    print(f"  matched objects     {loc['matched']} of {total} in {args.num_pairs} stereo pairs (mask IoU >= 0.5)")
+    print(f"  depth error         median {_fmt(loc['median_abs_depth_error_m'], digits=3, unit=' m')}"
+          f" ({_fmt(loc['median_rel_depth_error'], 100, 2, ' %')})")
+    print(f"  diameter error      median {_fmt(loc.get('median_abs_diameter_error_m'), 100, 1, ' cm')}"
+          f" ({_fmt(loc.get('median_rel_diameter_error'), 100, 1, ' %')})")
+    print(f"  dataset + preview   {train / 'annotations.json'}, {train / 'preview.png'}")
+    print(f"  model + curves      {run / 'best.pt'}, {run / 'curves.png'}, {run / 'val_metrics.json'}")
+    print(f"  3D results          {out / 'results.json'}, {out / 'localization.json'}")
+    print(f"  overlays            {out / 'overlays'}/")
     return 0
 
 

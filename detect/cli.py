@@ -204,7 +204,7 @@ def _predict(args: argparse.Namespace) -> int:
             image_bgr = np.ascontiguousarray(image_rgb.permute(1, 2, 0).numpy()[:, :, ::-1])
             drawn = draw_instances(image_bgr, masks=dets.masks, boxes_xyxy=dets.boxes_xyxy,
                                    labels=[f"{n} {s:.2f}" for n, s in zip(dets.names, dets.scores)],
-                                   colors=palette_bgr(dets.labels) if len(dets) else None)
+                                   colors=palette_bgr(dets.labels))
             write_image_atomic(overlays / file_name, drawn)
     write_json_atomic(args.out, results)
     print(f"wrote {len(results)} detections on {len(paths)} images to {args.out}"

@@ -132,7 +132,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  diameter error      median {_fmt(loc.get('median_abs_diameter_error_m'), 100, 1, ' cm')}"
           f" ({_fmt(loc.get('median_rel_diameter_error'), 100, 1, ' %')})")
     print(f"  dataset + preview   {train / 'annotations.json'}, {train / 'preview.png'}")
-    print(f"  model + curves      {run / 'best.pt'}, {run / 'curves.png'}, {run / 'val_metrics.json'}")
+    curves = run / "curves.png" if (run / "curves.png").exists() else run / "metrics.csv"  # no matplotlib
+    print(f"  model + curves      {run / 'best.pt'}, {curves}, {run / 'val_metrics.json'}")
     print(f"  3D results          {out / 'results.json'}, {out / 'localization.json'}")
     print(f"  overlays            {out / 'overlays'}/")
     return 0

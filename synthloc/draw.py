@@ -30,6 +30,8 @@ def palette_bgr(keys: Sequence[int] | np.ndarray) -> np.ndarray:
         (N, 3) uint8 array of BGR colours, bright and saturated enough to read on photos.
     """
     keys = np.asarray(keys, dtype=np.int64).reshape(-1)
+    if keys.size == 0:  # cv2.cvtColor refuses an empty image
+        return np.zeros((0, 3), np.uint8)
     hue = np.mod(keys * _GOLDEN + 0.1, 1.0)
     # Alternate value/saturation a little so hues that end up close still differ.
     sat = np.where(keys % 2 == 0, 0.85, 0.65)

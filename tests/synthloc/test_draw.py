@@ -20,6 +20,7 @@ def test_palette_is_deterministic_and_distinct():
     assert a.shape == (12, 3) and a.dtype == np.uint8
     np.testing.assert_array_equal(a, palette_bgr(list(range(12))))
     np.testing.assert_array_equal(palette_bgr([5]), a[5:6])
+    assert palette_bgr([]).shape == (0, 3)
     # Every pair of the first 12 colours differs clearly (L1 distance in BGR).
     dist = np.abs(a[:, None].astype(int) - a[None].astype(int)).sum(-1)
     assert dist[~np.eye(12, dtype=bool)].min() > 40

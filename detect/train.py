@@ -313,8 +313,17 @@ class _Run:
 
 
 def _copy_atomic(source: Path, target: Path) -> None:
+    """Make ``target`` hold ``source``'s bytes: a hard link where the filesystem allows one.
+
+    ``last.pt`` is only ever replaced by a rename, never rewritten in place, so a link keeps this
+    epoch's checkpoint under ``best.pt`` when ``last.pt`` moves on, without copying it.
+    """
     with atomic_path(target) as tmp:
-        shutil.copyfile(source, tmp)
+        tmp.unlink()
+        try:
+            os.link(source, tmp)
+        except OSError:  # no hard links here (some network and FAT filesystems)
+            shutil.copyfile(source, tmp)
 
 
 def _summary(row: dict, monitor: str, improved: bool) -> str:

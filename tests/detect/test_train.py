@@ -124,6 +124,9 @@ def test_early_stopping(tiny_coco, tmp_path, make_config):
     cfg = make_config(model=FAST, train={"epochs": 5, "early_stopping_patience": 1, "min_delta": 1e9})
     result = train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "early", quiet=True)
     assert result.stopped_early and result.epochs == 2 and result.best_epoch == 1
+    # best.pt still holds epoch 1 after last.pt was replaced by epoch 2.
+    assert load_checkpoint(tmp_path / "early" / "best.pt")["epoch"] == 1
+    assert load_checkpoint(tmp_path / "early" / "last.pt")["epoch"] == 2
 
 
 @pytest.mark.slow

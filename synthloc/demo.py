@@ -8,8 +8,8 @@ against their ground truth, then a summary of the figures this run measured.
 Each step is the real command a user would type (printed before it runs), so the demo is also a
 worked example. Both datasets come from the same virtual camera (``placement.mode: camera``), so
 the detector trains on objects of the sizes and places it meets in the stereo pairs. The budget
-is fixed in images and epochs, not in seconds, so the demo gives the same figures on every
-machine with the same library versions; a detector trained for minutes on a CPU from scratch is
+is fixed in images and epochs, not in seconds, so what the demo learns does not depend on the
+machine's speed, only its duration does; a detector trained for minutes on a CPU from scratch is
 weak (AP of a few hundredths), and the summary says what it got, not what a real run would get.
 
 Usage: ``python -m synthloc.demo --out demo_out`` (``--help`` for the knobs).

@@ -59,17 +59,19 @@ def plot_curves(path: str | os.PathLike, rows: Sequence[dict]) -> bool:
     """Loss (left) and validation AP (right) per epoch; returns False without matplotlib."""
     global _warned_no_matplotlib
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        # The object API with the Agg canvas: no pyplot (a second of import and a global figure
+        # registry), no display needed, safe in any thread.
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
     except ImportError:
         if not _warned_no_matplotlib:
             log.warning("matplotlib is not installed: no curves.png (pip install 'synthloc[plots]')")
             _warned_no_matplotlib = True
         return False
     epochs = [row["epoch"] for row in rows]
-    fig, (ax_loss, ax_ap) = plt.subplots(1, 2, figsize=(10, 4))
+    fig = Figure(figsize=(10, 4))
+    FigureCanvasAgg(fig)
+    ax_loss, ax_ap = fig.subplots(1, 2)
     loss_keys = [k for k in columns(rows) if k == "loss" or k.startswith("loss_")
                  or k in ("classification", "bbox_regression")]
     for key in loss_keys:
@@ -91,5 +93,4 @@ def plot_curves(path: str | os.PathLike, rows: Sequence[dict]) -> bool:
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=100, format="png")
-    plt.close(fig)
     return True

@@ -148,9 +148,22 @@ def stereo_pairs(left: str | os.PathLike, right: str | os.PathLike) -> list[tupl
 
 
 def _name_difference(a: str, b: str) -> tuple[str, str]:
-    """What differs between two names once their common start and end are removed."""
+    """What differs between two names once their common start and end are removed.
+
+    The cut never splits a word: ``left_0``/``right_0`` differ in ``left``/``right`` (not in
+    ``lef``/``righ``, with their common ``t`` cut off); numbers may be split (``im0``/``im1``
+    differ in ``0``/``1``, ``001``/``101`` in ``0``/``1``).
+    """
     start = len(os.path.commonprefix([a, b]))
     end = len(os.path.commonprefix([a[start:][::-1], b[start:][::-1]]))
+
+    def splits(x: str, i: int) -> bool:  # a cut before x[i] falls inside a word
+        return 0 < i < len(x) and x[i - 1].isalpha() and x[i].isalpha()
+
+    while start > 0 and (splits(a, start) or splits(b, start)):
+        start -= 1
+    while end > 0 and (splits(a, len(a) - end) or splits(b, len(b) - end)):
+        end -= 1
     return a[start : len(a) - end], b[start : len(b) - end]
 
 

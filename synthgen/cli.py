@@ -121,7 +121,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--margin", type=int, default=4, metavar="PX", help="transparent margin around the box (default 4)")
     p.add_argument("--feather", type=float, default=1.0, metavar="PX",
                    help="alpha ramp inside the mask edge in pixels (default 1; 0 = hard edge)")
-    p.add_argument("--overwrite", action="store_true", help="replace --out if it already holds files")
+    p.add_argument("--coco-out", metavar="FILE",
+                   help="with --masks: also write the photos and their objects as a COCO file (category: the "
+                        "--out folder's name), a real test set for detect eval --images")
+    p.add_argument("--overwrite", action="store_true", help="replace --out (and --coco-out) if they exist")
     p.epilog = (
         "masks: images named like the photos (cherry_1.jpg <-> cherry_1.png). Binary masks (0/255 or 0/1):\n"
         "every non-zero pixel is object. Colour-coded masks: --mask-color picks the object's colour; a mask\n"
@@ -285,6 +288,18 @@ def _cutouts(args: argparse.Namespace) -> int:
     if out.is_dir() and any(out.iterdir()) and not args.overwrite:
         raise FileExistsError(f"--out {out} already holds files: pass --overwrite to replace them, or choose "
                               "another folder")
+    dataset = None
+    if args.coco_out:
+        if args.coco:
+            raise ValueError("--coco-out goes with --masks: with --coco the photos already have a COCO file")
+        if Path(args.coco_out).exists() and not args.overwrite:
+            raise FileExistsError(f"--coco-out {args.coco_out} exists: pass --overwrite to replace it")
+        if out.resolve() in Path(args.coco_out).resolve().parents:
+            raise ValueError(f"--coco-out {args.coco_out} lies inside --out {out}: expected it outside the cutouts")
+        from synthloc import coco
+
+        dataset = coco.new_dataset(coco.categories_from_names([out.resolve().name]),
+                                   info={"description": f"synthgen cutouts: the objects of {args.masks}"})
     options = CutoutOptions(mode=args.mask_mode, mask_color_rgb=parse_color(args.mask_color) if args.mask_color else None,
                             mask_value=args.mask_value, keep_together=args.keep_together, min_area_px=args.min_area,
                             margin_px=args.margin, feather_px=args.feather)
@@ -306,7 +321,7 @@ def _cutouts(args: argparse.Namespace) -> int:
         if Path(args.images).resolve() == Path(args.masks).resolve():
             raise ValueError(f"--images and --masks are the same folder {args.images}: expected the masks in a "
                              "folder of their own (named like the photos)")
-        items = cutouts_from_masks(args.images, args.masks, options)
+        items = cutouts_from_masks(args.images, args.masks, options, dataset)
     written: set[str] = set()
     with fileio.atomic_dir(out) as staged:  # all cutouts or none, never a partial folder
         for name, cutout in cli.progress(items, quiet=args.quiet, desc="cutouts", unit="obj"):
@@ -318,6 +333,11 @@ def _cutouts(args: argparse.Namespace) -> int:
             raise ValueError(f"no object of at least --min-area {args.min_area} px found in the masks: check "
                              "--mask-color/--mask-value/--min-area")
     print(f"wrote {len(written)} cutouts to {out}")
+    if dataset is not None:
+        fileio.write_json_atomic(args.coco_out, dataset)
+        print(f"wrote {args.coco_out}: {len(dataset['images'])} photos, {len(dataset['annotations'])} objects of "
+              f"category {dataset['categories'][0]['name']!r} (detect eval --data {args.coco_out} --images "
+              f"{args.images})")
     return 0
 
 

@@ -42,6 +42,9 @@ MASK_MODES = ("auto", "binary", "color", "instance")
 MASK_READ_FLAGS = cv2.IMREAD_ANYDEPTH | cv2.IMREAD_ANYCOLOR
 
 
+MANY_PIECES_PER_PHOTO = 8  # more cutouts of one colour per photo than this gets a warning
+
+
 @dataclass(frozen=True)
 class CutoutOptions:
     """How masks are read and cutouts made (pixels; colours RGB)."""
@@ -233,11 +236,20 @@ def _mask_for(photo: Path, masks_dir: Path, masks: dict[str, list[Path]]) -> Pat
 
 
 def cutouts_from_masks(images_dir: str | os.PathLike, masks_dir: str | os.PathLike,
-                       options: CutoutOptions = CutoutOptions()) -> Iterator[tuple[str, np.ndarray]]:
+                       options: CutoutOptions = CutoutOptions(),
+                       dataset: dict | None = None) -> Iterator[tuple[str, np.ndarray]]:
     """(file name, BGRA cutout) for every object of every photo that has a mask.
 
     Masks are matched to photos by file stem (``cherry_1.jpg`` <-> ``cherry_1.png``); photos
     without a mask are skipped with a warning.
+
+    Args:
+        images_dir, masks_dir: the photos and their masks.
+        options: how masks are read and cutouts made.
+        dataset: a COCO dict (``coco.new_dataset`` with one category) that, when given, receives
+            every photo with a mask as an image (upright size, ``file_name`` relative to
+            ``images_dir``) and each object the cutouts come from as an annotation: a real test
+            set for ``detect eval`` from the same masks.
 
     Raises:
         FileNotFoundError: a folder is missing.
@@ -270,12 +282,31 @@ def cutouts_from_masks(images_dir: str | os.PathLike, masks_dir: str | os.PathLi
         objects = object_masks(mask_image, options, what=str(mask_path))
         if not objects:
             empty.append(mask_path.name)
+        if dataset is not None:
+            _add_to_dataset(dataset, photo_path.relative_to(images_dir).as_posix(), photo.shape, objects)
         for k, mask in enumerate(objects):
             made += 1
             yield f"{photo_path.stem}_{k}.png", make_cutout(photo, mask, options.margin_px, options.feather_px)
     if empty and made:  # with no cutout at all, the caller's error says it once
         log.warning("%d masks hold no object of at least %d px with these options: %s", len(empty),
                     options.min_area_px, ", ".join(empty[:5]) + (" ..." if len(empty) > 5 else ""))
+    used = len(pairs) - len(missing)
+    if options.mask_color_rgb is not None and made > MANY_PIECES_PER_PHOTO * used:
+        # Many pieces of one colour per photo usually means another class was picked (a BGR
+        # triple given as RGB: branches instead of trunks); it may also be a crowded scene.
+        log.warning("--mask-color %s gave %d cutouts from %d photos (%.0f per photo): if that is not your "
+                    "object, check the colour (R,G,B order; OpenCV tools show B,G,R)",
+                    ",".join(map(str, options.mask_color_rgb)), made, used, made / used)
+
+
+def _add_to_dataset(dataset: dict, file_name: str, shape: tuple[int, ...], objects: list[np.ndarray]) -> None:
+    image_id = len(dataset["images"]) + 1
+    dataset["images"].append({"id": image_id, "file_name": file_name, "width": int(shape[1]),
+                              "height": int(shape[0])})
+    category_id = dataset["categories"][0]["id"]
+    for mask in objects:
+        dataset["annotations"].append(coco.annotation_from_mask(
+            mask, annotation_id=len(dataset["annotations"]) + 1, image_id=image_id, category_id=category_id))
 
 
 def cutouts_from_coco(coco_path: str | os.PathLike, images_dir: str | os.PathLike | None = None,

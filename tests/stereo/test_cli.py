@@ -1,6 +1,7 @@
 """The stereo command line end to end, and every bad input of SPEC (exit 2, one line on stderr)."""
 
 import json
+import logging
 import shutil
 from pathlib import Path
 
@@ -337,7 +338,7 @@ def test_folders_are_paired_by_name(forest_files, tmp_path, capsys):
     expect_error(capsys, args, f"--left {left} holds 2 images but --right {right} holds 3")
 
 
-def test_pairing_by_sorted_order_needs_names_that_differ_systematically(tmp_path):
+def test_pairing_by_sorted_order_needs_names_that_differ_systematically(tmp_path, caplog):
     def paths(*names):
         return [tmp_path / n for n in names]
 
@@ -346,6 +347,10 @@ def test_pairing_by_sorted_order_needs_names_that_differ_systematically(tmp_path
     pairs = pair_by_name(paths("left_002.png", "left_001.png"), paths("right_001.png", "right_002.png"))
     assert [(a.name, b.name) for a, b in pairs] == [("left_001.png", "right_001.png"), ("left_002.png", "right_002.png")]
     assert len(pair_by_name(paths("x/im0.png"), paths("y/im1.png"))) == 1
+    # The logged difference is whole words: left/right, not lef/righ with the common "t" cut off.
+    with caplog.at_level(logging.INFO, logger="stereo.io"):
+        pair_by_name(paths("left_0.png", "left_1.png"), paths("right_0.png", "right_1.png"))
+    assert "names differ in 'left' / 'right'" in caplog.text
     with pytest.raises(ValueError, match="do not differ systematically .a.png / c.png"):
         pair_by_name(paths("a.png", "b.png"), paths("c.png", "e.png"))
     with pytest.raises(ValueError, match="--left holds left_001.jpg and left_001.png: expected one image per name"):

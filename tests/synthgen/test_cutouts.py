@@ -273,3 +273,51 @@ def test_exif_rotated_photos_are_cut_upright_and_a_stored_size_mask_is_explained
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and re.search(r"mask .*phone.png is 80x60 but photo .*phone.jpg is 60x80 \(its EXIF "
                                        r"orientation turns the stored 80x60 pixels upright to 60x80", err[0]), err
+
+
+def test_many_pieces_of_one_colour_per_photo_are_questioned(tmp_path, capsys):
+    # A colour mask whose "trunk" colour (given as a BGR triple by mistake) is ten small branches.
+    photos, masks = tmp_path / "photos", tmp_path / "masks"
+    photos.mkdir()
+    masks.mkdir()
+    fileio.write_image_atomic(photos / "p.png", np.full((60, 200, 3), 90, np.uint8))
+    mask = np.zeros((60, 200, 3), np.uint8)
+    mask[5:55, 90:110] = (0, 0, 128)                  # BGR of RGB 128,0,0: the trunk
+    for k in range(10):
+        mask[2:8, 5 + 8 * k : 10 + 8 * k] = (128, 0, 0)   # BGR of RGB 0,0,128: ten branch bits
+    fileio.write_image_atomic(masks / "p.png", mask)
+    args = ["cutouts", "--images", str(photos), "--masks", str(masks), "--min-area", "10", "--quiet"]
+    assert main(args + ["--mask-color", "0,0,128", "--out", str(tmp_path / "wrong")]) == 0
+    err = capsys.readouterr().err
+    assert "--mask-color 0,0,128 gave 10 cutouts from 1 photos" in err and "R,G,B order" in err
+    assert main(args + ["--mask-color", "128,0,0", "--out", str(tmp_path / "right")]) == 0
+    assert capsys.readouterr().err == "" and len(list((tmp_path / "right").iterdir())) == 1
+
+
+def test_coco_out_turns_the_same_masks_into_a_test_set(tmp_path, capsys):
+    from pycocotools.coco import COCO
+
+    photos, masks = _photos_and_masks(tmp_path)
+    out, real = tmp_path / "fg" / "trunk", tmp_path / "real.json"
+    args = ["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out), "--min-area", "50",
+            "--quiet", "--coco-out", str(real)]
+    assert main(args) == 0
+    assert f"wrote {real}: 2 photos, 4 objects of category 'trunk'" in capsys.readouterr().out
+    dataset = COCO(str(real))
+    assert [c["name"] for c in dataset.loadCats(dataset.getCatIds())] == ["trunk"]
+    assert [im["file_name"] for im in dataset.loadImgs(dataset.getImgIds())] == ["p0.jpg", "p1.jpg"]
+    blobs = _two_blobs() > 0
+    for ann in dataset.loadAnns(dataset.getAnnIds(imgIds=[1])):  # each piece exactly, speck dropped
+        piece = dataset.annToMask(ann).astype(bool)
+        assert piece.sum() in (800, 400) and not (piece & ~blobs).any()
+    assert main(["validate", str(real), "--images", str(photos), "--quiet"]) == 0
+
+    assert main(args + ["--overwrite"]) == 0  # replaces both
+    base = args[:-2]  # without --coco-out
+    for extra, message in [(["--overwrite", "--coco-out", str(out / "x.json")], "lies inside --out"),
+                           (["--out", str(tmp_path / "other"), "--coco-out", str(real)], "exists: pass --overwrite")]:
+        assert main(base + extra) == 2
+        assert message in capsys.readouterr().err
+    assert main(["cutouts", "--images", str(photos), "--coco", str(real), "--out", str(tmp_path / "c"),
+                 "--coco-out", str(tmp_path / "again.json")]) == 2
+    assert "--coco-out goes with --masks" in capsys.readouterr().err

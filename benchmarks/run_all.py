@@ -115,7 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     text = "\n".join([
         "# Benchmark results",
         "",
-        f"Measured {datetime.date.today().isoformat()} with Python {platform.python_version()}. Produced by `make bench` (`python benchmarks/run_all.py`);",
+        f"Measured {datetime.date.today().isoformat()} with Python {platform.python_version()}. "
+        "Produced by `make bench` (`python benchmarks/run_all.py`);",
         "each figure comes from the named script, which prints how it measured it.",
         "",
         body,

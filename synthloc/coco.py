@@ -299,7 +299,8 @@ def resolve_image_path(annotations_path: str | os.PathLike, file_name: str,
         if candidate.is_file():
             return candidate
     looked = ", ".join(str(b / file_name) for b in bases)
-    hint = "" if images_dir is not None else '; for images kept elsewhere give "synthgen validate" or "detect eval" --images DIR'
+    hint = ("" if images_dir is not None
+            else '; for images kept elsewhere give "synthgen validate" or "detect eval" --images DIR')
     raise FileNotFoundError(f"image {file_name!r} of {annotations_path} not found (looked at {looked}){hint}")
 
 

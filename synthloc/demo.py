@@ -28,7 +28,7 @@ from pathlib import Path
 
 import yaml
 
-from synthloc.fileio import atomic_path
+from synthloc.fileio import write_text_atomic
 
 # The synthgen config both datasets share (on top of configs/synthgen/default.yaml's defaults):
 # trunks placed by a 60 degree camera at 2.5-7 m, so that they are large enough for a detector
@@ -85,9 +85,8 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
 
     config = out / "synthgen_demo.yaml"
-    with atomic_path(config) as tmp:
-        tmp.write_text("# synthloc demo: overrides of configs/synthgen/default.yaml\n"
-                       + yaml.safe_dump(SYNTHGEN_CONFIG, sort_keys=False))
+    write_text_atomic(config, "# synthloc demo: overrides of configs/synthgen/default.yaml\n"
+                      + yaml.safe_dump(SYNTHGEN_CONFIG, sort_keys=False))
     sources = ["--foregrounds", str(assets / "foregrounds"), "--backgrounds", str(assets / "backgrounds"),
                "--distractors", str(assets / "distractors"), "--config", str(config)]
 

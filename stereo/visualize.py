@@ -7,7 +7,7 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
-from synthloc.draw import draw_instances
+from synthloc.draw import colormap_bgr, draw_instances
 
 from .localize import Localization
 
@@ -24,14 +24,10 @@ def colorize_disparity(disparity_px: np.ndarray, max_disparity_px: float | None 
     Returns:
         (H, W + legend, 3) uint8 BGR image: the map, then a colour bar labelled in pixels.
     """
-    d = np.asarray(disparity_px, np.float32)
-    valid = np.isfinite(d)
-    top = max_disparity_px if max_disparity_px else (float(np.percentile(d[valid], 99)) if valid.any() else 1.0)
-    top = max(top, 1e-3)
-    levels = np.clip(np.where(valid, d, 0.0) / top * 255.0, 0, 255).astype(np.uint8)
-    colour = cv2.applyColorMap(levels, cv2.COLORMAP_TURBO)
-    colour[~valid] = 0
-    h = d.shape[0]
+    colour, top = colormap_bgr(disparity_px, max_disparity_px or None)
+    if top < 1e-3:  # a map of (near) zeros: keep the legend's scale readable
+        colour, top = colormap_bgr(disparity_px, 1e-3)
+    h = colour.shape[0]
     scale = max(0.35, h / 900.0)
     (text_w, text_h), _ = cv2.getTextSize(f"{top:.0f} px", _FONT, scale, 1)
     legend_w = max(40, 24 + text_w + 12)

@@ -105,12 +105,11 @@ def main(argv: list[str] | None = None) -> int:
             print(result.stderr, end="", file=sys.stderr)
             failed.append(script.stem)
         for figure, value, unit in parse_results(result.stdout):
-            table.append((figure, value, unit, script.stem))
+            table.append((figure, value, unit, script.stem, where))
         print(f"   ({time.perf_counter() - start:.0f} s)")
     if args.only:  # keep the other benchmarks' rows of the last full run
         table = [row for row in read_table(Path(args.out)) if row[3] not in {s.stem for s in scripts}] + table
-    rows = [f"| {f} | {v} | {u} | {where if m is None else m} | `{s}` |" for f, v, u, s, m in
-            ((*row[:4], row[4] if len(row) > 4 else None) for row in table)]
+    rows = [f"| {f} | {v} | {u} | {m} | `{s}` |" for f, v, u, s, m in table]
     body = "\n".join(["| figure | value | unit | machine | benchmark |", "|---|---|---|---|---|", *rows])
     text = "\n".join([
         "# Benchmark results",

@@ -405,8 +405,9 @@ class GenerateConfig:
             cx, cy = camera.principal_point
             _check(-0.5 <= cx <= w - 0.5 and -0.5 <= cy <= h - 0.5, "camera.principal_point",
                    camera.principal_point, f"[cx, cy] inside the {w}x{h} image")
-        cy = (h - 1) / 2.0 if camera.principal_point is None else camera.principal_point[1]
-        horizon = cy - camera.focal_length_px(w) * math.tan(math.radians(camera.pitch_deg))
+        from .camera import rig_from_config  # camera.py builds on this module
+
+        horizon = rig_from_config(camera, self.size).horizon_row
         _check(horizon < h - 1, "camera.pitch_deg", camera.pitch_deg,
                f"a pitch that keeps the horizon (now row {horizon:.0f}) above the image bottom: the ground "
                "must be in view")

@@ -30,9 +30,11 @@ import numpy as np
 
 from synthloc import coco, fileio
 
+from .output import DISPARITY_DIR, RIGHT_DIR
+
 FRACTION_FIELDS = ("visible_fraction", "occluded_fraction")
 # Stereo image fields and the folder beside images/ their files live in (synthgen generate --stereo).
-STEREO_FOLDERS = {"right_file_name": "right", "disparity_file_name": "disparity"}
+STEREO_FOLDERS = {"right_file_name": RIGHT_DIR, "disparity_file_name": DISPARITY_DIR}
 POINT_FIELDS = ("location_3d", "base_3d")
 
 
@@ -376,7 +378,7 @@ def _stereo_file_problem(annotations_path: str | os.PathLike, image: Mapping, ke
     try:
         path = resolve_stereo_path(annotations_path, key, image[key], images_dir)
         if key == "right_file_name":
-            shape = fileio.read_image(path).shape[:2]
+            shape = fileio.image_size(path)[::-1]  # (height, width), as the PFM's
         else:
             shape = fileio.read_pfm(path).shape
     except (ValueError, FileNotFoundError) as e:

@@ -114,8 +114,11 @@ def _train(args: argparse.Namespace) -> int:
     from .train import train
 
     cfg = train_config(args)
+    # With --resume the run's own config.yaml is read and rewritten: not an input to protect.
+    own = args.resume and args.config is not None and Path(args.config).resolve() == \
+        (Path(args.out) / "config.yaml").resolve()
     result = train(cfg, train_path=args.train, val_path=args.val, out_dir=args.out, resume=args.resume,
-                   quiet=args.quiet)
+                   quiet=args.quiet, inputs=[] if own or args.config is None else [("--config", args.config)])
     if result.best_epoch is not None and _is_main_process():
         print(f"{result.run_dir}: {result.epochs} epochs, best {result.monitor} "
               f"{result.best_value:.4f} at epoch {result.best_epoch} -> {result.run_dir / 'best.pt'}")
@@ -130,7 +133,7 @@ def _is_main_process() -> bool:
 
 # ------------------------------------------------------------------------------------- eval
 def _eval(args: argparse.Namespace) -> int:
-    from synthloc.fileio import write_json_atomic
+    from synthloc.fileio import check_outputs_apart, write_json_atomic
 
     from .data import load_coco_images
     from .evaluate import coco_evaluate, format_table, has_masks, read_results
@@ -138,7 +141,10 @@ def _eval(args: argparse.Namespace) -> int:
     if (args.checkpoint is None) == (args.predictions is None):
         raise ValueError("detect eval needs --checkpoint CKPT (run a model) or --predictions FILE "
                          "(score a results file), not both and not neither")
+    check_outputs_apart([("--data", args.data), ("--checkpoint", args.checkpoint), ("--predictions", args.predictions)],
+                        outputs=[("--out", args.out)])
     source = load_coco_images(args.data, args.images)
+    check_outputs_apart([("image", p) for p in source.image_paths], outputs=[("--out", args.out)])
     if args.predictions is not None:
         results = read_results(args.predictions, source.dataset, args.data)
         iou_types = ["bbox"]
@@ -170,7 +176,7 @@ def _predict(args: argparse.Namespace) -> int:
 
     from synthloc.coco import load_dataset
     from synthloc.draw import draw_instances, palette_bgr
-    from synthloc.fileio import images_from, write_image_atomic, write_json_atomic
+    from synthloc.fileio import check_outputs_apart, images_from, write_image_atomic, write_json_atomic
 
     from .data import load_categories
     from .evaluate import image_ids_by_file_name, lookup_image_id
@@ -179,6 +185,8 @@ def _predict(args: argparse.Namespace) -> int:
     if not 0.0 <= args.score_threshold <= 1.0:
         raise ValueError(f"--score-threshold {args.score_threshold}: expected a value in 0..1")
     paths = images_from(args.images, what="--images")
+    check_outputs_apart([("--checkpoint", args.checkpoint), ("--data", args.data)] + [("--images", p) for p in paths],
+                        outputs=[("--out", args.out)], output_folders=[("--overlays", args.overlays)])
     predictor = Predictor.from_checkpoint(args.checkpoint, args.device, args.score_threshold, args.batch_size)
     id_index, category_map = None, None
     if args.data is not None:  # only names and ids are needed: its images need not be here
@@ -187,9 +195,6 @@ def _predict(args: argparse.Namespace) -> int:
         category_map = predictor.category_map(load_categories(dataset, args.data), args.data)
     root = Path(args.images) if Path(args.images).is_dir() else None
     overlays = Path(args.overlays) if args.overlays else None
-    if overlays is not None and overlays.resolve() in {p.parent.resolve() for p in paths}:
-        raise ValueError(f"--overlays {overlays} is the folder of the input images: "
-                         "choose another folder (the drawings would replace the photos)")
     results: list[dict] = []
 
     def wrap(batches, total):
@@ -216,9 +221,12 @@ def _predict(args: argparse.Namespace) -> int:
 def _export(args: argparse.Namespace) -> int:
     import torch
 
+    from synthloc.fileio import check_outputs_apart
+
     from .checkpoint import load_checkpoint, model_from_checkpoint
     from .export import export_model, synthetic_check_image
 
+    check_outputs_apart([("--checkpoint", args.checkpoint), ("--image", args.image)], outputs=[("--out", args.out)])
     ckpt = load_checkpoint(args.checkpoint)
     model, spec = model_from_checkpoint(ckpt, args.checkpoint)
     if args.image:

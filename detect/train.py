@@ -24,7 +24,7 @@ import math
 import os
 import shutil
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,7 +34,7 @@ from torch.utils.data import DataLoader, DistributedSampler, Sampler
 
 from synthloc.cli import progress
 from synthloc.config import to_dict
-from synthloc.fileio import atomic_path, write_yaml_atomic
+from synthloc.fileio import atomic_path, check_outputs_apart, write_yaml_atomic
 
 from . import distributed
 from .checkpoint import category_names, load_checkpoint, save_checkpoint, spec_of
@@ -46,7 +46,7 @@ from .history import flatten_metrics, write_history
 from .models import build_model, get_family
 from .predict import Predictor
 from .transforms import train_transforms
-from .weights import initial_model, resolve_weights
+from .weights import KEYWORDS, initial_model, parse_weights, resolve_weights
 
 log = logging.getLogger(__name__)
 
@@ -86,7 +86,8 @@ def epoch_seed(seed: int, epoch: int, rank: int) -> int:
 
 
 def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os.PathLike,
-          val_path: str | os.PathLike | None = None, resume: bool = False, quiet: bool = False) -> TrainResult:
+          val_path: str | os.PathLike | None = None, resume: bool = False, quiet: bool = False,
+          inputs: Sequence[tuple[str, str | os.PathLike]] = ()) -> TrainResult:
     """Train a detector; the Python form of ``detect train``.
 
     Args:
@@ -96,6 +97,8 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os
         val_path: validation COCO file (validated with COCOeval after every epoch).
         resume: continue from ``out_dir/last.pt``.
         quiet: no progress bar.
+        inputs: ``(option, path)`` of further files the run is made from (its ``--config``),
+            which, like the data and ``--weights``, the run folder must not hold.
 
     Raises:
         FileNotFoundError: missing data, or ``resume`` without ``last.pt``.
@@ -108,7 +111,7 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os
     distributed.init(world, device)
     try:
         return _Run(cfg, world, device, Path(train_path), Path(out_dir),
-                    Path(val_path) if val_path is not None else None, resume, quiet).run()
+                    Path(val_path) if val_path is not None else None, resume, quiet, inputs).run()
     finally:
         distributed.shutdown(world)
 
@@ -117,7 +120,8 @@ class _Run:
     """One training run's state; ``run()`` is the epoch loop."""
 
     def __init__(self, cfg: DetectConfig, world: distributed.World, device: torch.device, train_path: Path,
-                 out_dir: Path, val_path: Path | None, resume: bool, quiet: bool) -> None:
+                 out_dir: Path, val_path: Path | None, resume: bool, quiet: bool,
+                 inputs: Sequence[tuple[str, str | os.PathLike]] = ()) -> None:
         self.cfg, self.world, self.device, self.out, self.quiet = cfg, world, device, out_dir, quiet
         last = out_dir / "last.pt"
         ckpt = None
@@ -137,6 +141,13 @@ class _Run:
         self.val = load_coco_images(val_path) if val_path is not None else None
         if self.val is not None:  # categories checked now rather than after the first epoch
             category_ids_by_name(names, self.val.categories, str(val_path))
+        # The run folder gets config.yaml, checkpoints and metrics: it must hold no input.
+        weights_file = None if parse_weights(cfg.model.weights) in KEYWORDS else cfg.model.weights
+        check_outputs_apart(
+            [("--train", train_path), ("--val", val_path), ("--weights", weights_file), *inputs]
+            + [("image", p) for p in self.train_set.source.image_paths]
+            + [("image", p) for p in (self.val.image_paths if self.val is not None else ())],
+            output_folders=[("--out", out_dir)])
         if ckpt is not None:
             self.spec = spec_of(ckpt, last)
             if (self.spec.name, self.spec.backbone) != (cfg.model.name, cfg.model.backbone):

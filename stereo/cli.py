@@ -18,7 +18,8 @@ import numpy as np
 from synthloc import cli
 from synthloc.coco import encode_rle
 from synthloc.config import to_dict
-from synthloc.fileio import images_from, write_image_atomic, write_json_atomic, write_yaml_atomic
+from synthloc.fileio import (check_outputs_apart, images_from, write_image_atomic, write_json_atomic,
+                             write_yaml_atomic)
 
 from . import io as stereo_io
 from .pipeline import Detections
@@ -137,12 +138,15 @@ def _output_path(path: str | Path, stem: str, folder_mode: bool, suffix: str, op
     return path
 
 
-def _check_apart(outputs: Sequence[tuple[str, Path]], pairs: Sequence[tuple[Path, Path]]) -> None:
-    """Refuse outputs that would overwrite an input image (e.g. --colormap given the --left folder)."""
-    inputs = {p.resolve() for pair in pairs for p in pair}
-    for option, path in outputs:
-        if path.resolve() in inputs:
-            raise ValueError(f"{option} would overwrite the input image {path}: expected outputs apart from the inputs")
+def _check_apart(args: argparse.Namespace, outputs: Sequence[tuple[str, Path | None]],
+                 pairs: Sequence[tuple[Path, Path]] = (), inputs: Sequence[tuple[str, str | None]] = ()) -> None:
+    """Refuse outputs that would overwrite one of the command's inputs (``fileio``'s one guard):
+    the pairs' images and every file option it reads."""
+    read = [(option, getattr(args, name, None)) for option, name in (
+        ("--calib", "calib"), ("--config", "config"), ("--detections", "detections"),
+        ("--checkpoint", "checkpoint"), ("--categories", "categories"))]
+    images = [(option, path) for pair in pairs for option, path in zip(("--left", "--right"), pair)]
+    check_outputs_apart(read + images + list(inputs), outputs=outputs)
 
 
 def _pair_sizes(pairs: Sequence[tuple[Path, Path]], calibration, quiet: bool) -> list[tuple[int, int]]:
@@ -188,6 +192,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         raise ValueError(f"--left {args.left!r} and --right {args.right!r} match the same files: expected the left "
                          "and the right views apart")
     pairs = stereo_io.pair_by_name(lefts, rights, f"--left {args.left!r}", f"--right {args.right!r}")
+    _check_apart(args, [("--out", Path(args.out))], pairs)
     size = None
     corners_left, corners_right, unusable = [], [], []
     for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="chessboards"):
@@ -229,7 +234,7 @@ def cmd_rectify(args: argparse.Namespace) -> int:
     out = Path(args.out)
     # Lossless PNG whatever the input format: re-encoding a JPEG would add a second loss.
     targets = [(out / "left" / f"{left.stem}.png", out / "right" / f"{right.stem}.png") for left, right in pairs]
-    _check_apart([("--out", p) for pair in targets for p in pair], pairs)
+    _check_apart(args, [("--out", p) for pair in targets for p in pair] + [("--out", out / "calib.yaml")], pairs)
     sizes = _pair_sizes(pairs, calibration, args.quiet)
     for (left_path, _), size in zip(pairs, sizes):
         if size != sizes[0]:
@@ -258,7 +263,8 @@ def cmd_disparity(args: argparse.Namespace) -> int:
     targets = [(_output_path(args.out, left.stem, folder, ".pfm", "--out"),
                 _output_path(args.colormap, left.stem, folder, ".png", "--colormap") if args.colormap else None)
                for left, _ in pairs]
-    _check_apart([(option, p) for pair in targets for option, p in zip(("--out", "--colormap"), pair) if p], pairs)
+    _check_apart(args, [(option, p) for pair in targets for option, p in zip(("--out", "--colormap"), pair) if p]
+                 + ([("--out", targets[0][0].parent / "config.yaml")] if folder else []), pairs)
     _pair_sizes(pairs, calibration, args.quiet)
     for (left_path, right_path), (pfm, colormap) in cli.progress(list(zip(pairs, targets)), quiet=args.quiet,
                                                                  desc="disparity", unit="pair"):
@@ -347,8 +353,8 @@ def cmd_localize(args: argparse.Namespace) -> int:
     overlays = [_output_path(args.overlay, left.stem, folder, ".png", "--overlay") if args.overlay else None
                 for left, _ in pairs]
     clouds = [_output_path(args.ply, left.stem, folder, ".ply", "--ply") if args.ply else None for left, _ in pairs]
-    _check_apart([("--out", Path(args.out))] + [(option, p) for option, paths in (("--overlay", overlays),
-                                                ("--ply", clouds)) for p in paths if p], pairs)
+    _check_apart(args, [("--out", Path(args.out))] + [(option, p) for option, paths in (("--overlay", overlays),
+                 ("--ply", clouds)) for p in paths if p], pairs)
     source = detection_source(args, [left for left, _ in pairs], _pair_sizes(pairs, calibration, args.quiet))
     images, statuses = [], []
     for (left_path, right_path), overlay, cloud in cli.progress(list(zip(pairs, overlays, clouds)), quiet=args.quiet,
@@ -409,6 +415,8 @@ def _status_counts(statuses: Sequence[str]) -> str:
 def cmd_eval_disparity(args: argparse.Namespace) -> int:
     from .evaluate import depth_metrics, disparity_metrics
 
+    _check_apart(args, [("--json", args.json)],
+                 inputs=[("--pred", args.pred), ("--gt", args.gt), ("--mask", args.mask)])
     pred = stereo_io.read_disparity(args.pred, args.pred_scale, what="--pred")
     gt = stereo_io.read_disparity(args.gt, args.gt_scale, what="--gt")
     if pred.shape != gt.shape:
@@ -454,6 +462,7 @@ def cmd_eval_localization(args: argparse.Namespace) -> int:
 
     if not 0.0 < args.iou <= 1.0:
         raise ValueError(f"--iou {args.iou}: expected a value in (0, 1]")
+    _check_apart(args, [("--json", args.json)], inputs=[("--results", args.results), ("--gt", args.gt)])
     results = stereo_io.read_results(args.results)
     dataset = stereo_io.read_localization_gt(args.gt)
     outcomes, false_positives = localization_outcomes(results, dataset, args.iou, where=f"results file {args.results}",

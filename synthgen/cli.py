@@ -206,10 +206,23 @@ def _generate(args: argparse.Namespace) -> int:
         "save_masks": args.save_masks, "stereo": args.stereo,
         "splits.fractions": parse_split(args.split) if args.split else None,
     }
-    config = load_config(GenerateConfig, args.config, overrides)
-    shard = parse_shard(args.shard) if args.shard else (1, 1)
+    from pathlib import Path
+
+    from synthgen import output
+    from synthloc import fileio
+
     if args.resume and args.overwrite:
         raise ValueError("--resume and --overwrite: expected at most one of them")
+    # What generate writes or (--overwrite) removes; --resume rewrites neither config.yaml nor
+    # calib.yaml, so `--config OUT/config.yaml --resume` is the run's own config.
+    out = Path(args.out)
+    kept = (out / output.CONFIG_FILE, out / output.CALIB_FILE) if args.resume else ()
+    fileio.check_outputs_apart(
+        [("--foregrounds", args.foregrounds), ("--backgrounds", args.backgrounds),
+         ("--distractors", args.distractors), ("--config", args.config)],
+        output_folders=[("--out", p) for p in output.owned_outputs(out) if p not in kept])
+    config = load_config(GenerateConfig, args.config, overrides)
+    shard = parse_shard(args.shard) if args.shard else (1, 1)
     summary = generate(config, args.foregrounds, args.backgrounds, args.out, args.distractors,
                        workers=args.workers, shard=shard, resume=args.resume, overwrite=args.overwrite,
                        quiet=args.quiet)
@@ -219,8 +232,14 @@ def _generate(args: argparse.Namespace) -> int:
 
 
 def _merge(args: argparse.Namespace) -> int:
-    from synthgen.merge import merge
+    from pathlib import Path
 
+    from synthgen import output
+    from synthgen.merge import merge
+    from synthloc import fileio
+
+    fileio.check_outputs_apart([("folder", folder) for folder in args.inputs],
+                               output_folders=[("--out", p) for p in output.owned_outputs(Path(args.out))])
     summary = merge(args.inputs, args.out, overwrite=args.overwrite, partial=args.partial, quiet=args.quiet)
     print(f"merged {len(args.inputs)} outputs: {summary['images']} images, {summary['annotations']} "
           "annotations: " + ", ".join(summary["files"]))
@@ -255,7 +274,10 @@ def _preview(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else path.parent / "preview.png"
     if out.suffix.lower() not in (".png", ".jpg", ".jpeg"):
         raise ValueError(f"--out {out}: expected a .png or .jpg file name")
-    grid = preview_grid(coco.load_dataset(path), path, num=args.num, seed=args.seed, images_dir=args.images,
+    dataset = coco.load_dataset(path)
+    fileio.check_outputs_apart([("dataset", path)] + [("image", p) for p in _dataset_files(dataset, path, args.images)],
+                               outputs=[("--out", out)])
+    grid = preview_grid(dataset, path, num=args.num, seed=args.seed, images_dir=args.images,
                         stereo=args.stereo,
                         progress=lambda it: cli.progress(it, quiet=args.quiet, desc="preview", unit="img"))
     fileio.write_image_atomic(out, grid)
@@ -263,11 +285,30 @@ def _preview(args: argparse.Namespace) -> int:
     return 0
 
 
+def _dataset_files(dataset: dict, path, images_dir) -> list:
+    """The image files (and stereo right views and disparity maps) of a dataset that exist."""
+    import contextlib
+
+    from synthgen.validate import STEREO_FOLDERS, resolve_stereo_path
+    from synthloc import coco
+
+    files = []
+    for image in dataset["images"]:
+        with contextlib.suppress(ValueError, FileNotFoundError):
+            files.append(coco.resolve_image_path(path, image["file_name"], images_dir))
+        for key in STEREO_FOLDERS:
+            if isinstance(image.get(key), str):
+                with contextlib.suppress(ValueError, FileNotFoundError):
+                    files.append(resolve_stereo_path(path, key, image[key], images_dir))
+    return files
+
+
 def _stats(args: argparse.Namespace) -> int:
     from synthgen.stats import dataset_stats, format_stats
     from synthloc import coco, fileio
 
     path = coco.annotations_file(args.dataset)
+    fileio.check_outputs_apart([("dataset", path)], outputs=[("--json", args.json)])
     stats = dataset_stats(coco.load_dataset(path))
     print(format_stats(stats, title=str(path)))
     if args.json:
@@ -279,15 +320,21 @@ def _stats(args: argparse.Namespace) -> int:
 def _cutouts(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from synthgen import output
     from synthgen.cutouts import CutoutOptions, cutouts_from_coco, cutouts_from_masks, parse_color
     from synthloc import fileio
 
     out = Path(args.out)
+    fileio.check_outputs_apart(
+        [("--images", p) for p in fileio.input_files(args.images)]
+        + [("--masks", p) for p in fileio.input_files(args.masks)] + [("--coco", args.coco)],
+        outputs=[("--coco-out", args.coco_out)], output_folders=[("--out", out)])
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"--out {out} is a file: expected a folder for the cutouts")
     if out.is_dir() and any(out.iterdir()) and not args.overwrite:
-        raise FileExistsError(f"--out {out} already holds files: pass --overwrite to replace them, or choose "
-                              "another folder")
+        raise FileExistsError(f"--out {out} already holds files: pass --overwrite to replace the cutouts an "
+                              "earlier run wrote there, or choose another folder")
+    earlier = output.earlier_cutouts(out) if out.is_dir() else []  # refused now if they are not ours
     dataset = None
     if args.coco_out:
         if args.coco:
@@ -323,7 +370,9 @@ def _cutouts(args: argparse.Namespace) -> int:
                              "folder of their own (named like the photos)")
         items = cutouts_from_masks(args.images, args.masks, options, dataset)
     written: set[str] = set()
-    with fileio.atomic_dir(out) as staged:  # all cutouts or none, never a partial folder
+    # All cutouts or none: staged beside --out, then moved in. --overwrite removes what an earlier
+    # run wrote (its record lists it) only then, and keeps anything else in the folder.
+    with fileio.atomic_dir(out, into_existing=True) as staged:
         for name, cutout in cli.progress(items, quiet=args.quiet, desc="cutouts", unit="obj"):
             if name in written:
                 raise ValueError(f"two photos give the cutout name {name}: rename one of them")
@@ -332,6 +381,8 @@ def _cutouts(args: argparse.Namespace) -> int:
         if not written:
             raise ValueError(f"no object of at least --min-area {args.min_area} px found in the masks: check "
                              "--mask-color/--mask-value/--min-area")
+        output.write_cutouts_record(staged, written)
+        output.remove_paths(earlier)
     print(f"wrote {len(written)} cutouts to {out}")
     if dataset is not None:
         fileio.write_json_atomic(args.coco_out, dataset)
@@ -353,6 +404,11 @@ def _labelme2coco(args: argparse.Namespace) -> int:
     categories = [c.strip() for c in args.categories.split(",") if c.strip()] if args.categories else None
     if args.categories is not None and not categories:
         raise ValueError(f"--categories {args.categories!r}: expected comma-separated names, e.g. trunk")
+    # convert_folder skips --out among the folder's JSON files, as an earlier output of this
+    # command; any other file there (a LabelMe file above all) is an input.
+    inputs = [p for p in fileio.input_files(args.labelme) if p.suffix.lower() == ".json"]
+    fileio.check_outputs_apart([("--labelme", p) for p in inputs if p.resolve() != out.resolve() or not _is_coco(p)],
+                               outputs=[("--out", out)])
     dataset, root = convert_folder(args.labelme, out, categories, args.images_root, args.mask_format)
     fileio.write_json_atomic(out, dataset)
     negatives = len(dataset["images"]) - len({a["image_id"] for a in dataset["annotations"]})
@@ -363,6 +419,17 @@ def _labelme2coco(args: argparse.Namespace) -> int:
     if root not in defaults:
         print(f"file names are relative to {root}: pass --images {root} to synthgen validate and detect eval")
     return 0
+
+
+def _is_coco(path) -> bool:
+    """Whether a JSON file is a COCO dataset (one that labelme2coco may replace)."""
+    from synthloc import fileio
+
+    try:
+        data = fileio.read_json(path)
+    except (ValueError, OSError, RecursionError):
+        return False
+    return isinstance(data, dict) and all(isinstance(data.get(k), list) for k in ("images", "annotations"))
 
 
 HANDLERS = {

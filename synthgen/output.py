@@ -87,13 +87,7 @@ def prepare_output(out: Path, overwrite: bool = False, resume: bool = False) -> 
         if not overwrite:
             raise FileExistsError(f"output folder {out} is not empty: pass --overwrite to replace it "
                                   "(or --resume to continue the run in it)")
-        if not (out / MANIFEST).is_file():
-            # Never delete what synthgen did not write, such as someone's own images/ folder.
-            clash = sorted(p.name for p in _owned_paths(out))
-            if clash:
-                raise FileExistsError(f"--overwrite: {out} holds {', '.join(clash)} but is no synthgen output "
-                                      f"(no {MANIFEST}): expected a generate output folder or a new one")
-        remove_owned(out)
+        remove_paths(earlier_output(out, _owned_paths(out), MANIFEST, "synthgen"))
     out.mkdir(parents=True, exist_ok=True)
     return False
 
@@ -103,13 +97,77 @@ def _owned_paths(out: Path) -> list[Path]:
     return paths + sorted(out.glob("annotations*.json"))
 
 
-def remove_owned(out: Path) -> None:
-    """Remove what generate writes in ``out`` (and nothing else)."""
-    for path in _owned_paths(out):
+def owned_outputs(out: Path, splits: Iterable[str] = ()) -> list[Path]:
+    """Every path generate (or merge) writes or removes in ``out``: none may be an input."""
+    return [out / name for name in OWNED] + [out / annotations_name(s) for s in (None, *splits)] \
+        + [p for p in sorted(out.glob("annotations*.json"))]
+
+
+def earlier_output(out: Path, owned: list[Path], marker: str, what: str) -> list[Path]:
+    """What ``--overwrite`` may remove in ``out``: ``owned``, the paths an earlier run wrote there.
+
+    The one rule of every synthgen command that writes into a folder: it removes only what it
+    wrote, and knows that it wrote it from ``marker``, the file such a run leaves in ``out``
+    (generate's manifest, the list of cutouts). Without the marker the paths are someone else's
+    (their own ``images/`` folder, their photos): refused, never deleted.
+
+    Raises:
+        FileExistsError: ``owned`` paths exist but ``out`` holds no ``marker``.
+    """
+    if owned and not (out / marker).is_file():
+        names = sorted(p.name for p in owned)
+        shown = ", ".join(names[:4]) + (f" and {len(names) - 4} more" if len(names) > 4 else "")
+        raise FileExistsError(f"--overwrite: {out} holds {shown} but is no {what} output (no {marker}), so they "
+                              f"are not removed: expected a {what} output folder or a new one")
+    return owned
+
+
+def remove_paths(paths: Iterable[Path]) -> None:
+    """Remove files and folders (a symlink itself, never what it points to)."""
+    for path in paths:
         if path.is_dir() and not path.is_symlink():
             shutil.rmtree(path)
         else:
-            path.unlink()
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
+
+
+def remove_owned(out: Path) -> None:
+    """Remove what generate writes in ``out`` (and nothing else)."""
+    remove_paths(_owned_paths(out))
+
+
+# ------------------------------------------------------------------------ cutouts folder
+# ``synthgen cutouts`` lists the files it wrote in this hidden file of its --out (generate's
+# input listing skips hidden files), so that --overwrite removes exactly those.
+CUTOUTS_RECORD = ".synthgen-cutouts.json"
+
+
+def earlier_cutouts(out: Path) -> list[Path]:
+    """The files an earlier ``cutouts`` run wrote in ``out`` (``earlier_output``'s rule).
+
+    Raises:
+        FileExistsError: ``out`` holds PNG files but no cutouts record.
+        ValueError: the record is malformed.
+    """
+    record = out / CUTOUTS_RECORD
+    if not record.is_file():
+        pngs = sorted(p for p in out.iterdir() if p.suffix.lower() == ".png" and not p.name.startswith(".")) \
+            if out.is_dir() else []
+        return earlier_output(out, pngs, CUTOUTS_RECORD, "synthgen cutouts")
+    data = read_json(record, "cutouts record")
+    names = data.get("files") if isinstance(data, dict) else None
+    if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
+        raise ValueError(f"cutouts record {record} is malformed (expected {{\"files\": [names]}}): remove the "
+                         "earlier cutouts yourself or choose another --out")
+    # Only plain names of this folder: a record that lists "../x" removes nothing outside it.
+    files = [out / n for n in names if n and Path(n).name == n and n not in (".", "..") and (out / n).is_file()]
+    return files + [record]
+
+
+def write_cutouts_record(folder: Path, names: Iterable[str]) -> None:
+    """List the cutouts written into ``folder`` (see ``earlier_cutouts``)."""
+    write_json_atomic(folder / CUTOUTS_RECORD, {"files": sorted(names)}, indent=1)
 
 
 def remove_partial_files(out: Path) -> None:

@@ -13,7 +13,7 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -56,13 +56,14 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
+def atomic_dir(path: str | os.PathLike, into_existing: bool = False) -> Iterator[Path]:
     """Yield an empty temporary folder beside ``path``; put it in place of ``path`` on success.
 
     For outputs that are a whole folder of files (asset sets, cutouts): an interrupted or failed
     run leaves the previous folder (or none), never a partly written set, and removes the
     parent folders it had to create. A previous folder at ``path`` is replaced, so callers
-    decide beforehand whether that is allowed.
+    decide beforehand whether that is allowed; with ``into_existing`` it is kept instead, and
+    the new files (plain files only) are moved into it, replacing those of the same name.
     """
     path = Path(path)
     created = [parent for parent in path.parents if not parent.exists()]  # deepest first
@@ -72,7 +73,11 @@ def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
         os.chmod(tmp, 0o777 & ~_UMASK)  # mkdtemp makes 0700
         yield tmp
-        if path.exists():
+        if path.is_dir() and into_existing:
+            for entry in sorted(tmp.iterdir()):
+                os.replace(entry, path / entry.name)
+            tmp.rmdir()
+        elif path.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
             os.replace(path, old / path.name)
             os.replace(tmp, path)
@@ -117,6 +122,83 @@ def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int | None = No
 def write_yaml_atomic(path: str | os.PathLike, obj: Any) -> None:
     """Write ``obj`` as plain block YAML to ``path`` atomically."""
     write_text_atomic(path, yaml.safe_dump(obj, sort_keys=False, default_flow_style=None))
+
+
+# ----------------------------------------------------------------- outputs apart from inputs
+NamedPaths = Iterable[tuple[str, "str | os.PathLike | None"]]
+
+
+def check_outputs_apart(inputs: NamedPaths, outputs: NamedPaths = (), output_folders: NamedPaths = ()) -> None:
+    """Refuse a command whose outputs would overwrite, delete or write into one of its inputs.
+
+    The one guard every command calls before it writes anything. Paths are compared after
+    resolving symlinks and ``..``, and existing files also by inode (a hard link is the same file).
+
+    Args:
+        inputs: ``(option, path)`` of what the command reads (None entries are skipped). A
+            folder is protected as a whole: nothing may be written into it. Give the files of a
+            folder that is only listed (``--images photos/``), so that a results file may go
+            beside them.
+        outputs: ``(option, path)`` of the files the command writes.
+        output_folders: ``(option, path)`` of the folders the command fills, replaces or
+            clears: none of them may be, hold, or lie inside an input.
+
+    Raises:
+        ValueError: naming the output and the input it would destroy (exit 2, nothing written).
+    """
+    by_path: dict[Path, tuple[str, Path]] = {}
+    by_inode: dict[tuple[int, int], tuple[str, Path]] = {}
+    for option, given in inputs:
+        if given is None:
+            continue
+        path = Path(given)
+        by_path.setdefault(path.resolve(), (option, path))
+        inode = _inode(path)
+        if inode is not None:
+            by_inode.setdefault(inode, (option, path))
+    folders = {resolved: named for resolved, named in by_path.items() if named[1].is_dir()}
+
+    def refuse(option: str, path: Path, why: str, named: tuple[str, Path]) -> ValueError:
+        return ValueError(f"{option} {path} {why} the input {named[0]} {named[1]}: expected outputs apart "
+                          "from the inputs (nothing was written)")
+
+    for kind, entries in (("file", outputs), ("folder", output_folders)):
+        for option, given in entries:
+            if given is None:
+                continue
+            path = Path(given)
+            resolved = path.resolve()
+            if resolved in by_path:
+                raise refuse(option, path, "is", by_path[resolved])
+            inode = _inode(path)
+            if inode in by_inode:
+                raise refuse(option, path, "is a link to", by_inode[inode])
+            for parent in resolved.parents:
+                if parent in folders:
+                    raise refuse(option, path, "lies inside", folders[parent])
+            if kind == "folder":
+                for input_path, named in by_path.items():
+                    if resolved in input_path.parents:
+                        raise refuse(option, path, "holds", named)
+
+
+def input_files(path: str | os.PathLike | None) -> list[Path]:
+    """For ``check_outputs_apart``: the files directly in a folder that a command lists (its
+    images, masks), or ``[path]`` for a file; nothing for None or a missing path."""
+    if path is None:
+        return []
+    path = Path(path)
+    if path.is_dir():
+        return sorted(p for p in path.iterdir() if p.is_file())
+    return [path] if path.exists() else []
+
+
+def _inode(path: Path) -> tuple[int, int] | None:
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino) if path.is_file() else None
 
 
 # ------------------------------------------------------------------------------- plain reads

@@ -88,4 +88,4 @@ def test_cli_with_nothing_above_the_threshold(tiny_run, tmp_path, detect_cli):
     assert len(list((tmp_path / "overlays").iterdir())) == len(list(tiny_run.data.images.iterdir()))
     code, _, err = detect_cli("predict", "--checkpoint", tiny_run.dir / "best.pt", "--images", tiny_run.data.images,
                               "--out", out, "--overlays", tiny_run.data.images)
-    assert code == 2 and "is the folder of the input images" in err
+    assert code == 2 and f"--overlays {tiny_run.data.images} holds the input --images" in err

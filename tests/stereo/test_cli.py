@@ -319,7 +319,7 @@ def test_folder_outputs_are_folders(forest_files, tmp_path, capsys):
         assert not (tmp_path / name).exists()
     expect_error(capsys, localize_args(files, **{"--overlay": tmp_path / "o.png"}), "--overlay", "is a folder")
     expect_error(capsys, ["disparity", *pair, "--out", tmp_path / "maps", "--colormap", files["left"]],
-                 f"--colormap would overwrite the input image {files['left'] / 'pair.png'}")
+                 f"--colormap {files['left'] / 'pair.png'} is the input --left {files['left'] / 'pair.png'}")
     assert not (tmp_path / "maps").exists()
     # A single pair may name its files; a folder name (no suffix) works for it too.
     single = ["--calib", files["calib"], "--left", files["left"] / "pair.png", "--right", files["right"] / "pair.png"]

@@ -131,12 +131,17 @@ def _photos_and_masks(root, n=2, size=(60, 80)):
     return root / "photos", root / "masks"
 
 
+def _cutouts_in(folder):
+    """The visible files of a cutouts folder (its hidden record of what it wrote left out)."""
+    return sorted(p.name for p in folder.iterdir() if not p.name.startswith("."))
+
+
 def test_cli_masks_folder(tmp_path, capsys):
     photos, masks = _photos_and_masks(tmp_path)
     out = tmp_path / "fg" / "trunk"
     assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out),
                  "--min-area", "50", "--quiet"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["p0_0.png", "p0_1.png", "p1_0.png", "p1_1.png"]
+    assert _cutouts_in(out) == ["p0_0.png", "p0_1.png", "p1_0.png", "p1_1.png"]
     cut = fileio.read_image(out / "p0_0.png", cv2.IMREAD_UNCHANGED)
     assert cut.shape == (48, 28, 4)  # 40x20 blob + 4 px margin each side
     assert "wrote 4 cutouts" in capsys.readouterr().out
@@ -148,18 +153,40 @@ def test_cli_skips_photos_without_masks_and_refuses_a_full_out(tmp_path, capsys)
     out = tmp_path / "out"
     assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out),
                  "--min-area", "50"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["p0_0.png", "p0_1.png"]
+    assert _cutouts_in(out) == ["p0_0.png", "p0_1.png"]
     assert "1 photos have no mask" in capsys.readouterr().err  # a warning, not an error
     assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out)]) == 2
     assert "already holds files: pass --overwrite" in capsys.readouterr().err
     assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out),
                  "--min-area", "500", "--overwrite"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["p0_0.png"]  # replaced as a whole
+    assert _cutouts_in(out) == ["p0_0.png"]  # what the first run wrote is replaced
+    (out / "notes.txt").write_text("mine")  # --overwrite removes only what cutouts wrote
     cv2.imwrite(str(masks / "p1.png"), np.zeros((60, 80), np.uint8))  # a mask without any object
     capsys.readouterr()
     assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out),
                  "--min-area", "500", "--overwrite"]) == 0
     assert "1 masks hold no object of at least 500 px with these options: p1.png" in capsys.readouterr().err
+    assert _cutouts_in(out) == ["notes.txt", "p0_0.png"] and (out / "notes.txt").read_text() == "mine"
+
+
+def test_overwrite_never_deletes_the_inputs_or_files_cutouts_did_not_write(tmp_path, capsys):
+    photos, masks = _photos_and_masks(tmp_path)  # tmp_path/photos, tmp_path/masks
+    (tmp_path / "notes.txt").write_text("mine")
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    args = ["cutouts", "--images", str(photos), "--masks", str(masks), "--min-area", "50", "--overwrite"]
+    for out, words in [(tmp_path, f"--out {tmp_path} holds the input --images {photos}"),
+                       (photos, f"--out {photos} holds the input --images {photos}")]:
+        assert main(args + ["--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert words in err and len(err.strip().splitlines()) == 1
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
+    # A folder of PNGs that no cutouts run wrote (no record) is refused too, not emptied.
+    theirs = tmp_path / "theirs"
+    theirs.mkdir()
+    cv2.imwrite(str(theirs / "p0_0.png"), np.zeros((4, 4), np.uint8))
+    assert main(args + ["--out", str(theirs)]) == 2
+    assert "holds p0_0.png but is no synthgen cutouts output" in capsys.readouterr().err
+    assert _cutouts_in(theirs) == ["p0_0.png"]
 
 
 @pytest.mark.parametrize("breakage, message", [
@@ -227,7 +254,7 @@ def test_cli_coco_file(tiny_coco, tmp_path, capsys):
     assert "corrupt.json: annotation 2: unusable segmentation (RLE counts are corrupt" in capsys.readouterr().err
     assert main(["cutouts", "--images", str(images), "--coco", str(tiny_coco), "--out", str(out),
                  "--category", "trunk", "--min-area", "10", "--feather", "0"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["img_001_0.png", "img_002_0.png"]
+    assert _cutouts_in(out) == ["img_001_0.png", "img_002_0.png"]
     cut = fileio.read_image(out / "img_001_0.png", cv2.IMREAD_UNCHANGED)
     assert cut.shape == (43, 16, 4) and int((cut[..., 3] == 255).sum()) == 8 * 35
     np.testing.assert_array_equal(cut[20, 8, :3], (30, 60, 120))  # the trunk's colour in the photo
@@ -238,7 +265,7 @@ def test_cherry_photos_give_one_trunk_cutout_each(shared_data, tmp_path):
     out = tmp_path / "cherry"
     assert main(["cutouts", "--images", str(cherry / "images"), "--masks", str(cherry / "masks"),
                  "--out", str(out), "--mask-color", "128,0,0", "--quiet"]) == 0
-    cutouts = sorted(out.iterdir())
+    cutouts = sorted(p for p in out.iterdir() if not p.name.startswith("."))
     assert len(cutouts) == 20 and all(p.name.endswith("_0.png") for p in cutouts)
     for path in cutouts[:5]:
         cut = fileio.read_image(path, cv2.IMREAD_UNCHANGED)
@@ -291,7 +318,7 @@ def test_many_pieces_of_one_colour_per_photo_are_questioned(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "--mask-color 0,0,128 gave 10 cutouts from 1 photos" in err and "R,G,B order" in err
     assert main(args + ["--mask-color", "128,0,0", "--out", str(tmp_path / "right")]) == 0
-    assert capsys.readouterr().err == "" and len(list((tmp_path / "right").iterdir())) == 1
+    assert capsys.readouterr().err == "" and len(_cutouts_in(tmp_path / "right")) == 1
 
 
 def test_coco_out_turns_the_same_masks_into_a_test_set(tmp_path, capsys):

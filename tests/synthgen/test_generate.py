@@ -412,7 +412,7 @@ def test_merge_refuses_what_is_not_shards_of_one_run(inputs, tmp_path, capsys):
     code, _, err = cli(["merge", str(a), str(tmp_path / "plain"), "--out", str(tmp_path / "m")], capsys)
     assert code == 2 and "is not a synthgen generate output" in err
     code, _, err = cli(["merge", str(a), "--out", str(a)], capsys)
-    assert code == 2 and "is also an input" in err
+    assert code == 2 and f"--out {a / 'images'} lies inside the input folder {a}" in err
     next((a / ".synthgen" / "records").iterdir()).unlink()
     code, _, err = cli(["merge", str(a), "--out", str(tmp_path / "m")], capsys)
     assert code == 2 and "is incomplete" in err and "--resume" in err

@@ -1,4 +1,6 @@
 import json
+import os
+import re
 
 import numpy as np
 import pytest
@@ -142,3 +144,42 @@ def test_orientation_note_only_for_images_whose_exif_turns_them(tmp_path):
     (tmp_path / "rot.jpg").write_bytes(bytes(jpeg[:2]) + segment + bytes(jpeg[2:]))
     assert fileio.orientation_note(tmp_path / "rot.jpg") == (
         " (its EXIF orientation turns the stored 40x20 pixels upright to 20x40, the size it is read at)")
+
+
+def test_outputs_apart_from_inputs(tmp_path):
+    photos = tmp_path / "proj" / "photos"
+    photos.mkdir(parents=True)
+    (photos / "a.jpg").write_bytes(b"x")
+    data = tmp_path / "data.json"
+    data.write_text("{}")
+    (tmp_path / "link.json").symlink_to(data)
+    os.link(data, tmp_path / "hard.json")
+    inputs = [("--data", data), ("--images", photos / "a.jpg"), ("--tree", tmp_path / "tree"), ("--none", None)]
+    (tmp_path / "tree").mkdir()
+    fileio.check_outputs_apart(inputs, outputs=[("--out", tmp_path / "new.json"), ("--out", photos / "p.json")],
+                               output_folders=[("--overlays", photos / "drawn"), ("--x", None)])
+    for outputs, folders, words in [
+        ([("--out", data)], [], f"--out {data} is the input --data {data}"),
+        ([("--out", tmp_path / "proj" / ".." / "data.json")], [], "is the input --data"),
+        ([("--out", tmp_path / "link.json")], [], "is the input --data"),
+        ([("--out", tmp_path / "hard.json")], [], f"--out {tmp_path / 'hard.json'} is a link to the input --data"),
+        ([("--out", tmp_path / "tree" / "x.json")], [], "lies inside the input --tree"),
+        ([], [("--out", tmp_path / "proj")], f"--out {tmp_path / 'proj'} holds the input --images {photos / 'a.jpg'}"),
+        ([], [("--out", tmp_path / "tree" / "sub")], "lies inside the input --tree"),
+        ([], [("--out", tmp_path)], "holds the input --data"),
+    ]:
+        with pytest.raises(ValueError, match=re.escape(words) + ".*expected outputs apart from the inputs"):
+            fileio.check_outputs_apart(inputs, outputs, folders)
+
+
+def test_atomic_dir_into_existing_keeps_other_files(tmp_path):
+    out = tmp_path / "cut"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    (out / "a.png").write_bytes(b"old")
+    with fileio.atomic_dir(out, into_existing=True) as staged:
+        (staged / "a.png").write_bytes(b"new")
+        (staged / "b.png").write_bytes(b"new")
+    assert sorted(p.name for p in out.iterdir()) == ["a.png", "b.png", "notes.txt"]
+    assert (out / "a.png").read_bytes() == b"new" and (out / "notes.txt").read_text() == "mine"
+    assert [p.name for p in tmp_path.iterdir()] == ["cut"]  # no staging folder left

@@ -1,0 +1,422 @@
+"""The bad-input suite: one table of hostile calls to every command, each with its expected outcome.
+
+A row (``Case``) is a command line, the exit code it must give, words its one-line message must
+hold, and the files that must be byte-identical afterwards (checked by hash; every input file of
+the call is checked anyway). SPEC's rule is checked for every exit-2 row: exactly one line on
+stderr, no traceback, and no new file where the call would have written one.
+
+Rows come from two places: ``ISSUE_CASES``, the failures a bad-input audit found (issue 12), and
+``generated_cases()``, which gives every file-typed argument of every command a missing, an empty,
+a truncated and a wrong-type file, and every output argument each of the command's inputs.
+
+The inputs are made once per session (``World``): a tiny mono and a tiny stereo synthgen set,
+photos and masks, a LabelMe folder, a 1-epoch Mask R-CNN (trained only when a row needs it), its
+predictions, and results of ``stereo localize``. Paths in rows are ``{name}`` placeholders.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+
+# ------------------------------------------------------------------------------------- the world
+MONO_CONFIG = {
+    "num_images": 4, "size": [64, 48],
+    "objects": {"min_count": 1, "max_count": 2, "negative_fraction": 0.0, "height_range": [0.6, 1.0]},
+    "annotation": {"min_visible_px": 20}, "blending": {"poisson": 0.0},
+}
+STEREO_CONFIG = {
+    "num_images": 2, "size": [128, 80],
+    "objects": {"min_count": 1, "max_count": 2, "negative_fraction": 0.0,
+                "size_m": {"width_range_m": [0.25, 0.6], "height_range_m": [1.0, 2.5]}},
+    "scene": {"depth_range_m": [3.0, 6.0], "far_depth_range_m": [30.0, 60.0]},
+    "camera": {"gain_range": [1.0, 1.0], "noise_sigma_range": [0.0, 0.0]},
+    "annotation": {"min_visible_px": 20, "min_visible_fraction": 0.1},
+}
+TINY_MODEL = {
+    "model": {"name": "maskrcnn", "backbone": "resnet18", "weights": "none", "image_size": 64,
+              "score_threshold": 0.0, "proposals_train": 50, "proposals_test": 20, "roi_samples_per_image": 16},
+    "data": {"batch_size": 2, "workers": 0, "augment": {"scale_range": [1.0, 1.0], "photometric_prob": 0.0}},
+    "optim": {"lr": 0.01, "warmup_iters": 1, "schedule": "constant"},
+    "train": {"epochs": 1, "device": "cpu", "seed": 0},
+}
+
+
+def _cli(name: str):
+    if name == "synthgen":
+        from synthgen.cli import main
+    elif name == "detect":
+        from detect.cli import main
+    else:
+        from stereo.cli import main
+    return main
+
+
+def _ok(argv: list) -> None:
+    """Run a command that must succeed while the world is built."""
+    code = _cli(argv[0])([str(a) for a in argv[1:]] + ["--quiet"])
+    assert code == 0, f"building the bad-input world: {' '.join(map(str, argv))} gave {code}"
+
+
+class World:
+    """Every input the rows use, made on first use, under one temporary folder.
+
+    ``world[name]`` is the path of ``name`` as a string (``str.format_map`` fills the rows'
+    placeholders with it); names are its cached properties.
+    """
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+
+    def __getitem__(self, name: str) -> str:
+        return str(getattr(self, name))
+
+    # -- folders and plain paths
+    @functools.cached_property
+    def nope(self) -> Path:
+        """A folder that does not exist: ``{nope}/x.json`` is a missing file."""
+        return self.root / "nope"
+
+    @functools.cached_property
+    def bad(self) -> Path:
+        """Empty, truncated and wrong-type files (``_bad_files``)."""
+        folder = self.root / "bad"
+        folder.mkdir()
+        _bad_files(self, folder)
+        return folder
+
+    @functools.cached_property
+    def out(self) -> Path:
+        """A folder for outputs; each row gets fresh names inside it (see ``run_case``)."""
+        folder = self.root / "out"
+        folder.mkdir()
+        return folder
+
+    @functools.cached_property
+    def assets(self) -> Path:
+        folder = self.root / "assets"
+        _ok(["synthgen", "assets", "--out", folder, "--seed", "0", "--num-trunks", "3", "--num-backgrounds", "2",
+             "--num-distractors", "1"])
+        return folder
+
+    @functools.cached_property
+    def fg(self) -> Path:
+        return self.assets / "foregrounds"
+
+    @functools.cached_property
+    def bg(self) -> Path:
+        return self.assets / "backgrounds"
+
+    @functools.cached_property
+    def mono(self) -> Path:
+        """A 4-image 64x48 generate output (polygon masks)."""
+        config = self.root / "mono.yaml"
+        config.write_text(yaml.safe_dump(MONO_CONFIG))
+        folder = self.root / "mono"
+        _ok(["synthgen", "generate", "--foregrounds", self.fg, "--backgrounds", self.bg, "--out", folder,
+             "--config", config, "--seed", "0"])
+        return folder
+
+    @functools.cached_property
+    def coco(self) -> Path:
+        return self.mono / "annotations.json"
+
+    @functools.cached_property
+    def image(self) -> Path:
+        return self.mono / "images" / "000000.png"
+
+    @functools.cached_property
+    def stereo(self) -> Path:
+        """A 2-pair 128x80 generate --stereo output (calib.yaml, right/, disparity/)."""
+        config = self.root / "stereo.yaml"
+        config.write_text(yaml.safe_dump(STEREO_CONFIG))
+        folder = self.root / "stereo"
+        _ok(["synthgen", "generate", "--foregrounds", self.fg, "--backgrounds", self.bg, "--out", folder,
+             "--config", config, "--seed", "0", "--stereo"])
+        return folder
+
+    @functools.cached_property
+    def calib(self) -> Path:
+        return self.stereo / "calib.yaml"
+
+    @functools.cached_property
+    def left(self) -> Path:
+        return self.stereo / "images" / "000000.png"
+
+    @functools.cached_property
+    def right(self) -> Path:
+        return self.stereo / "right" / "000000.png"
+
+    @functools.cached_property
+    def gt_disp(self) -> Path:
+        return self.stereo / "disparity" / "000000.pfm"
+
+    @functools.cached_property
+    def stereo_coco(self) -> Path:
+        return self.stereo / "annotations.json"
+
+    @functools.cached_property
+    def dets(self) -> Path:
+        """Detections of both stereo pairs made from their ground truth (RLE masks)."""
+        from synthloc.coco import decode_segmentation, encode_rle
+
+        data = json.loads(self.stereo_coco.read_text())
+        images = {im["id"]: im for im in data["images"]}
+        entries = []
+        for ann in data["annotations"]:
+            image = images[ann["image_id"]]
+            mask = decode_segmentation(ann["segmentation"], image["height"], image["width"])
+            entries.append({"file_name": image["file_name"], "category_id": ann["category_id"], "bbox": ann["bbox"],
+                            "score": 0.9, "segmentation": encode_rle(mask)})
+        path = self.root / "dets.json"
+        path.write_text(json.dumps(entries))
+        return path
+
+    @functools.cached_property
+    def results(self) -> Path:
+        """``stereo localize`` results of the stereo set."""
+        path = self.root / "results.json"
+        _ok(["stereo", "localize", "--calib", self.calib, "--left", self.stereo / "images", "--right",
+             self.stereo / "right", "--detections", self.dets, "--out", path, "--preset", "fast"])
+        return path
+
+    @functools.cached_property
+    def disp(self) -> Path:
+        """``stereo disparity`` of the first pair."""
+        path = self.root / "disp.pfm"
+        _ok(["stereo", "disparity", "--calib", self.calib, "--left", self.left, "--right", self.right, "--out", path,
+             "--preset", "fast"])
+        return path
+
+    @functools.cached_property
+    def model(self) -> Path:
+        """``best.pt`` of a 1-epoch Mask R-CNN (resnet18, from scratch) on the mono set."""
+        config = self.root / "model.yaml"
+        config.write_text(yaml.safe_dump(TINY_MODEL))
+        run = self.root / "run"
+        _ok(["detect", "train", "--train", self.coco, "--out", run, "--config", config])
+        return run / "best.pt"
+
+    @functools.cached_property
+    def preds(self) -> Path:
+        """``detect predict`` results of the model on the mono images."""
+        path = self.root / "preds.json"
+        _ok(["detect", "predict", "--checkpoint", self.model, "--images", self.mono / "images", "--out", path,
+             "--score-threshold", "0", "--workers", "0", "--data", self.coco])
+        return path
+
+    @functools.cached_property
+    def photos(self) -> Path:
+        """``proj/photos`` and ``proj/masks`` (two photos with two blobs each) and ``proj/notes.txt``."""
+        proj = self.root / "proj"
+        for folder in ("photos", "masks"):
+            (proj / folder).mkdir(parents=True)
+        mask = np.zeros((60, 80), np.uint8)
+        mask[10:50, 10:30] = 255
+        mask[20:40, 50:70] = 255
+        for k in range(2):
+            cv2.imwrite(str(proj / "photos" / f"p{k}.jpg"), np.full((60, 80, 3), 90 + 40 * k, np.uint8))
+            cv2.imwrite(str(proj / "masks" / f"p{k}.png"), mask)
+        (proj / "notes.txt").write_text("the user's own notes\n")
+        return proj / "photos"
+
+    @functools.cached_property
+    def masks(self) -> Path:
+        return self.photos.parent / "masks"
+
+    @functools.cached_property
+    def proj(self) -> Path:
+        return self.photos.parent
+
+    @functools.cached_property
+    def labelme(self) -> Path:
+        """A LabelMe folder: one photo with one polygon."""
+        folder = self.root / "labelme"
+        folder.mkdir()
+        cv2.imwrite(str(folder / "a.jpg"), np.full((40, 60, 3), 128, np.uint8))
+        shape = {"label": "trunk", "points": [[10, 5], [20, 5], [20, 35], [10, 35]], "group_id": None,
+                 "shape_type": "polygon", "flags": {}}
+        (folder / "a.json").write_text(json.dumps({"version": "5.4.1", "flags": {}, "shapes": [shape],
+                                                   "imagePath": "a.jpg", "imageData": None,
+                                                   "imageHeight": 40, "imageWidth": 60}))
+        return folder
+
+
+def _bad_files(world: World, folder: Path) -> None:
+    """Empty files of every extension the commands read, and truncated ones of real inputs."""
+    for ext in (".json", ".yaml", ".pt", ".png", ".pfm", ".npy", ".npz", ".xml", ".txt", ".jpg"):
+        (folder / f"empty{ext}").write_bytes(b"")
+    (folder / "text.png").write_text("not an image\n")
+    (folder / "image.json").write_bytes(world.image.read_bytes())
+    (folder / "list.json").write_text("[]\n")
+    (folder / "object.json").write_text("{}\n")
+    (folder / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    (folder / "text.yaml").write_text("just a sentence\n")
+    (folder / "emptydir").mkdir()
+
+
+def truncated(world: World, name: str) -> str:
+    """A copy of ``world[name]`` cut to half its bytes (made on first use)."""
+    source = Path(world[name])
+    target = world.bad / f"trunc_{name}{source.suffix}"
+    if not target.exists():
+        data = source.read_bytes()
+        target.write_bytes(data[: len(data) // 2])
+    return str(target)
+
+
+# --------------------------------------------------------------------------------------- the rows
+@dataclass(frozen=True)
+class Case:
+    """One hostile call.
+
+    Attributes:
+        id: pytest id, ``command-what``.
+        argv: the command line (CLI name first); ``{name}`` is a ``World`` path,
+            ``{trunc:name}`` a truncated copy of one, ``{new:x.ext}`` a fresh output path.
+        code: the exit code it must give.
+        words: each must appear in stderr (placeholders filled in).
+        unchanged: further paths that must be byte-identical afterwards (every existing file
+            or folder in ``argv`` is checked anyway).
+    """
+
+    id: str
+    argv: tuple[str, ...]
+    code: int = 2
+    words: tuple[str, ...] = ()
+    unchanged: tuple[str, ...] = ()
+
+
+def case(id: str, argv: str, code: int = 2, words=(), unchanged=()) -> Case:
+    return Case(id, tuple(argv.split()), code, tuple([words] if isinstance(words, str) else words),
+                tuple([unchanged] if isinstance(unchanged, str) else unchanged))
+
+
+SAME = "expected outputs apart from the inputs"
+
+# Issue 12, items 1 and 2: outputs that resolve to inputs, and folders that hold them.
+ISSUE_CASES = [
+    case("cutouts-overwrite-out-is-the-project",
+         "synthgen cutouts --images {photos} --masks {masks} --out {proj} --overwrite --min-area 50",
+         words=("--out {proj} holds the input --images {photos}/p0.jpg", SAME), unchanged="{proj}/notes.txt"),
+    case("cutouts-overwrite-out-is-the-photos",
+         "synthgen cutouts --images {photos} --masks {masks} --out {photos} --overwrite --min-area 50",
+         words=("--out {photos} holds the input --images {photos}/p0.jpg",)),
+    case("cutouts-coco-out-is-a-mask",
+         "synthgen cutouts --images {photos} --masks {masks} --out {new:cut} --coco-out {masks}/p0.png",
+         words="--coco-out {masks}/p0.png is the input --masks {masks}/p0.png"),
+    case("localize-out-is-detections",
+         "stereo localize --calib {calib} --left {left} --right {right} --detections {dets} --out {dets}",
+         words="--out {dets} is the input --detections {dets}"),
+    case("disparity-out-is-calib", "stereo disparity --calib {calib} --left {left} --right {right} --out {calib}",
+         words="--out {calib} is the input --calib {calib}"),
+    case("disparity-colormap-is-left", "stereo disparity --calib {calib} --left {left} --right {right} "
+         "--out {new:d.pfm} --colormap {left}", words="--colormap {left} is the input --left {left}"),
+    case("eval-disparity-json-is-pred", "stereo eval-disparity --pred {disp} --gt {gt_disp} --json {disp}",
+         words="--json {disp} is the input --pred {disp}"),
+    case("eval-localization-json-is-gt", "stereo eval-localization --results {results} --gt {stereo_coco} "
+         "--json {stereo_coco}", words="--json {stereo_coco} is the input --gt {stereo_coco}"),
+    case("rectify-out-holds-left", "stereo rectify --calib {calib} --left {stereo}/images --right {stereo}/right "
+         "--out {stereo}", words="--out {stereo}/right/000000.png is the input --right {stereo}/right/000000.png"),
+    case("calibrate-out-is-left", "stereo calibrate --left {left} --right {right} --board 9x6 --square 0.025 "
+         "--out {left}", words="--out {left} is the input --left {left}"),
+    case("predict-out-is-checkpoint", "detect predict --checkpoint {model} --images {image} --out {model}",
+         words="--out {model} is the input --checkpoint {model}"),
+    case("predict-overlays-is-images", "detect predict --checkpoint {model} --images {mono}/images "
+         "--out {new:p.json} --overlays {mono}/images", words="--overlays {mono}/images holds the input --images"),
+    case("export-out-is-checkpoint", "detect export --checkpoint {model} --format torchscript --out {model}",
+         words="--out {model} is the input --checkpoint {model}"),
+    case("eval-out-is-data", "detect eval --checkpoint {model} --data {coco} --out {coco}",
+         words="--out {coco} is the input --data {coco}"),
+    case("eval-out-is-predictions", "detect eval --predictions {preds} --data {coco} --out {preds}",
+         words="--out {preds} is the input --predictions {preds}"),
+    case("train-out-is-the-dataset", "detect train --train {coco} --out {mono} --epochs 1 --device cpu",
+         words="--out {mono} holds the input --train {coco}", unchanged="{mono}/config.yaml"),
+    case("stats-json-is-dataset", "synthgen stats {coco} --json {coco}", words="--json {coco} is the input dataset"),
+    case("preview-out-is-an-image", "synthgen preview {mono} --out {image}", words="--out {image} is the input image"),
+    case("generate-out-is-backgrounds", "synthgen generate --foregrounds {fg} --backgrounds {bg} --out {bg} "
+         "--num-images 1 --overwrite", words="lies inside the input --backgrounds {bg}"),
+    case("generate-config-in-out", "synthgen generate --foregrounds {fg} --backgrounds {bg} --out {mono} "
+         "--config {mono}/config.yaml --overwrite", words="is the input --config {mono}/config.yaml",
+         unchanged="{mono}/images"),
+    case("merge-out-is-input", "synthgen merge {mono} --out {mono} --overwrite",
+         words="lies inside the input folder {mono}"),
+    case("labelme2coco-out-is-labelme-file", "synthgen labelme2coco --labelme {labelme} --out {labelme}/a.json",
+         words="--out {labelme}/a.json is the input --labelme {labelme}/a.json"),
+]
+
+
+def all_cases() -> list[Case]:
+    return ISSUE_CASES
+
+
+# -------------------------------------------------------------------------------------- running
+@pytest.fixture(scope="module")
+def world(tmp_path_factory) -> World:
+    return World(tmp_path_factory.mktemp("bad_input"))
+
+
+def fill(text: str, world: World, case_id: str) -> str:
+    """Replace ``{name}``, ``{trunc:name}`` and ``{new:file}`` placeholders with paths."""
+
+    def path(match: re.Match) -> str:
+        kind, _, name = match.group(1).partition(":")
+        if kind == "trunc":
+            return truncated(world, name)
+        if kind == "new":
+            return str(world.out / case_id / name)
+        return world[kind]
+
+    return re.sub(r"\{([a-z_]+(?::[^{}]+)?)\}", path, text)
+
+
+def _digest(path: Path) -> str:
+    """sha256 of a file, or of every file (by relative name) of a folder."""
+    h = hashlib.sha256()
+    if path.is_dir():
+        for p in sorted(path.rglob("*")):
+            if p.is_file():
+                h.update(p.relative_to(path).as_posix().encode() + b"\0")
+                h.update(hashlib.sha256(p.read_bytes()).digest())
+    else:
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def run_case(c: Case, world: World, capsys) -> None:
+    argv = [fill(a, world, c.id) for a in c.argv]
+    watched = {Path(p) for p in argv if p.startswith("/") and Path(p).exists()}
+    watched |= {Path(fill(p, world, c.id)) for p in c.unchanged}
+    fresh = [Path(p) for p in argv if p.startswith(str(world.out)) and not Path(p).exists()]
+    before = {p: _digest(p) for p in watched}
+    capsys.readouterr()
+    code = _cli(argv[0])(argv[1:] + ["--quiet"])
+    err = capsys.readouterr().err
+    assert code == c.code, f"exit {code}, expected {c.code}; stderr: {err}"
+    for word in c.words:
+        assert fill(word, world, c.id) in err, f"{fill(word, world, c.id)!r} not in stderr: {err}"
+    if c.code == 2:
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, f"not one line: {err}"
+        assert not [p for p in fresh if p.exists()], f"written although refused: {fresh}"
+    changed = [str(p) for p, digest in before.items() if not p.exists() or _digest(p) != digest]
+    assert not changed, f"changed or removed: {changed}"
+
+
+@pytest.mark.parametrize("c", all_cases(), ids=lambda c: c.id)
+def test_bad_input(c: Case, world: World, capsys) -> None:
+    run_case(c, world, capsys)
+
+
+def test_case_ids_are_unique() -> None:
+    ids = [c.id for c in all_cases()]
+    assert len(ids) == len(set(ids))

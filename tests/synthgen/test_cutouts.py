@@ -237,9 +237,11 @@ def test_cherry_photos_give_one_trunk_cutout_each(shared_data, tmp_path):
     cherry = shared_data / "trunks" / "cherry"
     out = tmp_path / "cherry"
     assert main(["cutouts", "--images", str(cherry / "images"), "--masks", str(cherry / "masks"),
-                 "--out", str(out), "--mask-color", "128,0,0", "--quiet"]) == 0
+                 "--out", str(out), "--mask-color", "128,0,0", "--keep-together", "--quiet"]) == 0
     cutouts = sorted(out.iterdir())
-    assert len(cutouts) == 20 and all(p.name.endswith("_0.png") for p in cutouts)
+    # A branch crossing the trunk splits some masks in two pieces: --keep-together keeps one trunk.
+    photos = sorted((cherry / "images").iterdir())
+    assert len(cutouts) == len(photos) and all(p.name.endswith("_0.png") for p in cutouts)
     for path in cutouts[:5]:
         cut = fileio.read_image(path, cv2.IMREAD_UNCHANGED)
         mask = fileio.read_image(cherry / "masks" / path.name.replace("_0.png", ".png"))

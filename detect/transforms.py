@@ -5,13 +5,16 @@ Images, boxes and masks move together because the dataset hands them over as
 pipeline is
 
 1. photometric distortion (brightness, contrast, saturation, hue, channel order), on uint8;
-2. horizontal (and optionally vertical) flip;
-3. scale jitter: resize so the image fits ``image_size`` x ``image_size`` times a random scale,
-   then, when the scale can differ from 1, a random ``image_size`` square crop (zero-padded
-   where the image is smaller), as in large-scale jitter. Without the crop the model, which
-   resizes every input so its longer side is ``image_size``, would undo the jitter;
-4. boxes clamped to the canvas, degenerate boxes and their masks and labels dropped;
-5. image to float32 in 0..1 (masks stay uint8).
+2. optional Gaussian blur (out-of-focus and motion-soft photos);
+3. horizontal (and optionally vertical) flip;
+4. scale jitter (``FitJitterCrop``): resize so the image's longer side is ``image_size`` times a
+   random scale, then a random crop (zero-padded where the image is smaller) of the size the image
+   has at scale 1, as in large-scale jitter. The crop keeps the image's aspect ratio, so a
+   portrait photo is not padded to a square (half the pixels of a 720x320 photo would be
+   padding); without the crop the model, which resizes every input so its longer side is
+   ``image_size``, would undo the jitter;
+5. boxes clamped to the canvas, degenerate boxes and their masks and labels dropped;
+6. image to float32 in 0..1 (masks stay uint8).
 
 Evaluation needs no pipeline: the model resizes its input itself and maps its outputs back onto
 the original pixel grid.
@@ -19,11 +22,13 @@ the original pixel grid.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
 from torchvision import tv_tensors
 from torchvision.transforms import v2
+from torchvision.transforms.v2 import functional as F
 
 
 @dataclass(frozen=True)
@@ -37,6 +42,8 @@ class AugmentConfig:
         photometric_prob: probability of each photometric distortion.
         brightness, contrast, saturation: (min, max) factors.
         hue: (min, max) hue shift in -0.5..0.5.
+        blur_prob: probability of a Gaussian blur of the image.
+        blur_sigma: (min, max) of its sigma in pixels of the input image.
     """
 
     hflip_prob: float = 0.5
@@ -47,9 +54,11 @@ class AugmentConfig:
     contrast: tuple[float, float] = (0.5, 1.5)
     saturation: tuple[float, float] = (0.5, 1.5)
     hue: tuple[float, float] = (-0.05, 0.05)
+    blur_prob: float = 0.0
+    blur_sigma: tuple[float, float] = (0.1, 1.5)
 
     def __post_init__(self) -> None:
-        for name in ("hflip_prob", "vflip_prob", "photometric_prob"):
+        for name in ("hflip_prob", "vflip_prob", "photometric_prob", "blur_prob"):
             value = getattr(self, name)
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"data.augment.{name} {value}: expected a probability in 0..1")
@@ -62,6 +71,45 @@ class AugmentConfig:
                 raise ValueError(f"data.augment.{name} {[low, high]}: expected 0 <= min <= max")
         if not -0.5 <= self.hue[0] <= self.hue[1] <= 0.5:
             raise ValueError(f"data.augment.hue {list(self.hue)}: expected -0.5 <= min <= max <= 0.5")
+        if not 0.0 < self.blur_sigma[0] <= self.blur_sigma[1] <= 10.0:
+            raise ValueError(f"data.augment.blur_sigma {list(self.blur_sigma)}: expected 0 < min <= max <= 10 px")
+
+
+class FitJitterCrop:
+    """Scale jitter that keeps the aspect ratio: resize, then crop or pad to the fitted size.
+
+    The image is resized so that its longer side is ``image_size * s`` (``s`` uniform in
+    ``scale_range``), then cut to the size it has at ``s = 1`` (longer side ``image_size``) at a
+    random place: a crop where it is larger, zero padding around it where it is smaller. Boxes and
+    masks move with it; boxes may leave the canvas (``ClampBoundingBoxes`` follows).
+    Randomness comes from torch's generator (seeded per epoch by the training loop).
+    """
+
+    def __init__(self, image_size: int, scale_range: tuple[float, float]) -> None:
+        self.image_size = int(image_size)
+        self.scale_range = (float(scale_range[0]), float(scale_range[1]))
+
+    def __call__(self, image: tv_tensors.Image, target: dict) -> tuple[tv_tensors.Image, dict]:
+        h, w = image.shape[-2:]
+        fit = self.image_size / max(h, w)
+        out_h, out_w = max(1, round(h * fit)), max(1, round(w * fit))
+        low, high = self.scale_range
+        scale = low + (high - low) * float(torch.rand(()))
+        new_h, new_w = max(1, round(h * fit * scale)), max(1, round(w * fit * scale))
+        top = _offset(new_h, out_h)
+        left = _offset(new_w, out_w)
+        target = dict(target)
+        image = F.crop(F.resize(image, [new_h, new_w], antialias=True), top, left, out_h, out_w)
+        target["boxes"] = F.crop(F.resize(target["boxes"], [new_h, new_w]), top, left, out_h, out_w)
+        if "masks" in target:
+            target["masks"] = F.crop(F.resize(target["masks"], [new_h, new_w]), top, left, out_h, out_w)
+        return image, target
+
+
+def _offset(size: int, window: int) -> int:
+    """Random top/left of a ``window`` cut from ``size`` pixels: negative pads (window larger)."""
+    low, high = min(0, size - window), max(0, size - window)
+    return low + int(torch.randint(high - low + 1, ()))
 
 
 def train_transforms(augment: AugmentConfig, image_size: int) -> v2.Compose:
@@ -81,14 +129,14 @@ def train_transforms(augment: AugmentConfig, image_size: int) -> v2.Compose:
         steps.append(v2.RandomPhotometricDistort(
             brightness=augment.brightness, contrast=augment.contrast, saturation=augment.saturation,
             hue=augment.hue, p=augment.photometric_prob))
+    if augment.blur_prob > 0:
+        kernel = 2 * math.ceil(3.0 * augment.blur_sigma[1]) + 1  # +-3 sigma of the widest blur
+        steps.append(v2.RandomApply([v2.GaussianBlur(kernel, sigma=augment.blur_sigma)], p=augment.blur_prob))
     if augment.hflip_prob > 0:
         steps.append(v2.RandomHorizontalFlip(augment.hflip_prob))
     if augment.vflip_prob > 0:
         steps.append(v2.RandomVerticalFlip(augment.vflip_prob))
-    canvas = (image_size, image_size)
-    steps.append(v2.ScaleJitter(canvas, scale_range=augment.scale_range))
-    if augment.scale_range != (1.0, 1.0):
-        steps.append(v2.RandomCrop(canvas, pad_if_needed=True))
+    steps.append(FitJitterCrop(image_size, augment.scale_range))
     steps += [
         v2.ClampBoundingBoxes(),
         v2.SanitizeBoundingBoxes(min_size=1.0),

@@ -30,12 +30,14 @@ data:
   augment:
     hflip_prob: 0.5
     vflip_prob: 0.0               # trunks stand upright
-    scale_range: [0.75, 1.25]     # scale jitter + random image_size crop; [1, 1] turns it off
+    scale_range: [0.75, 1.25]     # scale jitter, then a random crop back to the fitted size (aspect kept); [1, 1] off
     photometric_prob: 0.5         # each of brightness/contrast/saturation/hue is applied with this probability
     brightness: [0.875, 1.125]
     contrast: [0.5, 1.5]
     saturation: [0.5, 1.5]
     hue: [-0.05, 0.05]
+    blur_prob: 0.0                # Gaussian blur of the whole image (soft, out-of-focus photos)
+    blur_sigma: [0.1, 1.5]        # its sigma range in pixels
 
 optim:
   name: sgd                       # sgd | adamw

@@ -31,18 +31,45 @@ def test_items_match_the_coco_file_and_negatives_stay(tiny_coco):
             assert box.tolist() == [x, y, x + w, y + h]
 
 
+def test_scale_jitter_keeps_the_aspect_and_the_objects_scale_varies():
+    from torchvision import tv_tensors
+
+    from detect.transforms import FitJitterCrop
+
+    mask = torch.zeros(1, 200, 80, dtype=torch.uint8)
+    mask[0, 20:180, 30:50] = 1  # a 20 px wide, 160 px tall trunk in a portrait photo
+    image = tv_tensors.Image(torch.full((3, 200, 80), 100, dtype=torch.uint8))
+    target = {"boxes": tv_tensors.BoundingBoxes(torch.tensor([[30.0, 20.0, 50.0, 180.0]]), format="XYXY",
+                                                canvas_size=(200, 80)),
+              "masks": tv_tensors.Mask(mask), "labels": torch.tensor([1])}
+    jitter = FitJitterCrop(100, (0.5, 1.5))
+    torch.manual_seed(0)
+    widths = []
+    for _ in range(20):
+        out, moved = jitter(image, target)
+        assert out.shape == (3, 100, 40)  # longer side 100, aspect of the input, every time
+        ys, xs = np.nonzero(moved["masks"][0].numpy())
+        x0, y0, x1, y1 = moved["boxes"][0].tolist()
+        assert abs(xs.min() - x0) <= 1 and abs(ys.min() - y0) <= 1 and abs(xs.max() + 1 - x1) <= 1.5
+        widths.append(x1 - x0)  # never clipped: the trunk stands mid-image
+        if (out[:, 0, 0] == 0).all():  # a corner outside the shrunken photo is zero padding
+            assert out.float().mean() < 100
+    assert min(widths) < 0.7 * 10 < 10 * 1.3 < max(widths)  # 10 px at scale 1: it is jittered both ways
+
+
 def test_box_models_skip_mask_decoding(tiny_coco):
     _, target = CocoDetection(tiny_coco.train, with_masks=False)[0]
     assert "masks" not in target
 
 
-def test_flip_and_scale_jitter_move_boxes_with_masks(tiny_coco):
-    augment = AugmentConfig(hflip_prob=1.0, scale_range=(0.6, 1.4), photometric_prob=1.0)
+def test_flip_blur_and_scale_jitter_move_boxes_with_masks(tiny_coco):
+    augment = AugmentConfig(hflip_prob=1.0, scale_range=(0.6, 1.4), photometric_prob=1.0, blur_prob=1.0)
     dataset = CocoDetection(tiny_coco.train, transforms=train_transforms(augment, 128))
     torch.manual_seed(0)
     for index in range(len(dataset)):
         image, target = dataset[index]
-        assert image.shape == (3, 128, 128) and image.dtype == torch.float32 and 0 <= image.min() <= image.max() <= 1
+        # The 128x96 images keep their aspect ratio: jittered, then cut back to 128x96 (no square padding).
+        assert image.shape == (3, 96, 128) and image.dtype == torch.float32 and 0 <= image.min() <= image.max() <= 1
         for box, mask in zip(target["boxes"], target["masks"]):
             ys, xs = np.nonzero(mask.numpy())
             if len(xs):  # the mask's box lies within the (clamped) object box

@@ -11,7 +11,8 @@ running any pickled code) with these keys:
   ``step_in_epoch``: batches done in the epoch after that (non-zero only for a checkpoint
   written on Ctrl-C), ``optimizer``, ``scheduler``, ``scaler``, ``rng`` (torch CPU RNG),
   ``history`` (per-epoch metrics), ``best`` (monitored value, its epoch, epochs without
-  improvement)
+  improvement), ``running`` (written on Ctrl-C only: the interrupted epoch's loss sums, batch
+  count and time so far, so that its metrics row covers the whole epoch)
 
 ``eval``, ``predict``, ``export`` and the Python API need only the first four.
 """
@@ -81,6 +82,16 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     for key in ("model_spec", "categories", "model"):
         if key not in ckpt:
             raise ValueError(f"checkpoint {path} lacks {key!r}: it was not written by 'detect train'")
+    categories = ckpt["categories"]
+    if not (isinstance(categories, list) and categories and all(isinstance(c, dict) and isinstance(c.get("id"), int)
+                                                                and isinstance(c.get("name"), str) for c in categories)):
+        raise ValueError(f"checkpoint {path}: categories {str(categories)[:60]}: expected a list of "
+                         "{'id', 'name'} records, as detect train writes them")
+    if not isinstance(ckpt["model_spec"], dict):
+        raise ValueError(f"checkpoint {path}: model_spec {str(ckpt['model_spec'])[:60]}: expected the model's "
+                         "settings as a mapping, as detect train writes them")
+    if not (isinstance(ckpt["model"], dict) and all(isinstance(v, torch.Tensor) for v in ckpt["model"].values())):
+        raise ValueError(f"checkpoint {path}: 'model' is not a state dict of tensors, as detect train writes it")
     return ckpt
 
 

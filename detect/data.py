@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Sequence
+import re
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import cv2
 import numpy as np
@@ -30,6 +32,7 @@ from synthloc.coco import (annotations_by_image, boxes_xywh_to_xyxy, decode_segm
 from synthloc.fileio import read_image
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -131,6 +134,7 @@ class CocoDetection(torch.utils.data.Dataset):
         grouped = annotations_by_image(self.source.dataset)
         images = {im["id"]: im for im in self.source.dataset["images"]}
         self.records: list[ImageRecord] = []
+        tiny: list[dict] = []
         for image_id, path in zip(self.source.image_ids, self.source.image_paths):
             image = images[image_id]
             boxes, labels, segmentations = [], [], []
@@ -138,7 +142,15 @@ class CocoDetection(torch.utils.data.Dataset):
                 if ann.get("iscrowd", 0):
                     continue  # crowd regions are ignored in evaluation and not trained on
                 box = self._box_xywh(ann, image)
-                if box[2] < 1 or box[3] < 1:
+                x, y, w, h = box
+                if x < -1 or y < -1 or x + w > image["width"] + 1 or y + h > image["height"] + 1:
+                    # Clipped by the transforms, the object would be trained on as background.
+                    raise ValueError(f"{self.annotations_path}: annotation {ann.get('id')} (image {image_id}, "
+                                     f"{image['file_name']}): bbox {[round(v, 2) for v in box]} reaches outside the "
+                                     f"{image['width']}x{image['height']} image: expected boxes on the image "
+                                     "(synthgen validate --tolerance 1 lists every problem of the file)")
+                if w < 1 or h < 1:
+                    tiny.append(ann)
                     continue  # degenerate: nothing to learn a box from
                 if with_masks and not ann.get("segmentation"):
                     raise ValueError(f"{self.annotations_path}: annotation {ann.get('id')} has no segmentation; "
@@ -150,6 +162,10 @@ class CocoDetection(torch.utils.data.Dataset):
                 image_id=image_id, path=path, width=image["width"], height=image["height"],
                 boxes_xyxy=boxes_xywh_to_xyxy(np.asarray(boxes, dtype=np.float64)).astype(np.float32),
                 labels=np.asarray(labels, dtype=np.int64), segmentations=tuple(segmentations)))
+        if tiny:
+            log.warning("%s: %d annotation(s) with a box under 1 px wide or high are left out of training (first: "
+                        "annotation %s, bbox %s)", self.annotations_path, len(tiny), tiny[0].get("id"),
+                        tiny[0].get("bbox"))
 
     def _box_xywh(self, ann: dict, image: dict) -> list[float]:
         box = ann.get("bbox")
@@ -218,6 +234,30 @@ class ImageFiles(torch.utils.data.Dataset):
 
     def __getitem__(self, index: int):
         return index, load_rgb(self.paths[index]).as_subclass(torch.Tensor)
+
+
+def worker_errors(batches: Iterable[T]) -> Iterator[T]:
+    """A DataLoader's batches, with an error of a worker process re-raised with its own message.
+
+    PyTorch re-raises a worker's exception in the main process as the same type, but with the
+    worker's whole traceback as its message ("Caught ValueError in DataLoader worker process 0.
+    Original Traceback ..."): the one-line message a bad image gets with ``--workers 0`` would
+    become 1.5 KB of traceback. The original message is the traceback's last entry.
+    """
+    try:
+        yield from batches
+    except Exception as e:  # noqa: BLE001 - re-raised, as itself or with the worker's message
+        text = str(e)
+        found = None
+        if text.startswith("Caught ") and "DataLoader worker process" in text and "Original Traceback" in text:
+            found = list(re.finditer(rf"^(?:[\w.]+\.)?{re.escape(type(e).__name__)}: (.*)$", text, re.M | re.S))
+        if not found:
+            raise
+        try:
+            error = type(e)(found[-1].group(1).strip())
+        except Exception:  # noqa: BLE001 - a type that wants other arguments: keep PyTorch's
+            raise e from None
+        raise error from None
 
 
 def collate(batch):

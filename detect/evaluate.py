@@ -27,7 +27,7 @@ from pycocotools import mask as mask_utils
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
-from synthloc.coco import decode_segmentation, mask_bbox_xywh, segmentation_to_rles
+from synthloc.coco import decode_segmentation, mask_bbox_xywh, result_problem, segmentation_to_rles
 from synthloc.fileio import read_json
 
 from .data import CocoImages
@@ -159,8 +159,11 @@ def format_table(metrics: dict) -> str:
 def read_results(path: str | os.PathLike, dataset: dict, dataset_path: str | os.PathLike) -> list[dict]:
     """Read a COCO results file for scoring against ``dataset``.
 
-    Entries need ``category_id``, ``bbox``, ``score`` and either ``image_id`` or a
-    ``file_name`` of one of the dataset's images (matched by path, else by base name).
+    Entries (``synthloc.coco.result_problem``) need ``category_id``, ``bbox``, a finite
+    ``score`` and either ``image_id`` or a ``file_name`` of one of the dataset's images (matched
+    by path, else by base name). A ``segmentation`` may be RLE or polygons, as COCO tools write
+    both: polygons are rasterised to RLE on their image here (COCOeval reads RLE only), and
+    either must cover exactly the image's pixels.
 
     Raises:
         FileNotFoundError: no such file.
@@ -170,13 +173,14 @@ def read_results(path: str | os.PathLike, dataset: dict, dataset_path: str | os.
     entries = read_json(path, what="predictions file")
     if not isinstance(entries, list):
         raise ValueError(f"predictions file {path}: expected a JSON list of COCO results")
-    image_ids = {im["id"] for im in dataset["images"]}
+    sizes = {im["id"]: (im["height"], im["width"]) for im in dataset["images"]}
     by_name = image_ids_by_file_name(dataset)
     category_ids = {c["id"] for c in dataset["categories"]}
     results = []
     for i, entry in enumerate(entries):
-        if not isinstance(entry, dict):
-            raise ValueError(f"predictions file {path}: entry {i} is not an object")
+        problem = result_problem(entry)
+        if problem:
+            raise ValueError(f"predictions file {path}: entry {i}: {problem}")
         entry = dict(entry)
         if "image_id" not in entry:
             image_id = lookup_image_id(by_name, entry.get("file_name"))
@@ -184,15 +188,23 @@ def read_results(path: str | os.PathLike, dataset: dict, dataset_path: str | os.
                 raise ValueError(f"predictions file {path}: entry {i} has no image_id, and its file_name "
                                  f"{entry.get('file_name')!r} is not an image of {dataset_path}")
             entry["image_id"] = image_id
-        if entry["image_id"] not in image_ids:
-            raise ValueError(f"predictions file {path}: entry {i} refers to image {entry['image_id']}, "
+        if entry["image_id"] not in sizes:
+            raise ValueError(f"predictions file {path}: entry {i} refers to image {entry['image_id']!r}, "
                              f"which is not in {dataset_path}")
-        if entry.get("category_id") not in category_ids:
-            raise ValueError(f"predictions file {path}: entry {i} has category_id {entry.get('category_id')!r}; "
+        if entry["category_id"] not in category_ids:
+            raise ValueError(f"predictions file {path}: entry {i} has category_id {entry['category_id']!r}; "
                              f"{dataset_path} has {sorted(category_ids)}")
-        box = entry.get("bbox")
-        if not isinstance(box, list) or len(box) != 4 or not isinstance(entry.get("score"), (int, float)):
-            raise ValueError(f"predictions file {path}: entry {i} needs 'bbox' [x, y, w, h] and a numeric 'score'")
+        if entry.get("segmentation") is not None:
+            try:
+                rles = segmentation_to_rles(entry["segmentation"], *sizes[entry["image_id"]])
+            except ValueError as e:
+                raise ValueError(f"predictions file {path}: entry {i} (image {entry['image_id']}): segmentation: "
+                                 f"{e}") from None
+            if not isinstance(entry["segmentation"], dict):  # polygons (or a list of RLEs) -> one RLE
+                merged = mask_utils.merge(rles) if rles else mask_utils.encode(
+                    np.zeros(sizes[entry["image_id"]], np.uint8, order="F"))
+                entry["segmentation"] = {"size": [int(v) for v in merged["size"]],
+                                         "counts": merged["counts"].decode("ascii")}
         results.append(entry)
     return results
 

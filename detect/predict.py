@@ -25,7 +25,7 @@ from torch import nn
 from synthloc.coco import boxes_xyxy_to_xywh, encode_rle
 
 from .checkpoint import load_checkpoint, model_from_checkpoint
-from .data import ImageFiles, category_ids_by_name, collate
+from .data import ImageFiles, category_ids_by_name, collate, worker_errors
 from .engine import resolve_device
 from .models import ModelSpec, set_score_threshold
 
@@ -214,7 +214,7 @@ def predict_files(predictor: Predictor, paths: Sequence[str | os.PathLike], *, w
     """
     loader = torch.utils.data.DataLoader(ImageFiles(paths), batch_size=predictor.batch_size,
                                          num_workers=workers, collate_fn=collate)
-    batches = wrap(loader, len(loader)) if wrap is not None else loader
+    batches = wrap(worker_errors(loader), len(loader)) if wrap is not None else worker_errors(loader)
     for indices, images in batches:
         for index, image, dets in zip(indices, images, predictor.predict_tensors(images)):
             yield index, image, dets

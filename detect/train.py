@@ -7,10 +7,15 @@ bbox AP for box models, the lowest training loss without ``--val``), ``metrics.c
 
 Reproducibility: the sample order of epoch e comes from ``(seed, e)`` and the RNG is reseeded
 from ``(seed, e, rank)`` when the epoch starts, so ``--resume`` from ``last.pt`` repeats what an
-uninterrupted run would have done (up to non-deterministic GPU kernels). Ctrl-C writes
-``last.pt`` with the batches done so far in the current epoch and the RNG state; resuming from
-it continues with the next batch of the same order (exactly so with ``data.workers: 0`` in one
-process; worker processes restart their augmentation streams).
+uninterrupted run would have done (up to non-deterministic GPU kernels). Ctrl-C lets the batch
+in progress finish, then writes ``last.pt`` as it stands after that batch: the batches done in
+the current epoch, the RNG state, and the epoch's running losses and time. Resuming from it
+continues with the next batch of the same order, so parameters, BatchNorm statistics,
+optimizer state and the epoch's row of metrics.csv (but its time) equal an uninterrupted run's
+exactly with ``data.workers: 0``; worker processes restart their augmentation streams, so with
+workers > 0 the same images follow in the same order, augmented with other random draws. A
+second Ctrl-C stops at once and saves nothing (``last.pt`` stays as saved before). Temporary
+files a killed save leaves (``.last.pt.*.tmp.pt``) are removed when the run starts again.
 
 Under ``torchrun --nproc_per_node N`` the same call trains with DistributedDataParallel: each
 process trains on its share of every epoch, validation is split across processes, and only rank
@@ -19,10 +24,13 @@ process trains on its share of every epoch, validation is split across processes
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
 import shutil
+import signal
+import threading
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -34,12 +42,12 @@ from torch.utils.data import DataLoader, DistributedSampler, Sampler
 
 from synthloc.cli import progress
 from synthloc.config import to_dict
-from synthloc.fileio import atomic_path, check_outputs_apart, write_yaml_atomic
+from synthloc.fileio import atomic_path, check_outputs_apart, remove_temporaries, write_yaml_atomic
 
 from . import distributed
 from .checkpoint import category_names, load_checkpoint, save_checkpoint, spec_of
 from .config import DetectConfig
-from .data import CocoDetection, category_ids_by_name, collate, load_coco_images
+from .data import CocoDetection, category_ids_by_name, collate, load_coco_images, worker_errors
 from .engine import RunningMean, make_optimizer, make_scheduler, resolve_device, train_steps
 from .evaluate import evaluate_predictor
 from .history import flatten_metrics, write_history
@@ -186,6 +194,7 @@ class _Run:
         self.history: list[dict] = []
         self.best = {"value": None, "epoch": None, "stale": 0}
         self.resumed_rng = None
+        self.resumed_running = None
         if ckpt is not None:
             self.optimizer.load_state_dict(ckpt["optimizer"])
             self.scheduler.load_state_dict(ckpt["scheduler"])
@@ -194,6 +203,7 @@ class _Run:
             self.history = list(ckpt.get("history", []))
             self.best = dict(ckpt.get("best", self.best))
             self.resumed_rng = ckpt.get("rng") if world.size == 1 else None
+            self.resumed_running = ckpt.get("running") if self.step_in_epoch else None
             log.info("resuming %s at epoch %d%s", last, self.epoch + 1,
                      f", batch {self.step_in_epoch + 1}" if self.step_in_epoch else "")
         log.info("training %s/%s on %d images (%d without objects) of %s, %d categories, on %s%s",
@@ -205,6 +215,8 @@ class _Run:
         cfg, world = self.cfg, self.world
         if world.is_main:
             self.out.mkdir(parents=True, exist_ok=True)
+            for path in remove_temporaries(self.out):  # what a kill -9 in a save left, e.g. .last.pt.*.tmp.pt
+                log.info("removed %s, left by an earlier start of this run", path)
             write_yaml_atomic(self.out / "config.yaml", to_dict(cfg))
         if self.epoch >= cfg.train.epochs:
             log.info("%s already has %d of %d epochs: raise --epochs to train on", self.out, self.epoch,
@@ -252,31 +264,51 @@ class _Run:
                             sampler=_Skip(sampler, skip * cfg.data.batch_size), num_workers=cfg.data.workers,
                             collate_fn=collate, pin_memory=self.device.type == "cuda",
                             generator=torch.Generator().manual_seed(seed))
-        bar = progress(loader, quiet=self.quiet or not world.is_main, total=len(loader),
+        bar = progress(worker_errors(loader), quiet=self.quiet or not world.is_main, total=len(loader),
                        desc=f"epoch {epoch + 1}/{cfg.train.epochs}", unit="batch")
-        running = RunningMean()
+        running, earlier_s = RunningMean(), 0.0
+        if skip and self.resumed_running is not None:  # the interrupted part of this epoch
+            running.sums, running.count = dict(self.resumed_running["sums"]), int(self.resumed_running["count"])
+            earlier_s = float(self.resumed_running["time_s"])
+        self.resumed_running = None
         self.ddp.train()
         started = time.perf_counter()
-        try:
-            for losses in train_steps(self.ddp, self.optimizer, self.scheduler, self.scaler, bar, self.device,
-                                      amp=self.use_amp, grad_clip_norm=cfg.optim.grad_clip_norm):
-                self.step_in_epoch += 1
-                running.add(losses)
-                bar.set_postfix(running.short(), refresh=False)
-        except KeyboardInterrupt:
-            if world.is_main and self.step_in_epoch > 0:
-                self._save(self.out / "last.pt")
-                log.warning("interrupted in epoch %d after %d of %d batches: saved %s; continue with --resume",
-                            epoch + 1, self.step_in_epoch, self.steps_per_epoch, self.out / "last.pt")
-            raise
-        finally:
-            bar.close()
-        elapsed = time.perf_counter() - started
+        with _deferred_interrupt(world) as ctrl_c:
+            try:
+                for losses in train_steps(self.ddp, self.optimizer, self.scheduler, self.scaler, bar, self.device,
+                                          amp=self.use_amp, grad_clip_norm=cfg.optim.grad_clip_norm):
+                    self.step_in_epoch += 1
+                    running.add(losses)
+                    bar.set_postfix(running.short(), refresh=False)
+                    if ctrl_c.stop_now():  # between batches: the state is exactly that of this batch's end
+                        raise KeyboardInterrupt
+            except BaseException as e:
+                if not isinstance(e, KeyboardInterrupt) and not ctrl_c.requested:
+                    raise  # (a worker killed by the same Ctrl-C fails the loader: still an interrupt)
+                self._interrupted(running, earlier_s + time.perf_counter() - started, ctrl_c.forced)
+                raise KeyboardInterrupt from None
+            finally:
+                bar.close()
+        elapsed = earlier_s + time.perf_counter() - started
         losses = distributed.mean(world, running.means())
         images = running.count * cfg.data.batch_size * world.size
         return {"epoch": epoch + 1, "lr": self.optimizer.param_groups[0]["lr"], "time_s": round(elapsed, 2),
                 "images_per_s": round(images / elapsed, 3) if elapsed > 0 else None,
                 **{k: round(v, 5) for k, v in losses.items()}}
+
+    def _interrupted(self, running: RunningMean, elapsed_s: float, forced: bool) -> None:
+        """Ctrl-C inside an epoch: save the state at the end of the last completed batch."""
+        if not self.world.is_main:
+            return
+        last = self.out / "last.pt"
+        if forced:
+            log.warning("stopped at once in epoch %d, in the middle of batch %d: nothing saved (that batch was half "
+                        "done); --resume continues from %s", self.epoch + 1, self.step_in_epoch + 1,
+                        f"{last} as saved before" if last.exists() else "the start")
+        elif self.step_in_epoch > 0:
+            self._save(last, running={"sums": dict(running.sums), "count": running.count, "time_s": elapsed_s})
+            log.warning("interrupted in epoch %d after %d of %d batches: saved %s; continue with --resume",
+                        self.epoch + 1, self.step_in_epoch, self.steps_per_epoch, last)
 
     def _validate(self) -> dict:
         predictor = Predictor(self.model, self.spec, self.categories, device=self.device,
@@ -305,7 +337,7 @@ class _Run:
             self.best["stale"] += 1
         return improved
 
-    def _save(self, path: Path) -> None:
+    def _save(self, path: Path, running: dict | None = None) -> None:
         save_checkpoint(path, {
             "model_spec": to_dict(self.spec),
             "categories": self.categories,
@@ -320,7 +352,51 @@ class _Run:
             "history": self.history,
             "best": self.best,
             "monitor": self.monitor,
+            "running": running,
         })
+
+
+class _CtrlC:
+    """What Ctrl-C asked of a training epoch (see ``_deferred_interrupt``)."""
+
+    def __init__(self, world: distributed.World) -> None:
+        self.world, self.requested, self.forced = world, False, False
+
+    def stop_now(self) -> bool:
+        """Whether to stop after the batch just done (every process agrees, so none is left
+        waiting for the others in the next batch's gradient exchange)."""
+        if self.world.distributed:
+            return any(distributed.gather_lists(self.world, [self.requested]))
+        return self.requested
+
+
+@contextlib.contextmanager
+def _deferred_interrupt(world: distributed.World) -> Iterator[_CtrlC]:
+    """Turn the first Ctrl-C into a request to stop after the current batch; a second stops at once.
+
+    A Ctrl-C in the middle of a batch would leave its forward pass's BatchNorm statistics (and
+    the RNG draws of the steps so far) in the model without the optimizer step: the checkpoint
+    saved then is not the state after any batch, and resuming repeats the batch on top of it.
+    Stopping between batches makes ``last.pt`` exactly the state after the last batch done.
+    Only the main thread can receive signals; elsewhere Ctrl-C behaves as usual.
+    """
+    ctrl_c = _CtrlC(world)
+    if threading.current_thread() is not threading.main_thread():
+        yield ctrl_c
+        return
+
+    def on_ctrl_c(signum, frame):
+        if ctrl_c.requested:
+            ctrl_c.forced = True
+            raise KeyboardInterrupt
+        ctrl_c.requested = True
+        log.warning("Ctrl-C: stopping after this batch and saving last.pt (Ctrl-C again to stop at once, unsaved)")
+
+    previous = signal.signal(signal.SIGINT, on_ctrl_c)
+    try:
+        yield ctrl_c
+    finally:
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.default_int_handler)
 
 
 def _copy_atomic(source: Path, target: Path) -> None:

@@ -423,12 +423,14 @@ def cmd_eval_disparity(args: argparse.Namespace) -> int:
         raise ValueError(f"--pred {args.pred} is {pred.shape[1]}x{pred.shape[0]} but --gt {args.gt} is "
                          f"{gt.shape[1]}x{gt.shape[0]}: expected one size")
     mask = stereo_io.read_eval_mask(args.mask, gt.shape) if args.mask else None
-    figures = disparity_metrics(pred, gt, mask)
+    calib = None  # every input read before any figure is computed
     if args.calib:
-        from .rectify import rectification
-
         calib = stereo_io.read_calibration(args.calib).for_image_size((gt.shape[1], gt.shape[0]),
                                                                        what=f"--gt {args.gt}")
+    figures = disparity_metrics(pred, gt, mask)
+    if calib is not None:
+        from .rectify import rectification
+
         figures["depth"] = depth_metrics(pred, gt, rectification(calib).geometry, mask)
     print(_disparity_table(figures))
     if args.json:

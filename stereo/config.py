@@ -11,8 +11,7 @@ import os
 from dataclasses import dataclass, field
 from typing import Literal
 
-from synthloc.config import from_dict, to_dict
-from synthloc.fileio import read_yaml
+from synthloc.config import from_dict, read_config_file, to_dict
 
 from .disparity import DisparityConfig, preset
 from .localize import LocalizeConfig
@@ -75,12 +74,7 @@ def load_stereo_config(path: str | os.PathLike | None = None, *, preset_name: st
         FileNotFoundError, ValueError: unreadable file, unknown key (the valid ones are listed),
             bad value; messages name the file.
     """
-    data = {}
-    if path is not None:
-        loaded = read_yaml(path, what="config file")
-        if loaded is not None and not isinstance(loaded, dict):
-            raise ValueError(f"config file {path}: expected a mapping of keys to values at the top level")
-        data = dict(loaded or {})
+    data = read_config_file(path) if path is not None else {}
     where = f"config file {path}" if path is not None else "config"
     try:
         name = preset_name or data.get("preset", DEFAULT_PRESET)

@@ -278,15 +278,23 @@ def localization_outcomes(result_images: Sequence[dict], dataset: dict, iou_thre
         One outcome per evaluated ground-truth object, and the number of unmatched detections.
 
     Raises:
-        ValueError: a results image that the ground truth does not have, or of another size, or
-            a segmentation (of either) that does not decode on its image.
+        ValueError: no results image, one listed twice, one that the ground truth does not have
+            or of another size, or a segmentation (of either) that does not decode on its image.
     """
+    if not result_images:
+        raise ValueError(f"{where} holds no images: nothing to score (expected the results.json of stereo "
+                         "localize on pairs of the ground truth)")
     gt_images = {Path(image["file_name"]).name: image for image in dataset["images"]}
     by_image = coco.annotations_by_image(dataset)
     outcomes: list[ObjectOutcome] = []
     false_positives = 0
-    for record in result_images:
+    seen: dict[str, int] = {}
+    for k, record in enumerate(result_images):
         name = Path(record["file_name"]).name
+        if name in seen:  # its objects would be counted twice
+            raise ValueError(f"{where}: image {name!r} is listed twice (images {seen[name]} and {k}): expected one "
+                             "record per image")
+        seen[name] = k
         image = gt_images.get(name)
         if image is None:
             raise ValueError(f"{where}: image {name!r} is not in the ground truth")

@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -50,17 +51,26 @@ def _filestorage_value(node: Any) -> Any:
 
 
 def _read_filestorage(path: Path) -> dict:
+    """The top-level keys of an OpenCV FileStorage file (.xml, or YAML with ``!!opencv-matrix``).
+
+    OpenCV reports a malformed file in three ways: ``isOpened()`` False, ``cv2.error`` (a matrix
+    with fewer values than rows x cols) and, from its Python binding, ``SystemError`` (a file
+    cut short or with unparsable markup); each becomes one ValueError naming the file.
+    """
+    storage = None
     try:
         storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as e:
-        raise ValueError(f"calibration {path} is not a readable OpenCV FileStorage file ({e.err})") from None
-    try:
         if not storage.isOpened():
             raise ValueError(f"calibration {path} is not a readable OpenCV FileStorage file")
         root = storage.root()
         return {key: _filestorage_value(storage.getNode(key)) for key in root.keys()}
+    except (cv2.error, SystemError) as e:
+        detail = " ".join(str(getattr(e, "err", None) or "malformed or truncated markup").split())
+        raise ValueError(f"calibration {path} is not a readable OpenCV FileStorage file ({detail}): "
+                         "expected one written by cv2.FileStorage (e.g. stereoCalibrate's output)") from None
     finally:
-        storage.release()
+        if storage is not None:
+            storage.release()
 
 
 def _unwrap_opencv_json(value: Any) -> Any:
@@ -248,23 +258,14 @@ def pair_size(left_path: Path, right_path: Path) -> tuple[int, int]:
 
 
 # ------------------------------------------------------------------------------- detections
-def _number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _check_box(bbox: Any, where: str) -> None:
-    if not (isinstance(bbox, list) and len(bbox) == 4 and all(_number(v) for v in bbox)
-            and bbox[2] >= 0 and bbox[3] >= 0):
-        raise ValueError(f"{where}: bbox {bbox!r}: expected [x, y, w, h] of finite numbers with w, h >= 0")
-
-
 def read_detections(path: str | os.PathLike) -> list[dict]:
     """Read a ``detect predict`` results list and check every entry's fields.
 
     Each entry needs ``file_name`` (matched by basename), ``bbox`` [x, y, w, h] and
     ``category_id``; ``score`` defaults to 1, ``segmentation`` (RLE or polygons) is optional
     (its pixels are checked against the image in ``detections_from_entries``), ``category`` (a
-    name) is passed through.
+    name) is passed through. The entry checks are ``synthloc.coco.result_problem``'s, the ones
+    ``detect eval --predictions`` makes.
 
     Raises:
         FileNotFoundError, ValueError: naming the file and the entry.
@@ -274,20 +275,13 @@ def read_detections(path: str | os.PathLike) -> list[dict]:
         raise ValueError(f"detections file {path}: expected a JSON list of detections (detect predict's output)")
     for k, entry in enumerate(data):
         where = f"detections file {path}, entry {k}"
-        if not isinstance(entry, dict):
-            raise ValueError(f"{where}: expected an object with file_name, bbox, category_id, score")
+        problem = coco.result_problem(entry, score_required=False)
+        if problem:
+            raise ValueError(f"{where}: {problem}")
         if not isinstance(entry.get("file_name"), str) or not entry["file_name"]:
             raise ValueError(f"{where}: needs a 'file_name' (the left image it belongs to)")
-        _check_box(entry.get("bbox"), where)
-        if not isinstance(entry.get("category_id"), int) or isinstance(entry.get("category_id"), bool):
-            raise ValueError(f"{where}: category_id {entry.get('category_id')!r}: expected an integer")
-        if "score" in entry and not _number(entry["score"]):
-            raise ValueError(f"{where}: score {entry['score']!r}: expected a number")
         if entry.get("category") is not None and not isinstance(entry["category"], str):
             raise ValueError(f"{where}: category {entry['category']!r}: expected a name (a string)")
-        if not isinstance(entry.get("segmentation"), (dict, list, type(None))):
-            raise ValueError(f"{where}: segmentation of type {type(entry['segmentation']).__name__}: expected "
-                             "polygons or RLE")
     return data
 
 
@@ -453,34 +447,35 @@ def read_results(path: str | os.PathLike) -> list[dict]:
             where = f"results file {path}, image {image['file_name']!r}, detection {j}"
             if not isinstance(det, dict):
                 raise ValueError(f"{where}: expected an object with bbox, segmentation, location_3d, ...")
-            _check_box(det.get("bbox"), where)
-            if "score" in det and not _number(det["score"]):
-                raise ValueError(f"{where}: score {det['score']!r}: expected a number")
-            for key in ("location_3d", "base_3d"):
+            problem = coco.result_problem(det, score_required=False)
+            if problem:
+                raise ValueError(f"{where}: {problem}")
+            for key in coco.POINT_FIELDS:
                 value = det.get(key)
-                if value is not None and not (isinstance(value, list) and len(value) == 3 and all(map(_number, value))):
+                if value is not None and not (isinstance(value, list) and len(value) == 3
+                                              and all(map(coco.is_number, value))):
                     raise ValueError(f"{where}: {key} {value!r}: expected [X, Y, Z] in metres or null")
-            if det.get("diameter_m") is not None and not _number(det["diameter_m"]):
+            if det.get("diameter_m") is not None and not coco.is_number(det["diameter_m"]):
                 raise ValueError(f"{where}: diameter_m {det['diameter_m']!r}: expected metres or null")
     return images
 
 
 def read_localization_gt(path: str | os.PathLike) -> dict:
-    """A synthgen ``--stereo`` COCO file, checked for the 3D fields eval-localization needs.
+    """A synthgen ``--stereo`` COCO file, checked for the 3D fields eval-localization needs
+    (``synthloc.coco``'s rules for ``depth_m``, ``location_3d``, ``base_3d``, ``width_m``).
 
     Raises:
-        FileNotFoundError, ValueError: not COCO, or an annotation without a positive ``depth_m``.
+        FileNotFoundError, ValueError: not COCO, an annotation without ``depth_m``, or a 3D
+            field out of range.
     """
     dataset = coco.load_dataset(path)
     for ann in dataset["annotations"]:
-        depth = ann.get("depth_m")
-        if not (_number(depth) and depth > 0):
-            raise ValueError(f"{path}: annotation {ann.get('id')} has depth_m {depth!r}: expected a synthgen --stereo "
+        if "depth_m" not in ann:
+            raise ValueError(f"{path}: annotation {ann.get('id')} has no depth_m: expected a synthgen --stereo "
                              "annotations file (depth_m, location_3d, base_3d per annotation)")
-        for key in ("location_3d", "base_3d"):
-            value = ann.get(key)
-            if value is not None and not (isinstance(value, list) and len(value) == 3 and all(map(_number, value))):
-                raise ValueError(f"{path}: annotation {ann.get('id')}: {key} {value!r}: expected [X, Y, Z] in metres")
+        problem = next(iter(coco.annotation_field_problems(ann)), None)
+        if problem:
+            raise ValueError(f"{path}: annotation {ann.get('id')}: {problem}")
     return dataset
 
 
@@ -507,8 +502,9 @@ def read_disparity(path: str | os.PathLike, scale: float | None = None, what: st
         try:
             loaded = np.load(path, allow_pickle=False)
             data = loaded if suffix == ".npy" else loaded[loaded.files[0]]
-        except (ValueError, OSError, IndexError) as e:
-            raise ValueError(f"{what} {path} is not a readable NumPy array file ({e})") from None
+        except (ValueError, OSError, IndexError, EOFError, zipfile.BadZipFile) as e:
+            detail = " ".join(str(e).split()) or type(e).__name__
+            raise ValueError(f"{what} {path} is not a readable NumPy {suffix} file ({detail})") from None
         if data.ndim != 2 or not np.issubdtype(data.dtype, np.number):
             raise ValueError(f"{what} {path} holds a {data.dtype} array of shape {data.shape}: expected (H, W) numbers")
         data = data.astype(np.float32)

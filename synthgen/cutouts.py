@@ -31,7 +31,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from synthgen.validate import decode_checked, read_dataset_image
+from synthgen.validate import read_dataset_image
 from synthloc import coco, fileio
 
 log = logging.getLogger(__name__)
@@ -341,7 +341,7 @@ def cutouts_from_coco(coco_path: str | os.PathLike, images_dir: str | os.PathLik
         masks = []
         for ann in anns:
             try:
-                mask = decode_checked(ann["segmentation"], image["height"], image["width"])
+                mask = coco.decode_segmentation(ann["segmentation"], image["height"], image["width"])
             except (ValueError, KeyError, TypeError) as e:
                 raise ValueError(f"{coco_path}: annotation {ann.get('id')}: unusable segmentation ({e})") from None
             if np.count_nonzero(mask) >= options.min_area_px:

@@ -24,7 +24,7 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from synthloc.config import to_dict
-from synthloc.fileio import atomic_path, read_json, write_json_atomic, write_yaml_atomic
+from synthloc.fileio import atomic_path, read_json, remove_temporaries, write_json_atomic, write_yaml_atomic
 
 from .config import GenerateConfig
 
@@ -171,13 +171,9 @@ def write_cutouts_record(folder: Path, names: Iterable[str]) -> None:
 
 
 def remove_partial_files(out: Path) -> None:
-    """Delete temporary files a killed run left behind (``atomic_path``'s ``.name.*.tmp*``)."""
+    """Delete temporary files a killed run left behind (``synthloc.fileio.remove_temporaries``)."""
     for folder in (*image_folders(True, True), RECORDS_DIR, STATE_DIR, "."):
-        directory = out / folder
-        if directory.is_dir():
-            for path in directory.glob(".*.tmp*"):
-                with contextlib.suppress(FileNotFoundError):
-                    path.unlink()
+        remove_temporaries(out / folder)
 
 
 # -------------------------------------------------------------------------------- manifest

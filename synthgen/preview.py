@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterable, Mapping, Sequence
 import cv2
 import numpy as np
 
-from synthgen.validate import STEREO_FOLDERS, decode_checked, read_dataset_image, resolve_stereo_path
+from synthgen.validate import STEREO_FOLDERS, read_dataset_image, resolve_stereo_path
 from synthloc import coco, fileio
 from synthloc.draw import colormap_bgr, draw_instances, image_grid
 
@@ -68,7 +68,7 @@ def draw_annotations(image_bgr: np.ndarray, annotations: Sequence[Mapping], cate
     masks, labels = [], []
     for ann in annotations:
         try:
-            mask = decode_checked(ann["segmentation"], h, w)
+            mask = coco.decode_segmentation(ann["segmentation"], h, w)
         except (ValueError, KeyError, TypeError) as e:
             raise ValueError(f"annotation {ann.get('id')} (image {ann.get('image_id')}): cannot draw its "
                              f"segmentation ({e})") from None

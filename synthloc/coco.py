@@ -14,16 +14,17 @@ uses) and ``boxes_xywh`` (COCO). The conversions below are the only ones in the 
 
 from __future__ import annotations
 
-import json
 import math
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path, PurePosixPath, PureWindowsPath
 from typing import Any
 
 import cv2
 import numpy as np
 from pycocotools import mask as mask_utils
+
+from synthloc.fileio import read_json
 
 MASK_FORMATS = ("polygon", "rle")
 
@@ -118,37 +119,99 @@ def decode_segmentation(segmentation: Any, height: int, width: int) -> np.ndarra
 
 
 def segmentation_to_rles(segmentation: Any, height: int, width: int) -> list[dict]:
-    """pycocotools RLE objects (``counts`` as bytes) for a COCO segmentation; see decode."""
+    """pycocotools RLE objects (``counts`` as bytes) for a COCO segmentation; see decode.
+
+    Raises:
+        ValueError: ``segmentation_problem`` finds one (pycocotools itself would decode an RLE
+            whose runs do not cover the image from uninitialised memory, without a word).
+    """
+    problem = segmentation_problem(segmentation, height, width)
+    if problem:
+        raise ValueError(problem)
     if isinstance(segmentation, Mapping):
-        if "counts" not in segmentation or "size" not in segmentation:
-            raise ValueError("RLE segmentation needs 'counts' and 'size'")
-        size = [int(v) for v in segmentation["size"]]
-        if size != [int(height), int(width)]:
-            raise ValueError(f"RLE size {size} does not match the image size [{height}, {width}]")
         counts = segmentation["counts"]
         if isinstance(counts, list):
-            return [mask_utils.frPyObjects(dict(segmentation), height, width)]
-        if isinstance(counts, str):
-            counts = counts.encode("ascii")
-        if not isinstance(counts, bytes):
-            raise ValueError("RLE 'counts' must be a str, bytes or a list of ints")
-        return [{"size": size, "counts": counts}]
-    if isinstance(segmentation, Sequence) and not isinstance(segmentation, (str, bytes)):
-        try:
-            polygons = [np.asarray(p, dtype=np.float64).ravel() for p in segmentation]
-        except (TypeError, ValueError):
-            raise ValueError("polygon segmentation must be lists of numbers [x0, y0, x1, y1, ...]") from None
-        for p in polygons:
-            if len(p) < 6 or len(p) % 2:
-                raise ValueError(f"polygon with {len(p)} coordinates: need an even number >= 6")
-            if not np.isfinite(p).all():
-                raise ValueError("polygon with a NaN or infinite coordinate")
-        # pycocotools walks every upsampled pixel between vertices: a stray 1e9 would take all
-        # memory. Clipping to a band around the image keeps the rasterised pixels unchanged.
-        limit = 2.0 * max(height, width) + 2.0
-        polygons = [np.clip(p, -limit, limit).tolist() for p in polygons]
-        return mask_utils.frPyObjects(polygons, height, width) if polygons else []
-    raise ValueError(f"segmentation of type {type(segmentation).__name__}: expected polygons or RLE")
+            return [mask_utils.frPyObjects({"size": [height, width], "counts": counts}, height, width)]
+        return [{"size": [height, width], "counts": counts.encode("ascii") if isinstance(counts, str) else counts}]
+    # pycocotools walks every upsampled pixel between vertices: a stray 1e9 would take all
+    # memory. Clipping to a band around the image keeps the rasterised pixels unchanged.
+    limit = 2.0 * max(height, width) + 2.0
+    polygons = [np.clip(np.asarray(p, dtype=np.float64), -limit, limit).tolist() for p in segmentation]
+    return mask_utils.frPyObjects(polygons, height, width) if polygons else []
+
+
+def rle_run_lengths(counts: str | bytes) -> np.ndarray:
+    """Run lengths of a compressed COCO RLE string (pycocotools' ``rleFrString``).
+
+    pycocotools decodes a corrupt string into garbage without complaint, so the checks read the
+    runs themselves. Each run is a little-endian group of 5-bit chunks (``char - 48``, bit 0x20:
+    another chunk follows, bit 0x10 of the last: negative); runs from the fourth on are stored
+    as the difference to the run two before. Short strings (most masks) are read in a plain
+    loop, long ones vectorised: each is the faster there.
+
+    Returns:
+        (N,) int64 run lengths, alternately background and object, starting with background.
+
+    Raises:
+        ValueError: a character outside the RLE alphabet, a truncated or overlong run, or a
+            negative run.
+    """
+    if isinstance(counts, str):
+        if not counts.isascii():
+            raise ValueError("RLE counts hold a non-ASCII character, outside the RLE alphabet '0'..'o'")
+        counts = counts.encode("ascii")
+    data = bytes(counts)
+    runs = _runs_loop(data) if len(data) < 1024 else _runs_vectorised(data)
+    bad = np.flatnonzero(runs < 0)
+    if bad.size:
+        raise ValueError(f"RLE run {bad[0]} is negative ({runs[bad[0]]})")
+    return runs
+
+
+def _runs_loop(data: bytes) -> np.ndarray:
+    runs: list[int] = []
+    value = shift = 0
+    for byte in data:
+        chunk = byte - 48
+        if not 0 <= chunk < 64:
+            raise ValueError(f"RLE counts hold {chr(byte)!r}, outside the RLE alphabet '0'..'o'")
+        value |= (chunk & 0x1F) << shift
+        shift += 5
+        if chunk & 0x20:
+            if shift >= 60:
+                raise ValueError("RLE counts hold a run of more than 12 characters")
+            continue
+        if chunk & 0x10:
+            value -= 1 << shift
+        if len(runs) > 2:
+            value += runs[-2]
+        runs.append(value)
+        value = shift = 0
+    if shift:
+        raise ValueError("truncated RLE counts")
+    return np.asarray(runs, dtype=np.int64)
+
+
+def _runs_vectorised(data: bytes) -> np.ndarray:
+    chunks = np.frombuffer(data, dtype=np.uint8).astype(np.int64) - 48
+    outside = np.flatnonzero((chunks < 0) | (chunks >= 64))
+    if outside.size:
+        raise ValueError(f"RLE counts hold {chr(data[outside[0]])!r}, outside the RLE alphabet '0'..'o'")
+    more = (chunks & 0x20) != 0
+    if more[-1]:
+        raise ValueError("truncated RLE counts")
+    ends = np.flatnonzero(~more)
+    starts = np.concatenate([[0], ends[:-1] + 1])
+    lengths = ends - starts + 1
+    if lengths.max() > 12:  # 60 bits: far beyond any image, and what int64 shifts can hold
+        raise ValueError("RLE counts hold a run of more than 12 characters")
+    position = np.arange(chunks.size) - np.repeat(starts, lengths)
+    values = np.add.reduceat((chunks & 0x1F) << (5 * position), starts)
+    values = np.where((chunks[ends] & 0x10) != 0, values - (np.int64(1) << (5 * lengths)), values)
+    runs = values.copy()
+    runs[3::2] = np.cumsum(values[1::2])[1:]
+    runs[4::2] = np.cumsum(values[2::2])[1:]
+    return runs
 
 
 # ------------------------------------------------------------------------------------ polygons
@@ -330,64 +393,17 @@ def new_dataset(categories: list[dict], info: dict | None = None) -> dict:
 
 
 def load_dataset(path: str | os.PathLike) -> dict:
-    """Read a COCO file and check the structure every consumer relies on.
-
-    Checks: a JSON object with ``images``, ``annotations`` and ``categories`` lists; images
-    with an int ``id``, ``file_name`` (not escaping the images folder), ``width``/``height``;
-    annotations pointing at existing images and categories. Values are checked in depth by
-    ``synthgen validate``.
+    """Read a COCO file and check what every consumer relies on (``dataset_problems``).
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: not JSON, or not a COCO dataset; the message names the file and the problem.
+        ValueError: not JSON, or its first problem (``dataset_problems(exact=False)``); the
+            message names the file and the record.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"COCO file {path} does not exist")
-    try:
-        with open(path, encoding="utf-8") as f:
-            data = json.load(f)
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise ValueError(f"{path} is not valid JSON ({e}): expected a COCO annotations file") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a JSON object with images, annotations, categories")
-    for key in ("images", "annotations", "categories"):
-        if not isinstance(data.get(key), list):
-            raise ValueError(f"{path}: missing or non-list {key!r}: expected a COCO annotations file")
-    image_ids = set()
-    for image in data["images"]:
-        if not isinstance(image, dict) or not isinstance(image.get("id"), int):
-            raise ValueError(f"{path}: image record {str(image)[:80]} needs an integer 'id'")
-        for key in ("width", "height"):
-            if not isinstance(image.get(key), int) or image[key] <= 0:
-                raise ValueError(f"{path}: image {image['id']} needs a positive integer {key!r}")
-        try:
-            check_file_name(image.get("file_name"))
-        except ValueError as e:
-            raise ValueError(f"{path}: {e}") from None
-        image_ids.add(image["id"])
-    category_ids = set()
-    for category in data["categories"]:
-        if not isinstance(category, dict) or not isinstance(category.get("id"), int) \
-                or not isinstance(category.get("name"), str):
-            raise ValueError(f"{path}: category {str(category)[:80]} needs an integer 'id' and a 'name'")
-        category_ids.add(category["id"])
-    for ann in data["annotations"]:
-        if not isinstance(ann, dict):
-            raise ValueError(f"{path}: annotation {str(ann)[:80]} is not an object")
-        bbox = ann.get("bbox")
-        if not (isinstance(bbox, list) and len(bbox) == 4
-                and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                        for v in bbox)):
-            raise ValueError(f"{path}: annotation {ann.get('id')} needs a 'bbox' of 4 finite numbers [x, y, w, h]")
-        area = ann.get("area")
-        if not isinstance(area, (int, float)) or isinstance(area, bool) or not math.isfinite(area):
-            raise ValueError(f"{path}: annotation {ann.get('id')} needs a finite number 'area'")
-        if ann.get("image_id") not in image_ids:
-            raise ValueError(f"{path}: annotation {ann.get('id')} refers to unknown image {ann.get('image_id')}")
-        if ann.get("category_id") not in category_ids:
-            raise ValueError(
-                f"{path}: annotation {ann.get('id')} refers to unknown category {ann.get('category_id')}")
+    data = read_json(path, "COCO file")
+    problem = next(dataset_problems(data, exact=False), None)
+    if problem is not None:
+        raise ValueError(f"{path}: {problem}")
     return data
 
 
@@ -397,3 +413,310 @@ def annotations_by_image(dataset: dict) -> dict[int, list[dict]]:
     for ann in dataset["annotations"]:
         grouped.setdefault(ann["image_id"], []).append(ann)
     return grouped
+
+
+# ---------------------------------------------------------------------------------- checks
+# The one validator of COCO files: ``load_dataset`` stops at its first problem, ``synthgen
+# validate`` lists them all, the results readers (detect eval, stereo localize) check entries
+# with ``result_problem``. Every problem is one line that names its record.
+FRACTION_FIELDS = ("visible_fraction", "occluded_fraction")
+POINT_FIELDS = ("location_3d", "base_3d")
+
+
+def is_int(value: Any) -> bool:
+    """An integer that is not a bool (JSON true is not an id)."""
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def is_number(value: Any) -> bool:
+    """A finite int or float that is not a bool (NaN would pass every range check)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _finite_numbers(values: Sequence) -> bool:
+    """``all(map(is_number, values))``, fast enough for every polygon of a large file (a sum
+    of finite numbers is finite, unless beyond 1e308, where no coordinate is meant anyway)."""
+    return all(isinstance(v, (int, float)) and v is not True and v is not False for v in values) \
+        and math.isfinite(sum(values))
+
+
+def rle_problem(segmentation: Mapping, height: int, width: int) -> str | None:
+    """Why an RLE segmentation (compressed or not) is malformed for an image of height x width, or None."""
+    size = segmentation.get("size")
+    counts = segmentation.get("counts")
+    if not (isinstance(size, Sequence) and len(size) == 2 and all(is_int(v) for v in size)):
+        return f"RLE 'size' {size!r}: expected [height, width]"
+    if list(size) != [height, width]:
+        return f"RLE size {list(size)} does not match the image's [height, width] [{height}, {width}]"
+    if isinstance(counts, list):
+        if not all(is_int(c) and c >= 0 for c in counts):
+            return "uncompressed RLE 'counts' must be non-negative integers"
+        total = sum(counts)
+    elif isinstance(counts, (str, bytes)):
+        try:
+            total = int(rle_run_lengths(counts).sum())
+        except ValueError as e:
+            return f"RLE counts are corrupt: {e}"
+    else:
+        return f"RLE 'counts' of type {type(counts).__name__}: expected a str or a list of ints"
+    if total != height * width:
+        return f"RLE runs cover {total} pixels, the image has {height} x {width} = {height * width}"
+    return None
+
+
+def segmentation_problem(segmentation: Any, height: int, width: int, tolerance_px: float | None = None) -> str | None:
+    """Why a segmentation cannot be rasterised on an image of height x width, or None.
+
+    Polygons need an even number >= 6 of finite coordinates; RLE (``rle_problem``) the image's
+    size and runs that cover it exactly. ``tolerance_px`` given, polygon points must also lie
+    within that many pixels of the image (``synthgen validate``; readers let pycocotools clip).
+    An empty polygon list is no problem here: it is an empty mask.
+    """
+    if isinstance(segmentation, Mapping):
+        return rle_problem(segmentation, height, width)
+    if not isinstance(segmentation, Sequence) or isinstance(segmentation, (str, bytes)):
+        return f"segmentation of type {type(segmentation).__name__}: expected polygons or RLE"
+    for k, polygon in enumerate(segmentation):
+        if not isinstance(polygon, Sequence) or isinstance(polygon, (str, bytes)):
+            return f"polygon {k} is not a list of coordinates"
+        if len(polygon) < 6 or len(polygon) % 2:
+            return f"polygon {k} has {len(polygon)} coordinates: expected an even number >= 6"
+        if not _finite_numbers(polygon):
+            return f"polygon {k} holds a non-numeric or non-finite coordinate"
+        if tolerance_px is not None:
+            xs, ys = np.asarray(polygon[0::2], float), np.asarray(polygon[1::2], float)
+            t = tolerance_px
+            if xs.min() < -t or ys.min() < -t or xs.max() > width + t or ys.max() > height + t:
+                return (f"polygon {k} reaches outside the {width}x{height} image "
+                        f"(x {xs.min():g}..{xs.max():g}, y {ys.min():g}..{ys.max():g})")
+    return None
+
+
+def dataset_problems(dataset: Any, tolerance_px: float = 0.0, exact: bool = True,
+                     image_problems: Callable[[Mapping], Iterable[str]] | None = None) -> Iterator[str]:
+    """Every problem of a parsed COCO dataset, in file order (no file access).
+
+    Always checked (what every reader needs, ``exact=False``): an object with ``images``,
+    ``annotations`` and ``categories`` lists; categories with a unique integer id and a name;
+    images with a unique integer id, a ``file_name`` that stays in the images folder and
+    positive integer width/height; annotations pointing at listed images and categories, a
+    ``bbox`` of 4 finite numbers with width and height >= 0, a finite ``area``, and a
+    segmentation (when one is given) that rasterises on its image (``segmentation_problem``).
+
+    ``exact`` adds this project's conventions (what ``synthgen validate`` checks): ids from 1,
+    unique annotation ids, non-empty unique names and file names, a non-empty segmentation
+    inside the image whose tight box is ``bbox`` and whose pixel count is ``area``, ``iscrowd``
+    0/1, the extra fields' ranges (``visible_fraction``, ``occluded_fraction`` in 0..1,
+    ``truncated`` boolean, stereo ``depth_m``/``width_m`` > 0, ``location_3d``/``base_3d`` in
+    front of the camera with ``depth_m`` their Z).
+
+    Args:
+        dataset: the parsed JSON value.
+        tolerance_px: with ``exact``: accepted deviation of bbox coordinates from the mask's
+            tight box and of polygon points outside the image, in pixels; ``area`` may then
+            differ from the pixel count by ``tolerance_px`` x the box perimeter. 0 for
+            synthgen output; about 1 for files whose boxes come from float polygons.
+        exact: check the conventions too.
+        image_problems: further checks of each usable image record (synthgen's stereo names).
+
+    Yields:
+        One line per problem, naming its record (``image 3``, ``annotation 12 (image 3)``).
+    """
+    if not isinstance(dataset, Mapping):
+        yield (f"top level is a JSON {type(dataset).__name__}: expected an object with images, annotations, "
+               "categories")
+        return
+    missing = [f"missing or non-list {key!r}" for key in ("images", "annotations", "categories")
+               if not isinstance(dataset.get(key), list)]
+    if missing:
+        yield from missing
+        return
+
+    categories: set[int] = set()
+    names: set[str] = set()
+    for k, category in enumerate(dataset["categories"]):
+        where, problems = _record("category", k, category, categories, exact)
+        yield from problems
+        if where is None:
+            continue
+        name = category.get("name")
+        if not isinstance(name, str) or (exact and not name):
+            yield f"{where}: name {name!r}: expected a non-empty string"
+        elif exact and name in names:
+            yield f"{where}: duplicate name {name!r}"
+        names.add(name)
+
+    images: dict[int, tuple[int, int]] = {}  # id -> (height, width) of the usable records
+    image_ids: set[int] = set()
+    file_names: dict[str, int] = {}
+    for k, image in enumerate(dataset["images"]):
+        where, problems = _record("image", k, image, image_ids, exact)
+        yield from problems
+        if where is None:
+            continue
+        width, height = image.get("width"), image.get("height")
+        size_ok = is_int(width) and is_int(height) and width > 0 and height > 0
+        if not size_ok:
+            yield f"{where}: width/height {width!r}x{height!r}: expected positive integers"
+        file_name = image.get("file_name")
+        try:
+            check_file_name(file_name)
+            if exact and file_name in file_names:
+                yield f"{where}: file_name {file_name!r} is also used by image {file_names[file_name]}"
+            file_names[file_name] = image.get("id")
+        except ValueError as e:
+            yield f"{where}: {e}"
+        if image_problems is not None:
+            yield from (f"{where}: {p}" for p in image_problems(image))
+        if not problems and size_ok:
+            images[image["id"]] = (height, width)
+
+    annotation_ids: set[int] = set()
+    for k, ann in enumerate(dataset["annotations"]):
+        iid = ann.get("image_id") if isinstance(ann, Mapping) else None
+        where, problems = _record("annotation", k, ann, annotation_ids, exact, f" (image {iid})")
+        yield from problems
+        if where is None:
+            continue
+        if ann.get("category_id") not in categories:
+            yield f"{where}: category_id {ann.get('category_id')!r} is not a listed category"
+        if exact:
+            yield from (f"{where}: {p}" for p in annotation_field_problems(ann))
+        if iid not in images:
+            yield f"{where}: image_id {iid!r} is not a listed image"
+            continue
+        yield from (f"{where}: {p}" for p in _mask_problems(ann, *images[iid], tolerance_px, exact))
+
+
+def _record(kind: str, k: int, record: Any, seen: set[int], exact: bool,
+            suffix: str = "") -> tuple[str | None, list[str]]:
+    """Name the k-th record of a list in messages and check its id (an integer, unseen; >= 1
+    with ``exact``).
+
+    Returns:
+        (its name, e.g. ``"image 3"``, or None when the record is not an object; its problems).
+        A usable id is added to ``seen``.
+    """
+    rid = record.get("id") if isinstance(record, Mapping) else None
+    where = (f"{kind} {rid}" if is_int(rid) else f"{kind} #{k}") + suffix
+    if not isinstance(record, Mapping):
+        return None, [f"{where}: not an object"]
+    if not is_int(rid) or (exact and rid < 1):
+        return where, [f"{where}: id {rid!r}: expected an integer" + (" >= 1" if exact else "")]
+    if rid in seen:
+        return where, [f"{where}: duplicate id"]
+    seen.add(rid)
+    return where, []
+
+
+def annotation_field_problems(ann: Mapping) -> Iterator[str]:
+    """Range problems of the extra annotation fields (SPEC's COCO conventions), when present."""
+    if ann.get("iscrowd", 0) not in (0, 1) or isinstance(ann.get("iscrowd"), bool):
+        yield f"iscrowd {ann.get('iscrowd')!r}: expected 0 or 1"
+    for key in FRACTION_FIELDS:
+        if key in ann and not (is_number(ann[key]) and 0.0 <= ann[key] <= 1.0):
+            yield f"{key} {ann[key]!r}: expected a number in 0..1"
+    if "truncated" in ann and not isinstance(ann["truncated"], bool):
+        yield f"truncated {ann['truncated']!r}: expected true or false"
+    bad = set()
+    for key in ("depth_m", "width_m"):
+        if key in ann and not (is_number(ann[key]) and ann[key] > 0):
+            bad.add(key)
+            yield f"{key} {ann[key]!r}: expected a number of metres > 0"
+    for key in POINT_FIELDS:
+        point = ann.get(key)
+        if key in ann and not (isinstance(point, Sequence) and len(point) == 3 and all(map(is_number, point))
+                               and point[2] > 0):
+            bad.add(key)
+            yield f"{key} {point!r}: expected [X, Y, Z] in metres with Z > 0 (in front of the camera)"
+    if "depth_m" in ann and "location_3d" in ann and not bad & {"depth_m", "location_3d"}:
+        depth, z = ann["depth_m"], ann["location_3d"][2]
+        if abs(z - depth) > 1e-3 * max(1.0, depth):
+            yield f"depth_m {depth} differs from the Z of location_3d {z}: expected the same depth"
+
+
+def _is_box(bbox: Any) -> bool:
+    return isinstance(bbox, Sequence) and len(bbox) == 4 and all(is_number(v) for v in bbox)
+
+
+def _box_problem(bbox: Any) -> str | None:
+    if not _is_box(bbox):
+        return f"bbox {bbox!r}: expected [x, y, w, h] of finite numbers"
+    if bbox[2] < 0 or bbox[3] < 0:
+        return f"bbox {list(bbox)} has a negative width or height: expected [x, y, w, h] with w, h >= 0"
+    return None
+
+
+def _mask_problems(ann: Mapping, height: int, width: int, tolerance_px: float, exact: bool) -> Iterator[str]:
+    """Segmentation, bbox and area of one annotation against its image's size."""
+    segmentation = ann.get("segmentation")
+    area = ann.get("area")
+    if not exact:
+        box_problem = _box_problem(ann.get("bbox"))
+        if box_problem:
+            yield box_problem
+        if not is_number(area):
+            yield f"area {area!r}: expected a finite number"
+        if segmentation not in (None, [], {}):
+            problem = segmentation_problem(segmentation, height, width)
+            if problem:
+                yield f"unusable segmentation: {problem}"
+        return
+    if segmentation is None:
+        yield "no segmentation"
+        return
+    if isinstance(segmentation, list) and not segmentation:
+        yield "empty segmentation (no polygon)"
+        return
+    problem = segmentation_problem(segmentation, height, width, tolerance_px)
+    if problem:
+        yield problem
+        return
+    mask = decode_segmentation(segmentation, height, width)
+    pixels = int(np.count_nonzero(mask))
+    if pixels == 0:
+        yield "segmentation covers no pixel"
+        return
+    tight = mask_bbox_xywh(mask)
+    bbox = ann.get("bbox")
+    t = tolerance_px
+    if not _is_box(bbox):
+        yield f"bbox {bbox!r}: expected [x, y, w, h] of finite numbers"
+    else:
+        x, y, w, h = (float(v) for v in bbox)
+        if w <= 0 or h <= 0:
+            yield f"bbox {list(bbox)} has a non-positive width or height"
+        elif x < -t or y < -t or x + w > width + t or y + h > height + t:
+            yield f"bbox {list(bbox)} reaches outside the {width}x{height} image"
+        if max(abs(a - b) for a, b in zip((x, y, x + w, y + h), (tight[0], tight[1], tight[0] + tight[2],
+                                                                  tight[1] + tight[3]))) > t:
+            yield f"bbox {list(bbox)} is not the mask's tight box {tight}"
+    allowed = t * 2 * (tight[2] + tight[3])
+    if not is_number(area):
+        yield f"area {area!r}: expected a number"
+    elif abs(float(area) - pixels) > allowed:
+        yield f"area {area} differs from the mask's {pixels} pixels"
+
+
+def result_problem(entry: Any, score_required: bool = True) -> str | None:
+    """Why one entry of a COCO results list (``detect predict``'s output) is malformed, or None.
+
+    Checked: an object with a ``bbox`` [x, y, w, h] of finite numbers (w, h >= 0), an integer
+    ``category_id`` (and ``image_id``, when there is one), a finite ``score`` (optional unless ``score_required``), and a
+    ``segmentation`` that is absent, null, polygons or RLE (its pixels are checked when it is
+    decoded on its image: ``segmentation_to_rles``).
+    """
+    if not isinstance(entry, Mapping):
+        return "expected an object with bbox, category_id, score"
+    problem = _box_problem(entry.get("bbox"))
+    if problem:
+        return problem
+    if not is_int(entry.get("category_id")):
+        return f"category_id {entry.get('category_id')!r}: expected an integer"
+    if "image_id" in entry and not is_int(entry["image_id"]):
+        return f"image_id {entry['image_id']!r}: expected an integer"
+    if ("score" in entry or score_required) and not is_number(entry.get("score")):
+        return f"score {entry.get('score')!r}: expected a finite number"
+    if not isinstance(entry.get("segmentation"), (Mapping, list, type(None))):
+        return f"segmentation of type {type(entry['segmentation']).__name__}: expected polygons or RLE"
+    return None

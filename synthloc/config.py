@@ -11,10 +11,12 @@ which is what gets saved next to every output.
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import types
 import typing
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any, TypeVar
 
 from .fileio import read_yaml
@@ -86,6 +88,8 @@ def _convert(tp: Any, value: Any, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f"{where}: expected a number, got {value!r}")
+        if math.isnan(value):  # NaN passes every range check (all comparisons are False)
+            raise ValueError(f"{where}: expected a number, got NaN")
         return float(value)
     if tp is str:
         if not isinstance(value, str):
@@ -114,6 +118,23 @@ def set_dotted(data: dict, dotted_key: str, value: Any) -> None:
     node[last] = value
 
 
+def read_config_file(path: str | os.PathLike) -> dict:
+    """The mapping of a YAML config file (``yaml.safe_load``); one of comments only is ``{}``.
+
+    Raises:
+        FileNotFoundError: no such file.
+        ValueError: an empty file (most likely not the one meant), invalid YAML, or a top level
+            that is not a mapping (the message names the file).
+    """
+    if Path(path).is_file() and not Path(path).read_bytes().strip():
+        raise ValueError(f"config file {path} is empty: expected a mapping of keys to values (a file of "
+                         "comments only means all defaults), or no --config")
+    loaded = read_yaml(path, what="config file")
+    if loaded is not None and not isinstance(loaded, dict):
+        raise ValueError(f"config file {path}: expected a mapping of keys to values at the top level")
+    return dict(loaded or {})
+
+
 def load_config(cls: type[T], path: str | os.PathLike | None = None,
                 overrides: Mapping[str, Any] | None = None) -> T:
     """Resolve a config: dataclass defaults, then the YAML file, then CLI overrides.
@@ -126,12 +147,7 @@ def load_config(cls: type[T], path: str | os.PathLike | None = None,
     Raises:
         FileNotFoundError, ValueError: unreadable file, unknown key, bad value (naming the file).
     """
-    data: dict = {}
-    if path is not None:
-        loaded = read_yaml(path, what="config file")
-        if loaded is not None and not isinstance(loaded, dict):
-            raise ValueError(f"config file {path}: expected a mapping of keys to values at the top level")
-        data = loaded or {}
+    data = read_config_file(path) if path is not None else {}
     for key, value in (overrides or {}).items():
         if value is not None:
             set_dotted(data, key, value)

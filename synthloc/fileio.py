@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Iterable, Iterator
@@ -41,17 +42,22 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     target is either the old file or the complete new one, never a partial one.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    except OSError as e:  # a read-only or missing folder: name the user's file, not the temporary
+        raise _cannot_write(e, path) from None
     os.close(fd)
     tmp_path = Path(tmp)
     os.chmod(tmp_path, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual permissions
     try:
         yield tmp_path
         os.replace(tmp_path, path)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
+        if isinstance(e, OSError) and e.filename in (str(tmp_path), tmp_path):
+            raise _cannot_write(e, path) from None  # disk full while writing, say
         raise
 
 
@@ -67,10 +73,16 @@ def atomic_dir(path: str | os.PathLike, into_existing: bool = False) -> Iterator
     """
     path = Path(path)
     created = [parent for parent in path.parents if not parent.exists()]  # deepest first
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise _cannot_write(e, path) from None
     tmp = None
     try:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+        try:
+            tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+        except OSError as e:
+            raise _cannot_write(e, path) from None
         os.chmod(tmp, 0o777 & ~_UMASK)  # mkdtemp makes 0700
         yield tmp
         if path.is_dir() and into_existing:
@@ -98,6 +110,40 @@ def _remove_empty(folders: list[Path]) -> None:
             folder.rmdir()
         except OSError:
             return
+
+
+# ``atomic_path``/``atomic_dir`` temporaries: ".<target name>.<8 random characters>.tmp[<suffix>]"
+# (and ".old" folders): hidden, named for their target, and recognisable after a kill -9.
+_TEMPORARY = re.compile(r"^\..+\.[a-z0-9_]{8}\.(?:tmp(?:\.[^.]*)?|old)$")
+
+
+def remove_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Remove the temporaries a killed writer left in ``folder`` (not in its subfolders).
+
+    Only for a folder whose writer is known to be gone: the next start of the same run
+    (``generate --resume``, ``detect train`` in its run folder).
+
+    Returns:
+        What was removed.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    removed = []
+    for path in sorted(folder.iterdir()):
+        if _TEMPORARY.match(path.name):
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path, ignore_errors=True)
+            else:
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+            removed.append(path)
+    return removed
+
+
+def _cannot_write(error: OSError, path: Path) -> OSError:
+    """The error of a temporary file, told about the file the user asked for."""
+    return type(error)(error.errno, f"cannot write {path}: {error.strerror or error}")
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
@@ -212,6 +258,9 @@ def read_json(path: str | os.PathLike, what: str = "JSON file") -> Any:
             return json.load(f)
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise ValueError(f"{what} {path} is not valid JSON ({e})") from None
+    except RecursionError:  # json's decoder recurses once per nesting level
+        raise ValueError(f"{what} {path} is nested too deeply to read (thousands of [ or {{): expected a "
+                         "plain JSON file") from None
 
 
 def read_yaml(path: str | os.PathLike, what: str = "YAML file") -> Any:

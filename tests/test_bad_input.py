@@ -19,7 +19,9 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import os
 import re
+import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -252,6 +254,129 @@ class World:
         return folder
 
 
+    # -- copies with one thing broken (issue 12, items 3-7)
+    @functools.cached_property
+    def broken(self) -> Path:
+        """Inputs with one defect each (see ``_broken_files``)."""
+        folder = self.root / "broken"
+        folder.mkdir()
+        _broken_files(self, folder)
+        return folder
+
+    @functools.cached_property
+    def bad_images(self) -> Path:
+        """A folder whose only image is a PNG cut in half."""
+        folder = self.root / "bad_images"
+        folder.mkdir()
+        data = self.image.read_bytes()
+        (folder / "cut.png").write_bytes(data[: len(data) // 2])
+        return folder
+
+    @functools.cached_property
+    def full_mask(self) -> Path:
+        """An evaluation mask of the stereo set's size that keeps every pixel (255)."""
+        path = self.root / "full_mask.png"
+        cv2.imwrite(str(path), np.full(cv2.imread(str(self.left)).shape[:2], 255, np.uint8))
+        return path
+
+    @functools.cached_property
+    def read_only(self) -> Path:
+        folder = self.root / "read_only"
+        folder.mkdir()
+        folder.chmod(0o555)
+        return folder
+
+    @functools.cached_property
+    def mono_config(self) -> Path:
+        return self.mono / "config.yaml"
+
+    @functools.cached_property
+    def model_config(self) -> Path:
+        self.model  # written with the model
+        return self.root / "model.yaml"
+
+    @functools.cached_property
+    def stereo_config(self) -> Path:
+        path = self.root / "stereo_run.yaml"
+        path.write_text(yaml.safe_dump({"preset": "fast"}))
+        return path
+
+
+def _edited_json(source: Path, target: Path, edit) -> None:
+    data = json.loads(source.read_text())
+    edit(data)
+    target.write_text(json.dumps(data))
+
+
+def _broken_files(world: World, folder: Path) -> None:
+    """Files made from good ones with one defect (the rows of ISSUE_CASES name them)."""
+    import torch
+
+    def first_rle(counts):
+        def edit(entries):
+            entries[0]["segmentation"]["counts"] = counts
+        return edit
+
+    for name, counts in (("rle_empty", ""), ("rle_list", []), ("rle_zero", "0")):
+        _edited_json(world.dets, folder / f"{name}.json", first_rle(counts))
+    polygons = json.loads(world.preds.read_text())
+    for entry in polygons:  # detect eval must take polygons as COCO tools do
+        entry["segmentation"] = [[10, 10, 30, 10, 30, 30, 10, 30]]
+    (folder / "polygon_preds.json").write_text(json.dumps(polygons))
+    (folder / "nan_score.json").write_text(world.preds.read_text().replace('"score": ', '"score": NaN, "x": ', 1))
+    _edited_json(world.preds, folder / "rle_preds.json", lambda d: d[0].update(segmentation={"size": [48, 64],
+                                                                                             "counts": "0"}))
+
+    def annotation(edit):
+        def apply(data):
+            edit(data["annotations"][0])
+        return apply
+
+    _edited_json(world.coco, folder / "rle_train.json", annotation(lambda a: a.update(
+        segmentation={"size": [48, 64], "counts": "0"})))
+    _edited_json(world.coco, folder / "negative_box.json", annotation(lambda a: a.update(bbox=[1, 1, -5, 10])))
+    _edited_json(world.coco, folder / "outside_box.json", annotation(lambda a: a.update(bbox=[60, 40, 20, 20])))
+    (folder / "images").mkdir()  # the images beside those files
+    for image in (world.mono / "images").iterdir():
+        shutil.copy(image, folder / "images" / image.name)
+
+    def zero_width(data):  # one image, its first annotation 0 px wide (the other one stays)
+        first = data["images"][0]["id"]
+        data["images"] = data["images"][:1]
+        data["annotations"] = [a for a in data["annotations"] if a["image_id"] == first]
+        data["annotations"][0]["bbox"][2] = 0
+    _edited_json(world.coco, folder / "zero_width.json", zero_width)
+    shutil.copytree(world.mono / "images", folder / "cut_set" / "images")  # one image of the set cut short
+    shutil.copy(world.coco, folder / "cut_set" / "annotations.json")
+    cut = folder / "cut_set" / "images" / json.loads(world.coco.read_text())["images"][1]["file_name"]
+    cut.write_bytes(cut.read_bytes()[:100])
+
+    results = json.loads(world.results.read_text())
+    twice = dict(results, images=results["images"] + results["images"][:1])
+    (folder / "results_twice.json").write_text(json.dumps(twice))
+    (folder / "results_empty.json").write_text(json.dumps(dict(results, images=[])))
+
+    ckpt = torch.load(world.model, map_location="cpu", weights_only=True)
+    torch.save(dict(ckpt, categories="trunk"), folder / "string_categories.pt")
+    torch.save(dict(ckpt, model_spec=["resnet18"]), folder / "list_spec.pt")
+    torch.save(ckpt["model"], folder / "state_dict.pt")  # a bare state dict, no checkpoint
+    (folder / "json.pt").write_text("{}")
+
+    fs = cv2.FileStorage(str(folder / "good.xml"), cv2.FILE_STORAGE_WRITE)
+    fs.write("K1", np.eye(3))
+    fs.release()
+    good = (folder / "good.xml").read_text()
+    (folder / "few_values.xml").write_text(good.replace("1. 0. 0. 0. 1. 0. 0. 0. 1.", "1. 0. 0."))
+    (folder / "cut.xml").write_text(good[: len(good) // 2])
+    (folder / "cut.yml").write_text("%YAML:1.0\n---\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n"
+                                    "   data: [ 1., 0.")
+    (folder / "text.npz").write_text("not a zip\n")
+    (folder / "run").mkdir()  # a finished run with what a kill -9 during a save leaves
+    for name in ("best.pt", "last.pt", "config.yaml"):
+        shutil.copy(world.model.parent / name, folder / "run" / name)
+    (folder / "run" / ".last.pt.k3j9x0_q.tmp.pt").write_bytes(b"half a checkpoint")
+
+
 def _bad_files(world: World, folder: Path) -> None:
     """Empty files of every extension the commands read, and truncated ones of real inputs."""
     for ext in (".json", ".yaml", ".pt", ".png", ".pfm", ".npy", ".npz", ".xml", ".txt", ".jpg"):
@@ -262,6 +387,8 @@ def _bad_files(world: World, folder: Path) -> None:
     (folder / "object.json").write_text("{}\n")
     (folder / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
     (folder / "text.yaml").write_text("just a sentence\n")
+    (folder / "image.yaml").write_bytes(world.image.read_bytes())
+    (folder / "text.pfm").write_text("not a PFM\n")
     (folder / "emptydir").mkdir()
 
 
@@ -288,6 +415,10 @@ class Case:
         words: each must appear in stderr (placeholders filled in).
         unchanged: further paths that must be byte-identical afterwards (every existing file
             or folder in ``argv`` is checked anyway).
+        absent: paths that must not exist afterwards.
+        needs: ``"non-root"``: skipped as root (who may write into read-only folders).
+        partial: the error comes in the middle of the work (a training batch), so new output
+            files may exist; those already there must still be whole.
     """
 
     id: str
@@ -295,11 +426,17 @@ class Case:
     code: int = 2
     words: tuple[str, ...] = ()
     unchanged: tuple[str, ...] = ()
+    absent: tuple[str, ...] = ()
+    needs: str | None = None
+    partial: bool = False
 
 
-def case(id: str, argv: str, code: int = 2, words=(), unchanged=()) -> Case:
-    return Case(id, tuple(argv.split()), code, tuple([words] if isinstance(words, str) else words),
-                tuple([unchanged] if isinstance(unchanged, str) else unchanged))
+def _tuple(value) -> tuple[str, ...]:
+    return (value,) if isinstance(value, str) else tuple(value)
+
+
+def case(id: str, argv: str, code: int = 2, words=(), unchanged=(), absent=(), needs=None, partial=False) -> Case:
+    return Case(id, tuple(argv.split()), code, _tuple(words), _tuple(unchanged), _tuple(absent), needs, partial)
 
 
 SAME = "expected outputs apart from the inputs"
@@ -356,8 +493,183 @@ ISSUE_CASES = [
 ]
 
 
+BROKEN = "{broken}"
+ISSUE_CASES += [
+    # Item 3: RLE whose runs do not cover the image, in every reader.
+    *[case(f"localize-rle-{name}", "stereo localize --calib {calib} --left {stereo}/images --right {stereo}/right "
+           f"--detections {BROKEN}/rle_{name}.json --out {{new:r.json}} --preset fast",
+           words=(f"{BROKEN}/rle_{name}.json, entry 0", "RLE runs cover 0 pixels"))
+      for name in ("empty", "list", "zero")],
+    case("eval-predictions-rle-short", "detect eval --predictions {broken}/rle_preds.json --data {coco}",
+         words=("{broken}/rle_preds.json: entry 0", "RLE runs cover 0 pixels")),
+    case("validate-rle-short", "synthgen validate {broken}/rle_train.json --skip-images",
+         words="{broken}/rle_train.json: 1 problem"),
+    # Item 4: exit 1 that must be 2.
+    case("disparity-filestorage-few-values", "stereo disparity --calib {broken}/few_values.xml --left {left} "
+         "--right {right} --out {new:d.pfm}", words=("calibration {broken}/few_values.xml", "FileStorage")),
+    case("disparity-filestorage-cut-xml", "stereo disparity --calib {broken}/cut.xml --left {left} --right {right} "
+         "--out {new:d.pfm}", words="calibration {broken}/cut.xml is not a readable OpenCV FileStorage file"),
+    case("disparity-filestorage-cut-yml", "stereo disparity --calib {broken}/cut.yml --left {left} --right {right} "
+         "--out {new:d.pfm}", words="calibration {broken}/cut.yml is not a readable OpenCV FileStorage file"),
+    case("eval-disparity-npz-not-zip", "stereo eval-disparity --pred {broken}/text.npz --gt {gt_disp}",
+         words="--pred {broken}/text.npz is not a readable NumPy .npz file"),
+    case("validate-deep-json", "synthgen validate {bad}/deep.json", words="{bad}/deep.json is nested too deeply"),
+    case("localize-deep-json", "stereo localize --calib {calib} --left {left} --right {right} "
+         "--detections {bad}/deep.json --out {new:r.json}", words="{bad}/deep.json is nested too deeply"),
+    case("eval-polygon-predictions", "detect eval --predictions {broken}/polygon_preds.json --data {coco} "
+         "--out {new:m.json}", code=0),
+    # Item 5: a worker's error is the same one line as with --workers 0.
+    case("predict-cut-image-workers", "detect predict --checkpoint {model} --images {bad_images} --out {new:p.json} "
+         "--workers 2", words="image {bad_images}/cut.png cannot be decoded"),
+    case("predict-cut-image-no-workers", "detect predict --checkpoint {model} --images {bad_images} "
+         "--out {new:p.json} --workers 0", words="image {bad_images}/cut.png cannot be decoded"),
+    case("train-cut-image-workers", "detect train --train {broken}/cut_set/annotations.json --out {new:run} "
+         "--config {model_config} --workers 1", words="{broken}/cut_set/images/000001.png cannot be decoded",
+         partial=True),
+    # Item 6: miscounts.
+    case("eval-localization-image-twice", "stereo eval-localization --results {broken}/results_twice.json "
+         "--gt {stereo_coco}", words="is listed twice"),
+    case("eval-localization-no-images", "stereo eval-localization --results {broken}/results_empty.json "
+         "--gt {stereo_coco}", words="holds no images: nothing to score"),
+    # Item 7: training data and values that must be refused or warned about.
+    case("train-negative-box", "detect train --train {broken}/negative_box.json --out {new:run} "
+         "--config {model_config}", words=("{broken}/negative_box.json: annotation", "negative width")),
+    case("train-box-outside-image", "detect train --train {broken}/outside_box.json --out {new:run} "
+         "--config {model_config}", words=("{broken}/outside_box.json: annotation", "reaches outside the 64x48")),
+    case("train-zero-width-box-warns", "detect train --train {broken}/zero_width.json --out {new:run} "
+         "--config {model_config}", code=0, words="annotation(s) with a box under 1 px wide or high are left out"),
+    case("train-broken-rle", "detect train --train {broken}/rle_train.json --out {new:run} --config {model_config}",
+         words=("{broken}/rle_train.json: annotation", "RLE runs cover 0 pixels")),
+    case("train-lr-nan", "detect train --train {coco} --out {new:run} --config {model_config} --lr nan",
+         words=("optim.lr", "NaN")),
+    case("eval-nan-score", "detect eval --predictions {broken}/nan_score.json --data {coco}",
+         words=("{broken}/nan_score.json: entry 0", "score nan")),
+    case("predict-checkpoint-string-categories", "detect predict --checkpoint {broken}/string_categories.pt "
+         "--images {image} --out {new:p.json}", words="checkpoint {broken}/string_categories.pt: categories trunk"),
+    case("export-checkpoint-list-spec", "detect export --checkpoint {broken}/list_spec.pt --format torchscript "
+         "--out {new:m.pt}", words="checkpoint {broken}/list_spec.pt: model_spec"),
+    # Item 9: what a kill -9 during a checkpoint save leaves goes at the next start of the run.
+    case("train-resume-removes-orphan-temp", "detect train --train {coco} --out {broken}/run --resume", code=0,
+         absent="{broken}/run/.last.pt.k3j9x0_q.tmp.pt"),
+    # Item 10: the user's path, not a temporary file's.
+    case("stats-json-in-a-file", "synthgen stats {coco} --json {image}/s.json", words="cannot write {image}/s.json"),
+    case("stats-json-read-only", "synthgen stats {coco} --json {read_only}/s.json", words="cannot write "
+         "{read_only}/s.json", needs="non-root"),
+]
+
+
+# -------------------------------------------------------------------- generated from the commands
+# Each command (a "/name" tells two calls of one apart): a valid call (option -> value; "" keys
+# are positional), the kind of every file-typed input, and its output options. Every input gets
+# each bad file of its kind, every output each of the command's input files.
+BAD_FILES = {
+    "json": {"missing": "{nope}/x.json", "empty": "{bad}/empty.json", "truncated": "{trunc:NAME}",
+             "wrong-type": "{bad}/image.json", "deep": "{bad}/deep.json", "a-list": "{bad}/list.json"},
+    "json-list": {"missing": "{nope}/x.json", "empty": "{bad}/empty.json", "truncated": "{trunc:NAME}",
+                  "wrong-type": "{bad}/image.json", "deep": "{bad}/deep.json", "an-object": "{bad}/object.json"},
+    "config": {"missing": "{nope}/x.yaml", "empty": "{bad}/empty.yaml", "wrong-type": "{bad}/image.yaml",
+               "not-a-mapping": "{bad}/text.yaml"},
+    "calib": {"missing": "{nope}/c.yaml", "empty": "{bad}/empty.yaml", "truncated": "{trunc:NAME}",
+              "wrong-type": "{bad}/image.yaml", "not-a-mapping": "{bad}/text.yaml", "empty-xml": "{bad}/empty.xml"},
+    "checkpoint": {"missing": "{nope}/m.pt", "empty": "{bad}/empty.pt", "truncated": "{trunc:NAME}",
+                   "wrong-type": "{broken}/json.pt", "state-dict": "{broken}/state_dict.pt"},
+    "weights": {"missing": "{nope}/m.pt", "empty": "{bad}/empty.pt", "truncated": "{trunc:NAME}",
+                "wrong-type": "{broken}/json.pt"},
+    "image": {"missing": "{nope}/i.png", "empty": "{bad}/empty.png", "truncated": "{trunc:NAME}",
+              "wrong-type": "{bad}/text.png"},
+    "images": {"missing": "{nope}/images", "empty": "{bad}/emptydir", "truncated": "{bad_images}",
+               "wrong-type": "{bad}/text.png"},
+    "folder": {"missing": "{nope}/dir", "empty": "{bad}/emptydir", "wrong-type": "{coco}"},
+    "disparity": {"missing": "{nope}/d.pfm", "empty": "{bad}/empty.pfm", "truncated": "{trunc:NAME}",
+                  "wrong-type": "{bad}/text.pfm", "empty-npy": "{bad}/empty.npy", "empty-npz": "{bad}/empty.npz",
+                  "not-zip-npz": "{broken}/text.npz"},
+}
+COMMANDS = {
+    "synthgen generate": ({"--foregrounds": "{fg}", "--backgrounds": "{bg}", "--out": "{new:gen}",
+                           "--config": "{mono_config}", "--num-images": "1"},
+                          {"--foregrounds": "folder", "--backgrounds": "images", "--config": "config"}, ()),
+    "synthgen merge": ({"": "{mono}", "--out": "{new:merged}"}, {"": "folder"}, ()),
+    "synthgen validate": ({"": "{coco}"}, {"": "json"}, ()),
+    "synthgen stats": ({"": "{coco}", "--json": "{new:s.json}"}, {"": "json"}, ("--json",)),
+    "synthgen preview": ({"": "{coco}", "--out": "{new:g.png}", "--num": "2"}, {"": "json"}, ("--out",)),
+    "synthgen cutouts": ({"--images": "{photos}", "--masks": "{masks}", "--out": "{new:cut}", "--min-area": "50"},
+                         {"--images": "images", "--masks": "images"}, ()),
+    "synthgen cutouts/coco": ({"--images": "{mono}/images", "--coco": "{coco}", "--out": "{new:cut}",
+                               "--min-area": "5"}, {"--coco": "json"}, ()),
+    "synthgen labelme2coco": ({"--labelme": "{labelme}", "--out": "{new:lm.json}"}, {"--labelme": "folder"}, ()),
+    "detect train": ({"--train": "{coco}", "--out": "{new:run}", "--config": "{model_config}"},
+                     {"--train": "json", "--config": "config"}, ()),
+    "detect train/val": ({"--train": "{coco}", "--val": "{coco}", "--out": "{new:run}", "--config": "{model_config}",
+                          "--weights": "{model}"}, {"--val": "json", "--weights": "weights"}, ()),
+    "detect eval": ({"--checkpoint": "{model}", "--data": "{coco}", "--out": "{new:m.json}", "--workers": "0"},
+                    {"--checkpoint": "checkpoint", "--data": "json"}, ("--out",)),
+    "detect eval/predictions": ({"--predictions": "{preds}", "--data": "{coco}", "--out": "{new:m.json}"},
+                                {"--predictions": "json-list"}, ("--out",)),
+    "detect predict": ({"--checkpoint": "{model}", "--images": "{image}", "--out": "{new:p.json}",
+                        "--data": "{coco}", "--workers": "0"},
+                       {"--checkpoint": "checkpoint", "--images": "image", "--data": "json"}, ("--out",)),
+    "detect predict/folder": ({"--checkpoint": "{model}", "--images": "{mono}/images", "--out": "{new:p.json}",
+                               "--workers": "0"}, {"--images": "images"}, ()),
+    "detect export": ({"--checkpoint": "{model}", "--format": "torchscript", "--out": "{new:m.ts}",
+                       "--image": "{image}"}, {"--checkpoint": "checkpoint", "--image": "image"}, ("--out",)),
+    "stereo calibrate": ({"--left": "{left}", "--right": "{right}", "--board": "9x6", "--square": "0.025",
+                          "--out": "{new:c.yaml}"}, {"--left": "image", "--right": "image"}, ("--out",)),
+    "stereo rectify": ({"--calib": "{calib}", "--left": "{left}", "--right": "{right}", "--out": "{new:rect}"},
+                       {"--calib": "calib", "--left": "image", "--right": "image"}, ()),
+    "stereo disparity": ({"--calib": "{calib}", "--left": "{left}", "--right": "{right}", "--out": "{new:d.pfm}",
+                          "--config": "{stereo_config}", "--colormap": "{new:d.png}"},
+                         {"--calib": "calib", "--left": "image", "--right": "image", "--config": "config"},
+                         ("--out", "--colormap")),
+    "stereo localize": ({"--calib": "{calib}", "--left": "{left}", "--right": "{right}", "--detections": "{dets}",
+                         "--out": "{new:r.json}", "--categories": "{stereo_coco}", "--overlay": "{new:o.png}",
+                         "--ply": "{new:s.ply}", "--preset": "fast"},
+                        {"--calib": "calib", "--left": "image", "--right": "image", "--detections": "json-list",
+                         "--categories": "json"}, ("--out", "--overlay", "--ply")),
+    "stereo localize/checkpoint": ({"--calib": "{calib}", "--left": "{left}", "--right": "{right}",
+                                    "--checkpoint": "{model}", "--out": "{new:r.json}", "--preset": "fast"},
+                                   {"--checkpoint": "checkpoint"}, ()),
+    "stereo eval-disparity": ({"--pred": "{disp}", "--gt": "{gt_disp}", "--mask": "{full_mask}", "--calib": "{calib}",
+                               "--json": "{new:e.json}"},
+                              {"--pred": "disparity", "--gt": "disparity", "--mask": "image", "--calib": "calib"},
+                              ("--json",)),
+    "stereo eval-localization": ({"--results": "{results}", "--gt": "{stereo_coco}", "--json": "{new:l.json}"},
+                                 {"--results": "json", "--gt": "json"}, ("--json",)),
+}
+
+
+def _argv(command: str, options: dict[str, str]) -> str:
+    words = command.split("/")[0].split()  # "detect eval/predictions": detect eval, a second call
+    for option, value in options.items():
+        words += [value] if option == "" else [option, value]
+    return " ".join(words)
+
+
+def generated_cases() -> list[Case]:
+    """Every file-typed argument of every command: each bad file of its kind; every output
+    argument: each file input of its command (it must be refused and the input left whole)."""
+    cases = []
+    for command, (base, inputs, outputs) in COMMANDS.items():
+        slug = command.replace(" ", "-").replace("/", "-")
+        for option, kind in inputs.items():
+            name = base[option].strip("{}")
+            for variant, bad in BAD_FILES[kind].items():
+                if variant == "truncated" and "/" in name:
+                    continue
+                bad = bad.replace("NAME", name)
+                argv = _argv(command, {**base, option: bad})
+                cases.append(case(f"{slug}-{option.strip('-') or 'input'}-{variant}", argv, words=bad))
+        for output in outputs:
+            for option, kind in inputs.items():
+                if kind in ("folder", "images") or base[option].startswith("{new"):
+                    continue
+                argv = _argv(command, {**base, output: base[option]})
+                cases.append(case(f"{slug}-{output.strip('-')}-is-{option.strip('-') or 'input'}", argv,
+                                  words=f"{output} {base[option]}"))
+    return cases
+
+
 def all_cases() -> list[Case]:
-    return ISSUE_CASES
+    return ISSUE_CASES + generated_cases()
 
 
 # -------------------------------------------------------------------------------------- running
@@ -394,8 +706,12 @@ def _digest(path: Path) -> str:
 
 
 def run_case(c: Case, world: World, capsys) -> None:
+    if c.needs == "non-root" and os.geteuid() == 0:
+        pytest.skip("root may write into a read-only folder")
     argv = [fill(a, world, c.id) for a in c.argv]
-    watched = {Path(p) for p in argv if p.startswith("/") and Path(p).exists()}
+    absent = [Path(fill(a, world, c.id)) for a in c.absent]
+    watched = {Path(p) for p in argv if p.startswith("/") and Path(p).exists()
+               and not any(a == Path(p) or Path(p) in a.parents for a in absent)}
     watched |= {Path(fill(p, world, c.id)) for p in c.unchanged}
     fresh = [Path(p) for p in argv if p.startswith(str(world.out)) and not Path(p).exists()]
     before = {p: _digest(p) for p in watched}
@@ -407,9 +723,11 @@ def run_case(c: Case, world: World, capsys) -> None:
         assert fill(word, world, c.id) in err, f"{fill(word, world, c.id)!r} not in stderr: {err}"
     if c.code == 2:
         assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, f"not one line: {err}"
-        assert not [p for p in fresh if p.exists()], f"written although refused: {fresh}"
-    changed = [str(p) for p, digest in before.items() if not p.exists() or _digest(p) != digest]
+        assert c.partial or not [p for p in fresh if p.exists()], f"written although refused: {fresh}"
+    changed = [str(p) for p, digest in before.items() if (p.exists() and _digest(p)) != digest]
     assert not changed, f"changed or removed: {changed}"
+    present = [str(a) for a in absent if a.exists()]
+    assert not present, f"still there: {present}"
 
 
 @pytest.mark.parametrize("c", all_cases(), ids=lambda c: c.id)

@@ -93,6 +93,45 @@ def test_resume_after_ctrl_c_continues_exactly(tiny_coco, tmp_path, make_config,
     assert straight.epochs == resumed.epochs == 2
 
 
+def test_a_real_ctrl_c_in_the_middle_of_a_batch_resumes_exactly(tiny_coco, tmp_path, make_config, monkeypatch):
+    """SIGINT while a batch's forward pass is half done (its BatchNorm statistics already
+    updated): the batch still finishes, last.pt is the state after it, and the resumed run ends
+    with the uninterrupted run's parameters, BatchNorm buffers (num_batches_tracked included),
+    optimizer state and metrics row."""
+    import signal
+
+    from torchvision.models.detection.retinanet import RetinaNetHead
+
+    cfg = make_config(model=FAST, data={"batch_size": 1}, train={"epochs": 1})
+    straight = train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "straight", quiet=True)
+    real, calls = RetinaNetHead.forward, []
+
+    def forward(self, *args, **kwargs):  # runs after the backbone, inside the third batch
+        calls.append(1)
+        if len(calls) == 3:
+            os.kill(os.getpid(), signal.SIGINT)
+        return real(self, *args, **kwargs)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(RetinaNetHead, "forward", forward)
+        with pytest.raises(KeyboardInterrupt):
+            train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "resumed", quiet=True)
+    saved = load_checkpoint(tmp_path / "resumed" / "last.pt")
+    assert (saved["epoch"], saved["step_in_epoch"]) == (0, 3) and saved["running"]["count"] == 3
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    resumed = train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "resumed", resume=True, quiet=True)
+    final = load_checkpoint(tmp_path / "resumed" / "last.pt")
+    reference = load_checkpoint(tmp_path / "straight" / "last.pt")
+    tracked = [k for k in reference["model"] if k.endswith("num_batches_tracked")]
+    assert tracked and all(int(final["model"][k]) == int(reference["model"][k]) for k in tracked)
+    for key in reference["model"]:  # parameters and BatchNorm statistics, bit for bit
+        assert torch.equal(final["model"][key], reference["model"][key]), key
+    _assert_same_state(final["optimizer"], reference["optimizer"])
+    row, expected = resumed.history[0], straight.history[0]
+    assert {k: v for k, v in row.items() if "time" not in k and k != "images_per_s"} == \
+        {k: v for k, v in expected.items() if "time" not in k and k != "images_per_s"}
+
+
 def _assert_same_state(a, b):
     if isinstance(a, torch.Tensor):
         torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)

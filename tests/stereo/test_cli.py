@@ -216,7 +216,7 @@ def test_empty_masks_keep_their_entry_with_nulls(forest_files, tmp_path):
     files = forest_files()
     preds = json.loads(files["preds"].read_text())
     preds.append({"file_name": "pair.png", "category_id": 1, "bbox": [10, 10, 0, 0], "score": 0.3,
-                  "segmentation": {"size": [360, 480], "counts": "PPb4"}})  # an all-zero RLE
+                  "segmentation": {"size": [360, 480], "counts": "PhX5"}})  # an all-zero RLE
     files["preds"].write_text(json.dumps(preds))
     out = tmp_path / "r.json"
     assert main(localize_args(files, **{"--out": out}) + ["--quiet"]) == 0
@@ -265,7 +265,7 @@ def test_nan_or_huge_polygon_coordinates_in_detections(forest_files, tmp_path, c
     preds[1]["segmentation"] = [[100, 100, float("nan"), 100, 120, 150]]  # json writes NaN, json reads it back
     files["preds"].write_text(json.dumps(preds))
     expect_error(capsys, localize_args(files), f"detections file {files['preds']}, entry 1 (pair.png)",
-                 "polygon with a NaN or infinite coordinate")
+                 "polygon 0 holds a non-numeric or non-finite coordinate")
     preds[1]["segmentation"] = [[100, 100, 1e12, 100, 120, 150]]  # clipped to the image, not a crash
     files["preds"].write_text(json.dumps(preds))
     assert main(localize_args(files, **{"--out": tmp_path / "r.json"}) + ["--quiet"]) == 0
@@ -273,7 +273,7 @@ def test_nan_or_huge_polygon_coordinates_in_detections(forest_files, tmp_path, c
     results["images"][0]["detections"][0]["segmentation"] = [[1, 1, float("nan"), 1, 5, 5]]
     (tmp_path / "r.json").write_text(json.dumps(results))
     expect_error(capsys, ["eval-localization", "--results", tmp_path / "r.json", "--gt", files["gt"]],
-                 f"results file {tmp_path / 'r.json'}: image 'pair.png', detection 0: polygon with a NaN")
+                 f"results file {tmp_path / 'r.json'}: image 'pair.png', detection 0: polygon 0 holds a non-numeric")
 
 
 def folder_of_pairs(files, names=("a", "b", "c")):

@@ -120,7 +120,7 @@ def test_unreadable_segmentations_name_the_detection_or_annotation():
                            "segmentation": [[0, 0, 10, 0, 10, 10]]}], "categories": [{"id": 1, "name": "trunk"}]}
     det = {"bbox": [0, 0, 10, 10], "segmentation": [[0, 0, float("nan"), 0, 10, 10]], "score": 1.0}
     results = [{"file_name": "a.png", "width": 40, "height": 40, "detections": [{"bbox": [0, 0, 1e9, 1e9]}, det]}]
-    with pytest.raises(ValueError, match="r.json: image 'a.png', detection 1: polygon with a NaN"):
+    with pytest.raises(ValueError, match="r.json: image 'a.png', detection 1: polygon 0 holds a non-numeric or non-finite coordinate"):
         localization_outcomes(results, gt, where="r.json", gt_where="gt.json")
     results[0]["detections"] = [{"bbox": [0, 0, 1e9, 1e9]}]  # a huge box is clipped, not a crash
     gt["annotations"][0]["segmentation"] = {"size": [20, 20], "counts": "00"}

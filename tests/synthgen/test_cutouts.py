@@ -251,7 +251,7 @@ def test_cli_coco_file(tiny_coco, tmp_path, capsys):
     corrupt.write_text(json.dumps(data))
     assert main(["cutouts", "--images", str(images), "--coco", str(corrupt), "--out", str(out),
                  "--category", "post"]) == 2
-    assert "corrupt.json: annotation 2: unusable segmentation (RLE counts are corrupt" in capsys.readouterr().err
+    assert "corrupt.json: annotation 2 (image 1): unusable segmentation: RLE counts are corrupt" in capsys.readouterr().err
     assert main(["cutouts", "--images", str(images), "--coco", str(tiny_coco), "--out", str(out),
                  "--category", "trunk", "--min-area", "10", "--feather", "0"]) == 0
     assert _cutouts_in(out) == ["img_001_0.png", "img_002_0.png"]

@@ -84,9 +84,9 @@ def test_cli_images_option(tiny_coco, tmp_path):
     ("none", ["--seed", "-1"], r"--seed -1: expected an integer >= 0"),
     ("none", ["--stereo"], r"--stereo: image 'img_001.png' of .* has no right_file_name and disparity_file_name: "
                            r"expected a synthgen generate --stereo dataset"),
-    ("no bbox", [], r"annotation 1 needs a 'bbox' of 4 finite numbers"),
-    ("corrupt rle", [], r"annotations.json: annotation 2 \(image 1\): cannot draw its segmentation \(RLE runs cover "
-                        r"100 pixels, the image has 48 x 64 = 3072\)"),
+    ("no bbox", [], r"annotation 1 \(image 1\): bbox None: expected \[x, y, w, h\] of finite numbers"),
+    ("corrupt rle", [], r"annotations.json: annotation 2 \(image 1\): unusable segmentation: RLE runs cover "
+                        r"100 pixels, the image has 48 x 64 = 3072"),
 ])
 def test_cli_bad_input(tiny_coco, tmp_path, monkeypatch, capsys, breakage, args, message):
     monkeypatch.chdir(tmp_path)

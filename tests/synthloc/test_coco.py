@@ -1,4 +1,5 @@
 import json
+import re
 
 import cv2
 import numpy as np
@@ -56,7 +57,7 @@ def test_rle_format_and_uncompressed_rle_decode():
     assert seg["size"] == [6, 5] and isinstance(seg["counts"], str)
     uncompressed = {"size": [6, 5], "counts": [13, 3, 3, 3, 3, 3, 2]}
     assert np.array_equal(coco.decode_segmentation(uncompressed, 6, 5), mask)
-    with pytest.raises(ValueError, match="does not match the image size"):
+    with pytest.raises(ValueError, match=r"does not match the image's \[height, width\] \[7, 5\]"):
         coco.decode_segmentation(seg, 7, 5)
     with pytest.raises(ValueError, match="expected polygons or RLE"):
         coco.decode_segmentation(3, 6, 5)
@@ -153,15 +154,15 @@ def test_load_dataset_errors(tmp_path):
     good["images"][0]["file_name"] = "x.png"
     good["annotations"] = [{"id": 1, "image_id": 2, "category_id": 1, "bbox": [0, 0, 1, 1], "area": 1}]
     path.write_text(json.dumps(good))
-    with pytest.raises(ValueError, match="unknown image 2"):
+    with pytest.raises(ValueError, match=r"annotation 1 \(image 2\): image_id 2 is not a listed image"):
         coco.load_dataset(path)
     good["annotations"] = [{"id": 7, "image_id": 1, "category_id": 1, "area": 1}]
     path.write_text(json.dumps(good))
-    with pytest.raises(ValueError, match="annotation 7 needs a 'bbox' of 4 finite numbers"):
+    with pytest.raises(ValueError, match=r"annotation 7 \(image 1\): bbox None: expected \[x, y, w, h\] of finite numbers"):
         coco.load_dataset(path)
     good["annotations"] = [{"id": 7, "image_id": 1, "category_id": 1, "bbox": [0, 0, 1, 1]}]
     path.write_text(json.dumps(good))
-    with pytest.raises(ValueError, match="annotation 7 needs a finite number 'area'"):
+    with pytest.raises(ValueError, match=r"annotation 7 \(image 1\): area None: expected a finite number"):
         coco.load_dataset(path)
     good["annotations"] = []
     path.write_text(json.dumps(good))
@@ -169,11 +170,57 @@ def test_load_dataset_errors(tmp_path):
 
 
 def test_polygons_with_nan_or_huge_coordinates_are_refused_or_clipped():
-    with pytest.raises(ValueError, match="NaN or infinite"):
+    with pytest.raises(ValueError, match="non-numeric or non-finite coordinate"):
         coco.decode_segmentation([[float("nan"), 1, 5, 1, 5, 5]], 10, 10)
-    with pytest.raises(ValueError, match="lists of numbers"):
+    with pytest.raises(ValueError, match="non-numeric or non-finite coordinate"):
         coco.decode_segmentation([["a", 1, 5, 1, 5, 5]], 10, 10)
     huge = coco.decode_segmentation([[1e9, 2, 1e9, 6, 2, 6, 2, 2]], 10, 10)
     expected = np.zeros((10, 10), bool)
     expected[2:6, 2:] = True
     assert np.array_equal(huge, expected)
+
+
+def test_rle_whose_runs_do_not_cover_the_image_is_refused_by_the_decoder():
+    # pycocotools would decode these from uninitialised memory (a different mask every run).
+    for counts, words in [("", "RLE runs cover 0 pixels"), ([], "RLE runs cover 0 pixels"),
+                          ("0", "RLE runs cover 0 pixels"), ("0T3", "RLE runs cover 100 pixels"),
+                          ("ab~", "outside the RLE alphabet"), ("P", "truncated RLE counts"),
+                          ("a\u00e9", "non-ASCII")]:
+        with pytest.raises(ValueError, match=re.escape(words)):
+            coco.decode_segmentation({"size": [48, 64], "counts": counts}, 48, 64)
+    with pytest.raises(ValueError, match="RLE 'size' None"):
+        coco.decode_segmentation({"counts": "0"}, 48, 64)
+
+
+def _run_lengths_reference(counts: bytes) -> list[int]:
+    """pycocotools' rleFrString, transcribed (the vectorised reader must agree with it)."""
+    runs, p = [], 0
+    while p < len(counts):
+        x, k, more = 0, 0, True
+        while more:
+            c = counts[p] - 48
+            x |= (c & 0x1F) << (5 * k)
+            more = bool(c & 0x20)
+            p, k = p + 1, k + 1
+            if not more and c & 0x10:
+                x |= -1 << (5 * k)
+        if len(runs) > 2:
+            x += runs[-2]
+        runs.append(x)
+    return runs
+
+
+def test_rle_run_lengths_match_pycocotools_on_random_masks():
+    rng = np.random.default_rng(1)
+    # Short strings are read in a loop, long ones (>= 1024 characters) vectorised: both are covered.
+    for shape, density in [((23, 17), 0.3), ((200, 150), 0.02), ((64, 64), 0.9), ((1, 1), 1.0), ((90, 80), 0.5)]:
+        mask = rng.random(shape) < density
+        counts = coco.encode_rle(mask)["counts"]
+        runs = coco.rle_run_lengths(counts)
+        assert runs.tolist() == _run_lengths_reference(counts.encode())
+        assert runs.sum() == mask.size and runs[1::2].sum() == mask.sum()
+    assert len(coco.encode_rle(np.random.default_rng(2).random((90, 80)) < 0.5)["counts"]) >= 1024
+    for bad, words in [("ab~" * 400, "outside the RLE alphabet"), ("0" * 1023 + "P", "truncated RLE counts"),
+                       ("0" * 1100 + "PPPPPPPPPPPPP0", "more than 12 characters")]:
+        with pytest.raises(ValueError, match=words):
+            coco.rle_run_lengths(bad)

@@ -1,6 +1,7 @@
 """``stereo`` command line: thin argparse layer over the stereo modules.
 
-Commands (SPEC): calibrate, rectify, disparity, localize, eval-disparity, eval-localization.
+Commands (SPEC): calibrate, rectify, disparity, localize, eval-disparity, eval-localization; and
+ground (fit the ground plane), eval-depth (depth-map figures).
 Nothing here imports torch or ``detect``: ``--checkpoint`` is the one path that may, lazily,
 inside ``_checkpoint_source``.
 """
@@ -33,8 +34,11 @@ EXAMPLES = {
                  "--preset accurate --min-depth 1.5 --colormap disp.png",
     "localize": "stereo localize --calib calib.yaml --left data/test/images --right data/test/right "
                 "--checkpoint runs/trunks/best.pt --out results.json --overlay overlays/ --ply clouds/",
+    "ground": "stereo ground --calib calib.yaml --left rig/left --right rig/right --out ground.yaml",
     "eval-disparity": "stereo eval-disparity --pred disp.pfm --gt teddy/groundtruth.png --gt-scale 4 "
                       "--mask teddy/nonocc.png --json figures.json",
+    "eval-depth": "stereo eval-depth --pred depth_maps/ --gt-disparity data/test/disparity --calib "
+                  "data/test/calib.yaml --max-depth 20 --json depth.json",
     "eval-localization": "stereo eval-localization --results results.json --gt data/test/annotations.json "
                          "--json localization.json",
 }
@@ -80,10 +84,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --checkpoint: keep detections scoring at least this (default 0.5)")
     p.add_argument("--device", default="auto", help="with --checkpoint: auto, cpu or cuda (default auto)")
     p.add_argument("--out", required=True, help="results.json to write")
+    p.add_argument("--depth", choices=["stereo", "mono", "ground", "auto"],
+                   help="which depth places a detection: stereo (default), mono (the detections' depth_mono_m, "
+                   "from a depth-head model), ground (where the base meets the ground plane) or auto (stereo, and "
+                   "per detection where stereo finds no depth, the ground plane, else mono)")
+    p.add_argument("--ground", help="the ground plane (ground.yaml from stereo ground, {height_m, pitch_deg}, or "
+                   "synthgen's OUT/config.yaml); without it --depth ground/auto fit one to each pair")
     _matching_options(p)
     p.add_argument("--overlay", help="overlay PNG; a folder (one <image>.png per pair) when --left is a folder")
     p.add_argument("--ply", help="coloured point cloud of the scene (PLY); a folder when --left is a folder")
     p.add_argument("--ply-objects", action="store_true", help="with --ply: also <cloud>_object<k>.ply per detection")
+
+    p = cli.add_command(sub, "ground", "fit the ground plane (camera height, pitch, roll) to stereo pairs",
+                        EXAMPLES["ground"])
+    _pair_options(p)
+    p.add_argument("--out", required=True, help="ground.yaml to write (for stereo localize --ground)")
+    _matching_options(p)
 
     p = cli.add_command(sub, "eval-disparity", "score a disparity map against ground truth", EXAMPLES["eval-disparity"])
     p.add_argument("--pred", required=True, help="predicted disparity (PFM, NPY/NPZ, or PNG with --pred-scale)")
@@ -92,6 +108,28 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pred-scale", type=float, help="PNG prediction: value / scale = pixels")
     p.add_argument("--mask", help="evaluate only where this mask is 255 (e.g. Middlebury nonocc.png)")
     p.add_argument("--calib", help="calibration: adds depth figures (RMSE, MAE, iRMSE, iMAE, AbsRel, delta)")
+    p.add_argument("--json", help="also write the figures as JSON")
+
+    p = cli.add_command(sub, "eval-depth", "score depth maps (a depth head's or stereo's) against ground truth: "
+                        "AbsRel, SqRel, RMSE, RMSE log, log10, delta1-3", EXAMPLES["eval-depth"])
+    pred = p.add_mutually_exclusive_group(required=True)
+    pred.add_argument("--pred", help="predicted depth in metres (PFM, NPY/NPZ, PNG with --pred-scale), or a folder "
+                      "of them paired with the ground truth by file stem (e.g. detect predict --depth-maps)")
+    pred.add_argument("--pred-disparity", help="predicted disparity (stereo disparity's PFM, or a folder), made "
+                      "depth with --calib")
+    truth = p.add_mutually_exclusive_group(required=True)
+    truth.add_argument("--gt", help="ground-truth depth in metres (PFM, NPY/NPZ, PNG with --gt-scale, e.g. KITTI "
+                       "256), or a folder")
+    truth.add_argument("--gt-disparity", help="ground-truth disparity (synthgen --stereo OUT/disparity, a file or "
+                       "the folder), made depth with --calib")
+    p.add_argument("--calib", help="calibration of the disparity inputs (Z = f * B / (d + doffs))")
+    p.add_argument("--pred-scale", type=float, help="PNG prediction: value / scale = metres (or pixels)")
+    p.add_argument("--gt-scale", type=float, help="PNG ground truth: value / scale = metres (or pixels)")
+    p.add_argument("--mask", help="evaluate only where this mask is 255 (a single pair of maps)")
+    p.add_argument("--min-depth", type=float, default=1e-3, help="smallest true depth evaluated, metres "
+                   "(default 0.001)")
+    p.add_argument("--max-depth", type=float, default=80.0, help="largest true depth evaluated, metres (default 80, "
+                   "as on KITTI)")
     p.add_argument("--json", help="also write the figures as JSON")
 
     p = cli.add_command(sub, "eval-localization", "score results.json against synthgen --stereo ground truth",
@@ -161,7 +199,7 @@ def _config(args: argparse.Namespace):
 
     return load_stereo_config(getattr(args, "config", None), preset_name=getattr(args, "preset", None),
                               max_disparity_px=getattr(args, "max_disparity", None),
-                              min_depth_m=getattr(args, "min_depth", None))
+                              min_depth_m=getattr(args, "min_depth", None), depth=getattr(args, "depth", None))
 
 
 def _glob_images(pattern: str, what: str) -> list[Path]:
@@ -274,6 +312,36 @@ def cmd_disparity(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_ground(args: argparse.Namespace) -> int:
+    from .ground import GroundFitConfig, fit_ground_plane, ground_candidates
+    from .pipeline import process_pair
+
+    config = _config(args)
+    calibration = stereo_io.read_calibration(args.calib)
+    pairs = stereo_io.stereo_pairs(args.left, args.right)
+    _check_apart([("--out", Path(args.out))], pairs)
+    _pair_sizes(pairs, calibration, args.quiet)
+    fit = GroundFitConfig()
+    points, rotation = [], None
+    for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="ground", unit="pair"):
+        result = process_pair(*stereo_io.read_pair(left_path, right_path), calibration, config)
+        rect = result.rectification
+        rotation = rect.R1
+        points.append(ground_candidates(result.disparity.measured_px, rect.geometry, fit, result.disparity.confidence,
+                                        config.localize.min_confidence))
+    plane = fit_ground_plane(np.concatenate(points), fit)
+    if plane is None:
+        raise ValueError(f"no level ground plane found in the lower half of {len(pairs)} pair"
+                         f"{'s' if len(pairs) != 1 else ''} of --left {args.left}: expected pairs that show flat "
+                         "ground in front of the camera (within 30 degrees of level)")
+    raw = plane.rotated(np.asarray(rotation).T)  # rectified -> raw left camera frame
+    write_yaml_atomic(args.out, raw.to_dict())
+    print(f"ground plane: camera {raw.height_m:.3f} m above it, pitch {raw.pitch_deg:.2f} deg down, roll "
+          f"{raw.roll_deg:.2f} deg (from {len(pairs)} pair{'s' if len(pairs) != 1 else ''})")
+    print(f"wrote {args.out}")
+    return 0
+
+
 def detection_source(args: argparse.Namespace, left_paths: Sequence[Path],
                      sizes: Sequence[tuple[int, int]] | None = None) -> Callable[[Path, np.ndarray], Detections]:
     """The one place detections come from: a ``--detections`` file or a ``--checkpoint``.
@@ -331,7 +399,8 @@ def _checkpoint_source(checkpoint: str, device: str, score_threshold: float
             boxes_xyxy=found.boxes_xyxy.astype(np.float64), masks=masks,
             has_mask=np.full(n, masks is not None), scores=found.scores.astype(np.float64),
             category_ids=found.labels.astype(np.int64), categories=tuple(found.names),
-            segmentations=tuple(encode_rle(m) for m in masks) if masks is not None else (None,) * n)
+            segmentations=tuple(encode_rle(m) for m in masks) if masks is not None else (None,) * n,
+            depth_mono_m=None if found.depth_mono_m is None else found.depth_mono_m.astype(np.float64))
 
     return on_image
 
@@ -349,13 +418,17 @@ def cmd_localize(args: argparse.Namespace) -> int:
     clouds = [_output_path(args.ply, left.stem, folder, ".ply", "--ply") if args.ply else None for left, _ in pairs]
     _check_apart([("--out", Path(args.out))] + [(option, p) for option, paths in (("--overlay", overlays),
                                                 ("--ply", clouds)) for p in paths if p], pairs)
+    ground = stereo_io.read_ground(args.ground) if args.ground else None
     source = detection_source(args, [left for left, _ in pairs], _pair_sizes(pairs, calibration, args.quiet))
     images, statuses = [], []
     for (left_path, right_path), overlay, cloud in cli.progress(list(zip(pairs, overlays, clouds)), quiet=args.quiet,
                                                                 desc="localize", unit="pair"):
         left, right = stereo_io.read_pair(left_path, right_path)
         detections = source(left_path, left)
-        result = process_pair(left, right, calibration, config, detections)
+        if config.localize.depth == "mono" and len(detections) and detections.depth_mono_m is None:
+            raise ValueError(f"--depth mono: the detections of {left_path.name} have no depth_mono_m: expected a "
+                             "model trained with --depth-head (its detect predict results, or --checkpoint)")
+        result = process_pair(left, right, calibration, config, detections, ground)
         loc = result.localization
         images.append(stereo_io.image_results(left_path.name, left.shape[1], left.shape[0], detections, loc))
         statuses += list(loc.status)
@@ -366,7 +439,8 @@ def cmd_localize(args: argparse.Namespace) -> int:
         if cloud is not None:
             _write_point_clouds(cloud, result, _drawable_masks(detections) if args.ply_objects else None,
                                 config.localize.max_depth_m)
-    stereo_io.write_results(args.out, images, {**to_dict(config), "calibration": str(args.calib)})
+    extra = {"calibration": str(args.calib), **({"ground": str(args.ground)} if args.ground else {})}
+    stereo_io.write_results(args.out, images, {**to_dict(config), **extra})
     ok = statuses.count("ok")
     print(f"{len(statuses)} detections in {len(pairs)} pair{'s' if len(pairs) != 1 else ''}: {ok} with 3D"
           + (f", {len(statuses) - ok} without ({_status_counts(statuses)})" if ok < len(statuses) else ""))
@@ -449,6 +523,85 @@ def _disparity_table(figures: dict) -> str:
     return "\n".join(lines)
 
 
+_MAP_SUFFIXES = (".pfm", ".npy", ".npz", ".png", ".tif", ".tiff")
+
+
+def _map_files(path: str, option: str) -> list[Path]:
+    """A map file, or the map files (PFM, NPY/NPZ, PNG, TIFF) of a folder, sorted."""
+    path = Path(path)
+    if path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in _MAP_SUFFIXES)
+        if not files:
+            raise FileNotFoundError(f"{option} {path} holds no depth or disparity map ({', '.join(_MAP_SUFFIXES)})")
+        return files
+    if not path.is_file():
+        raise FileNotFoundError(f"{option} {path} does not exist")
+    return [path]
+
+
+def cmd_eval_depth(args: argparse.Namespace) -> int:
+    from .evaluate import depth_map_metrics, mean_depth_metrics
+
+    if not 0 <= args.min_depth < args.max_depth:
+        raise ValueError(f"--min-depth {args.min_depth} and --max-depth {args.max_depth}: expected 0 <= min < max")
+    pred_option, pred_path = ("--pred", args.pred) if args.pred else ("--pred-disparity", args.pred_disparity)
+    gt_option, gt_path = ("--gt", args.gt) if args.gt else ("--gt-disparity", args.gt_disparity)
+    disparity_inputs = [o for o in (pred_option, gt_option) if o.endswith("disparity")]
+    if disparity_inputs and not args.calib:
+        raise ValueError(f"{disparity_inputs[0]} needs --calib (the rig that turns disparity into depth)")
+    preds, gts = _map_files(pred_path, pred_option), _map_files(gt_path, gt_option)
+    gt_by_stem = {p.stem: p for p in gts}
+    if len(preds) == 1 and len(gts) == 1 and not Path(pred_path).is_dir():
+        pairs = [(preds[0], gts[0])]
+    else:
+        missing = [p.name for p in preds if p.stem not in gt_by_stem]
+        if missing:
+            raise ValueError(f"{pred_option} {pred_path}: {', '.join(missing[:3])} {'has' if len(missing) == 1 else 'have'}"
+                             f" no ground truth of the same name in {gt_option} {gt_path}: expected maps named like "
+                             "the ground truth's")
+        pairs = [(p, gt_by_stem[p.stem]) for p in preds]
+        if args.mask:
+            raise ValueError(f"--mask {args.mask} applies to one pair of maps, not to folders")
+    calibration = stereo_io.read_calibration(args.calib) if disparity_inputs else None
+
+    def depth_of(path: Path, option: str, scale: float | None) -> np.ndarray:
+        values = stereo_io.read_disparity(path, scale, what=option)
+        if not option.endswith("disparity"):
+            return values
+        from .rectify import rectification
+
+        calib = calibration.for_image_size((values.shape[1], values.shape[0]), what=f"{option} {path}")
+        return rectification(calib).geometry.depth_from_disparity(values)
+
+    per_image = {}
+    for pred_file, gt_file in cli.progress(pairs, quiet=args.quiet, desc="eval-depth", unit="map"):
+        pred = depth_of(pred_file, pred_option, args.pred_scale)
+        gt = depth_of(gt_file, gt_option, args.gt_scale)
+        if pred.shape != gt.shape:
+            raise ValueError(f"{pred_option} {pred_file} is {pred.shape[1]}x{pred.shape[0]} but {gt_option} {gt_file} "
+                             f"is {gt.shape[1]}x{gt.shape[0]}: expected one size")
+        mask = stereo_io.read_eval_mask(args.mask, gt.shape) if args.mask else None
+        per_image[pred_file.stem] = depth_map_metrics(pred, gt, mask, min_depth_m=args.min_depth,
+                                                      max_depth_m=args.max_depth)
+    figures = {**mean_depth_metrics(list(per_image.values())), "min_depth_m": args.min_depth,
+               "max_depth_m": args.max_depth, "per_image": per_image}
+    print(_depth_table(figures))
+    if args.json:
+        write_json_atomic(args.json, figures, indent=2)
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _depth_table(figures: dict) -> str:
+    keys = ("abs_rel", "sq_rel", "rmse_m", "rmse_log", "log10", "delta1", "delta2", "delta3")
+    lines = ["".join(f"{k:>10s}" for k in keys),
+             "".join(f"{_fmt(figures[k]):>10s}" for k in keys),
+             f"{figures['images']} map{'s' if figures['images'] != 1 else ''}, {figures['pixels']} pixels with a "
+             f"true depth in {figures['min_depth_m']:g}..{figures['max_depth_m']:g} m and a prediction "
+             f"(coverage {_fmt(figures['coverage'], True)}); figures are means over the maps"]
+    return "\n".join(lines)
+
+
 def cmd_eval_localization(args: argparse.Namespace) -> int:
     from .evaluate import localization_metrics, localization_outcomes
 
@@ -480,6 +633,19 @@ def _localization_table(figures: dict) -> str:
         lines.append(f"{name + ' m':>10s}{row['objects']:>9d}{row['matched']:>9d}"
                      f"{_fmt(row['median_abs_depth_error_m']):>10s}{_fmt(row['mean_abs_depth_error_m']):>9s}"
                      f"{_fmt(row['median_rel_depth_error'], True):>10s}")
+    rows = [(f"source {name}", row) for name, row in figures["by_source"].items() if row["objects"]]
+    rows += [(name, row) for name, row in figures["by_estimate"].items() if row["matched"]]
+    if rows and [name for name, _ in rows] != ["source stereo"]:
+        lines.append(f"{'depth of':>16s}{'objects':>9s}{'median m':>10s}{'median %':>10s}   median % by distance "
+                     + " ".join(figures["by_distance"]))
+        for name, row in rows:
+            bins = " ".join(_fmt(b["median_rel_depth_error"], True) for b in row["by_distance"].values())
+            lines.append(f"{name:>16s}{row['matched']:>9d}{_fmt(row['median_abs_depth_error_m']):>10s}"
+                         f"{_fmt(row['median_rel_depth_error'], True):>10s}   {bins}")
+    fallback = figures["fallback"]
+    if fallback["stereo_failed"]:
+        lines.append(f"stereo failed on {fallback['stereo_failed']} matched objects: {fallback['recovered']} got a depth "
+                     f"from another source (median error {_fmt(fallback['median_rel_depth_error'], True)})")
     return "\n".join(lines)
 
 
@@ -488,7 +654,9 @@ COMMANDS = {
     "rectify": cmd_rectify,
     "disparity": cmd_disparity,
     "localize": cmd_localize,
+    "ground": cmd_ground,
     "eval-disparity": cmd_eval_disparity,
+    "eval-depth": cmd_eval_depth,
     "eval-localization": cmd_eval_localization,
 }
 

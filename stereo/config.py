@@ -62,7 +62,8 @@ class StereoConfig:
 
 
 def load_stereo_config(path: str | os.PathLike | None = None, *, preset_name: str | None = None,
-                       max_disparity_px: float | None = None, min_depth_m: float | None = None) -> StereoConfig:
+                       max_disparity_px: float | None = None, min_depth_m: float | None = None,
+                       depth: str | None = None) -> StereoConfig:
     """Resolve the configuration from an optional YAML file and command-line values.
 
     Args:
@@ -70,6 +71,7 @@ def load_stereo_config(path: str | os.PathLike | None = None, *, preset_name: st
         preset_name: ``--preset`` (overrides the file's ``preset``).
         max_disparity_px: ``--max-disparity`` (overrides the file's search range).
         min_depth_m: ``--min-depth`` (overrides the file's, and drops its ``max_disparity_px``).
+        depth: ``--depth`` (overrides the file's ``localize.depth``).
 
     Raises:
         FileNotFoundError, ValueError: unreadable file, unknown key (the valid ones are listed),
@@ -94,6 +96,11 @@ def load_stereo_config(path: str | os.PathLike | None = None, *, preset_name: st
             data["max_disparity_px"] = None
         if max_disparity_px is not None:
             data["max_disparity_px"] = max_disparity_px
+        if depth is not None:
+            localize = data.get("localize") or {}
+            if not isinstance(localize, dict):
+                raise ValueError(f"localize: expected a mapping, got {localize!r}")
+            data["localize"] = {**localize, "depth": depth}
         return from_dict(StereoConfig, data, where="config")
     except ValueError as e:
         raise ValueError(f"{where}: {e}" if path is not None else str(e)) from None

@@ -6,9 +6,10 @@ truth disparity itself, i.e. as if "no match" meant disparity 0), and over the `
 ground-truth pixels only. ``density`` is the share of ground-truth pixels with an estimate.
 D1 is KITTI's outlier rate: error > 3 px and > 5 % of the true disparity. Fractions are 0..1.
 
-Depth figures (with a calibration) follow the depth-estimation literature: RMSE and MAE in
-metres, iRMSE and iMAE of inverse depth in 1/km, AbsRel, and delta_k = share of pixels with
-max(Z/Z*, Z*/Z) < 1.25^k, over pixels where both depths are finite.
+Depth figures follow the depth-estimation literature (``depth_map_metrics``): AbsRel, SqRel,
+RMSE, RMSE log, log10 and delta_k = share of pixels with max(Z/Z*, Z*/Z) < 1.25^k, plus MAE
+and iRMSE / iMAE of inverse depth, over pixels where both depths are known; for several images
+each figure is averaged over the images (``mean_depth_metrics``).
 
 Localisation matches detections to ground-truth objects by mask IoU >= 0.5 (greedy, highest
 score first, pycocotools' IoU) and reports depth and 3D errors overall and by distance bins.
@@ -84,39 +85,97 @@ def disparity_metrics(pred_px: np.ndarray, gt_px: np.ndarray, mask: np.ndarray |
     }
 
 
+DEPTH_KEYS = ("abs_rel", "sq_rel", "rmse_m", "rmse_log", "log10", "delta1", "delta2", "delta3", "mae_m",
+              "irmse_per_km", "imae_per_km")
+
+
+def depth_map_metrics(pred_m: np.ndarray, gt_m: np.ndarray, mask: np.ndarray | None = None, *,
+                      min_depth_m: float = 0.0, max_depth_m: float = np.inf) -> dict[str, float | None]:
+    """The monocular-depth figures of a depth map against ground truth (Eigen et al. 2014).
+
+    Over the pixels where both depths are finite and positive, the ground truth lies in
+    ``[min_depth_m, max_depth_m]`` and ``mask`` (if given) is set; with Z the prediction and Z*
+    the truth: AbsRel = mean |Z - Z*| / Z*, SqRel = mean (Z - Z*)^2 / Z*, RMSE (m), RMSE log =
+    sqrt(mean (ln Z - ln Z*)^2), log10 = mean |log10 Z - log10 Z*|, delta_k = share of pixels with
+    max(Z / Z*, Z* / Z) < 1.25^k, plus MAE (m) and iRMSE / iMAE of inverse depth (1/km). A pixel
+    without a prediction is not counted: ``pixels`` says how many were, ``coverage`` which share
+    of the evaluated ground truth that is.
+
+    Args:
+        pred_m, gt_m: (H, W) float depths in metres (NaN, inf or <= 0 = none).
+        mask: optional (H, W) bool region.
+        min_depth_m, max_depth_m: the ground-truth depths evaluated.
+
+    Returns:
+        ``DEPTH_KEYS`` (None when no pixel counts), ``pixels`` and ``coverage``.
+
+    Raises:
+        ValueError: shapes differ.
+    """
+    zp, zg = np.asarray(pred_m, np.float64), np.asarray(gt_m, np.float64)
+    if zp.shape != zg.shape:
+        raise ValueError(f"prediction of shape {zp.shape} and ground truth of shape {zg.shape}: expected one size")
+    with np.errstate(invalid="ignore"):
+        known = np.isfinite(zg) & (zg > 0) & (zg >= min_depth_m) & (zg <= max_depth_m)
+        if mask is not None:
+            if mask.shape != zg.shape:
+                raise ValueError(f"mask of shape {mask.shape}: expected the ground truth's shape {zg.shape}")
+            known &= mask
+        both = known & np.isfinite(zp) & (zp > 0)
+    coverage = float(both.sum() / known.sum()) if known.any() else None
+    if not both.any():
+        return {**{k: None for k in DEPTH_KEYS}, "pixels": 0, "coverage": coverage}
+    zp, zg = zp[both], zg[both]
+    error = zp - zg
+    log_error = np.log(zp) - np.log(zg)
+    inverse_error_per_km = 1000.0 * (1.0 / zp - 1.0 / zg)
+    ratio = np.maximum(zp / zg, zg / zp)
+    return {
+        "abs_rel": float(np.mean(np.abs(error) / zg)),
+        "sq_rel": float(np.mean(error ** 2 / zg)),
+        "rmse_m": float(np.sqrt(np.mean(error ** 2))),
+        "rmse_log": float(np.sqrt(np.mean(log_error ** 2))),
+        "log10": float(np.mean(np.abs(log_error)) / np.log(10.0)),
+        **{f"delta{k}": float(np.mean(ratio < 1.25 ** k)) for k in (1, 2, 3)},
+        "mae_m": float(np.mean(np.abs(error))),
+        "irmse_per_km": float(np.sqrt(np.mean(inverse_error_per_km ** 2))),
+        "imae_per_km": float(np.mean(np.abs(inverse_error_per_km))),
+        "pixels": int(both.sum()),
+        "coverage": coverage,
+    }
+
+
+def mean_depth_metrics(per_image: Sequence[dict]) -> dict[str, float | None]:
+    """Figures of several images: each figure's mean over the images that have it (the
+    convention of the monocular-depth literature), ``pixels`` summed, ``images`` counted."""
+    out: dict[str, float | None] = {}
+    for key in DEPTH_KEYS:
+        values = [m[key] for m in per_image if m.get(key) is not None]
+        out[key] = float(np.mean(values)) if values else None
+    out["pixels"] = int(sum(m["pixels"] for m in per_image))
+    coverages = [m["coverage"] for m in per_image if m.get("coverage") is not None]
+    out["coverage"] = float(np.mean(coverages)) if coverages else None
+    out["images"] = len(per_image)
+    return out
+
+
 def depth_metrics(pred_px: np.ndarray, gt_px: np.ndarray, geometry: StereoGeometry,
                   mask: np.ndarray | None = None) -> dict[str, float | None]:
     """Depth errors of a predicted disparity map against a ground-truth one.
 
+    Both are turned into depth (Z = f * B / (d + doffs)) and scored by ``depth_map_metrics``.
+
     Args:
         pred_px, gt_px: (H, W) float disparities in pixels (NaN/inf = none).
-        geometry: the rectified camera (depth = f * B / (d + doffs)).
+        geometry: the rectified camera.
         mask: optional (H, W) bool region.
 
     Returns:
-        ``rmse_m``, ``mae_m``, ``irmse_per_km``, ``imae_per_km``, ``abs_rel``, ``delta1``..``delta3``
-        and ``pixels`` (the count they were computed over; the figures are None when 0).
+        ``depth_map_metrics``' figures (None when no pixel has both depths).
     """
     z_pred = geometry.depth_from_disparity(np.where(np.isfinite(pred_px), pred_px, np.nan))
     z_gt = geometry.depth_from_disparity(np.where(np.isfinite(gt_px), gt_px, np.nan))
-    both = np.isfinite(z_pred) & np.isfinite(z_gt)
-    if mask is not None:
-        both &= mask
-    keys = ("rmse_m", "mae_m", "irmse_per_km", "imae_per_km", "abs_rel", "delta1", "delta2", "delta3")
-    if not both.any():
-        return {**{k: None for k in keys}, "pixels": 0}
-    zp, zg = z_pred[both], z_gt[both]
-    inverse_error_per_km = 1000.0 * (1.0 / zp - 1.0 / zg)
-    ratio = np.maximum(zp / zg, zg / zp)
-    return {
-        "rmse_m": float(np.sqrt(np.mean((zp - zg) ** 2))),
-        "mae_m": float(np.mean(np.abs(zp - zg))),
-        "irmse_per_km": float(np.sqrt(np.mean(inverse_error_per_km ** 2))),
-        "imae_per_km": float(np.mean(np.abs(inverse_error_per_km))),
-        "abs_rel": float(np.mean(np.abs(zp - zg) / zg)),
-        **{f"delta{k}": float(np.mean(ratio < 1.25 ** k)) for k in (1, 2, 3)},
-        "pixels": int(both.sum()),
-    }
+    return depth_map_metrics(z_pred, z_gt, mask)
 
 
 # ------------------------------------------------------------------------------ localisation
@@ -147,6 +206,10 @@ def match_by_iou(detections: Sequence[dict], scores: Sequence[float], ground_tru
     return matches
 
 
+DEPTH_SOURCES = ("stereo", "mono", "ground")
+ESTIMATES = ("depth_mono_m", "depth_ground_m")  # per-detection depths results.json may carry
+
+
 @dataclass(frozen=True)
 class ObjectOutcome:
     """One ground-truth object after matching (3D values None where absent).
@@ -155,6 +218,10 @@ class ObjectOutcome:
         gt_depth_m: true depth Z. gt_location_3d, gt_base_3d: true points (metres).
         gt_width_m: true width (diameter) or None. matched: an IoU match exists.
         location_3d, base_3d, diameter_m: the matched detection's measurements, or None.
+        depth_source: which estimate gave ``location_3d`` (``DEPTH_SOURCES``; results without
+            the field are stereo's).
+        stereo_status: the stereo measurement's status ("ok", "no_valid_depth", ...), or None.
+        depth_mono_m, depth_ground_m: the detection's monocular and ground-plane depths.
     """
 
     gt_depth_m: float
@@ -165,6 +232,10 @@ class ObjectOutcome:
     location_3d: tuple[float, float, float] | None = None
     base_3d: tuple[float, float, float] | None = None
     diameter_m: float | None = None
+    depth_source: str | None = None
+    stereo_status: str | None = None
+    depth_mono_m: float | None = None
+    depth_ground_m: float | None = None
 
     @property
     def gt_distance_m(self) -> float:
@@ -172,6 +243,11 @@ class ObjectOutcome:
         if self.gt_location_3d is None:
             return self.gt_depth_m
         return float(np.linalg.norm(self.gt_location_3d))
+
+    @property
+    def depth_m(self) -> float | None:
+        """The depth of ``location_3d`` (None without one)."""
+        return None if self.location_3d is None else float(self.location_3d[2])
 
 
 def _median(values: list[float]) -> float | None:
@@ -182,18 +258,27 @@ def _mean(values: list[float]) -> float | None:
     return float(np.mean(values)) if values else None
 
 
-def _depth_figures(outcomes: Sequence[ObjectOutcome]) -> dict:
-    measured = [o for o in outcomes if o.matched and o.location_3d is not None]
-    abs_err = [abs(o.location_3d[2] - o.gt_depth_m) for o in measured]
-    rel_err = [abs(o.location_3d[2] - o.gt_depth_m) / o.gt_depth_m for o in measured]
+def _depth_figures(outcomes: Sequence[ObjectOutcome], depth_of=lambda o: o.depth_m) -> dict:
+    """Depth errors of ``depth_of(outcome)`` (None = no estimate) over the matched objects."""
+    pairs = [(depth_of(o), o.gt_depth_m) for o in outcomes if o.matched]
+    pairs = [(z, g) for z, g in pairs if z is not None]
+    abs_err = [abs(z - g) for z, g in pairs]
+    rel_err = [abs(z - g) / g for z, g in pairs]
     return {
         "objects": len(outcomes),
-        "matched": len(measured),
-        "missed": len(outcomes) - len(measured),
+        "matched": len(pairs),
+        "missed": len(outcomes) - len(pairs),
         "median_abs_depth_error_m": _median(abs_err),
         "mean_abs_depth_error_m": _mean(abs_err),
         "median_rel_depth_error": _median(rel_err),
     }
+
+
+def _binned(outcomes: Sequence[ObjectOutcome], depth_of=lambda o: o.depth_m) -> dict:
+    """``_depth_figures`` overall and ``by_distance`` (bins of true distance)."""
+    return {**_depth_figures(outcomes, depth_of),
+            "by_distance": {name: _depth_figures([o for o in outcomes if lo <= o.gt_distance_m < hi], depth_of)
+                            for name, lo, hi in DISTANCE_BINS_M}}
 
 
 def _rmse(pairs: list[tuple[Sequence[float], Sequence[float]]]) -> float | None:
@@ -212,12 +297,20 @@ def localization_metrics(outcomes: Sequence[ObjectOutcome], false_positives: int
 
     Returns:
         ``matched``, ``missed``, ``without_depth`` (matched by IoU, no 3D), ``false_positives``,
-        the depth errors, ``rmse_location_3d_m``, ``rmse_base_3d_m``, the diameter errors and
-        ``by_distance`` (the depth figures per bin of true distance, ``gt_distance_m``).
+        the depth errors, ``rmse_location_3d_m``, ``rmse_base_3d_m``, the diameter errors,
+        ``by_distance`` (the depth figures per bin of true distance, ``gt_distance_m``),
+        ``by_source`` (the depth figures, overall and by distance, of the objects whose
+        ``location_3d`` came from each source of ``DEPTH_SOURCES``; ``objects`` counts the matched
+        objects of that source), ``by_estimate`` (the same figures of the detections' own
+        ``depth_mono_m`` and ``depth_ground_m``, whichever source was chosen) and ``fallback``:
+        of the matched objects whose stereo measurement failed, how many got a depth from another
+        source (``recovered``, ``recovered_fraction``) and its median relative error.
     """
     figures = _depth_figures(outcomes)
     measured = [o for o in outcomes if o.matched and o.location_3d is not None]
     diam = [(o.diameter_m, o.gt_width_m) for o in measured if o.diameter_m is not None and o.gt_width_m]
+    stereo_failed = [o for o in outcomes if o.matched and o.stereo_status not in (None, "ok")]
+    recovered = [o for o in stereo_failed if o.location_3d is not None and o.depth_source not in (None, "stereo")]
     figures.update({
         "without_depth": sum(1 for o in outcomes if o.matched and o.location_3d is None),
         "false_positives": int(false_positives),
@@ -227,8 +320,14 @@ def localization_metrics(outcomes: Sequence[ObjectOutcome], false_positives: int
                                  if o.base_3d is not None and o.gt_base_3d is not None]),
         "median_abs_diameter_error_m": _median([abs(p - g) for p, g in diam]),
         "median_rel_diameter_error": _median([abs(p - g) / g for p, g in diam]),
-        "by_distance": {name: _depth_figures([o for o in outcomes if lo <= o.gt_distance_m < hi])
-                        for name, lo, hi in DISTANCE_BINS_M},
+        "by_distance": _binned(outcomes)["by_distance"],
+        "by_source": {source: _binned([o for o in measured if (o.depth_source or "stereo") == source])
+                      for source in DEPTH_SOURCES},
+        "by_estimate": {key: _binned([o for o in outcomes if o.matched], lambda o, k=key: getattr(o, k))
+                        for key in ESTIMATES},
+        "fallback": {"stereo_failed": len(stereo_failed), "recovered": len(recovered),
+                     "recovered_fraction": len(recovered) / len(stereo_failed) if stereo_failed else None,
+                     "median_rel_depth_error": _depth_figures(recovered)["median_rel_depth_error"]},
     })
     return figures
 
@@ -306,5 +405,7 @@ def localization_outcomes(result_images: Sequence[dict], dataset: dict, iou_thre
             outcomes.append(ObjectOutcome(
                 gt_depth_m=float(ann["depth_m"]), gt_location_3d=ann.get("location_3d"),
                 gt_base_3d=ann.get("base_3d"), gt_width_m=ann.get("width_m"), matched=g in matched,
-                location_3d=det.get("location_3d"), base_3d=det.get("base_3d"), diameter_m=det.get("diameter_m")))
+                location_3d=det.get("location_3d"), base_3d=det.get("base_3d"), diameter_m=det.get("diameter_m"),
+                depth_source=det.get("depth_source"), stereo_status=det.get("stereo_status", det.get("status")),
+                depth_mono_m=det.get("depth_mono_m"), depth_ground_m=det.get("depth_ground_m")))
     return outcomes, false_positives

@@ -22,7 +22,8 @@ from synthloc.fileio import (image_size, images_from, read_image, read_json, rea
 
 from . import calib as calib_parsers
 from .calib import StereoCalibration
-from .localize import Localization
+from .ground import GroundPlane
+from .localize import DEPTH_SOURCES, Localization
 from .pipeline import Detections
 from .ply import encode_ply
 
@@ -258,13 +259,19 @@ def _check_box(bbox: Any, where: str) -> None:
         raise ValueError(f"{where}: bbox {bbox!r}: expected [x, y, w, h] of finite numbers with w, h >= 0")
 
 
+def _check_depth(entry: dict, key: str, where: str) -> None:
+    value = entry.get(key)
+    if value is not None and not (_number(value) and value > 0):
+        raise ValueError(f"{where}: {key} {value!r}: expected a depth in metres (> 0) or null")
+
+
 def read_detections(path: str | os.PathLike) -> list[dict]:
     """Read a ``detect predict`` results list and check every entry's fields.
 
     Each entry needs ``file_name`` (matched by basename), ``bbox`` [x, y, w, h] and
     ``category_id``; ``score`` defaults to 1, ``segmentation`` (RLE or polygons) is optional
     (its pixels are checked against the image in ``detections_from_entries``), ``category`` (a
-    name) is passed through.
+    name) is passed through, ``depth_mono_m`` (a depth head's depth, metres) is optional.
 
     Raises:
         FileNotFoundError, ValueError: naming the file and the entry.
@@ -288,6 +295,7 @@ def read_detections(path: str | os.PathLike) -> list[dict]:
         if not isinstance(entry.get("segmentation"), (dict, list, type(None))):
             raise ValueError(f"{where}: segmentation of type {type(entry['segmentation']).__name__}: expected "
                              "polygons or RLE")
+        _check_depth(entry, "depth_mono_m", where)
     return data
 
 
@@ -386,12 +394,16 @@ def detections_from_entries(entries: Sequence[dict], width: int, height: int, wh
                 masks[k] = coco.decode_segmentation(entries[k]["segmentation"], height, width)
             except (ValueError, TypeError, KeyError) as e:  # pycocotools' own errors on malformed RLEs too
                 raise ValueError(f"{at(k)}: segmentation: {e} (the {width}x{height} left image)") from None
+    mono = None
+    if any(e.get("depth_mono_m") is not None for e in entries):
+        mono = np.array([np.nan if e.get("depth_mono_m") is None else float(e["depth_mono_m"]) for e in entries])
     return Detections(
         boxes_xyxy=boxes, masks=masks, has_mask=has_mask,
         scores=np.array([float(e.get("score", 1.0)) for e in entries]),
         category_ids=np.array([e["category_id"] for e in entries], np.int64),
         categories=tuple(e.get("category") for e in entries),
-        segmentations=tuple(e.get("segmentation") if has_mask[k] else None for k, e in enumerate(entries)))
+        segmentations=tuple(e.get("segmentation") if has_mask[k] else None for k, e in enumerate(entries)),
+        depth_mono_m=mono)
 
 
 # ---------------------------------------------------------------------------------- results
@@ -404,7 +416,9 @@ def _point(values: np.ndarray) -> list[float] | None:
 
 
 def image_results(file_name: str, width: int, height: int, detections: Detections, localization: Localization) -> dict:
-    """One image's record of results.json (SPEC field order, then ``diameter_status``; NaN becomes null)."""
+    """One image's record of results.json (SPEC field order, then ``diameter_status``, the stereo
+    measurement's own ``stereo_status``, the detection's ``depth_mono_m`` and ``depth_ground_m``
+    and ``ground_status``; NaN becomes null)."""
     records = []
     boxes = coco.boxes_xyxy_to_xywh(detections.boxes_xyxy)
     for k in range(len(detections)):
@@ -421,7 +435,12 @@ def image_results(file_name: str, width: int, height: int, detections: Detection
             "depth_std_m": _finite(localization.depth_std_m[k], 4),
             "valid_fraction": _finite(localization.valid_fraction[k], 4),
             "status": localization.status[k],
+            "depth_source": localization.depth_source[k],
             "diameter_status": localization.diameter_status[k],
+            "stereo_status": localization.stereo_status[k],
+            "depth_mono_m": _finite(localization.depth_mono_m[k], 4),
+            "depth_ground_m": _finite(localization.depth_ground_m[k], 4),
+            "ground_status": localization.ground_status[k],
         })
     return {"file_name": file_name, "width": int(width), "height": int(height), "detections": records}
 
@@ -462,6 +481,11 @@ def read_results(path: str | os.PathLike) -> list[dict]:
                     raise ValueError(f"{where}: {key} {value!r}: expected [X, Y, Z] in metres or null")
             if det.get("diameter_m") is not None and not _number(det["diameter_m"]):
                 raise ValueError(f"{where}: diameter_m {det['diameter_m']!r}: expected metres or null")
+            for key in ("depth_mono_m", "depth_ground_m"):
+                _check_depth(det, key, where)
+            if det.get("depth_source") not in (None, *DEPTH_SOURCES):
+                raise ValueError(f"{where}: depth_source {det['depth_source']!r}: expected one of "
+                                 f"{', '.join(DEPTH_SOURCES)} or null")
     return images
 
 
@@ -549,3 +573,39 @@ def write_ply(path: str | os.PathLike, points_xyz: np.ndarray, colors_bgr: np.nd
     """Write a coloured point cloud as binary PLY, atomically."""
     write_bytes_atomic(path, encode_ply(points_xyz, colors_bgr))
 
+
+
+# ------------------------------------------------------------------------------ ground plane
+def read_ground(path: str | os.PathLike) -> GroundPlane:
+    """The ground plane of a rig, in its raw left camera frame (x right, y down, z forward).
+
+    Accepted YAML/JSON mappings: ``{normal: [nx, ny, nz], height_m: h}`` (the plane
+    {P : n . P = h}, n pointing from the camera down to the ground, as ``stereo ground`` writes
+    it); ``{height_m: h, pitch_deg: p}`` (a camera h metres above level ground, pitched down by
+    p degrees, no roll); or synthgen's ``OUT/config.yaml``, whose ``camera`` section holds
+    ``height_m`` and ``pitch_deg``.
+
+    Raises:
+        FileNotFoundError, ValueError: unreadable file or values (the message names the file).
+    """
+    data = read_yaml(path, what="ground file")
+    if isinstance(data, Mapping) and isinstance(data.get("camera"), Mapping) and "normal" not in data:
+        data = data["camera"]  # synthgen's resolved config
+    if not isinstance(data, Mapping) or "height_m" not in data:
+        raise ValueError(f"ground file {path}: expected {{normal: [nx, ny, nz], height_m: h}}, {{height_m: h, "
+                         "pitch_deg: p}} or a synthgen OUT/config.yaml (its camera section)")
+    try:
+        if data.get("normal") is not None:
+            normal = data["normal"]
+            if not (isinstance(normal, list) and len(normal) == 3 and all(map(_number, normal))):
+                raise ValueError(f"normal {normal!r}: expected [nx, ny, nz]")
+            height = data["height_m"]
+            if not _number(height):
+                raise ValueError(f"height_m {height!r}: expected metres")
+            return GroundPlane(tuple(float(v) for v in normal), float(height))
+        height, pitch = data["height_m"], data.get("pitch_deg", 0.0)
+        if not (_number(height) and _number(pitch) and -90 < pitch < 90):
+            raise ValueError(f"height_m {height!r} and pitch_deg {pitch!r}: expected metres and degrees in (-90, 90)")
+        return GroundPlane.from_height_pitch(float(height), float(pitch))
+    except ValueError as e:
+        raise ValueError(f"ground file {path}: {e}") from None

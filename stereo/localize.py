@@ -30,6 +30,20 @@ Per detection the work is a few vectorised operations on its own crop (statistic
 the full image per detection (``benchmarks/bench_stereo_speed.py`` measures 20 detections on a
 2-Mpixel pair). Failures are statuses, never exceptions: ``empty_mask``, ``no_valid_depth``,
 ``too_few_pixels``, ``out_of_range``.
+
+Other depth sources (``LocalizeConfig.depth``): a detection may carry a monocular depth (a depth
+head's ``depth_mono_m``), and with a ``GroundPlane`` its ground-plane depth is the depth where the
+ray of its base pixel (``regions.base_band``) meets the ground (``ground.ray_depth``; NaN with
+``base_not_visible`` when the base is cut by the image or an unobserved area, ``base_occluded``
+when the pixels just below it belong to another detection, ``above_horizon``). ``stereo`` uses
+stereo only, ``mono`` / ``ground`` only that source, and ``auto`` stereo, falling back per
+detection, when stereo says ``no_valid_depth`` or ``too_few_pixels``, to the first source of
+``fallback_order`` that has a depth. Whatever the source, ``location_3d``, ``base_3d`` and
+``diameter_m`` follow from the depth by the same rules as above (the base at the base band's
+depth for stereo, at the object's depth otherwise); ``depth_source`` says which source it was
+and ``stereo_status`` keeps stereo's own status. ``depth_std_m`` is stereo's spread, the ground
+depth's change over +-0.5 px of the base row divided by sqrt(3) (a uniform row error), and
+unknown (NaN) for a monocular depth.
 """
 
 from __future__ import annotations
@@ -42,9 +56,14 @@ import cv2
 import numpy as np
 
 from .geometry import StereoGeometry
-from .regions import MaskCrop, box_extent, crop_mask
+from .ground import GroundPlane, ray_depth
+from .regions import MaskCrop, base_band, box_extent, crop_mask, row_extents
 
-STATUSES = ("ok", "empty_mask", "no_valid_depth", "too_few_pixels", "out_of_range")
+STATUSES = ("ok", "empty_mask", "no_valid_depth", "too_few_pixels", "out_of_range", "no_mono_depth",
+            "no_ground_plane", "base_not_visible", "base_occluded", "above_horizon")
+DEPTH_POLICIES = ("stereo", "mono", "ground", "auto")
+DEPTH_SOURCES = ("stereo", "mono", "ground")
+FALLBACK_STATUSES = ("no_valid_depth", "too_few_pixels")  # stereo failures that ``auto`` replaces
 DIAMETER_CUT = "cut_by_image_border"
 _MAD_TO_SIGMA = 1.4826
 _ROUNDING_SIGMA = 1.0 / math.sqrt(12.0)  # std of a uniform rounding error over one step
@@ -69,6 +88,9 @@ class LocalizeConfig:
         box_inner_fraction: (width, height) share of a box sampled for box-only detections.
         refine: refine the inliers' disparity photometrically (needs the rectified images).
         refine_iterations: most Gauss-Newton iterations of that refinement.
+        depth: which depth places a detection: ``stereo``, ``mono``, ``ground`` or ``auto``
+            (stereo, else the first source of ``fallback_order`` with a depth).
+        fallback_order: the sources ``auto`` tries, in order, where stereo fails.
     """
 
     erosion_fraction: float = 0.15
@@ -83,6 +105,8 @@ class LocalizeConfig:
     box_inner_fraction: tuple[float, float] = (0.5, 0.8)
     refine: bool = True
     refine_iterations: int = 10
+    depth: str = "stereo"
+    fallback_order: tuple[str, ...] = ("ground", "mono")
 
     def __post_init__(self) -> None:
         checks = [
@@ -96,6 +120,10 @@ class LocalizeConfig:
             (0 < self.min_depth_m < self.max_depth_m, "min_depth_m", "0 < min_depth_m < max_depth_m"),
             (all(0 < f <= 1 for f in self.box_inner_fraction), "box_inner_fraction", "values in (0, 1]"),
             (self.refine_iterations >= 1, "refine_iterations", ">= 1"),
+            (self.depth in DEPTH_POLICIES, "depth", " | ".join(DEPTH_POLICIES)),
+            (len(self.fallback_order) >= 1 and set(self.fallback_order) <= {"ground", "mono"}
+             and len(set(self.fallback_order)) == len(self.fallback_order), "fallback_order",
+             "a list of ground and/or mono"),
         ]
         for ok, name, accepted in checks:
             if not ok:
@@ -117,6 +145,11 @@ class Localization:
         diameter_status: N strings: "ok" (diameter measured), ``DIAMETER_CUT`` (the 3D is
             measured but every usable row of the mask is cut by the image border), or the
             detection's ``status`` when it has no 3D at all.
+        depth_source: N of ``DEPTH_SOURCES``, or None where no depth placed the detection.
+        stereo_status: N strings: the status of the stereo measurement itself.
+        depth_mono_m: (N,) the detections' monocular depths as given (NaN: none).
+        depth_ground_m: (N,) their ground-plane depths (NaN: none, see ``ground_status``).
+        ground_status: N strings: "ok", or why there is no ground-plane depth.
     """
 
     location_3d: np.ndarray
@@ -127,14 +160,11 @@ class Localization:
     valid_fraction: np.ndarray
     status: tuple[str, ...]
     diameter_status: tuple[str, ...]
-
-
-def _row_extents(shape: np.ndarray):
-    """Per row of a crop: has-pixels flag, first column, last column (vectorised)."""
-    has = shape.any(1)
-    first = shape.argmax(1)
-    last = shape.shape[1] - 1 - shape[:, ::-1].argmax(1)
-    return has, first, last
+    depth_source: tuple[str | None, ...]
+    stereo_status: tuple[str, ...]
+    depth_mono_m: np.ndarray
+    depth_ground_m: np.ndarray
+    ground_status: tuple[str, ...]
 
 
 def _sampling_region(shape: np.ndarray, from_box: bool, config: LocalizeConfig, step: int = 1) -> np.ndarray:
@@ -157,7 +187,7 @@ def _sampling_region(shape: np.ndarray, from_box: bool, config: LocalizeConfig, 
         region[int(round(mh)) : max(int(round(mh)) + 1, int(round(h - mh))),
                int(round(mw)) : max(int(round(mw)) + 1, int(round(w - mw)))] = True
         return region
-    has, first, last = _row_extents(grid)
+    has, first, last = row_extents(grid)
     radius = min(config.max_erosion_px, round(config.erosion_fraction * step * np.median((last - first + 1)[has])))
     if radius < 1:
         return grid
@@ -205,7 +235,8 @@ class _Samples:
 def localize(disparity_px: np.ndarray, geometry: StereoGeometry, boxes_xyxy: np.ndarray, *,
              masks: np.ndarray | Sequence[MaskCrop | None] | None = None, confidence: np.ndarray | None = None,
              images: tuple[np.ndarray, np.ndarray] | None = None, observed: np.ndarray | None = None,
-             disparity_step_px: float = 1.0 / 16.0, config: LocalizeConfig = LocalizeConfig()) -> Localization:
+             disparity_step_px: float = 1.0 / 16.0, depth_mono_m: np.ndarray | None = None,
+             ground: GroundPlane | None = None, config: LocalizeConfig = LocalizeConfig()) -> Localization:
     """Attach 3D to detections on one rectified left image.
 
     Args:
@@ -221,6 +252,8 @@ def localize(disparity_px: np.ndarray, geometry: StereoGeometry, boxes_xyxy: np.
         observed: (H, W) bool, the grid pixels that show the scene (``Rectification.observed``);
             None: all. A mask row ending next to an unobserved pixel is cut, as at the border.
         disparity_step_px: the map's disparity quantisation (for sigma_Z).
+        depth_mono_m: (N,) float monocular depths in metres (NaN = none), or None.
+        ground: the ground in the rectified left camera frame, or None (no ground depths).
         config: parameters.
 
     Returns:
@@ -253,11 +286,51 @@ def localize(disparity_px: np.ndarray, geometry: StereoGeometry, boxes_xyxy: np.
     if images is not None and config.refine and samples:
         refined = refine_disparities(images[0], images[1], [(s.xs, s.ys, s.disparity_px) for s in samples],
                                      iterations=config.refine_iterations)
+    stereo = {key: values.copy() for key, values in out.items()}
     for s, d in zip(samples, refined):
-        status[s.index] = _measure(frame, s, d, out)
+        status[s.index] = _measure(frame, s, d, stereo)
+    mono = np.full(n, np.nan) if depth_mono_m is None else np.asarray(depth_mono_m, np.float64).reshape(n)
+    ground_m, ground_std, ground_status = np.full(n, np.nan), np.full(n, np.nan), ["no_ground_plane"] * n
+    if ground is not None:
+        for i, crop in enumerate(crops):
+            if crop is None:
+                ground_status[i] = "empty_mask"
+            else:
+                ground_m[i], ground_std[i], ground_status[i] = _ground_depth(frame, crops, i, ground)
+    final, source = list(status), [None] * n
+    for i in range(n):
+        for candidate in _sources(config, status[i]):
+            if candidate == "stereo":
+                found = status[i]
+                if found == "ok":
+                    for key in ("location_3d", "base_3d", "distance_m", "diameter_m", "depth_std_m"):
+                        out[key][i] = stereo[key][i]
+            elif crops[i] is None:
+                found = "empty_mask"
+            else:
+                depth, spread = (mono[i], np.nan) if candidate == "mono" else (ground_m[i], ground_std[i])
+                found = (ground_status[i] if candidate == "ground" else "no_mono_depth") if not np.isfinite(depth) \
+                    else _place(frame, crops[i], _contact(frame, crops[i]), float(depth), float(depth), out, i)
+                if found == "ok":
+                    out["depth_std_m"][i] = spread
+            if found == "ok":
+                final[i], source[i] = "ok", candidate
+                break
+            if candidate == _sources(config, status[i])[0]:
+                final[i] = found  # the first source's failure is the one reported
+    out["valid_fraction"] = stereo["valid_fraction"]
     diameter_status = tuple(DIAMETER_CUT if st == "ok" and np.isnan(out["diameter_m"][i]) else st
-                            for i, st in enumerate(status))
-    return Localization(status=tuple(status), diameter_status=diameter_status, **out)
+                            for i, st in enumerate(final))
+    return Localization(status=tuple(final), diameter_status=diameter_status, depth_source=tuple(source),
+                        stereo_status=tuple(status), depth_mono_m=mono, depth_ground_m=ground_m,
+                        ground_status=tuple(ground_status), **out)
+
+
+def _sources(config: LocalizeConfig, stereo_status: str) -> tuple[str, ...]:
+    """The depth sources a detection tries, in order, under the configured policy."""
+    if config.depth == "auto":
+        return ("stereo", *config.fallback_order) if stereo_status in FALLBACK_STATUSES else ("stereo",)
+    return (config.depth,)
 
 
 def _box_crop(box_xyxy: np.ndarray, width: int, height: int) -> MaskCrop | None:
@@ -314,8 +387,62 @@ def _measure(frame: _Frame, s: _Samples, refined_px: np.ndarray | None, out: dic
     depth = float(np.median(z))
     if not config.min_depth_m <= depth <= config.max_depth_m:
         return "out_of_range"
-    shape = s.crop.mask
-    x0, y0 = s.crop.col0, s.crop.row0
+    contact = _contact(frame, s.crop)
+    in_band = s.ys - s.crop.row0 >= contact.rows[contact.band][0]
+    base_depth = float(np.median(z[in_band])) if np.count_nonzero(in_band) >= max(5, config.min_pixels // 3) else depth
+    _place(frame, s.crop, contact, depth, base_depth, out, i)
+    quantisation = float(geometry.depth_sigma(depth, _ROUNDING_SIGMA * frame.step_px))
+    out["depth_std_m"][i] = math.hypot(_robust_sigma(z, depth), quantisation)
+    return "ok"
+
+
+@dataclass(frozen=True, eq=False)
+class _Contact:
+    """A mask's rows and where it meets the ground (crop coordinates unless said otherwise).
+
+    Attributes:
+        rows, first, last: the crop rows holding pixels and their first/last columns.
+        cut: per such row, whether it ends at the image border or an unobserved pixel.
+        band, base_row: ``regions.base_band``'s band (over ``rows``) and contact row.
+        base_u, base_v: the contact point on the grid (the bottom edge of ``base_row``).
+        visible: the contact is in view (not cut by the image bottom or at a side).
+    """
+
+    rows: np.ndarray
+    first: np.ndarray
+    last: np.ndarray
+    cut: np.ndarray
+    band: np.ndarray
+    base_row: int
+    base_u: float
+    base_v: float
+    visible: bool
+
+
+def _contact(frame: _Frame, crop: MaskCrop) -> _Contact:
+    shape, x0, y0 = crop.mask, crop.col0, crop.row0
+    has, first, last = row_extents(shape)
+    rows = np.flatnonzero(has)
+    first, last = first[rows], last[rows]
+    grid_rows = rows + y0
+    cut = ~frame.seen(grid_rows, first + x0 - 1) | ~frame.seen(grid_rows, last + x0 + 1)
+    band, base_row, base_col = base_band(rows, first, last, frame.config.base_band_fraction)
+    below = np.arange(first[-1], last[-1] + 1) + x0
+    # Cut by the image bottom (or an unobserved area below it), or its lowest rows cut at a side:
+    # the ground contact is not seen.
+    visible = bool(frame.seen(np.full_like(below, int(rows[-1]) + y0 + 1), below).all()) and not cut[band].any()
+    return _Contact(rows, first, last, cut, band, base_row, base_col + x0, base_row + 0.5 + y0, visible)
+
+
+def _place(frame: _Frame, crop: MaskCrop, contact: _Contact, depth: float, base_depth: float,
+           out: dict[str, np.ndarray], i: int) -> str:
+    """``location_3d``, ``base_3d``, ``distance_m`` and ``diameter_m`` of detection ``i`` at
+    ``depth`` (its base at ``base_depth``); "out_of_range" (nothing written) outside the range."""
+    config, geometry = frame.config, frame.geometry
+    if not config.min_depth_m <= depth <= config.max_depth_m:
+        return "out_of_range"
+    shape = crop.mask
+    x0, y0 = crop.col0, crop.row0
     pixels = shape.view(np.uint8)
     per_row = cv2.reduce(pixels, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()  # a fraction of numpy's bool sums
     per_col = cv2.reduce(pixels, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()
@@ -324,29 +451,13 @@ def _measure(frame: _Frame, s: _Samples, refined_px: np.ndarray | None, out: dic
     centre_y = float(per_row @ np.arange(len(per_row))) / count + y0
     location = geometry.backproject(centre_x, centre_y, depth)
 
-    has, first, last = _row_extents(shape)
-    rows = np.flatnonzero(has)
-    first, last = first[rows], last[rows]
-    widths = last - first + 1
-    grid_rows = rows + y0
-    cut = ~frame.seen(grid_rows, first + x0 - 1) | ~frame.seen(grid_rows, last + x0 + 1)
-    top, bottom = int(rows[0]), int(rows[-1])
-    band = rows >= bottom - max(2, int(round(config.base_band_fraction * (bottom - top + 1)))) + 1
-    band_width = np.median(widths[band])
-    base_row = int(rows[band][widths[band] >= 0.5 * band_width].max())
-    in_band = s.ys - y0 >= rows[band][0]
-    base_depth = float(np.median(z[in_band])) if np.count_nonzero(in_band) >= max(5, config.min_pixels // 3) else depth
-    base_u = float(np.median((first[band] + last[band]) / 2.0)) + x0
-    base_v = base_row + 0.5 + y0
-    below = np.arange(first[-1], last[-1] + 1) + x0
-    # Cut by the image bottom (or an unobserved area below it), or its lowest rows cut at a side:
-    # the ground contact is not seen.
-    base_visible = bool(frame.seen(np.full_like(below, bottom + y0 + 1), below).all()) and not cut[band].any()
-    if base_visible:
-        out["base_3d"][i] = geometry.backproject(base_u, base_v, base_depth)
-    breast_row = base_v - y0 - config.breast_height_m * geometry.focal_px / base_depth
+    rows, cut = contact.rows, contact.cut
+    widths = contact.last - contact.first + 1
+    if contact.visible:
+        out["base_3d"][i] = geometry.backproject(contact.base_u, contact.base_v, base_depth)
+    breast_row = contact.base_v - y0 - config.breast_height_m * geometry.focal_px / base_depth
     at_breast = np.abs(rows - breast_row) <= max(1.0, 0.05 * geometry.focal_px / depth)  # +-5 cm
-    if base_visible and breast_row >= top and np.any(at_breast):
+    if contact.visible and breast_row >= rows[0] and np.any(at_breast):
         measurable = at_breast & ~cut
         width_px = float(np.median(widths[measurable])) if measurable.any() else np.nan
     elif np.any(~cut):  # the widest reliable row: a high percentile, not the maximum (one stray row)
@@ -357,9 +468,36 @@ def _measure(frame: _Frame, s: _Samples, refined_px: np.ndarray | None, out: dic
     out["location_3d"][i] = location
     out["distance_m"][i] = float(np.linalg.norm(location))
     out["diameter_m"][i] = width_px * depth / geometry.focal_px
-    quantisation = float(geometry.depth_sigma(depth, _ROUNDING_SIGMA * frame.step_px))
-    out["depth_std_m"][i] = math.hypot(_robust_sigma(z, depth), quantisation)
     return "ok"
+
+
+def _ground_depth(frame: _Frame, crops: Sequence[MaskCrop | None], i: int,
+                  plane: GroundPlane) -> tuple[float, float, str]:
+    """Detection ``i``'s ground-plane depth, its uncertainty and status ("ok" or why not)."""
+    crop = crops[i]
+    contact = _contact(frame, crop)
+    if not contact.visible:
+        return np.nan, np.nan, "base_not_visible"
+    # A nearer detection right below the base hides where this one meets the ground.
+    v = crop.row0 + contact.base_row + 1
+    band_rows = contact.band & (contact.rows == contact.base_row)
+    cols = np.arange(int(contact.first[band_rows][0]), int(contact.last[band_rows][0]) + 1) + crop.col0
+    for j, other in enumerate(crops):
+        if j == i or other is None:
+            continue
+        r0, r1, c0, c1 = other.extent
+        if r0 <= v < r1:
+            inside = cols[(cols >= c0) & (cols < c1)]
+            if inside.size and other.mask[v - r0, inside - c0].any():
+                return np.nan, np.nan, "base_occluded"
+    depths = ray_depth(frame.geometry, plane, contact.base_u, np.array([contact.base_v, contact.base_v - 0.5,
+                                                                        contact.base_v + 0.5]))
+    if not np.isfinite(depths[0]):
+        return np.nan, np.nan, "above_horizon"
+    if not frame.config.min_depth_m <= depths[0] <= frame.config.max_depth_m:
+        return np.nan, np.nan, "out_of_range"
+    spread = abs(depths[1] - depths[2]) / math.sqrt(12.0) if np.isfinite(depths[1:]).all() else np.nan
+    return float(depths[0]), float(spread), "ok"
 
 
 def refine_disparities(left: np.ndarray, right: np.ndarray,

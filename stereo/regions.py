@@ -89,3 +89,35 @@ def box_extent(box_xyxy: np.ndarray, width: int, height: int) -> tuple[int, int,
     if c1 <= c0 or r1 <= r0:
         return None
     return r0, r1, c0, c1
+
+
+def row_extents(shape: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per row of a (h, w) bool crop: has-pixels flag, first column, last column (vectorised)."""
+    has = shape.any(1)
+    first = shape.argmax(1)
+    last = shape.shape[1] - 1 - shape[:, ::-1].argmax(1)
+    return has, first, last
+
+
+def base_band(rows: np.ndarray, first: np.ndarray, last: np.ndarray, band_fraction: float) -> tuple[np.ndarray, int, float]:
+    """Where a mask meets the ground: its lowest rows, and the bottom-centre point of them.
+
+    Args:
+        rows: (n,) ascending crop rows that hold mask pixels.
+        first, last: (n,) their first and last columns.
+        band_fraction: share of the mask's height, from the bottom, that forms the band (at
+            least two rows).
+
+    Returns:
+        ``(band, base_row, base_col)``: (n,) bool, the rows of the band; the lowest band row at
+        least half as wide as the band's median width (a stray thin row below the object is no
+        contact); the median centre column of the band rows. The contact point on the image is
+        ``(base_col + col0, base_row + 0.5 + row0)``: the bottom edge of that row, where
+        synthgen puts the ground.
+    """
+    top, bottom = int(rows[0]), int(rows[-1])
+    band = rows >= bottom - max(2, int(round(band_fraction * (bottom - top + 1)))) + 1
+    widths = last[band] - first[band] + 1
+    base_row = int(rows[band][widths >= 0.5 * np.median(widths)].max())
+    base_col = float(np.median((first[band] + last[band]) / 2.0))
+    return band, base_row, base_col

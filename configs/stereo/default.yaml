@@ -39,3 +39,6 @@ localize:
   box_inner_fraction: [0.5, 0.8]  # box-only detections: sampled share of width and height
   refine: true            # photometric sub-pixel refinement of each detection's disparity
   refine_iterations: 10
+  depth: stereo           # --depth: stereo | mono (a depth head's depth_mono_m) | ground (the ground plane) |
+                          # auto (stereo; where it finds no depth, the first of fallback_order that has one)
+  fallback_order: [ground, mono]

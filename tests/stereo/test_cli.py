@@ -33,8 +33,8 @@ def error_line(capsys):
     return err[0]
 
 
-@pytest.mark.parametrize("command", ["calibrate", "rectify", "disparity", "localize", "eval-disparity",
-                                     "eval-localization"])
+@pytest.mark.parametrize("command", ["calibrate", "rectify", "disparity", "localize", "ground", "eval-disparity",
+                                     "eval-depth", "eval-localization"])
 def test_every_command_has_help_with_an_example(command, capsys):
     assert main([command, "--help"]) == 0
     assert f"example:\n  stereo {command}" in capsys.readouterr().out
@@ -51,9 +51,12 @@ def test_localize_writes_results_overlay_and_point_clouds(tmp_path, forest_files
     assert (image["file_name"], image["width"], image["height"]) == ("pair.png", 480, 360)
     assert len(image["detections"]) == len(forest_trunks)
     keys = ["category_id", "category", "score", "bbox", "segmentation", "location_3d", "base_3d", "distance_m",
-            "diameter_m", "depth_std_m", "valid_fraction", "status", "diameter_status"]
+            "diameter_m", "depth_std_m", "valid_fraction", "status", "depth_source", "diameter_status",
+            "stereo_status", "depth_mono_m", "depth_ground_m", "ground_status"]
     for det, (trunk, _) in zip(image["detections"], forest_trunks):
         assert list(det) == keys and det["status"] == det["diameter_status"] == "ok" and det["category"] == "trunk"
+        assert (det["depth_source"], det["stereo_status"], det["depth_mono_m"], det["depth_ground_m"]) == \
+            ("stereo", "ok", None, None)
         assert det["location_3d"][2] == pytest.approx(trunk.depth_m, rel=0.01)
     assert results["config"]["preset"] == "accurate" and results["config"]["max_disparity_px"] == 60
     assert cv2.imread(str(overlays / "pair.png")).shape == (360, 480, 3)
@@ -367,3 +370,86 @@ def test_category_names_never_null(forest_files, tmp_path, capsys):
     (tmp_path / "cats.json").write_text(json.dumps({"categories": [{"id": 2, "name": "post"}]}))
     expect_error(capsys, localize_args(files, **{"--categories": tmp_path / "cats.json"}),
                  "entry 0: category_id 1 is not in --categories", "(2 post)")
+
+
+def test_ground_then_localize_by_ground_plane_and_mono_fallback(tmp_path, forest_files, forest_trunks, capsys):
+    files = forest_files()
+    ground = tmp_path / "ground.yaml"
+    assert run("ground", "--calib", files["calib"], "--left", files["left"], "--right", files["right"],
+               "--out", ground, "--max-disparity", 60) == 0
+    plane = yaml.safe_load(ground.read_text())
+    assert plane["height_m"] == pytest.approx(1.6, abs=0.02) and abs(plane["pitch_deg"]) < 0.5  # the scene's ground
+    # The right view fogged over: stereo finds nothing; the ground plane places every trunk whose base is seen,
+    # and the detections' own depth_mono_m the others.
+    cv2.imwrite(str(files["right"] / "pair.png"), np.full((360, 480, 3), 128, np.uint8))
+    preds = json.loads(files["preds"].read_text())
+    for pred, (trunk, _) in zip(preds, forest_trunks):
+        pred["depth_mono_m"] = round(trunk.depth_m * 1.05, 4)
+    files["preds"].write_text(json.dumps(preds))
+    out = tmp_path / "auto.json"
+    assert run(*localize_args(files, **{"--out": out}), "--depth", "auto", "--ground", ground,
+               "--max-disparity", 60) == 0
+    dets = strict_json(out)["images"][0]["detections"]
+    assert {d["stereo_status"] for d in dets} <= {"no_valid_depth", "too_few_pixels"}
+    for det, (trunk, _) in zip(dets, forest_trunks):
+        assert det["status"] == "ok" and det["depth_source"] in ("ground", "mono")
+        expected = trunk.depth_m if det["depth_source"] == "ground" else trunk.depth_m * 1.05
+        assert det["location_3d"][2] == pytest.approx(expected, rel=0.03)
+        assert det["depth_mono_m"] == pytest.approx(trunk.depth_m * 1.05, rel=1e-3)
+    assert "ground" in {d["depth_source"] for d in dets}
+    assert strict_json(out)["config"]["localize"]["depth"] == "auto"
+    capsys.readouterr()
+    assert run("eval-localization", "--results", out, "--gt", files["gt"], "--json", tmp_path / "e.json") == 0
+    printed = capsys.readouterr().out
+    assert "source ground" in printed and "depth_mono_m" in printed and "stereo failed on" in printed
+    figures = strict_json(tmp_path / "e.json")
+    assert figures["fallback"]["recovered_fraction"] == 1.0
+    assert figures["by_estimate"]["depth_mono_m"]["median_rel_depth_error"] == pytest.approx(0.05, abs=1e-3)
+
+    assert main([*localize_args(files), "--depth", "sideways", "--quiet"]) == 2
+    assert "--depth: invalid choice" in error_line(capsys)
+    (tmp_path / "bad.yaml").write_text("normal: [0, -1, 0]\nheight_m: 1.6\n")
+    expect_error(capsys, [*localize_args(files), "--depth", "ground", "--ground", tmp_path / "bad.yaml"],
+                 "ground file", "bad.yaml", "points up")
+    for pred in preds:
+        del pred["depth_mono_m"]
+    files["preds"].write_text(json.dumps(preds))
+    expect_error(capsys, [*localize_args(files), "--depth", "mono"], "--depth mono", "no depth_mono_m", "--depth-head")
+    preds[0]["depth_mono_m"] = -3
+    files["preds"].write_text(json.dumps(preds))
+    expect_error(capsys, localize_args(files), "entry 0: depth_mono_m -3")
+    expect_error(capsys, ["ground", "--calib", files["calib"], "--left", files["left"], "--right", files["right"],
+                          "--out", ground, "--max-disparity", 60], "no level ground plane")
+
+
+def test_eval_depth_of_maps_and_folders(tmp_path, forest, capsys):
+    rig, _, left, _ = forest
+    geometry = rig.calibration.rectified_geometry()
+    (tmp_path / "calib.yaml").write_text(yaml.safe_dump(rig.calibration.to_dict()))
+    (tmp_path / "gt").mkdir()
+    (tmp_path / "pred").mkdir()
+    depth = left.depth_m.astype(np.float32)
+    for name, factor in (("a", 1.1), ("b", 1.0)):
+        write_pfm(tmp_path / "gt" / f"{name}.pfm", geometry.disparity_from_depth(depth).astype(np.float32))
+        write_pfm(tmp_path / "pred" / f"{name}.pfm", depth * np.float32(factor))
+    assert run("eval-depth", "--pred", tmp_path / "pred", "--gt-disparity", tmp_path / "gt", "--calib",
+               tmp_path / "calib.yaml", "--max-depth", 1000, "--json", tmp_path / "d.json") == 0
+    assert "abs_rel" in capsys.readouterr().out
+    figures = strict_json(tmp_path / "d.json")
+    assert figures["images"] == 2 and figures["abs_rel"] == pytest.approx(0.05, rel=1e-4)  # mean of 0.1 and 0
+    assert figures["per_image"]["a"]["delta1"] == 1.0 and figures["per_image"]["b"]["rmse_m"] < 1e-4
+    assert figures["coverage"] == 1.0
+    np.save(tmp_path / "depth.npy", depth)
+    assert run("eval-depth", "--pred", tmp_path / "pred" / "a.pfm", "--gt", tmp_path / "depth.npy",
+               "--max-depth", 20, "--json", tmp_path / "one.json") == 0
+    one = strict_json(tmp_path / "one.json")
+    assert one["abs_rel"] == pytest.approx(0.1, rel=1e-4) and one["pixels"] == int(np.sum(depth <= 20))
+
+    expect_error(capsys, ["eval-depth", "--pred", tmp_path / "pred", "--gt-disparity", tmp_path / "gt"], "needs --calib")
+    write_pfm(tmp_path / "pred" / "c.pfm", depth)
+    expect_error(capsys, ["eval-depth", "--pred", tmp_path / "pred", "--gt-disparity", tmp_path / "gt", "--calib",
+                          tmp_path / "calib.yaml"], "c.pfm has no ground truth")
+    expect_error(capsys, ["eval-depth", "--pred", tmp_path / "pred" / "a.pfm", "--gt", tmp_path / "depth.npy",
+                          "--min-depth", 5, "--max-depth", 2], "--min-depth 5")
+    expect_error(capsys, ["eval-depth", "--pred", tmp_path / "nothing", "--gt", tmp_path / "depth.npy"],
+                 "--pred", "nothing does not exist")

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from stereo.evaluate import (ObjectOutcome, depth_metrics, disparity_metrics, localization_metrics,
-                            localization_outcomes, match_by_iou)
+from stereo.evaluate import (ObjectOutcome, depth_map_metrics, depth_metrics, disparity_metrics, localization_metrics,
+                            localization_outcomes, match_by_iou, mean_depth_metrics)
 from stereo.geometry import StereoGeometry
 from synthloc.coco import encode_rle
 
@@ -54,6 +54,52 @@ def test_depth_metrics_by_hand():
     assert (m["delta1"], m["delta2"], m["delta3"]) == pytest.approx((0.5, 1.0, 1.0))
     empty = depth_metrics(np.full((1, 2), NAN), np.ones((1, 2)), g)
     assert empty["pixels"] == 0 and empty["rmse_m"] is None
+
+
+def test_depth_map_metrics_by_hand():
+    pred = np.array([[2.0, 4.0, 10.0, NAN, 1.0, 0.0]])
+    gt = np.array([[1.0, 4.0, 8.0, 3.0, 100.0, 5.0]])  # 100 m is beyond max_depth; pred 0 is no prediction
+    m = depth_map_metrics(pred, gt, max_depth_m=80.0)
+    # evaluated: (2, 1), (4, 4), (10, 8); 3 and 5 m have no prediction
+    assert m["pixels"] == 3 and m["coverage"] == pytest.approx(3 / 5)
+    assert m["abs_rel"] == pytest.approx((1.0 + 0.0 + 0.25) / 3)
+    assert m["sq_rel"] == pytest.approx((1.0 + 0.0 + 0.5) / 3)
+    assert m["rmse_m"] == pytest.approx(math.sqrt(5.0 / 3))
+    assert m["rmse_log"] == pytest.approx(math.sqrt((math.log(2) ** 2 + math.log(1.25) ** 2) / 3))
+    assert m["log10"] == pytest.approx((math.log10(2) + math.log10(1.25)) / 3)
+    assert (m["delta1"], m["delta2"], m["delta3"]) == pytest.approx((1 / 3, 2 / 3, 2 / 3))  # 1.25^2 = 1.5625 < 2
+    assert m["mae_m"] == pytest.approx(1.0)
+    masked = depth_map_metrics(pred, gt, np.array([[False, True, True, True, True, True]]), min_depth_m=5.0,
+                               max_depth_m=80.0)
+    assert masked["pixels"] == 1 and masked["abs_rel"] == pytest.approx(0.25)  # only 8 m (5 m has no prediction)
+    none = depth_map_metrics(np.full((1, 2), NAN), np.ones((1, 2)))
+    assert none["pixels"] == 0 and none["abs_rel"] is None and none["coverage"] == 0.0
+    mean = mean_depth_metrics([m, masked, none])
+    assert mean["abs_rel"] == pytest.approx((m["abs_rel"] + 0.25) / 2) and mean["pixels"] == 4 and mean["images"] == 3
+    with pytest.raises(ValueError, match="one size"):
+        depth_map_metrics(np.ones((2, 2)), np.ones((2, 3)))
+
+
+def test_figures_by_depth_source_estimate_and_fallback():
+    def outcome(z, source, err, mono=None, ground=None, stereo_status="ok"):
+        return ObjectOutcome(gt_depth_m=z, gt_location_3d=(0.0, 0.0, z), gt_base_3d=None, gt_width_m=None,
+                             matched=True, location_3d=None if source is None else (0.0, 0.0, z * (1 + err)),
+                             depth_source=source, stereo_status=stereo_status, depth_mono_m=mono,
+                             depth_ground_m=ground)
+
+    outcomes = [outcome(4.0, "stereo", 0.01, mono=4.4, ground=4.1),
+                outcome(8.0, "ground", 0.03, mono=7.2, ground=8.24, stereo_status="no_valid_depth"),
+                outcome(12.0, "mono", 0.10, mono=13.2, stereo_status="too_few_pixels"),
+                outcome(6.0, None, 0.0, stereo_status="no_valid_depth")]
+    m = localization_metrics(outcomes)
+    assert m["by_source"]["stereo"]["matched"] == 1 and m["by_source"]["mono"]["median_rel_depth_error"] == \
+        pytest.approx(0.10)
+    assert m["by_source"]["ground"]["by_distance"]["5-10"]["median_rel_depth_error"] == pytest.approx(0.03)
+    mono = m["by_estimate"]["depth_mono_m"]
+    assert (mono["objects"], mono["matched"]) == (4, 3) and mono["median_rel_depth_error"] == pytest.approx(0.10)
+    assert m["by_estimate"]["depth_ground_m"]["median_rel_depth_error"] == pytest.approx(0.0275)  # 0.025, 0.03
+    assert m["fallback"] == {"stereo_failed": 3, "recovered": 2, "recovered_fraction": pytest.approx(2 / 3),
+                             "median_rel_depth_error": pytest.approx(0.065)}
 
 
 def square(y, x, size, shape=(40, 40)):

@@ -42,6 +42,8 @@ class Detections:
         labels: (N,) int64 category ids of the training dataset.
         masks: (N, H, W) bool for mask models, None for box models.
         names: N category names.
+        depth_mono_m: (N,) float32 monocular depth in metres of models with a depth head (NaN
+            where it cannot be measured), None for models without one.
     """
 
     boxes_xyxy: np.ndarray
@@ -49,6 +51,7 @@ class Detections:
     labels: np.ndarray
     masks: np.ndarray | None
     names: tuple[str, ...]
+    depth_mono_m: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.scores)

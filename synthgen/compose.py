@@ -384,6 +384,19 @@ def _seamless_clone(src: np.ndarray, dst: np.ndarray, mask: np.ndarray) -> np.nd
     return cloned[m:-m, m:-m]
 
 
+def jpeg_round_trip(image_bgr: np.ndarray, quality: int | None) -> np.ndarray:
+    """The image after JPEG encoding at ``quality`` (1..100) and decoding; itself for None.
+
+    Args:
+        image_bgr: (H, W, 3) uint8.
+    """
+    if quality is None:
+        return image_bgr
+    ok, encoded = cv2.imencode(".jpg", image_bgr, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    assert ok, "OpenCV encodes any uint8 BGR image as JPEG"
+    return cv2.imdecode(encoded, cv2.IMREAD_COLOR)
+
+
 def render_image(background_bgr: np.ndarray, layers: list[Layer], positions: list[tuple[int, int]]) -> np.ndarray:
     """Paste layers in paint order (back to front) onto a copy of a rendered background.
 

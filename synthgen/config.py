@@ -328,6 +328,28 @@ class BackgroundConfig:
 
 
 @dataclass(frozen=True)
+class JpegConfig:
+    """JPEG compression of the finished image (both views with ``--stereo``), as a camera does.
+
+    Real photos reach a detector as JPEGs: 8x8-block quantisation, softened chroma, ringing at
+    strong edges. A composite of JPEG-decoded pieces is not one: its pasted edges are as sharp as
+    the alpha made them and a zoomed background has blurred away its own blocks. With
+    ``probability`` an image is encoded at a quality drawn in ``quality_range`` (1..100) and
+    decoded again before it is written; annotations are unchanged (they come from the alphas).
+    Written files stay PNG (lossless copies of the decoded image).
+    """
+
+    probability: float = 0.0
+    quality_range: tuple[int, int] = (50, 95)
+
+    def __post_init__(self) -> None:
+        _check_fraction("jpeg.probability", self.probability)
+        low, high = self.quality_range
+        _check(isinstance(low, int) and isinstance(high, int) and 1 <= low <= high <= 100, "jpeg.quality_range",
+               list(self.quality_range), "[low, high] integers with 1 <= low <= high <= 100")
+
+
+@dataclass(frozen=True)
 class AnnotationConfig:
     """Which objects get an annotation: those with more visible pixels than both bounds."""
 
@@ -380,6 +402,7 @@ class GenerateConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     scene: SceneConfig = field(default_factory=SceneConfig)
     background: BackgroundConfig = field(default_factory=BackgroundConfig)
+    jpeg: JpegConfig = field(default_factory=JpegConfig)
     annotation: AnnotationConfig = field(default_factory=AnnotationConfig)
     splits: SplitsConfig = field(default_factory=SplitsConfig)
 

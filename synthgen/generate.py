@@ -32,7 +32,7 @@ from synthloc.fileio import write_image_atomic, write_pfm
 from . import output
 from .annotate import annotate
 from .camera import Rig, rig_from_config
-from .compose import Layer, render_background, render_image
+from .compose import Layer, jpeg_round_trip, render_background, render_image
 from .config import GenerateConfig
 from .recipe import ImageRecipe, category_probabilities, check_category_sizes, sample_recipe
 from .sources import BackgroundCache, Sources, load_sources
@@ -145,7 +145,7 @@ def render(index: int, context: Context) -> RenderedImage:
     if not config.stereo:
         background = render_background(photo, recipe.background, recipe.width, recipe.height)
         image = render_image(background, layers, [(item.x_px, item.y_px) for item in recipe.items])
-        return RenderedImage(recipe, layers, image)
+        return RenderedImage(recipe, layers, jpeg_round_trip(image, recipe.jpeg_quality))
     rig, ground = context.rig, config.scene.ground
     columns = background_columns(rig, recipe.stereo.far_depth_m, ground)
     views = render_views(render_background(photo, recipe.background, columns, recipe.height), layers, recipe,
@@ -155,6 +155,7 @@ def render(index: int, context: Context) -> RenderedImage:
         left, right = context.raw.to_raw(left), context.raw.to_raw(right, right=True)
         disparity = context.raw.rectified_window(disparity)
     left, right = camera_differences(left, right, recipe.stereo)
+    left, right = jpeg_round_trip(left, recipe.jpeg_quality), jpeg_round_trip(right, recipe.jpeg_quality)
     return RenderedImage(recipe, layers, left, right, disparity)
 
 

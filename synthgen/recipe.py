@@ -140,6 +140,7 @@ class ImageRecipe:
     background: BackgroundRecipe
     items: tuple[ItemRecipe, ...]
     stereo: StereoRecipe | None = None
+    jpeg_quality: int | None = None  # JPEG round trip of the finished image (``jpeg``), None = none
 
 
 def image_rng(seed: int, index: int) -> np.random.Generator:
@@ -375,6 +376,15 @@ def sample_stereo(rng: np.random.Generator, config: GenerateConfig) -> StereoRec
         noise_seed=int(rng.integers(2**63)))
 
 
+def sample_jpeg_quality(rng: np.random.Generator, config: GenerateConfig) -> int | None:
+    """The JPEG quality of one image, or None; drawn last, and not at all when it is off, so
+    that turning it on changes nothing else about an image."""
+    jpeg = config.jpeg
+    if jpeg.probability <= 0 or rng.random() >= jpeg.probability:
+        return None
+    return int(rng.integers(jpeg.quality_range[0], jpeg.quality_range[1] + 1))
+
+
 def check_category_sizes(sources: Sources, config: GenerateConfig) -> None:
     """Raises ValueError when ``objects.category_size_m`` names no category."""
     unknown = sorted(set(config.objects.category_size_m) - set(sources.categories))
@@ -418,7 +428,8 @@ def sample_recipe(index: int, config: GenerateConfig, sources: Sources, pools: d
         assert rig is not None, "camera mode samples on a rig"
         items, layers = _sample_camera_items(rng, kinds, config, sources, pool, category_p, rig)
         stereo = sample_stereo(rng, config) if config.stereo else None
-        return ImageRecipe(index, width, height, split, background, tuple(items), stereo), layers
+        return ImageRecipe(index, width, height, split, background, tuple(items), stereo,
+                           sample_jpeg_quality(rng, config)), layers
 
     placement = config.placement
     ground = placement.mode == "ground"
@@ -445,5 +456,6 @@ def sample_recipe(index: int, config: GenerateConfig, sources: Sources, pools: d
         occupancy.add(footprint, *position)
         items.append(ItemRecipe(kind, category_id, layer, *position))
         layers.append(prepared)
-    recipe = ImageRecipe(index, width, height, split, background, tuple(items))
+    recipe = ImageRecipe(index, width, height, split, background, tuple(items),
+                         jpeg_quality=sample_jpeg_quality(rng, config))
     return recipe, layers

@@ -99,6 +99,10 @@ background:                # scaled to cover the image (never stretched), then c
   zoom_range: [1.0, 1.5]   # extra zoom into the background
   flip_probability: 0.5
 
+jpeg:                      # the finished image (both views with --stereo) through a JPEG round trip, as a
+  probability: 0.0         # camera's own compression: block artefacts, soft chroma, ringing at pasted edges
+  quality_range: [50, 95]  # JPEG quality drawn per image; files stay PNG, annotations are unchanged
+
 annotation:                # an object is visible where its share of the pixel colour is > 0.5
   min_visible_px: 64       # objects with fewer visible pixels get no annotation
   min_visible_fraction: 0.15  # ... or with a smaller visible fraction of the whole object

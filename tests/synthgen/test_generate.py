@@ -208,6 +208,23 @@ def test_output_follows_the_spec_and_round_trips_through_pycocotools(inputs, tmp
         assert evaluation.stats[0] == pytest.approx(1.0)
 
 
+def test_jpeg_round_trip_changes_pixels_only(inputs, tmp_path):
+    plain = run(inputs, tmp_path / "plain", config=small_config(num_images=6))
+    config = small_config(num_images=6, jpeg={"probability": 1.0, "quality_range": [30, 40]})
+    run(inputs, tmp_path / "jpeg", config=config)
+    run(inputs, tmp_path / "jpeg_again", config=config, workers=2)
+    assert_same_tree(tmp_path / "jpeg", tmp_path / "jpeg_again")  # deterministic, whatever the workers
+    a = json.loads((tmp_path / "plain" / "annotations.json").read_text())
+    b = json.loads((tmp_path / "jpeg" / "annotations.json").read_text())
+    assert a["annotations"] == b["annotations"] and plain["images"] == 6  # same layout, same masks
+    for image in a["images"]:
+        before = cv2.imread(str(tmp_path / "plain" / "images" / image["file_name"])).astype(np.int16)
+        after = cv2.imread(str(tmp_path / "jpeg" / "images" / image["file_name"])).astype(np.int16)
+        assert 0 < np.abs(after - before).mean() < 20  # compressed, not another picture
+    with pytest.raises(ValueError, match=r"jpeg.quality_range.*1 <= low <= high <= 100"):
+        small_config(jpeg={"quality_range": [90, 101]})
+
+
 def test_rle_mask_format_writes_rle_everywhere(inputs, tmp_path):
     run(inputs, tmp_path / "rle", config=small_config(mask_format="rle", num_images=4))
     data = json.loads((tmp_path / "rle" / "annotations.json").read_text())

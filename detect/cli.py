@@ -48,6 +48,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--image-size", type=int, help="longer image side the model works at, in pixels")
     p.add_argument("--device", help="auto (CUDA when present), cpu, cuda or cuda:N")
     p.add_argument("--workers", type=int, help="DataLoader worker processes")
+    p.add_argument("--depth-head", choices=["none", "inverse", "metres"],
+                   help="add a monocular depth head on the FPN predicting inverse depth or metres (model.depth_head)")
+    p.add_argument("--depth-labels", help="with --depth-head: folder of depth labels <image stem>.pfm in metres "
+                   "(stereo depth-labels: from synthgen --stereo disparity or your own stereo pairs)")
+    p.add_argument("--depth-images", help="with --depth-labels: folder of images without annotations (your own "
+                   "rectified left views) whose labels train the depth head only")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="any config key, e.g. --set optim.name=adamw --set data.augment.scale_range=[1,1]")
@@ -69,6 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--score-threshold", type=float, default=0.5, help="drop detections below this (default 0.5)")
     p.add_argument("--overlays", help="folder for copies of the images with masks, boxes, labels and scores")
     p.add_argument("--data", help="COCO JSON the images belong to: adds image_id and uses its category ids")
+    p.add_argument("--depth-maps", help="models with a depth head: folder for each image's dense depth map "
+                   "(<image>.pfm, metres; score them with stereo eval-depth)")
     _add_inference_options(p, batch_size=4)
 
     p = cli.add_command(sub, "export", "export a checkpoint to TorchScript or ONNX, checked against PyTorch",
@@ -115,7 +123,7 @@ def _train(args: argparse.Namespace) -> int:
 
     cfg = train_config(args)
     result = train(cfg, train_path=args.train, val_path=args.val, out_dir=args.out, resume=args.resume,
-                   quiet=args.quiet)
+                   quiet=args.quiet, depth_labels=args.depth_labels, depth_images=args.depth_images)
     if result.best_epoch is not None and _is_main_process():
         print(f"{result.run_dir}: {result.epochs} epochs, best {result.monitor} "
               f"{result.best_value:.4f} at epoch {result.best_epoch} -> {result.run_dir / 'best.pt'}")
@@ -170,7 +178,7 @@ def _predict(args: argparse.Namespace) -> int:
 
     from synthloc.coco import load_dataset
     from synthloc.draw import draw_instances, palette_bgr
-    from synthloc.fileio import images_from, write_image_atomic, write_json_atomic
+    from synthloc.fileio import images_from, write_image_atomic, write_json_atomic, write_pfm
 
     from .data import load_categories
     from .evaluate import image_ids_by_file_name, lookup_image_id
@@ -180,6 +188,9 @@ def _predict(args: argparse.Namespace) -> int:
         raise ValueError(f"--score-threshold {args.score_threshold}: expected a value in 0..1")
     paths = images_from(args.images, what="--images")
     predictor = Predictor.from_checkpoint(args.checkpoint, args.device, args.score_threshold, args.batch_size)
+    if args.depth_maps and predictor.spec.depth_head == "none":
+        raise ValueError(f"--depth-maps {args.depth_maps}: {args.checkpoint} has no depth head (train with "
+                         "--depth-head inverse --depth-labels DIR)")
     id_index, category_map = None, None
     if args.data is not None:  # only names and ids are needed: its images need not be here
         dataset = load_dataset(args.data)
@@ -206,6 +217,8 @@ def _predict(args: argparse.Namespace) -> int:
                                    labels=[f"{n} {s:.2f}" for n, s in zip(dets.names, dets.scores)],
                                    colors=palette_bgr(dets.labels))
             write_image_atomic(overlays / file_name, drawn)
+        if args.depth_maps and dets.depth_map_m is not None:
+            write_pfm(Path(args.depth_maps) / Path(file_name).with_suffix(".pfm"), dets.depth_map_m)
     write_json_atomic(args.out, results)
     print(f"wrote {len(results)} detections on {len(paths)} images to {args.out}"
           + (f", overlays in {overlays}" if overlays is not None else ""))
@@ -221,6 +234,9 @@ def _export(args: argparse.Namespace) -> int:
 
     ckpt = load_checkpoint(args.checkpoint)
     model, spec = model_from_checkpoint(ckpt, args.checkpoint)
+    if spec.depth_head != "none":
+        raise ValueError(f"{args.checkpoint} has a depth head ({spec.depth_head}), which export does not support yet: "
+                         "export a model trained without --depth-head")
     if args.image:
         from .data import load_rgb
 

@@ -34,6 +34,8 @@ class ModelConfig:
         proposals_train, proposals_test: RPN proposals per image (Mask R-CNN).
         roi_samples_per_image: proposals per image the box and mask heads learn from (Mask
             R-CNN); the box head's cost grows with it, 512 is torchvision's value.
+        depth_head: ``none``, ``inverse`` or ``metres``: a monocular depth head on the FPN
+            (``detect.depth_head``), trained where the data has depth labels (``--depth-labels``).
     """
 
     name: str = "maskrcnn"
@@ -46,6 +48,7 @@ class ModelConfig:
     proposals_train: int = 2000
     proposals_test: int = 1000
     roi_samples_per_image: int = 512
+    depth_head: str = "none"
 
     def __post_init__(self) -> None:
         # The checks of these fields live in ModelSpec; a trial spec applies them here.
@@ -168,6 +171,7 @@ FLAG_KEYS = {
     "lr": "optim.lr",
     "device": "train.device",
     "workers": "data.workers",
+    "depth_head": "model.depth_head",
 }
 
 __all__ = ["AugmentConfig", "DataConfig", "DetectConfig", "FLAG_KEYS", "ModelConfig",

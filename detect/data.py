@@ -29,6 +29,8 @@ from synthloc.coco import (annotations_by_image, boxes_xywh_to_xyxy, decode_segm
                            mask_bbox_xywh, resolve_image_path)
 from synthloc.fileio import read_image
 
+from .depth_head import depth_label_files, load_depth_label
+
 log = logging.getLogger(__name__)
 
 
@@ -108,20 +110,23 @@ class CocoDetection(torch.utils.data.Dataset):
         with_masks: decode masks into ``target["masks"]`` (mask models only).
         transforms: v2 transform called as ``transforms(image, target)``; None returns the
             uint8 image.
+        depth_dir: a folder of depth labels (``<image stem>.pfm``, metres, as ``stereo
+            depth-labels`` writes them): images that have one get ``target["depth"]``.
 
     Items are ``(image, target)``: ``tv_tensors.Image`` (3, H, W) RGB (uint8, or what the
     transforms make of it) and a dict with ``boxes`` (N, 4) XYXY ``BoundingBoxes`` in pixels,
-    ``labels`` (N,) int64, ``masks`` (N, H, W) uint8 ``Mask`` when ``with_masks``, and
-    ``image_id``.
+    ``labels`` (N,) int64, ``masks`` (N, H, W) uint8 ``Mask`` when ``with_masks``,
+    ``image_id``, and ``depth`` (a (1, H, W) ``depth_head.DepthMap``) where labelled.
 
     Raises:
         FileNotFoundError: the COCO file or one of its images is missing.
         ValueError: malformed COCO file, no categories, an annotation without a usable box, or
-            (with masks) without a segmentation.
+            (with masks) without a segmentation; a depth folder without a label of these images,
+            or with one of another size.
     """
 
     def __init__(self, annotations_path: str | os.PathLike, images_dir: str | os.PathLike | None = None,
-                 *, with_masks: bool = True, transforms=None) -> None:
+                 *, with_masks: bool = True, transforms=None, depth_dir: str | os.PathLike | None = None) -> None:
         self.source = load_coco_images(annotations_path, images_dir)
         self.annotations_path = self.source.annotations_path
         self.categories = self.source.categories
@@ -150,6 +155,8 @@ class CocoDetection(torch.utils.data.Dataset):
                 image_id=image_id, path=path, width=image["width"], height=image["height"],
                 boxes_xyxy=boxes_xywh_to_xyxy(np.asarray(boxes, dtype=np.float64)).astype(np.float32),
                 labels=np.asarray(labels, dtype=np.int64), segmentations=tuple(segmentations)))
+        self.depth_files = None if depth_dir is None else depth_label_files(depth_dir, self.records,
+                                                                              str(self.annotations_path))
 
     def _box_xywh(self, ann: dict, image: dict) -> list[float]:
         box = ann.get("bbox")
@@ -187,6 +194,8 @@ class CocoDetection(torch.utils.data.Dataset):
             for i, segmentation in enumerate(record.segmentations):
                 masks[i] = decode_segmentation(segmentation, h, w)
             target["masks"] = tv_tensors.Mask(torch.from_numpy(masks))
+        if self.depth_files is not None and self.depth_files[index] is not None:
+            target["depth"] = load_depth_label(self.depth_files[index], h, w)
         if self.transforms is not None:
             image, target = self.transforms(image, target)
         return image, target

@@ -8,7 +8,7 @@ where it stands when Ctrl-C arrives.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 
 import torch
 from torch import nn
@@ -84,8 +84,8 @@ def make_scheduler(optimizer: torch.optim.Optimizer, cfg: OptimConfig, steps_per
 
 
 def train_steps(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, scaler: torch.amp.GradScaler,
-                batches: Iterable, device: torch.device, *, amp: bool,
-                grad_clip_norm: float | None) -> Iterator[dict[str, float]]:
+                batches: Iterable, device: torch.device, *, amp: bool, grad_clip_norm: float | None,
+                extra_losses: Callable[[], dict[str, torch.Tensor]] | None = None) -> Iterator[dict[str, float]]:
     """Train on each batch of ``batches``; yield the step's losses after each update.
 
     Args:
@@ -95,6 +95,8 @@ def train_steps(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, s
         device: where to compute.
         amp: autocast to float16 (CUDA only; ignored elsewhere).
         grad_clip_norm: clip the global gradient norm, or None.
+        extra_losses: called once per step after the model's forward pass; its losses join the
+            step's (e.g. a depth head's loss on images without annotations).
 
     Yields:
         ``{"loss": total, "<name>": component, ...}`` as floats.
@@ -109,6 +111,8 @@ def train_steps(model: nn.Module, optimizer: torch.optim.Optimizer, scheduler, s
         targets = [_to_device(t, device) for t in targets]
         with torch.autocast(device_type=device.type, enabled=use_amp):
             losses = model(images, targets)
+            if extra_losses is not None:
+                losses = {**losses, **extra_losses()}
             total = sum(losses.values())
         value = float(total.detach())
         if not math.isfinite(value):

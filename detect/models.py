@@ -34,6 +34,8 @@ from torchvision.models.detection.rpn import RPNHead
 from torchvision.ops import FrozenBatchNorm2d, MultiScaleRoIAlign
 from torchvision.ops.feature_pyramid_network import LastLevelP6P7
 
+from .depth_head import DEPTH_HEADS, attach_depth_head
+
 
 @dataclass(frozen=True)
 class Family:
@@ -130,6 +132,8 @@ class ModelSpec:
         roi_samples_per_image: proposals sampled per image for the box/mask head losses (Mask
             R-CNN only); with few objects per image far fewer than torchvision's 512 suffice,
             and the box head's cost is proportional to it.
+        depth_head: ``none``, or a dense monocular depth head on the FPN that predicts
+            ``inverse`` depth or depth in ``metres`` (``detect.depth_head``).
     """
 
     name: str
@@ -144,9 +148,12 @@ class ModelSpec:
     proposals_train: int = 2000
     proposals_test: int = 1000
     roi_samples_per_image: int = 512
+    depth_head: str = "none"
 
     def __post_init__(self) -> None:
         get_family(self.name)
+        if self.depth_head not in DEPTH_HEADS:
+            raise ValueError(f"depth_head {self.depth_head!r}: expected one of {', '.join(DEPTH_HEADS)}")
         backbone = get_backbone(self.backbone)
         if self.num_classes < 2:
             raise ValueError(f"num_classes {self.num_classes}: a detector needs at least one category + background")
@@ -187,7 +194,14 @@ def classification_network(spec: ModelSpec) -> nn.Module:
 
 
 def build_model(spec: ModelSpec, network: nn.Module | None = None) -> nn.Module:
-    """Assemble the detector described by ``spec`` (randomly initialised heads).
+    """Assemble the detector described by ``spec`` (randomly initialised heads), with its depth
+    head when ``spec.depth_head`` asks for one (``detect.depth_head.attach_depth_head``)."""
+    model = _detector(spec, network)
+    return model if spec.depth_head == "none" else attach_depth_head(model, spec.depth_head)
+
+
+def _detector(spec: ModelSpec, network: nn.Module | None = None) -> nn.Module:
+    """The torchvision detector of ``spec`` (randomly initialised heads).
 
     Args:
         spec: the architecture.

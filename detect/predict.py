@@ -26,6 +26,7 @@ from synthloc.coco import boxes_xyxy_to_xywh, encode_rle
 
 from .checkpoint import load_checkpoint, model_from_checkpoint
 from .data import ImageFiles, category_ids_by_name, collate
+from .depth_head import detection_depths
 from .engine import resolve_device
 from .models import ModelSpec, set_score_threshold
 
@@ -44,6 +45,7 @@ class Detections:
         names: N category names.
         depth_mono_m: (N,) float32 monocular depth in metres of models with a depth head (NaN
             where it cannot be measured), None for models without one.
+        depth_map_m: (H, W) float32 the depth head's dense depth map in metres, or None.
     """
 
     boxes_xyxy: np.ndarray
@@ -52,6 +54,7 @@ class Detections:
     masks: np.ndarray | None
     names: tuple[str, ...]
     depth_mono_m: np.ndarray | None = None
+    depth_map_m: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.scores)
@@ -151,9 +154,13 @@ class Predictor:
         masks = None
         if "masks" in output:
             masks = (output["masks"][keep][:, 0] >= MASK_THRESHOLD).cpu().numpy()
+        depth_map = depth = None
+        if "depth" in output:
+            depth_map = output["depth"].float().cpu().numpy()
+            depth = detection_depths(depth_map, boxes, masks)
         return Detections(boxes_xyxy=boxes.astype(np.float32), scores=scores.astype(np.float32),
                           labels=self._category_of_label[labels], masks=masks,
-                          names=tuple(self._names[labels]))
+                          names=tuple(self._names[labels]), depth_mono_m=depth, depth_map_m=depth_map)
 
 
 def _bgr_to_tensor(image: np.ndarray, index: int) -> torch.Tensor:
@@ -178,7 +185,8 @@ def coco_results(dets: Detections, *, file_name: str | None = None, image_id: in
 
     Returns:
         One dict per detection: [``image_id``], [``file_name``], ``category_id``, ``bbox``
-        ``[x, y, w, h]``, ``score`` and, for mask models, ``segmentation`` as RLE (str counts).
+        ``[x, y, w, h]``, ``score``, for mask models ``segmentation`` as RLE (str counts), and
+        for models with a depth head ``depth_mono_m`` (metres, null where not measured).
     """
     boxes_xywh = boxes_xyxy_to_xywh(dets.boxes_xyxy)
     entries = []
@@ -198,6 +206,9 @@ def coco_results(dets: Detections, *, file_name: str | None = None, image_id: in
         entry["score"] = round(float(dets.scores[i]), 5)
         if dets.masks is not None:
             entry["segmentation"] = encode_rle(dets.masks[i])
+        if dets.depth_mono_m is not None:
+            depth = float(dets.depth_mono_m[i])
+            entry["depth_mono_m"] = round(depth, 4) if np.isfinite(depth) else None
         entries.append(entry)
     return entries
 

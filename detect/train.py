@@ -40,6 +40,7 @@ from . import distributed
 from .checkpoint import category_names, load_checkpoint, save_checkpoint, spec_of
 from .config import DetectConfig
 from .data import CocoDetection, category_ids_by_name, collate, load_coco_images
+from .depth_head import DepthOnlyImages
 from .engine import RunningMean, make_optimizer, make_scheduler, resolve_device, train_steps
 from .evaluate import evaluate_predictor
 from .history import flatten_metrics, write_history
@@ -86,7 +87,8 @@ def epoch_seed(seed: int, epoch: int, rank: int) -> int:
 
 
 def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os.PathLike,
-          val_path: str | os.PathLike | None = None, resume: bool = False, quiet: bool = False) -> TrainResult:
+          val_path: str | os.PathLike | None = None, resume: bool = False, quiet: bool = False,
+          depth_labels: str | os.PathLike | None = None, depth_images: str | os.PathLike | None = None) -> TrainResult:
     """Train a detector; the Python form of ``detect train``.
 
     Args:
@@ -96,6 +98,10 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os
         val_path: validation COCO file (validated with COCOeval after every epoch).
         resume: continue from ``out_dir/last.pt``.
         quiet: no progress bar.
+        depth_labels: a folder of depth labels (``<image stem>.pfm``) of the training images
+            and of ``depth_images``, for a model with a depth head (``model.depth_head``).
+        depth_images: a folder of images without annotations whose labels are in
+            ``depth_labels``: each step adds a batch of them to the depth head's loss only.
 
     Raises:
         FileNotFoundError: missing data, or ``resume`` without ``last.pt``.
@@ -108,7 +114,7 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os
     distributed.init(world, device)
     try:
         return _Run(cfg, world, device, Path(train_path), Path(out_dir),
-                    Path(val_path) if val_path is not None else None, resume, quiet).run()
+                    Path(val_path) if val_path is not None else None, resume, quiet, depth_labels, depth_images).run()
     finally:
         distributed.shutdown(world)
 
@@ -117,7 +123,8 @@ class _Run:
     """One training run's state; ``run()`` is the epoch loop."""
 
     def __init__(self, cfg: DetectConfig, world: distributed.World, device: torch.device, train_path: Path,
-                 out_dir: Path, val_path: Path | None, resume: bool, quiet: bool) -> None:
+                 out_dir: Path, val_path: Path | None, resume: bool, quiet: bool, depth_labels=None,
+                 depth_images=None) -> None:
         self.cfg, self.world, self.device, self.out, self.quiet = cfg, world, device, out_dir, quiet
         last = out_dir / "last.pt"
         ckpt = None
@@ -130,8 +137,18 @@ class _Run:
             raise ValueError(f"{out_dir} already holds a training run ({last}): pass --resume to continue it, "
                              "or choose another --out")
         family = get_family(cfg.model.name)
-        self.train_set = CocoDetection(train_path, with_masks=family.has_masks,
-                                       transforms=train_transforms(cfg.data.augment, cfg.model.image_size))
+        if (depth_labels is not None or depth_images is not None) and cfg.model.depth_head == "none":
+            raise ValueError("--depth-labels/--depth-images train a depth head: pass --depth-head inverse (or metres)")
+        if depth_images is not None and depth_labels is None:
+            raise ValueError(f"--depth-images {depth_images} needs --depth-labels (the folder of their depth maps)")
+        transforms = train_transforms(cfg.data.augment, cfg.model.image_size)
+        self.train_set = CocoDetection(train_path, with_masks=family.has_masks, transforms=transforms,
+                                       depth_dir=depth_labels)
+        self.depth_set = None if depth_images is None else DepthOnlyImages(depth_images, depth_labels, transforms,
+                                                                            with_masks=family.has_masks)
+        if cfg.model.depth_head != "none" and depth_labels is None:
+            log.warning("model.depth_head %s without --depth-labels: the depth head is not trained",
+                        cfg.model.depth_head)
         self.categories = self.train_set.categories
         names = self.train_set.category_names
         self.val = load_coco_images(val_path) if val_path is not None else None
@@ -248,7 +265,8 @@ class _Run:
         started = time.perf_counter()
         try:
             for losses in train_steps(self.ddp, self.optimizer, self.scheduler, self.scaler, bar, self.device,
-                                      amp=self.use_amp, grad_clip_norm=cfg.optim.grad_clip_norm):
+                                      amp=self.use_amp, grad_clip_norm=cfg.optim.grad_clip_norm,
+                                      extra_losses=self._depth_only_losses(seed)):
                 self.step_in_epoch += 1
                 running.add(losses)
                 bar.set_postfix(running.short(), refresh=False)
@@ -266,6 +284,28 @@ class _Run:
         return {"epoch": epoch + 1, "lr": self.optimizer.param_groups[0]["lr"], "time_s": round(elapsed, 2),
                 "images_per_s": round(images / elapsed, 3) if elapsed > 0 else None,
                 **{k: round(v, 5) for k, v in losses.items()}}
+
+    def _depth_only_losses(self, seed: int):
+        """Per step, the depth loss of the next batch of ``--depth-images`` (cycling), or None."""
+        if self.depth_set is None or len(self.depth_set) == 0:
+            return None
+        generator = torch.Generator().manual_seed(seed + 1)
+
+        def batches():
+            while True:
+                yield from DataLoader(self.depth_set, batch_size=self.cfg.data.batch_size, shuffle=True,
+                                      num_workers=0, collate_fn=collate, generator=generator)
+
+        stream = batches()
+
+        def losses() -> dict:
+            images, targets = next(stream)
+            images = [image.to(self.device, non_blocking=True) for image in images]
+            targets = [{k: v.to(self.device) if isinstance(v, torch.Tensor) else v for k, v in t.items()}
+                       for t in targets]
+            return self.model.depth_losses(images, targets)
+
+        return losses
 
     def _validate(self) -> dict:
         predictor = Predictor(self.model, self.spec, self.categories, device=self.device,

@@ -103,6 +103,8 @@ class FitJitterCrop:
         target["boxes"] = F.crop(F.resize(target["boxes"], [new_h, new_w]), top, left, out_h, out_w)
         if "masks" in target:
             target["masks"] = F.crop(F.resize(target["masks"], [new_h, new_w]), top, left, out_h, out_w)
+        if "depth" in target:  # magnified s times, a scene looks 1/s as deep (detect.depth_head)
+            target["depth"] = F.crop(F.resize(target["depth"], [new_h, new_w]), top, left, out_h, out_w) / scale
         return image, target
 
 

@@ -182,6 +182,8 @@ def initial_model(weights: InitialWeights, *, name: str, backbone: str, num_clas
     model = build_model(spec, network)
     if weights.detector_state is not None:
         skip = () if weights.keep_class_heads else spec.family.class_heads
+        if any(k.startswith("depth_head.") for k in weights.detector_state) != (spec.depth_head != "none"):
+            skip = (*skip, "depth_head.")  # only one of them has a depth head: it starts fresh or is dropped
         _load_checked(model, weights.detector_state, weights.description, skip=skip,
                       what=f"{name}/{backbone}")
     log.info("initial weights: %s", weights.description)

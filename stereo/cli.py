@@ -1,7 +1,8 @@
 """``stereo`` command line: thin argparse layer over the stereo modules.
 
 Commands (SPEC): calibrate, rectify, disparity, localize, eval-disparity, eval-localization; and
-ground (fit the ground plane), eval-depth (depth-map figures).
+ground (fit the ground plane), depth-labels (depth maps to train a depth head on), eval-depth
+(depth-map figures).
 Nothing here imports torch or ``detect``: ``--checkpoint`` is the one path that may, lazily,
 inside ``_checkpoint_source``.
 """
@@ -34,6 +35,7 @@ EXAMPLES = {
                  "--preset accurate --min-depth 1.5 --colormap disp.png",
     "localize": "stereo localize --calib calib.yaml --left data/test/images --right data/test/right "
                 "--checkpoint runs/trunks/best.pt --out results.json --overlay overlays/ --ply clouds/",
+    "depth-labels": "stereo depth-labels --calib rig/calib.yaml --left rig/left --right rig/right --out rig/depth",
     "ground": "stereo ground --calib calib.yaml --left rig/left --right rig/right --out ground.yaml",
     "eval-disparity": "stereo eval-disparity --pred disp.pfm --gt teddy/groundtruth.png --gt-scale 4 "
                       "--mask teddy/nonocc.png --json figures.json",
@@ -94,6 +96,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overlay", help="overlay PNG; a folder (one <image>.png per pair) when --left is a folder")
     p.add_argument("--ply", help="coloured point cloud of the scene (PLY); a folder when --left is a folder")
     p.add_argument("--ply-objects", action="store_true", help="with --ply: also <cloud>_object<k>.ply per detection")
+
+    p = cli.add_command(sub, "depth-labels", "depth maps (metres, PFM) to train a depth head on (detect train "
+                        "--depth-labels): from synthgen --stereo disparity, or from your own stereo pairs' confident "
+                        "matches", EXAMPLES["depth-labels"] + "\n  stereo depth-labels --calib data/calib.yaml "
+                        "--disparity data/disparity --out data/depth")
+    p.add_argument("--calib", required=True, help="calibration of the pairs (synthgen: OUT/calib.yaml)")
+    labels = p.add_mutually_exclusive_group(required=True)
+    labels.add_argument("--disparity", help="ground-truth disparity maps (synthgen OUT/disparity, a folder or a file)")
+    labels.add_argument("--left", help="left image or folder of your own stereo pairs (pseudo-labels)")
+    p.add_argument("--right", help="with --left: right image or folder (pairs matched by name)")
+    p.add_argument("--out", required=True, help="folder: <image stem>.pfm per image, NaN = unknown (and images/ with "
+                   "the rectified left views, the labels' grid, when the pairs are not rectified)")
+    p.add_argument("--min-confidence", type=float, default=0.5,
+                   help="pseudo-labels: smallest WLS confidence of a kept match, 0..1 (default 0.5)")
+    p.add_argument("--max-depth", type=float, default=80.0, help="farther pixels are left unknown (default 80 m)")
+    p.add_argument("--min-disparity", type=float, default=2.0,
+                   help="pseudo-labels: matches of a smaller disparity are left unknown: stereo's depth error grows "
+                   "as Z^2, and at 2 px a 0.1 px error is 5 %% of the depth (default 2)")
+    _matching_options(p)
 
     p = cli.add_command(sub, "ground", "fit the ground plane (camera height, pitch, roll) to stereo pairs",
                         EXAMPLES["ground"])
@@ -309,6 +330,55 @@ def cmd_disparity(args: argparse.Namespace) -> int:
     if folder:
         write_yaml_atomic(out / "config.yaml", to_dict(config))
     print(f"wrote {len(pairs)} disparity map{'s' if len(pairs) != 1 else ''} to {out if folder else targets[0][0]}")
+    return 0
+
+
+def cmd_depth_labels(args: argparse.Namespace) -> int:
+    from .depth_labels import depth_from_disparity_labels, pseudo_depth_labels
+    from .rectify import rectification
+
+    if not 0.0 <= args.min_confidence <= 1.0:
+        raise ValueError(f"--min-confidence {args.min_confidence}: expected a value in 0..1")
+    if not args.max_depth > 0:
+        raise ValueError(f"--max-depth {args.max_depth}: expected a positive depth in metres")
+    if not args.min_disparity >= 0:
+        raise ValueError(f"--min-disparity {args.min_disparity}: expected pixels >= 0")
+    if (args.left is None) != (args.right is None):
+        raise ValueError("--left and --right go together (pseudo-labels from stereo pairs); ground-truth labels "
+                         "come from --disparity alone")
+    calibration = stereo_io.read_calibration(args.calib)
+    out = Path(args.out)
+    if args.disparity:
+        maps = _map_files(args.disparity, "--disparity")
+        _check_apart([("--out", out / f"{m.stem}.pfm") for m in maps], [(m, m) for m in maps])
+        for path in cli.progress(maps, quiet=args.quiet, desc="depth labels", unit="map"):
+            disparity = stereo_io.read_disparity(path, what="--disparity")
+            calib = calibration.for_image_size((disparity.shape[1], disparity.shape[0]), what=f"--disparity {path}")
+            stereo_io.write_disparity(out / f"{path.stem}.pfm", depth_from_disparity_labels(
+                disparity, rectification(calib).geometry, args.max_depth))
+        print(f"wrote {len(maps)} depth map{'s' if len(maps) != 1 else ''} (metres) to {out}")
+        return 0
+    from .pipeline import process_pair
+
+    config = _config(args)
+    pairs = stereo_io.stereo_pairs(args.left, args.right)
+    _check_apart([("--out", out / f"{left.stem}.pfm") for left, _ in pairs]
+                 + [("--out", out / "images" / f"{left.stem}.png") for left, _ in pairs], pairs)
+    _pair_sizes(pairs, calibration, args.quiet)
+    coverage = []
+    for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="depth labels", unit="pair"):
+        result = process_pair(*stereo_io.read_pair(left_path, right_path), calibration, config)
+        geometry = result.rectification.geometry
+        max_depth = min(args.max_depth, float(geometry.depth_from_disparity(args.min_disparity)) if
+                        args.min_disparity + geometry.doffs_px > 0 else np.inf)
+        depth = pseudo_depth_labels(result.disparity, geometry, args.min_confidence, max_depth)
+        stereo_io.write_disparity(out / f"{left_path.stem}.pfm", depth)
+        if not result.rectification.identity:
+            write_image_atomic(out / "images" / f"{left_path.stem}.png", result.left)
+        coverage.append(float(np.mean(np.isfinite(depth))))
+    where = "" if calibration.rectified else f" (on the rectified grid: the left views are in {out / 'images'})"
+    print(f"wrote {len(pairs)} pseudo-label map{'s' if len(pairs) != 1 else ''} (metres) to {out}{where}; "
+          f"{100 * float(np.mean(coverage)):.1f} % of the pixels labelled on average")
     return 0
 
 
@@ -655,6 +725,7 @@ COMMANDS = {
     "disparity": cmd_disparity,
     "localize": cmd_localize,
     "ground": cmd_ground,
+    "depth-labels": cmd_depth_labels,
     "eval-disparity": cmd_eval_disparity,
     "eval-depth": cmd_eval_depth,
     "eval-localization": cmd_eval_localization,

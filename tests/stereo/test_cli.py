@@ -453,3 +453,32 @@ def test_eval_depth_of_maps_and_folders(tmp_path, forest, capsys):
                           "--min-depth", 5, "--max-depth", 2], "--min-depth 5")
     expect_error(capsys, ["eval-depth", "--pred", tmp_path / "nothing", "--gt", tmp_path / "depth.npy"],
                  "--pred", "nothing does not exist")
+
+
+def test_depth_labels_from_ground_truth_disparity_and_from_stereo_pairs(tmp_path, forest_files, forest, capsys):
+    rig, _, left, _ = forest
+    files = forest_files()
+    geometry = rig.calibration.rectified_geometry()
+    (tmp_path / "disparity").mkdir()
+    write_pfm(tmp_path / "disparity" / "pair.pfm", geometry.disparity_from_depth(left.depth_m).astype(np.float32))
+    assert run("depth-labels", "--calib", files["calib"], "--disparity", tmp_path / "disparity", "--out",
+               tmp_path / "gt_depth") == 0
+    exact = read_pfm(tmp_path / "gt_depth" / "pair.pfm")
+    near = left.depth_m <= 80
+    np.testing.assert_allclose(exact[near], left.depth_m[near], rtol=1e-5)
+    assert np.all(np.isnan(exact[~near]))  # beyond --max-depth: unknown
+
+    assert run("depth-labels", "--calib", files["calib"], "--left", files["left"], "--right", files["right"],
+               "--out", tmp_path / "pseudo", "--max-disparity", 60) == 0
+    pseudo = read_pfm(tmp_path / "pseudo" / "pair.pfm")
+    labelled = np.isfinite(pseudo)
+    assert 0.3 < labelled.mean() < 1.0  # sparse: confident matches only
+    assert np.all(pseudo[labelled] <= geometry.fb / 2.0 + 1e-3)  # --min-disparity 2 px: nothing beyond 30 m
+    error = np.abs(pseudo[labelled] - left.depth_m[labelled]) / left.depth_m[labelled]
+    assert np.median(error) < 0.015 and np.mean(error > 0.1) < 0.03  # stereo: errors grow as Z^2
+    assert not (tmp_path / "pseudo" / "images").exists()  # a rectified pair: labels on its own grid
+
+    expect_error(capsys, ["depth-labels", "--calib", files["calib"], "--left", files["left"], "--out", tmp_path / "x"],
+                 "--left and --right go together")
+    expect_error(capsys, ["depth-labels", "--calib", files["calib"], "--disparity", tmp_path / "disparity", "--out",
+                          tmp_path / "x", "--min-confidence", 2], "--min-confidence 2")

@@ -1,10 +1,12 @@
 """Accuracy of the stereo pipeline: disparity on Middlebury, depth per object on stereo scenes.
 
 1. Middlebury v2 (../shared/data/stereo/middlebury-v2; skipped when absent): bad-2 over all
-   ground-truth pixels, a missing estimate counting as an error, of each preset and of a plain
+   ground-truth pixels, a missing estimate counting as an error, of each preset and of
    ``cv2.StereoSGBM_create(numDisparities=N)`` with OpenCV's documented defaults otherwise
    (minDisparity 0, blockSize 3, P1 = P2 = 0, no uniqueness, speckle or left-right filtering,
-   MODE_SGBM), N covering the scene's max disparity. Goal: accurate <= 0.8x plain.
+   MODE_SGBM), N covering the scene's max disparity: the figures name it "OpenCV defaults (block 3,
+   P1 = P2 = 0)", a baseline without any smoothness term, not a tuned SGBM. Goal: accurate <= 0.8x
+   that.
 2. Stereo scenes with ground truth: the visible ground-truth masks are the detections; the
    figure is the median relative depth error |Z - depth_m| / depth_m of ``location_3d``, next to
    the thesis' one-pixel method (the disparity at the bottom-centre pixel of the box, an invalid
@@ -40,6 +42,8 @@ from synthloc.fileio import write_yaml_atomic
 ROOT = Path(__file__).resolve().parents[1]
 MIDDLEBURY = ROOT.parent / "shared" / "data" / "stereo" / "middlebury-v2"
 SCENES, SCENE_SIZE, FOCAL_PX, BASELINE_M = 12, (960, 600), 480.0, 0.12  # about 90 degrees of field of view
+# How the figures name each disparity method: the baseline with its parameters, as it is.
+LABELS = {"defaults": "OpenCV defaults (block 3, P1 = P2 = 0)", "fast": "fast", "accurate": "accurate"}
 
 
 # -------------------------------------------------------------------------------- Middlebury
@@ -48,26 +52,30 @@ def middlebury() -> None:
         print(f"Middlebury data not found at {MIDDLEBURY}: disparity figures skipped")
         return
     ratios = []
-    table = {"plain": [], "fast": [], "accurate": []}
+    table = {"defaults": [], "fast": [], "accurate": []}
     for folder in sorted(p for p in MIDDLEBURY.iterdir() if (p / "info.txt").is_file()):
         scale, max_disparity = (int(v) for v in (folder / "info.txt").read_text().split()[:2])
         left, right = read_pair(folder / "imL.png", folder / "imR.png")
         gt = read_disparity(folder / "groundtruth.png", scale)
         raw = cv2.StereoSGBM_create(numDisparities=num_disparities(max_disparity)).compute(left, right)
-        plain = np.where(raw >= 0, raw / 16.0, np.nan)
-        bad2 = {"plain": disparity_metrics(plain, gt)["all"]["bad2"]}
+        defaults = np.where(raw >= 0, raw / 16.0, np.nan)
+        bad2 = {"defaults": disparity_metrics(defaults, gt)["all"]["bad2"]}
         for name in ("fast", "accurate"):
             estimate = compute_disparity(left, right, PRESETS[name], max_disparity).disparity_px
             bad2[name] = disparity_metrics(estimate, gt)["all"]["bad2"]
         for name, value in bad2.items():
             table[name].append(value)
-            result(f"middlebury {folder.name} bad-2 (all pixels) {name}", 100 * value, "%", fmt=".2f")
-        ratios.append(bad2["accurate"] / bad2["plain"])
-        result(f"middlebury {folder.name} accurate / plain bad-2 (goal <= 0.8)", ratios[-1], "x", fmt=".2f")
+            result(f"middlebury {folder.name} bad-2 (all pixels) {LABELS[name]}", 100 * value, "%", fmt=".2f",
+                   key=f"middlebury_{folder.name}_bad2_{name}")
+        ratios.append(bad2["accurate"] / bad2["defaults"])
+        result(f"middlebury {folder.name} accurate / {LABELS['defaults']} bad-2 (goal <= 0.8)", ratios[-1], "x",
+               fmt=".2f", key=f"middlebury_{folder.name}_bad2_accurate_over_defaults")
     for name, values in table.items():
-        result(f"middlebury mean bad-2 (all pixels) {name}", 100 * float(np.mean(values)), "%", fmt=".2f")
-    result("middlebury mean accurate / plain bad-2 (goal <= 0.8)",
-           float(np.mean(table["accurate"]) / np.mean(table["plain"])), "x", fmt=".2f")
+        result(f"middlebury mean bad-2 (all pixels) {LABELS[name]}", 100 * float(np.mean(values)), "%", fmt=".2f",
+               key=f"middlebury_mean_bad2_{name}")
+    result(f"middlebury mean accurate / {LABELS['defaults']} bad-2 (goal <= 0.8)",
+           float(np.mean(table["accurate"]) / np.mean(table["defaults"])), "x", fmt=".2f",
+           key="middlebury_mean_bad2_accurate_over_defaults")
 
 
 # ----------------------------------------------------------------------------- stereo scenes

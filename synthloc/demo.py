@@ -3,7 +3,8 @@
 assets -> a mono training set with a validation split -> a ``--stereo`` test set -> a small
 Mask R-CNN trained from scratch for a fixed short budget -> ``detect eval`` on the validation
 split -> ``stereo localize --checkpoint`` on the stereo test pairs -> ``stereo eval-localization``
-against their ground truth, then a summary of the figures this run measured.
+against their ground truth, then a summary of the figures this run measured, written as
+``OUT/summary.json`` (``summary`` below says what it holds) and printed from that file's data.
 
 Each step is the real command a user would type (printed before it runs), so the demo is also a
 worked example. Both datasets come from the same virtual camera (``placement.mode: camera``), so
@@ -28,7 +29,7 @@ from pathlib import Path
 
 import yaml
 
-from synthloc.fileio import write_text_atomic
+from synthloc.fileio import write_json_atomic, write_text_atomic
 
 # The synthgen config both datasets share (on top of configs/synthgen/default.yaml's defaults):
 # trunks placed by a 60 degree camera at 2.5-7 m, so that they are large enough for a detector
@@ -68,6 +69,48 @@ def _fmt(value: float | None, scale: float = 1.0, digits: int = 3, unit: str = "
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "n/a"
     return f"{value * scale:.{digits}f}{unit}"
+
+
+def summary(ap: dict, loc: dict, args: argparse.Namespace, seconds: float, training_seconds: float) -> dict:
+    """The demo's figures as data (``OUT/summary.json``): COCO AP on the validation split (``segm``
+    and ``bbox``: ``AP``, ``AP50``), and from ``stereo eval-localization``: objects ``matched`` of
+    ``objects`` in ``num_pairs`` stereo pairs, median depth and diameter errors (metres, and
+    relative: fractions, not percent); ``seconds`` of the whole demo and of its training step.
+    A figure the run could not measure is null."""
+    figures = {"seconds": round(seconds, 1), "training_seconds": round(training_seconds, 1),
+               "num_images": args.num_images, "num_pairs": args.num_pairs, "epochs": args.epochs,
+               "score_threshold": args.score_threshold}
+    for kind in ("segm", "bbox"):
+        if kind in ap:
+            figures[kind] = {"AP": ap[kind]["AP"], "AP50": ap[kind]["AP50"]}
+    figures.update({
+        "matched": loc["matched"], "objects": loc["matched"] + loc["missed"],
+        "median_abs_depth_error_m": loc["median_abs_depth_error_m"],
+        "median_rel_depth_error": loc["median_rel_depth_error"],
+        "median_abs_diameter_error_m": loc.get("median_abs_diameter_error_m"),
+        "median_rel_diameter_error": loc.get("median_rel_diameter_error")})
+    return figures
+
+
+def print_summary(figures: dict) -> None:
+    """The summary as the terminal shows it, from ``summary``'s data."""
+    print(f"\n== demo summary (figures measured by this run; {figures['seconds']:.0f} s, "
+          f"training {figures['training_seconds']:.0f} s; also in {figures['outputs']['summary']})")
+    for kind in ("segm", "bbox"):
+        if kind in figures:
+            print(f"  {kind:4s} AP {_fmt(figures[kind]['AP'])}  AP50 {_fmt(figures[kind]['AP50'])}"
+                  f"   (validation split, {figures['epochs']} epochs from scratch)")
+    print(f"  matched objects     {figures['matched']} of {figures['objects']} in {figures['num_pairs']} stereo pairs"
+          " (mask IoU >= 0.5)")
+    print(f"  depth error         median {_fmt(figures['median_abs_depth_error_m'], digits=3, unit=' m')}"
+          f" ({_fmt(figures['median_rel_depth_error'], 100, 2, ' %')})")
+    print(f"  diameter error      median {_fmt(figures['median_abs_diameter_error_m'], 100, 1, ' cm')}"
+          f" ({_fmt(figures['median_rel_diameter_error'], 100, 1, ' %')})")
+    paths = figures["outputs"]
+    print(f"  dataset + preview   {paths['dataset']}, {paths['preview']}")
+    print(f"  model + curves      {paths['model']}, {paths['curves']}, {paths['val_metrics']}")
+    print(f"  3D results          {paths['results']}, {paths['localization']}")
+    print(f"  overlays            {paths['overlays']}/")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -116,25 +159,18 @@ def main(argv: list[str] | None = None) -> int:
         "stereo", "eval-localization", "--results", str(out / "results.json"),
         "--gt", str(test / "annotations.json"), "--json", str(out / "localization.json")])
 
-    ap = json.loads((run / "val_metrics.json").read_text())
-    loc = json.loads((out / "localization.json").read_text())
-    total = loc["matched"] + loc["missed"]
-    print(f"\n== demo summary (figures measured by this run; {time.perf_counter() - started:.0f} s, "
-          f"training {train_s:.0f} s)")
-    for kind in ("segm", "bbox"):
-        if kind in ap:
-            print(f"  {kind:4s} AP {_fmt(ap[kind]['AP'])}  AP50 {_fmt(ap[kind]['AP50'])}"
-                  f"   (validation split, {args.epochs} epochs from scratch)")
-    print(f"  matched objects     {loc['matched']} of {total} in {args.num_pairs} stereo pairs (mask IoU >= 0.5)")
-    print(f"  depth error         median {_fmt(loc['median_abs_depth_error_m'], digits=3, unit=' m')}"
-          f" ({_fmt(loc['median_rel_depth_error'], 100, 2, ' %')})")
-    print(f"  diameter error      median {_fmt(loc.get('median_abs_diameter_error_m'), 100, 1, ' cm')}"
-          f" ({_fmt(loc.get('median_rel_diameter_error'), 100, 1, ' %')})")
-    print(f"  dataset + preview   {train / 'annotations.json'}, {train / 'preview.png'}")
-    curves = run / "curves.png" if (run / "curves.png").exists() else run / "metrics.csv"  # no matplotlib
-    print(f"  model + curves      {run / 'best.pt'}, {curves}, {run / 'val_metrics.json'}")
-    print(f"  3D results          {out / 'results.json'}, {out / 'localization.json'}")
-    print(f"  overlays            {out / 'overlays'}/")
+    figures = summary(json.loads((run / "val_metrics.json").read_text()),
+                      json.loads((out / "localization.json").read_text()), args,
+                      seconds=time.perf_counter() - started, training_seconds=train_s)
+    figures["outputs"] = {
+        "dataset": str(train / "annotations.json"), "preview": str(train / "preview.png"),
+        "model": str(run / "best.pt"),
+        "curves": str(run / "curves.png" if (run / "curves.png").exists() else run / "metrics.csv"),  # no matplotlib
+        "val_metrics": str(run / "val_metrics.json"), "results": str(out / "results.json"),
+        "localization": str(out / "localization.json"), "overlays": str(out / "overlays"),
+        "summary": str(out / "summary.json")}
+    write_json_atomic(out / "summary.json", figures, indent=1)
+    print_summary(figures)
     return 0
 
 

@@ -86,7 +86,8 @@ def test_every_family_gets_a_depth_head(name, backbone):
     assert {"loss_depth"} < set(losses)
     sum(losses.values()).backward()
     assert model.depth_head.predict.weight.grad.abs().sum() > 0
-    assert float(model.depth_losses(images, [labelled, unlabelled])["loss_depth_extra"]) == pytest.approx(0.5, abs=0.02)
+    assert float(model.depth_losses(images, [labelled, unlabelled])["loss_depth_extra"].detach()) == \
+        pytest.approx(0.5, abs=0.02)
     model.eval()
     with torch.no_grad():
         out = model([torch.rand(3, 40, 70)])

@@ -48,6 +48,7 @@ from . import distributed
 from .checkpoint import category_names, load_checkpoint, save_checkpoint, spec_of
 from .config import DetectConfig
 from .data import CocoDetection, category_ids_by_name, collate, load_coco_images, worker_errors
+from .depth_head import DepthOnlyImages
 from .engine import RunningMean, make_optimizer, make_scheduler, resolve_device, train_steps
 from .evaluate import evaluate_predictor
 from .history import flatten_metrics, write_history
@@ -95,7 +96,8 @@ def epoch_seed(seed: int, epoch: int, rank: int) -> int:
 
 def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os.PathLike,
           val_path: str | os.PathLike | None = None, resume: bool = False, quiet: bool = False,
-          inputs: Sequence[tuple[str, str | os.PathLike]] = ()) -> TrainResult:
+          depth_labels: str | os.PathLike | None = None, depth_images: str | os.PathLike | None = None,
+          inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> TrainResult:
     """Train a detector; the Python form of ``detect train``.
 
     Args:
@@ -105,6 +107,10 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os
         val_path: validation COCO file (validated with COCOeval after every epoch).
         resume: continue from ``out_dir/last.pt``.
         quiet: no progress bar.
+        depth_labels: a folder of depth labels (``<image stem>.pfm``) of the training images
+            and of ``depth_images``, for a model with a depth head (``model.depth_head``).
+        depth_images: a folder of images without annotations whose labels are in
+            ``depth_labels``: each step adds a batch of them to the depth head's loss only.
         inputs: ``(option, path)`` of further files the run is made from (its ``--config``),
             which, like the data and ``--weights``, the run folder must not hold.
 
@@ -119,7 +125,8 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os
     distributed.init(world, device)
     try:
         return _Run(cfg, world, device, Path(train_path), Path(out_dir),
-                    Path(val_path) if val_path is not None else None, resume, quiet, inputs).run()
+                    Path(val_path) if val_path is not None else None, resume, quiet, depth_labels,
+                    depth_images, inputs).run()
     finally:
         distributed.shutdown(world)
 
@@ -128,8 +135,8 @@ class _Run:
     """One training run's state; ``run()`` is the epoch loop."""
 
     def __init__(self, cfg: DetectConfig, world: distributed.World, device: torch.device, train_path: Path,
-                 out_dir: Path, val_path: Path | None, resume: bool, quiet: bool,
-                 inputs: Sequence[tuple[str, str | os.PathLike]] = ()) -> None:
+                 out_dir: Path, val_path: Path | None, resume: bool, quiet: bool, depth_labels=None,
+                 depth_images=None, inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> None:
         self.cfg, self.world, self.device, self.out, self.quiet = cfg, world, device, out_dir, quiet
         last = out_dir / "last.pt"
         ckpt = None
@@ -142,8 +149,18 @@ class _Run:
             raise ValueError(f"{out_dir} already holds a training run ({last}): pass --resume to continue it, "
                              "or choose another --out")
         family = get_family(cfg.model.name)
-        self.train_set = CocoDetection(train_path, with_masks=family.has_masks,
-                                       transforms=train_transforms(cfg.data.augment, cfg.model.image_size))
+        if (depth_labels is not None or depth_images is not None) and cfg.model.depth_head == "none":
+            raise ValueError("--depth-labels/--depth-images train a depth head: pass --depth-head inverse (or metres)")
+        if depth_images is not None and depth_labels is None:
+            raise ValueError(f"--depth-images {depth_images} needs --depth-labels (the folder of their depth maps)")
+        transforms = train_transforms(cfg.data.augment, cfg.model.image_size)
+        self.train_set = CocoDetection(train_path, with_masks=family.has_masks, transforms=transforms,
+                                       depth_dir=depth_labels)
+        self.depth_set = None if depth_images is None else DepthOnlyImages(depth_images, depth_labels, transforms,
+                                                                            with_masks=family.has_masks)
+        if cfg.model.depth_head != "none" and depth_labels is None:
+            log.warning("model.depth_head %s without --depth-labels: the depth head is not trained",
+                        cfg.model.depth_head)
         self.categories = self.train_set.categories
         names = self.train_set.category_names
         self.val = load_coco_images(val_path) if val_path is not None else None
@@ -152,7 +169,8 @@ class _Run:
         # The run folder gets config.yaml, checkpoints and metrics: it must hold no input.
         weights_file = None if parse_weights(cfg.model.weights) in KEYWORDS else cfg.model.weights
         check_outputs_apart(
-            [("--train", train_path), ("--val", val_path), ("--weights", weights_file), *inputs]
+            [("--train", train_path), ("--val", val_path), ("--weights", weights_file), ("--depth-labels", depth_labels),
+             ("--depth-images", depth_images), *inputs]
             + [("image", p) for p in self.train_set.source.image_paths]
             + [("image", p) for p in (self.val.image_paths if self.val is not None else ())],
             output_folders=[("--out", out_dir)])
@@ -276,7 +294,8 @@ class _Run:
         with _deferred_interrupt(world) as ctrl_c:
             try:
                 for losses in train_steps(self.ddp, self.optimizer, self.scheduler, self.scaler, bar, self.device,
-                                          amp=self.use_amp, grad_clip_norm=cfg.optim.grad_clip_norm):
+                                          amp=self.use_amp, grad_clip_norm=cfg.optim.grad_clip_norm,
+                                          extra_losses=self._depth_only_losses(seed)):
                     self.step_in_epoch += 1
                     running.add(losses)
                     bar.set_postfix(running.short(), refresh=False)
@@ -309,6 +328,28 @@ class _Run:
             self._save(last, running={"sums": dict(running.sums), "count": running.count, "time_s": elapsed_s})
             log.warning("interrupted in epoch %d after %d of %d batches: saved %s; continue with --resume",
                         self.epoch + 1, self.step_in_epoch, self.steps_per_epoch, last)
+
+    def _depth_only_losses(self, seed: int):
+        """Per step, the depth loss of the next batch of ``--depth-images`` (cycling), or None."""
+        if self.depth_set is None or len(self.depth_set) == 0:
+            return None
+        generator = torch.Generator().manual_seed(seed + 1)
+
+        def batches():
+            while True:
+                yield from DataLoader(self.depth_set, batch_size=self.cfg.data.batch_size, shuffle=True,
+                                      num_workers=0, collate_fn=collate, generator=generator)
+
+        stream = batches()
+
+        def losses() -> dict:
+            images, targets = next(stream)
+            images = [image.to(self.device, non_blocking=True) for image in images]
+            targets = [{k: v.to(self.device) if isinstance(v, torch.Tensor) else v for k, v in t.items()}
+                       for t in targets]
+            return self.model.depth_losses(images, targets)
+
+        return losses
 
     def _validate(self) -> dict:
         predictor = Predictor(self.model, self.spec, self.categories, device=self.device,

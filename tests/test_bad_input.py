@@ -465,6 +465,9 @@ ISSUE_CASES = [
          "--json {stereo_coco}", words="--json {stereo_coco} is the input --gt {stereo_coco}"),
     case("rectify-out-holds-left", "stereo rectify --calib {calib} --left {stereo}/images --right {stereo}/right "
          "--out {stereo}", words="--out {stereo}/right/000000.png is the input --right {stereo}/right/000000.png"),
+    case("depth-labels-out-is-the-disparity-folder", "stereo depth-labels --calib {calib} --disparity "
+         "{stereo}/disparity --out {stereo}/disparity", words="--out {stereo}/disparity/000000.pfm is the input "
+         "--disparity {stereo}/disparity/000000.pfm"),
     case("calibrate-out-is-left", "stereo calibrate --left {left} --right {right} --board 9x6 --square 0.025 "
          "--out {left}", words="--out {left} is the input --left {left}"),
     case("predict-out-is-checkpoint", "detect predict --checkpoint {model} --images {image} --out {model}",
@@ -632,6 +635,14 @@ COMMANDS = {
                                "--json": "{new:e.json}"},
                               {"--pred": "disparity", "--gt": "disparity", "--mask": "image", "--calib": "calib"},
                               ("--json",)),
+    "stereo ground": ({"--calib": "{calib}", "--left": "{left}", "--right": "{right}", "--out": "{new:g.yaml}",
+                       "--preset": "fast"}, {"--calib": "calib", "--left": "image", "--right": "image"}, ("--out",)),
+    "stereo depth-labels": ({"--calib": "{calib}", "--disparity": "{gt_disp}", "--out": "{new:labels}"},
+                            {"--calib": "calib", "--disparity": "disparity"}, ()),
+    "stereo eval-depth": ({"--pred-disparity": "{disp}", "--gt-disparity": "{gt_disp}", "--calib": "{calib}",
+                           "--json": "{new:e.json}"},
+                          {"--pred-disparity": "disparity", "--gt-disparity": "disparity", "--calib": "calib"},
+                          ("--json",)),
     "stereo eval-localization": ({"--results": "{results}", "--gt": "{stereo_coco}", "--json": "{new:l.json}"},
                                  {"--results": "json", "--gt": "json"}, ("--json",)),
 }

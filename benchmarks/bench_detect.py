@@ -7,7 +7,11 @@ none``) with torchvision's default settings; the figures are the cost of a step,
 particular accuracy.
 
 - Training images/s: batch ``--batch-size`` (default 2), ``--steps`` timed optimisation steps
-  after one warm-up step (forward, backward, SGD step).
+  after one warm-up step (forward, backward, SGD step). ``--backbones`` and ``--image-sizes``
+  time other backbones and model sizes (the 512x384 images are resized to the model's size);
+  ``--pretrained-layout`` times the layout ``--weights DEFAULT`` trains (FrozenBatchNorm2d,
+  the backbone's default trainable stages), whose cost does not depend on the weights' values.
+  Parameter counts (all, and trainable) are printed with each model's figures.
 - Inference ms/image: eval mode, one image per forward pass, ``--images`` timed images after one
   warm-up image, at torchvision's default score threshold (0.05).
 - Overhead: ``detect.train.train`` (the function behind ``detect train``: dataset checks, model
@@ -20,9 +24,10 @@ particular accuracy.
   wrapper drops their targets.
 
 Every figure is printed, and on CUDA machines the per-model figures are measured there too.
-Usage: ``python benchmarks/bench_detect.py [--models maskrcnn retinanet ...] [--backbone resnet50]
-[--steps 2] [--images 2] [--overhead-model maskrcnn --overhead-backbone mobilenet_v3_large]
-[--overhead-epochs 2] [--overhead-images 8] [--keep DIR]``.
+Usage: ``python benchmarks/bench_detect.py [--models maskrcnn retinanet ...] [--backbones resnet50 ...]
+[--image-sizes 512 ...] [--pretrained-layout] [--steps 2] [--images 2] [--overhead-model maskrcnn
+--overhead-backbone mobilenet_v3_large] [--overhead-epochs 2] [--overhead-images 8]
+[--overhead-repeats 2 (0: skip)] [--keep DIR]``.
 """
 
 from __future__ import annotations
@@ -46,7 +51,7 @@ from _common import peak_rss_mib, result  # noqa: E402
 
 from detect.config import DetectConfig  # noqa: E402
 from detect.data import CocoDetection, collate  # noqa: E402
-from detect.models import MODELS, ModelSpec, build_model  # noqa: E402
+from detect.models import MODELS, ModelSpec, build_model, get_backbone  # noqa: E402
 from detect.train import train  # noqa: E402
 from detect.transforms import AugmentConfig, train_transforms  # noqa: E402
 from synthgen.cli import main as synthgen  # noqa: E402
@@ -70,16 +75,22 @@ def make_data(root: Path, num_images: int, seed: int, negatives: float) -> Path:
 
 
 def step_speeds(name: str, backbone: str, annotations: Path, device: torch.device, batch_size: int,
-                steps: int, images: int) -> tuple[float, float]:
-    """(training images/s, inference ms/image) of one model on one device."""
+                steps: int, images: int, image_size: int = 512,
+                pretrained_layout: bool = False) -> tuple[float, float, int, int]:
+    """(training images/s, inference ms/image, parameters, trainable parameters) of one model."""
     torch.manual_seed(0)
-    spec = ModelSpec(name, backbone, 2, image_size=512)
+    info = get_backbone(backbone)
+    layout = (dict(frozen_batchnorm=True, trainable_backbone_layers=info.default_trainable_layers)
+              if pretrained_layout else dict(trainable_backbone_layers=info.max_trainable_layers))
+    spec = ModelSpec(name, backbone, 2, image_size=image_size, **layout)
     model = build_model(spec).to(device)
+    parameters = sum(p.numel() for p in model.parameters())
+    trainable = sum(p.numel() for p in model.parameters() if p.requires_grad)
     augment = AugmentConfig(scale_range=(1.0, 1.0))
     dataset = CocoDetection(annotations, with_masks=spec.has_masks, transforms=train_transforms(augment, 512))
     batches = [collate([dataset[(i * batch_size + j) % len(dataset)] for j in range(batch_size)])
                for i in range(steps + 1)]
-    optimizer = torch.optim.SGD(model.parameters(), lr=0.001, momentum=0.9)
+    optimizer = torch.optim.SGD([p for p in model.parameters() if p.requires_grad], lr=0.001, momentum=0.9)
     model.train()
     elapsed = 0.0
     for i, (images_, targets) in enumerate(batches):
@@ -106,7 +117,7 @@ def step_speeds(name: str, backbone: str, annotations: Path, device: torch.devic
             _sync(device)
             if i > 0:
                 elapsed += time.perf_counter() - start
-    return train_ips, 1000.0 * elapsed / images
+    return train_ips, 1000.0 * elapsed / images, parameters, trainable
 
 
 def _sync(device: torch.device) -> None:
@@ -184,7 +195,11 @@ def _silent(make):
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--models", nargs="*", default=list(MODELS), help="models to time")
-    parser.add_argument("--backbone", default="resnet50", help="backbone of the per-model figures")
+    parser.add_argument("--backbones", "--backbone", nargs="*", default=["resnet50"],
+                        help="backbones of the per-model figures")
+    parser.add_argument("--image-sizes", nargs="*", type=int, default=[512], help="model image sizes to time")
+    parser.add_argument("--pretrained-layout", action="store_true",
+                        help="FrozenBatchNorm2d and the default trainable stages of --weights DEFAULT")
     parser.add_argument("--batch-size", type=int, default=2)
     parser.add_argument("--steps", type=int, default=2, help="timed training steps per model")
     parser.add_argument("--images", type=int, default=2, help="timed inference images per model")
@@ -192,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--overhead-backbone", default="mobilenet_v3_large")
     parser.add_argument("--overhead-epochs", type=int, default=2)
     parser.add_argument("--overhead-images", type=int, default=8)
-    parser.add_argument("--overhead-repeats", type=int, default=2)
+    parser.add_argument("--overhead-repeats", type=int, default=2, help="0 skips the overhead figures")
     parser.add_argument("--keep", help="keep the data and runs in this folder")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
@@ -205,13 +220,20 @@ def main(argv: list[str] | None = None) -> int:
         for device in devices:
             where = "CUDA" if device.type == "cuda" else "CPU"
             for name in args.models:
-                ips, ms = step_speeds(name, args.backbone, speed_data, device, args.batch_size, args.steps,
-                                      args.images)
-                result(f"{name}/{args.backbone} training at 512 px, {where}", ips, "images/s")
-                result(f"{name}/{args.backbone} inference at 512 px, {where}", ms, "ms/image")
-        overhead_data = make_data(work, args.overhead_images, seed=1, negatives=0.0)
-        overhead(overhead_data, work, args.overhead_model, args.overhead_backbone, args.overhead_epochs,
-                 args.overhead_repeats)
+                for backbone in args.backbones:
+                    for size in args.image_sizes:
+                        ips, ms, parameters, trainable = step_speeds(
+                            name, backbone, speed_data, device, args.batch_size, args.steps, args.images, size,
+                            args.pretrained_layout)
+                        what = f"{name}/{backbone}{' (pretrained layout)' if args.pretrained_layout else ''}"
+                        print(f"  {what}: {parameters / 1e6:.2f} M parameters, {trainable / 1e6:.2f} M trainable",
+                              flush=True)
+                        result(f"{what} training at {size} px, {where}", ips, "images/s")
+                        result(f"{what} inference at {size} px, {where}", ms, "ms/image")
+        if args.overhead_repeats > 0:
+            overhead_data = make_data(work, args.overhead_images, seed=1, negatives=0.0)
+            overhead(overhead_data, work, args.overhead_model, args.overhead_backbone, args.overhead_epochs,
+                     args.overhead_repeats)
         result("bench_detect peak memory", peak_rss_mib(), "MiB")
     finally:
         if not args.keep:

@@ -4,8 +4,10 @@ A checkpoint is a plain dict (so that ``torch.load(..., weights_only=True)`` rea
 running any pickled code) with these keys:
 
 - ``format``: ``"synthloc.detect.checkpoint"``, ``version``: 1
-- ``model_spec``: ``ModelSpec`` fields (the architecture), ``categories``: the training
-  dataset's ``[{"id", "name"}]`` in label order (label i is ``categories[i - 1]``)
+- ``model_spec``: ``ModelSpec`` fields (the architecture, anchors and input normalisation
+  included), ``categories``: the training dataset's ``[{"id", "name"}]`` in label order (label i
+  is ``categories[i - 1]``). A spec field that an older checkpoint lacks takes the value those
+  models were built with (``ModelSpec`` resolves it from the backbone).
 - ``model``: the state dict
 - ``config``: the resolved training config, ``epoch``: completed epochs,
   ``step_in_epoch``: batches done in the epoch after that (non-zero only for a checkpoint

@@ -2,7 +2,8 @@
 
 ``tiny_coco`` makes a 9-image 128 x 96 dataset with ``synthgen assets`` and ``synthgen generate``
 (train/val splits, at least one negative image in train). ``tiny_run`` trains a Mask R-CNN
-(resnet18 FPN, from scratch) on it once for the tests of evaluation, prediction, resume and export.
+(resnet18 FPN, from scratch) on it once for the tests of evaluation, prediction, resume and export;
+``tiny_lite_run`` the same on a pretrained EfficientNet-Lite0, and ``any_run`` is each in turn.
 """
 
 from __future__ import annotations
@@ -103,6 +104,23 @@ def tiny_run(tiny_coco, tmp_path_factory) -> TinyRun:
     result = train(tiny_config(train={"epochs": 2}), train_path=tiny_coco.train, val_path=tiny_coco.val,
                    out_dir=out, quiet=True)
     return TinyRun(out, tiny_coco, result)
+
+
+@pytest.fixture(scope="session")
+def tiny_lite_run(tiny_coco, tmp_path_factory) -> TinyRun:
+    """tiny_run's 2 epochs on EfficientNet-Lite0 from its ImageNet weights (``--weights DEFAULT``)."""
+    from detect.train import train
+
+    out = tmp_path_factory.mktemp("run") / "maskrcnn_lite0"
+    cfg = tiny_config(model={"backbone": "efficientnet_lite0", "weights": "DEFAULT"}, train={"epochs": 2})
+    result = train(cfg, train_path=tiny_coco.train, val_path=tiny_coco.val, out_dir=out, quiet=True)
+    return TinyRun(out, tiny_coco, result)
+
+
+@pytest.fixture(params=["tiny_run", "tiny_lite_run"])
+def any_run(request) -> TinyRun:
+    """Each tiny trained run in turn (resnet18 from scratch, pretrained EfficientNet-Lite0)."""
+    return request.getfixturevalue(request.param)
 
 
 def run_detect(argv, capsys) -> tuple[int, str, str]:

@@ -63,7 +63,8 @@ def test_cli_refuses_predictions_of_unknown_images(tiny_coco, tmp_path, detect_c
     assert len(err.strip().splitlines()) == 1
 
 
-def test_a_model_scores_on_another_file_by_category_name(tiny_run, tmp_path, detect_cli):
+def test_a_model_scores_on_another_file_by_category_name(any_run, tmp_path, detect_cli):
+    tiny_run = any_run
     # The same ground truth with the category renamed to id 5 and an extra unused category.
     data = json.loads(tiny_run.data.val.read_text())
     data["categories"] = [{"id": 2, "name": "branch"}, {"id": 5, "name": "trunk"}]

@@ -18,26 +18,28 @@ def _check_image(tiny_run):
     return load_rgb(_val_image(tiny_run)).as_subclass(torch.Tensor).float() / 255
 
 
-def test_torchscript_export_matches(tiny_run, tmp_path, detect_cli):
+def test_torchscript_export_matches(any_run, tmp_path, detect_cli):
     out = tmp_path / "model.pt"
-    code, stdout, err = detect_cli("export", "--checkpoint", tiny_run.dir / "best.pt", "--format", "torchscript",
-                                   "--out", out, "--image", _val_image(tiny_run))
+    code, stdout, err = detect_cli("export", "--checkpoint", any_run.dir / "best.pt", "--format", "torchscript",
+                                   "--out", out, "--image", _val_image(any_run))
     assert code == 0, err
     assert "outputs match PyTorch" in stdout
     meta = read_torchscript_metadata(out)
     assert meta["categories"] == [{"id": 1, "name": "trunk"}] and meta["model_spec"]["name"] == "maskrcnn"
+    ckpt = load_checkpoint(any_run.dir / "best.pt")
+    assert meta["model_spec"] == ckpt["model_spec"]  # normalisation and anchors included
     with pytest.warns(FutureWarning):  # torch.jit is deprecated, but still loads
         scripted = torch.jit.load(str(out))
-    boxes, labels, scores, masks = scripted(_check_image(tiny_run))
+    boxes, labels, scores, masks = scripted(_check_image(any_run))
     assert boxes.shape[0] > 0 and masks.shape[1:] == (96, 128)
 
 
-def test_onnx_export_matches(tiny_run, tmp_path):
+def test_onnx_export_matches(any_run, tmp_path):
     onnx = pytest.importorskip("onnx")
     pytest.importorskip("onnxruntime")
-    ckpt = load_checkpoint(tiny_run.dir / "best.pt")
+    ckpt = load_checkpoint(any_run.dir / "best.pt")
     model, spec = model_from_checkpoint(ckpt)
-    report = export_model(model, spec, ckpt["categories"], "onnx", tmp_path / "model.onnx", _check_image(tiny_run))
+    report = export_model(model, spec, ckpt["categories"], "onnx", tmp_path / "model.onnx", _check_image(any_run))
     assert report.detections_compared > 0
     assert report.max_abs_diff["boxes"] <= 1e-2 and report.max_abs_diff["masks"] <= 1e-3
     proto = onnx.load(str(tmp_path / "model.onnx"))

@@ -37,7 +37,8 @@ def test_score_threshold_applies(tiny_run):
     assert np.all(high(image).scores >= cut) and len(high(image)) == int(np.sum(scores >= cut))
 
 
-def test_cli_writes_coco_results_with_valid_rle_and_overlays(tiny_run, tmp_path, detect_cli):
+def test_cli_writes_coco_results_with_valid_rle_and_overlays(any_run, tmp_path, detect_cli):
+    tiny_run = any_run
     out = tmp_path / "preds.json"
     code, stdout, err = detect_cli("predict", "--checkpoint", tiny_run.dir / "best.pt", "--images",
                                    tiny_run.data.images, "--out", out, "--score-threshold", "0.0",

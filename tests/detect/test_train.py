@@ -42,11 +42,13 @@ def test_run_folder_holds_everything(tiny_run, make_config):
     assert best["epoch"] == tiny_run.result.best_epoch
 
 
-@pytest.mark.parametrize("name,backbone", [("maskrcnn_v2", "mobilenet_v3_large"), ("retinanet", "resnet18"),
-                                           ("retinanet_v2", "mobilenet_v3_large")])
-def test_one_epoch_runs_for_every_model(tiny_coco, tmp_path, make_config, name, backbone):
-    # maskrcnn itself is the tiny_run fixture's model.
-    cfg = make_config(model={"name": name, "backbone": backbone})
+@pytest.mark.parametrize("name,backbone,weights", [
+    ("maskrcnn_v2", "mobilenet_v3_large", "none"), ("retinanet", "resnet18", "none"),
+    ("retinanet_v2", "mobilenet_v3_large", "none"), ("maskrcnn_v2", "efficientnet_lite0", "DEFAULT"),
+    ("retinanet", "efficientnet_lite0", "DEFAULT"), ("retinanet_v2", "efficientnet_lite0", "none")])
+def test_one_epoch_runs_for_every_model(tiny_coco, tmp_path, make_config, name, backbone, weights):
+    # maskrcnn itself is the tiny_run (resnet18) and tiny_lite_run (efficientnet_lite0) fixtures' model.
+    cfg = make_config(model={"name": name, "backbone": backbone, "weights": weights})
     result = train(cfg, train_path=tiny_coco.train, val_path=tiny_coco.val, out_dir=tmp_path / name, quiet=True)
     row = result.history[0]
     assert result.epochs == 1 and row["epoch"] == 1 and row["loss"] > 0
@@ -67,8 +69,9 @@ def _interrupt_after(steps: int, monkeypatch):
     monkeypatch.setattr(train_module, "train_steps", interrupted)
 
 
-def test_resume_after_ctrl_c_continues_exactly(tiny_coco, tmp_path, make_config, monkeypatch):
-    cfg = make_config(model=FAST, train={"epochs": 2})
+@pytest.mark.parametrize("model", [FAST, {"name": "maskrcnn", "backbone": "efficientnet_lite0", "weights": "DEFAULT"}])
+def test_resume_after_ctrl_c_continues_exactly(tiny_coco, tmp_path, make_config, monkeypatch, model):
+    cfg = make_config(model=model, train={"epochs": 2})
     straight = train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "straight", quiet=True)
 
     with monkeypatch.context() as patch:
@@ -108,7 +111,8 @@ def _assert_same_state(a, b):
         assert a == b
 
 
-def test_resume_extends_a_finished_run_from_its_epoch(tiny_run, tmp_path, detect_cli):
+def test_resume_extends_a_finished_run_from_its_epoch(any_run, tmp_path, detect_cli):
+    tiny_run = any_run
     run = tmp_path / "run"
     shutil.copytree(tiny_run.dir, run)
     code, out, err = detect_cli("train", "--train", tiny_run.data.train, "--out", run, "--resume",

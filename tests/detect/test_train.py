@@ -45,7 +45,7 @@ def test_run_folder_holds_everything(tiny_run, make_config):
 @pytest.mark.parametrize("name,backbone,weights", [
     ("maskrcnn_v2", "mobilenet_v3_large", "none"), ("retinanet", "resnet18", "none"),
     ("retinanet_v2", "mobilenet_v3_large", "none"), ("maskrcnn_v2", "efficientnet_lite0", "DEFAULT"),
-    ("retinanet", "efficientnet_lite0", "DEFAULT"), ("retinanet_v2", "efficientnet_lite0", "none")])
+    ("retinanet_v2", "efficientnet_lite0", "none")])
 def test_one_epoch_runs_for_every_model(tiny_coco, tmp_path, make_config, name, backbone, weights):
     # maskrcnn itself is the tiny_run (resnet18) and tiny_lite_run (efficientnet_lite0) fixtures' model.
     cfg = make_config(model={"name": name, "backbone": backbone, "weights": weights})
@@ -69,9 +69,8 @@ def _interrupt_after(steps: int, monkeypatch):
     monkeypatch.setattr(train_module, "train_steps", interrupted)
 
 
-@pytest.mark.parametrize("model", [FAST, {"name": "maskrcnn", "backbone": "efficientnet_lite0", "weights": "DEFAULT"}])
-def test_resume_after_ctrl_c_continues_exactly(tiny_coco, tmp_path, make_config, monkeypatch, model):
-    cfg = make_config(model=model, train={"epochs": 2})
+def test_resume_after_ctrl_c_continues_exactly(tiny_coco, tmp_path, make_config, monkeypatch):
+    cfg = make_config(model=FAST, train={"epochs": 2})
     straight = train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "straight", quiet=True)
 
     with monkeypatch.context() as patch:

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 from .models import ASPECT_RATIOS, ModelSpec
 from .transforms import AugmentConfig
@@ -88,16 +89,31 @@ class DataConfig:
 class OptimConfig:
     """``optim``: optimiser and learning-rate schedule (stepped per iteration).
 
+    The schedule follows the run's length. Over a run of T iterations (``train.epochs`` times
+    the iterations of an epoch), warm-up lasts min(``warmup_iters``, floor(``warmup_fraction``
+    x T)) iterations, and a multistep milestone m below 1 is a fraction of the run: the rate is
+    multiplied by ``gamma`` from iteration round(m x T) on. A milestone of 1 or more (a whole
+    number) is an epoch count instead, the older form, kept so that existing configs and runs
+    read as before: the decay comes after that many epochs, whatever the run's length. So
+    ``[0.67, 0.92]`` gives torchvision's "1x" schedule (decays after epochs 8 and 11 of 12) on
+    any number of epochs, and a 30-epoch run of 9 iterations an epoch warms up for 27
+    iterations and decays at iterations 181 and 248. With ``--resume`` the fractions follow the
+    new ``--epochs``.
+
     Attributes:
         name: ``sgd`` (momentum) or ``adamw``.
         lr: peak learning rate.
         momentum: SGD momentum.
         weight_decay: L2 (SGD) or decoupled (AdamW) weight decay.
-        warmup_iters: iterations of linear warm-up from ``warmup_factor * lr``.
+        warmup_iters: most iterations of linear warm-up from ``warmup_factor * lr``.
+        warmup_fraction: most fraction of the run's iterations the warm-up lasts; null = no
+            bound (``warmup_iters`` whatever the run's length: runs started before this
+            setting existed resume that way).
         warmup_factor: starting fraction of the learning rate.
-        schedule: ``multistep`` (times ``gamma`` at each of ``milestones``, in epochs),
-            ``cosine`` (to 0 at the last iteration) or ``constant``.
-        milestones: epochs after which the multistep schedule decays.
+        schedule: ``multistep`` (times ``gamma`` at each of ``milestones``), ``cosine`` (to 0
+            at the last iteration) or ``constant``.
+        milestones: where the multistep schedule decays: increasing fractions of the run in
+            (0, 1), or increasing epochs (whole numbers >= 1).
         gamma: multistep decay factor.
         grad_clip_norm: clip the gradients' global L2 norm to this; null = no clipping.
         amp: mixed precision on CUDA (ignored on CPU).
@@ -108,9 +124,10 @@ class OptimConfig:
     momentum: float = 0.9
     weight_decay: float = 1e-4
     warmup_iters: int = 200
+    warmup_fraction: float | None = 0.1
     warmup_factor: float = 0.001
     schedule: Literal["multistep", "cosine", "constant"] = "multistep"
-    milestones: tuple[int, ...] = (8, 11)
+    milestones: tuple[float, ...] = (0.67, 0.92)
     gamma: float = 0.1
     grad_clip_norm: float | None = 10.0
     amp: bool = True
@@ -120,10 +137,21 @@ class OptimConfig:
             raise ValueError(f"optim.lr {self.lr}: expected a positive learning rate")
         if self.warmup_iters < 0 or not 0 < self.warmup_factor <= 1:
             raise ValueError("optim.warmup_iters must be >= 0 and optim.warmup_factor in (0, 1]")
+        if self.warmup_fraction is not None and not 0.0 <= self.warmup_fraction <= 1.0:
+            raise ValueError(f"optim.warmup_fraction {self.warmup_fraction}: expected a fraction of the run "
+                             "in [0, 1], or null for no bound")
         if self.grad_clip_norm is not None and self.grad_clip_norm <= 0:
             raise ValueError(f"optim.grad_clip_norm {self.grad_clip_norm}: expected a positive norm or null")
-        if list(self.milestones) != sorted(self.milestones) or any(m < 1 for m in self.milestones):
-            raise ValueError(f"optim.milestones {list(self.milestones)}: expected increasing epochs >= 1")
+        m = list(self.milestones)
+        fractions = all(0.0 < x < 1.0 for x in m) and all(a < b for a, b in zip(m, m[1:]))
+        epochs = all(x >= 1 and float(x).is_integer() for x in m) and m == sorted(m)
+        if not (fractions or epochs):
+            raise ValueError(f"optim.milestones {m}: expected increasing fractions of the run in (0, 1), "
+                             "e.g. [0.67, 0.92], or increasing epochs (whole numbers >= 1), e.g. [8, 11]")
+
+    @property
+    def milestones_are_fractions(self) -> bool:
+        return bool(self.milestones) and self.milestones[0] < 1.0
 
 
 @dataclass(frozen=True)
@@ -165,6 +193,18 @@ class DetectConfig:
     train: TrainConfig = field(default_factory=TrainConfig)
 
 
+def resumed_config(cfg: DetectConfig, saved: Mapping[str, Any]) -> DetectConfig:
+    """The config a resumed run continues with, given the config its checkpoint saved.
+
+    Settings added since the run started keep the meaning the run was trained with: a run
+    saved before ``optim.warmup_fraction`` existed warms up for ``warmup_iters`` unbounded.
+    """
+    saved_optim = saved.get("optim") if isinstance(saved, Mapping) else None
+    if isinstance(saved_optim, Mapping) and "warmup_fraction" not in saved_optim:
+        cfg = dataclasses.replace(cfg, optim=dataclasses.replace(cfg.optim, warmup_fraction=None))
+    return cfg
+
+
 # Command-line flags of ``detect train`` and the config keys they set.
 FLAG_KEYS = {
     "model": "model.name",
@@ -179,4 +219,4 @@ FLAG_KEYS = {
 }
 
 __all__ = ["AugmentConfig", "DataConfig", "DetectConfig", "FLAG_KEYS", "ModelConfig",
-           "OptimConfig", "TrainConfig"]
+           "OptimConfig", "TrainConfig", "resumed_config"]

@@ -55,20 +55,35 @@ def make_optimizer(model: nn.Module, cfg: OptimConfig) -> torch.optim.Optimizer:
     return torch.optim.AdamW(groups, lr=cfg.lr)
 
 
+def warmup_steps(cfg: OptimConfig, total_steps: int) -> int:
+    """Iterations of warm-up in a run of ``total_steps``: ``warmup_iters``, at most
+    ``warmup_fraction`` of the run."""
+    if cfg.warmup_fraction is None:
+        return cfg.warmup_iters
+    return min(cfg.warmup_iters, int(cfg.warmup_fraction * total_steps))
+
+
+def milestone_steps(cfg: OptimConfig, steps_per_epoch: int, total_steps: int) -> list[int]:
+    """The iterations from which the multistep schedule has decayed once more (see OptimConfig)."""
+    if cfg.milestones_are_fractions:
+        return [round(m * total_steps) for m in cfg.milestones]
+    return [int(m) * max(1, steps_per_epoch) for m in cfg.milestones]
+
+
 def lr_factor(step: int, cfg: OptimConfig, steps_per_epoch: int, total_steps: int) -> float:
     """Learning-rate multiplier at optimisation step ``step`` (0-based).
 
-    Linear warm-up from ``warmup_factor`` over ``warmup_iters`` steps, times the schedule:
-    ``multistep`` multiplies by ``gamma`` once per milestone epoch passed, ``cosine`` follows
-    half a cosine from 1 at step 0 to 0 at ``total_steps``, ``constant`` stays 1.
+    Linear warm-up from ``warmup_factor`` over ``warmup_steps``, times the schedule:
+    ``multistep`` multiplies by ``gamma`` once per milestone passed (``milestone_steps``),
+    ``cosine`` follows half a cosine from 1 at step 0 to 0 at ``total_steps``, ``constant``
+    stays 1.
     """
-    warmup = 1.0
-    if step < cfg.warmup_iters:
-        alpha = step / cfg.warmup_iters
+    warmup, warmup_total = 1.0, warmup_steps(cfg, total_steps)
+    if step < warmup_total:
+        alpha = step / warmup_total
         warmup = cfg.warmup_factor * (1.0 - alpha) + alpha
     if cfg.schedule == "multistep":
-        epoch = step // max(1, steps_per_epoch)
-        decay = cfg.gamma ** sum(1 for m in cfg.milestones if epoch >= m)
+        decay = cfg.gamma ** sum(1 for m in milestone_steps(cfg, steps_per_epoch, total_steps) if step >= m)
     elif cfg.schedule == "cosine":
         decay = 0.5 * (1.0 + math.cos(math.pi * min(step, total_steps) / max(1, total_steps)))
     else:

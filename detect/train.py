@@ -38,7 +38,7 @@ from synthloc.fileio import atomic_path, write_yaml_atomic
 
 from . import distributed
 from .checkpoint import category_names, load_checkpoint, save_checkpoint, spec_of
-from .config import DetectConfig
+from .config import DetectConfig, resumed_config
 from .data import CocoDetection, category_ids_by_name, collate, load_coco_images
 from .engine import RunningMean, make_optimizer, make_scheduler, resolve_device, train_steps
 from .evaluate import evaluate_predictor
@@ -126,6 +126,7 @@ class _Run:
                 raise FileNotFoundError(f"--resume: no checkpoint {last} to resume from "
                                         f"(train without --resume to start a run in {out_dir})")
             ckpt = load_checkpoint(last)
+            self.cfg = cfg = resumed_config(cfg, ckpt.get("config", {}))
         elif last.exists():
             raise ValueError(f"{out_dir} already holds a training run ({last}): pass --resume to continue it, "
                              "or choose another --out")

@@ -47,10 +47,14 @@ optim:
   lr: 0.0025                      # torchvision's reference recipe: 0.01 for 16 images a step, scaled to 4
   momentum: 0.9
   weight_decay: 0.0001            # not applied to biases and norm layers
-  warmup_iters: 500               # linear warm-up from warmup_factor * lr
+  # The schedule follows --epochs. A run of T iterations (epochs x iterations per epoch) warms up
+  # for min(warmup_iters, warmup_fraction x T) iterations, and each milestone m < 1 multiplies lr by
+  # gamma from iteration round(m x T) on; a milestone >= 1 (a whole number) is an epoch count instead.
+  warmup_iters: 500               # linear warm-up from warmup_factor * lr, at most this many iterations
+  warmup_fraction: 0.1            # ... and at most this fraction of the run (null: no bound)
   warmup_factor: 0.001
   schedule: multistep             # multistep | cosine | constant (stepped every iteration)
-  milestones: [8, 11]             # epochs after which lr is multiplied by gamma (a "1x" schedule)
+  milestones: [0.67, 0.92]        # fractions of the run: torchvision's "1x" (after epochs 8 and 11 of 12) at any length
   gamma: 0.1
   grad_clip_norm: 10.0            # null: no clipping
   amp: true                       # mixed precision on CUDA; ignored on CPU

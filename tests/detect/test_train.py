@@ -132,6 +132,30 @@ def test_early_stopping(tiny_coco, tmp_path, make_config):
     assert load_checkpoint(tmp_path / "early" / "last.pt")["epoch"] == 2
 
 
+def test_resuming_a_run_from_before_the_warmup_bound_keeps_its_warmup(tiny_coco, tmp_path, make_config):
+    # Runs saved before optim.warmup_fraction existed warmed up for warmup_iters however short the
+    # run was; resumed, they go on with that schedule rather than jump to the bounded one.
+    cfg = make_config(model=FAST, optim={"warmup_iters": 50, "warmup_fraction": None}, train={"epochs": 1})
+    train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "old", quiet=True)
+    last = tmp_path / "old" / "last.pt"
+    ckpt = torch.load(last, weights_only=True)
+    del ckpt["config"]["optim"]["warmup_fraction"]  # what an older detect saved
+    torch.save(ckpt, last)
+    saved = yaml.safe_load((tmp_path / "old" / "config.yaml").read_text())
+    del saved["optim"]["warmup_fraction"]
+    (tmp_path / "old" / "config.yaml").write_text(yaml.safe_dump(saved))
+
+    resumed_cfg = from_dict(DetectConfig, dict(saved, train=dict(saved["train"], epochs=2)))
+    assert resumed_cfg.optim.warmup_fraction == 0.1  # a config without the key reads as bounded...
+    run = train_module._Run(resumed_cfg, train_module.distributed.World(), torch.device("cpu"), tiny_coco.train,
+                            tmp_path / "old", None, True, True)
+    assert run.cfg.optim.warmup_fraction is None  # ...but this run keeps its own warm-up
+    step = run.scheduler.last_epoch
+    assert step == 3 and run.scheduler.lr_lambdas[0](step) == pytest.approx(0.001 + 0.999 * step / 50)
+    run.run()
+    assert yaml.safe_load((tmp_path / "old" / "config.yaml").read_text())["optim"]["warmup_fraction"] is None
+
+
 @pytest.mark.slow
 def test_torchrun_ddp_with_gloo_on_two_processes(tiny_coco, tmp_path, make_config):
     cfg = to_dict(make_config(model=FAST))

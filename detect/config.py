@@ -41,6 +41,8 @@ class ModelConfig:
             the backbone's torchvision-style defaults (``models.default_anchor_sizes``).
         anchor_aspect_ratios: anchor height / width ratios on every level (torchvision's
             convention: 2.0 is twice as tall as wide).
+        depth_head: ``none``, ``inverse`` or ``metres``: a monocular depth head on the FPN
+            (``detect.depth_head``), trained where the data has depth labels (``--depth-labels``).
     """
 
     name: str = "maskrcnn"
@@ -55,6 +57,7 @@ class ModelConfig:
     roi_samples_per_image: int = 512
     anchor_sizes: tuple[tuple[int, ...], ...] | None = None
     anchor_aspect_ratios: tuple[float, ...] = ASPECT_RATIOS
+    depth_head: str = "none"
 
     def __post_init__(self) -> None:
         # The checks of these fields live in ModelSpec; a trial spec applies them here.
@@ -216,6 +219,7 @@ FLAG_KEYS = {
     "lr": "optim.lr",
     "device": "train.device",
     "workers": "data.workers",
+    "depth_head": "model.depth_head",
 }
 
 __all__ = ["AugmentConfig", "DataConfig", "DetectConfig", "FLAG_KEYS", "ModelConfig",

@@ -44,6 +44,7 @@ from torchvision.ops import FrozenBatchNorm2d, MultiScaleRoIAlign
 from torchvision.ops.feature_pyramid_network import LastLevelP6P7
 
 from . import efficientnet_lite
+from .depth_head import DEPTH_HEADS, attach_depth_head
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)  # torchvision's ImageNet weights (GeneralizedRCNNTransform's default)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -193,6 +194,8 @@ class ModelSpec:
         roi_samples_per_image: proposals sampled per image for the box/mask head losses (Mask
             R-CNN only); with few objects per image far fewer than torchvision's 512 suffice,
             and the box head's cost is proportional to it.
+        depth_head: ``none``, or a dense monocular depth head on the FPN that predicts
+            ``inverse`` depth or depth in ``metres`` (``detect.depth_head``).
         anchor_sizes: anchor sizes in pixels of the resized image (sqrt of the area), one tuple
             per pyramid level (``pyramid_levels``), as many on every level; None:
             ``default_anchor_sizes``.
@@ -223,9 +226,12 @@ class ModelSpec:
     anchor_aspect_ratios: tuple[float, ...] = ASPECT_RATIOS
     image_mean: tuple[float, float, float] | None = None
     image_std: tuple[float, float, float] | None = None
+    depth_head: str = "none"
 
     def __post_init__(self) -> None:
         family = get_family(self.name)
+        if self.depth_head not in DEPTH_HEADS:
+            raise ValueError(f"depth_head {self.depth_head!r}: expected one of {', '.join(DEPTH_HEADS)}")
         backbone = get_backbone(self.backbone)
         resolved = {"batchnorm_eps": backbone.batchnorm_eps, "image_mean": backbone.image_mean,
                     "image_std": backbone.image_std,
@@ -297,7 +303,14 @@ def classification_network(spec: ModelSpec) -> nn.Module:
 
 
 def build_model(spec: ModelSpec, network: nn.Module | None = None) -> nn.Module:
-    """Assemble the detector described by ``spec`` (randomly initialised heads).
+    """Assemble the detector described by ``spec`` (randomly initialised heads), with its depth
+    head when ``spec.depth_head`` asks for one (``detect.depth_head.attach_depth_head``)."""
+    model = _detector(spec, network)
+    return model if spec.depth_head == "none" else attach_depth_head(model, spec.depth_head)
+
+
+def _detector(spec: ModelSpec, network: nn.Module | None = None) -> nn.Module:
+    """The torchvision detector of ``spec`` (randomly initialised heads).
 
     Args:
         spec: the architecture.

@@ -46,7 +46,7 @@ from synthloc.fileio import atomic_path, check_outputs_apart, remove_temporaries
 
 from . import distributed
 from .checkpoint import category_names, load_checkpoint, save_checkpoint, spec_of
-from .config import DetectConfig
+from .config import DetectConfig, resumed_config
 from .data import CocoDetection, category_ids_by_name, collate, load_coco_images, worker_errors
 from .depth_head import DepthOnlyImages
 from .engine import RunningMean, make_optimizer, make_scheduler, resolve_device, train_steps
@@ -145,6 +145,7 @@ class _Run:
                 raise FileNotFoundError(f"--resume: no checkpoint {last} to resume from "
                                         f"(train without --resume to start a run in {out_dir})")
             ckpt = load_checkpoint(last)
+            self.cfg = cfg = resumed_config(cfg, ckpt.get("config", {}))
         elif last.exists():
             raise ValueError(f"{out_dir} already holds a training run ({last}): pass --resume to continue it, "
                              "or choose another --out")

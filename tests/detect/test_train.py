@@ -42,11 +42,13 @@ def test_run_folder_holds_everything(tiny_run, make_config):
     assert best["epoch"] == tiny_run.result.best_epoch
 
 
-@pytest.mark.parametrize("name,backbone", [("maskrcnn_v2", "mobilenet_v3_large"), ("retinanet", "resnet18"),
-                                           ("retinanet_v2", "mobilenet_v3_large")])
-def test_one_epoch_runs_for_every_model(tiny_coco, tmp_path, make_config, name, backbone):
-    # maskrcnn itself is the tiny_run fixture's model.
-    cfg = make_config(model={"name": name, "backbone": backbone})
+@pytest.mark.parametrize("name,backbone,weights", [
+    ("maskrcnn_v2", "mobilenet_v3_large", "none"), ("retinanet", "resnet18", "none"),
+    ("retinanet_v2", "mobilenet_v3_large", "none"), ("maskrcnn_v2", "efficientnet_lite0", "DEFAULT"),
+    ("retinanet_v2", "efficientnet_lite0", "none")])
+def test_one_epoch_runs_for_every_model(tiny_coco, tmp_path, make_config, name, backbone, weights):
+    # maskrcnn itself is the tiny_run (resnet18) and tiny_lite_run (efficientnet_lite0) fixtures' model.
+    cfg = make_config(model={"name": name, "backbone": backbone, "weights": weights})
     result = train(cfg, train_path=tiny_coco.train, val_path=tiny_coco.val, out_dir=tmp_path / name, quiet=True)
     row = result.history[0]
     assert result.epochs == 1 and row["epoch"] == 1 and row["loss"] > 0
@@ -147,7 +149,8 @@ def _assert_same_state(a, b):
         assert a == b
 
 
-def test_resume_extends_a_finished_run_from_its_epoch(tiny_run, tmp_path, detect_cli):
+def test_resume_extends_a_finished_run_from_its_epoch(any_run, tmp_path, detect_cli):
+    tiny_run = any_run
     run = tmp_path / "run"
     shutil.copytree(tiny_run.dir, run)
     code, out, err = detect_cli("train", "--train", tiny_run.data.train, "--out", run, "--resume",
@@ -166,6 +169,30 @@ def test_early_stopping(tiny_coco, tmp_path, make_config):
     # best.pt still holds epoch 1 after last.pt was replaced by epoch 2.
     assert load_checkpoint(tmp_path / "early" / "best.pt")["epoch"] == 1
     assert load_checkpoint(tmp_path / "early" / "last.pt")["epoch"] == 2
+
+
+def test_resuming_a_run_from_before_the_warmup_bound_keeps_its_warmup(tiny_coco, tmp_path, make_config):
+    # Runs saved before optim.warmup_fraction existed warmed up for warmup_iters however short the
+    # run was; resumed, they go on with that schedule rather than jump to the bounded one.
+    cfg = make_config(model=FAST, optim={"warmup_iters": 50, "warmup_fraction": None}, train={"epochs": 1})
+    train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "old", quiet=True)
+    last = tmp_path / "old" / "last.pt"
+    ckpt = torch.load(last, weights_only=True)
+    del ckpt["config"]["optim"]["warmup_fraction"]  # what an older detect saved
+    torch.save(ckpt, last)
+    saved = yaml.safe_load((tmp_path / "old" / "config.yaml").read_text())
+    del saved["optim"]["warmup_fraction"]
+    (tmp_path / "old" / "config.yaml").write_text(yaml.safe_dump(saved))
+
+    resumed_cfg = from_dict(DetectConfig, dict(saved, train=dict(saved["train"], epochs=2)))
+    assert resumed_cfg.optim.warmup_fraction == 0.1  # a config without the key reads as bounded...
+    run = train_module._Run(resumed_cfg, train_module.distributed.World(), torch.device("cpu"), tiny_coco.train,
+                            tmp_path / "old", None, True, True)
+    assert run.cfg.optim.warmup_fraction is None  # ...but this run keeps its own warm-up
+    step = run.scheduler.last_epoch
+    assert step == 3 and run.scheduler.lr_lambdas[0](step) == pytest.approx(0.001 + 0.999 * step / 50)
+    run.run()
+    assert yaml.safe_load((tmp_path / "old" / "config.yaml").read_text())["optim"]["warmup_fraction"] is None
 
 
 @pytest.mark.slow

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, DistributedSampler, Sampler
 
-from synthloc.cli import progress
+from synthloc.progress import progress
 from synthloc.config import to_dict
 from synthloc.fileio import atomic_path, write_yaml_atomic
 
@@ -120,74 +120,107 @@ class _Run:
                  out_dir: Path, val_path: Path | None, resume: bool, quiet: bool) -> None:
         self.cfg, self.world, self.device, self.out, self.quiet = cfg, world, device, out_dir, quiet
         last = out_dir / "last.pt"
-        ckpt = None
-        if resume:
-            if not last.is_file():
-                raise FileNotFoundError(f"--resume: no checkpoint {last} to resume from "
-                                        f"(train without --resume to start a run in {out_dir})")
-            ckpt = load_checkpoint(last)
-        elif last.exists():
-            raise ValueError(f"{out_dir} already holds a training run ({last}): pass --resume to continue it, "
-                             "or choose another --out")
+        ckpt = self._checkpoint_to_resume(last, resume)
         family = get_family(cfg.model.name)
-        self.train_set = CocoDetection(train_path, with_masks=family.has_masks,
-                                       transforms=train_transforms(cfg.data.augment, cfg.model.image_size))
-        self.categories = self.train_set.categories
-        names = self.train_set.category_names
-        self.val = load_coco_images(val_path) if val_path is not None else None
-        if self.val is not None:  # categories checked now rather than after the first epoch
-            category_ids_by_name(names, self.val.categories, str(val_path))
+        self._load_data(train_path, val_path, family.has_masks)
         if ckpt is not None:
-            self.spec = spec_of(ckpt, last)
-            if (self.spec.name, self.spec.backbone) != (cfg.model.name, cfg.model.backbone):
-                raise ValueError(f"{last} is a checkpoint of {self.spec.name}/{self.spec.backbone}, but the config "
-                                 f"asks for {cfg.model.name}/{cfg.model.backbone}: resume with the run's own "
-                                 "model (drop --model/--backbone) or start a new run")
-            saved = {k: v for k, v in ckpt.get("config", {}).get("model", {}).items() if k != "weights"}
-            changed = sorted(k for k, v in to_dict(cfg.model).items() if k in saved and saved[k] != v)
-            if changed:
-                keys = ", ".join(f"model.{k}" for k in changed)
-                raise ValueError(f"--resume keeps the run's model settings, but {keys} differ from {last}'s: "
-                                 "drop those options or start a new run")
-            if category_names(ckpt) != names:
-                raise ValueError(f"{last} was trained on categories {category_names(ckpt)}, but {train_path} has "
-                                 f"{names}: resume on the same training data")
-            self.model = build_model(self.spec)
-            self.model.load_state_dict(ckpt["model"])
+            self._rebuild_model(ckpt, last, train_path)
         else:
-            weights = resolve_weights(cfg.model.weights, cfg.model.name, cfg.model.backbone, names)
-            torch.manual_seed(cfg.train.seed)  # the same initial heads on every process
-            spec_fields = {k: v for k, v in to_dict(cfg.model).items() if k != "weights"}
-            self.model, self.spec = initial_model(weights, num_classes=len(names) + 1, **spec_fields)
-        self.model.to(device)
-        self.ddp = self.model
-        if world.distributed:
-            self.ddp = torch.nn.parallel.DistributedDataParallel(
-                self.model, device_ids=[device.index] if device.type == "cuda" else None)
-        self.optimizer = make_optimizer(self.model, cfg.optim)
-        per_process = math.ceil(len(self.train_set) / world.size)
-        self.steps_per_epoch = math.ceil(per_process / cfg.data.batch_size)
-        self.scheduler = make_scheduler(self.optimizer, cfg.optim, self.steps_per_epoch, cfg.train.epochs)
-        self.use_amp = cfg.optim.amp and device.type == "cuda"
-        self.scaler = torch.amp.GradScaler(device.type, enabled=self.use_amp)
+            self._initial_model()
+        self._distribute()
+        self._optimisation()
         self.monitor = ("segm_AP" if family.has_masks else "bbox_AP") if self.val is not None else "loss"
         self.epoch, self.step_in_epoch = 0, 0
         self.history: list[dict] = []
         self.best = {"value": None, "epoch": None, "stale": 0}
         self.resumed_rng = None
         if ckpt is not None:
-            self.optimizer.load_state_dict(ckpt["optimizer"])
-            self.scheduler.load_state_dict(ckpt["scheduler"])
-            self.scaler.load_state_dict(ckpt["scaler"])
-            self.epoch, self.step_in_epoch = int(ckpt["epoch"]), int(ckpt.get("step_in_epoch", 0))
-            self.history = list(ckpt.get("history", []))
-            self.best = dict(ckpt.get("best", self.best))
-            self.resumed_rng = ckpt.get("rng") if world.size == 1 else None
-            log.info("resuming %s at epoch %d%s", last, self.epoch + 1,
-                     f", batch {self.step_in_epoch + 1}" if self.step_in_epoch else "")
+            self._restore_state(ckpt, last)
         log.info("training %s/%s on %d images (%d without objects) of %s, %d categories, on %s%s",
                  self.spec.name, self.spec.backbone, len(self.train_set), self.train_set.num_negatives,
-                 train_path, len(names), device, f" x {world.size} processes" if world.distributed else "")
+                 train_path, len(self.train_set.category_names), device,
+                 f" x {world.size} processes" if world.distributed else "")
+
+    def _checkpoint_to_resume(self, last: Path, resume: bool) -> dict | None:
+        """``last.pt`` when resuming; refuses to start over an existing run without ``resume``."""
+        if resume:
+            if not last.is_file():
+                raise FileNotFoundError(f"--resume: no checkpoint {last} to resume from "
+                                        f"(train without --resume to start a run in {self.out})")
+            return load_checkpoint(last)
+        if last.exists():
+            raise ValueError(f"{self.out} already holds a training run ({last}): pass --resume to continue it, "
+                             "or choose another --out")
+        return None
+
+    def _load_data(self, train_path: Path, val_path: Path | None, with_masks: bool) -> None:
+        """The training set and, when given, the validation set (its categories checked now
+        rather than after the first epoch)."""
+        cfg = self.cfg
+        self.train_set = CocoDetection(train_path, with_masks=with_masks,
+                                       transforms=train_transforms(cfg.data.augment, cfg.model.image_size))
+        self.categories = self.train_set.categories
+        self.val = load_coco_images(val_path) if val_path is not None else None
+        if self.val is not None:
+            category_ids_by_name(self.train_set.category_names, self.val.categories, str(val_path))
+
+    def _rebuild_model(self, ckpt: dict, last: Path, train_path: Path) -> None:
+        """The resumed run's model, after checking that the config and data are the run's own."""
+        cfg, names = self.cfg, self.train_set.category_names
+        self.spec = spec_of(ckpt, last)
+        if (self.spec.name, self.spec.backbone) != (cfg.model.name, cfg.model.backbone):
+            raise ValueError(f"{last} is a checkpoint of {self.spec.name}/{self.spec.backbone}, but the config "
+                             f"asks for {cfg.model.name}/{cfg.model.backbone}: resume with the run's own "
+                             "model (drop --model/--backbone) or start a new run")
+        saved = {k: v for k, v in ckpt.get("config", {}).get("model", {}).items() if k != "weights"}
+        changed = sorted(k for k, v in to_dict(cfg.model).items() if k in saved and saved[k] != v)
+        if changed:
+            keys = ", ".join(f"model.{k}" for k in changed)
+            raise ValueError(f"--resume keeps the run's model settings, but {keys} differ from {last}'s: "
+                             "drop those options or start a new run")
+        if category_names(ckpt) != names:
+            raise ValueError(f"{last} was trained on categories {category_names(ckpt)}, but {train_path} has "
+                             f"{names}: resume on the same training data")
+        self.model = build_model(self.spec)
+        self.model.load_state_dict(ckpt["model"])
+
+    def _initial_model(self) -> None:
+        """A new run's model from ``model.weights`` (the same initial heads on every process)."""
+        cfg, names = self.cfg, self.train_set.category_names
+        weights = resolve_weights(cfg.model.weights, cfg.model.name, cfg.model.backbone, names)
+        torch.manual_seed(cfg.train.seed)
+        spec_fields = {k: v for k, v in to_dict(cfg.model).items() if k != "weights"}
+        self.model, self.spec = initial_model(weights, num_classes=len(names) + 1, **spec_fields)
+
+    def _distribute(self) -> None:
+        """The model on its device, wrapped in DistributedDataParallel under torchrun."""
+        self.model.to(self.device)
+        self.ddp = self.model
+        if self.world.distributed:
+            self.ddp = torch.nn.parallel.DistributedDataParallel(
+                self.model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
+
+    def _optimisation(self) -> None:
+        """Optimiser, per-iteration schedule and AMP scaler."""
+        cfg = self.cfg
+        self.optimizer = make_optimizer(self.model, cfg.optim)
+        per_process = math.ceil(len(self.train_set) / self.world.size)
+        self.steps_per_epoch = math.ceil(per_process / cfg.data.batch_size)
+        self.scheduler = make_scheduler(self.optimizer, cfg.optim, self.steps_per_epoch, cfg.train.epochs)
+        self.use_amp = cfg.optim.amp and self.device.type == "cuda"
+        self.scaler = torch.amp.GradScaler(self.device.type, enabled=self.use_amp)
+
+    def _restore_state(self, ckpt: dict, last: Path) -> None:
+        """Optimiser, schedule, scaler, position, history and best value of the resumed run."""
+        self.optimizer.load_state_dict(ckpt["optimizer"])
+        self.scheduler.load_state_dict(ckpt["scheduler"])
+        self.scaler.load_state_dict(ckpt["scaler"])
+        self.epoch, self.step_in_epoch = int(ckpt["epoch"]), int(ckpt.get("step_in_epoch", 0))
+        self.history = list(ckpt.get("history", []))
+        self.best = dict(ckpt.get("best", self.best))
+        self.resumed_rng = ckpt.get("rng") if self.world.size == 1 else None
+        log.info("resuming %s at epoch %d%s", last, self.epoch + 1,
+                 f", batch {self.step_in_epoch + 1}" if self.step_in_epoch else "")
 
     # ------------------------------------------------------------------------------ the loop
     def run(self) -> TrainResult:

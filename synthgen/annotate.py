@@ -23,9 +23,9 @@ import numpy as np
 from synthloc.coco import annotation_from_mask
 
 from .camera import Rig
-from .compose import Layer, paste_window
+from .compose import Layer
 from .config import ALPHA_THRESHOLD, GenerateConfig
-from .placement import base_point, inside_count
+from .footprint import base_point, inside_count, paste_window
 from .recipe import ImageRecipe, ItemRecipe
 from .unrectified import RawPair
 

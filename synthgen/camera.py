@@ -24,8 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import CameraConfig
-
 
 @dataclass(frozen=True)
 class Rig:
@@ -112,14 +110,6 @@ class Rig:
         return {"image_size": [self.width, self.height], "K1": k(), "D1": [0.0] * 5, "K2": k(), "D2": [0.0] * 5,
                 "R": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], "T": [-self.baseline_m, 0.0, 0.0],
                 "rectified": True}
-
-
-def rig_from_config(camera: CameraConfig, size: tuple[int, int]) -> Rig:
-    """The rig of a ``camera`` config section for images of ``size`` = (width, height)."""
-    width, height = size
-    cx, cy = camera.principal_point or ((width - 1) / 2.0, (height - 1) / 2.0)
-    return Rig(width, height, camera.focal_length_px(width), float(cx), float(cy), camera.baseline_m,
-               camera.height_m, camera.pitch_deg)
 
 
 def base_edge_row(rig: Rig, depth_m: float) -> tuple[int, float]:

@@ -17,15 +17,13 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
 from .config import ALPHA_THRESHOLD
-
-if TYPE_CHECKING:
-    from .recipe import AppearanceRecipe, BackgroundRecipe, BlendRecipe, LayerRecipe
+from .footprint import paste_window
+from .recipe import AppearanceRecipe, BackgroundRecipe, BlendRecipe, LayerRecipe
 
 
 @dataclass(frozen=True)
@@ -288,20 +286,6 @@ def render_background(image_bgr: np.ndarray, recipe: BackgroundRecipe, width: in
     if recipe.flip:
         out = cv2.flip(out, 1)
     return out
-
-
-def paste_window(layer_shape: tuple[int, int], x: int, y: int, width: int, height: int):
-    """Overlap of a layer at top-left ``(x, y)`` with the image.
-
-    Returns:
-        ``(image_slices, layer_slices)`` as ``(rows, cols)`` slice pairs, or None when the
-        layer lies wholly outside the image.
-    """
-    h, w = layer_shape
-    x0, y0, x1, y1 = max(x, 0), max(y, 0), min(x + w, width), min(y + h, height)
-    if x0 >= x1 or y0 >= y1:
-        return None
-    return (slice(y0, y1), slice(x0, x1)), (slice(y0 - y, y1 - y), slice(x0 - x, x1 - x))
 
 
 def paste(image_bgr: np.ndarray, layer: Layer, x: int, y: int) -> None:

@@ -19,6 +19,8 @@ import re
 from dataclasses import dataclass, field
 from typing import Literal
 
+from .camera import Rig
+
 ALPHA_THRESHOLD = 0.5
 BLEND_MODES = ("hard", "gaussian", "poisson", "motion")
 MAX_ITEMS = 10000  # per kind and image (placement indexes items with int16)
@@ -428,8 +430,6 @@ class GenerateConfig:
             cx, cy = camera.principal_point
             _check(-0.5 <= cx <= w - 0.5 and -0.5 <= cy <= h - 0.5, "camera.principal_point",
                    camera.principal_point, f"[cx, cy] inside the {w}x{h} image")
-        from .camera import rig_from_config  # camera.py builds on this module
-
         horizon = rig_from_config(camera, self.size).horizon_row
         _check(horizon < h - 1, "camera.pitch_deg", camera.pitch_deg,
                f"a pitch that keeps the horizon (now row {horizon:.0f}) above the image bottom: the ground "
@@ -448,3 +448,10 @@ class GenerateConfig:
     def height(self) -> int:
         return self.size[1]
 
+
+def rig_from_config(camera: CameraConfig, size: tuple[int, int]) -> Rig:
+    """The rig of a ``camera`` config section for images of ``size`` = (width, height)."""
+    width, height = size
+    cx, cy = camera.principal_point or ((width - 1) / 2.0, (height - 1) / 2.0)
+    return Rig(width, height, camera.focal_length_px(width), float(cx), float(cy), camera.baseline_m,
+               camera.height_m, camera.pitch_deg)

@@ -1,6 +1,6 @@
 """A ``synthgen generate`` run: check inputs, render images in workers, assemble the COCO files.
 
-Image ``i`` is a pure function of ``(config, inputs, i)`` (``recipe.sample_recipe`` draws from
+Image ``i`` is a pure function of ``(config, inputs, i)`` (``sampling.sample_recipe`` draws from
 ``(seed, i)``), so the output is byte-identical for any number of workers and any shard split.
 With ``--stereo`` an image is a pair: ``stereo_render`` draws the right view and the left
 ground-truth disparity, ``unrectified`` turns them into a raw pair when asked, and the run
@@ -25,16 +25,18 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from synthloc import cli
+from synthloc.progress import progress
 from synthloc.coco import categories_from_names
 from synthloc.fileio import write_image_atomic, write_pfm
 
 from . import output
 from .annotate import annotate
-from .camera import Rig, rig_from_config
+from .camera import Rig
 from .compose import Layer, jpeg_round_trip, render_background, render_image
-from .config import GenerateConfig
-from .recipe import ImageRecipe, category_probabilities, check_category_sizes, sample_recipe
+from .config import GenerateConfig, rig_from_config
+from .draws import category_probabilities, check_category_sizes
+from .recipe import ImageRecipe
+from .sampling import sample_recipe
 from .sources import BackgroundCache, Sources, load_sources
 from .splits import Pool, make_pools
 from .stereo_render import background_columns, camera_differences, render_views
@@ -264,7 +266,7 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
         for folder in output.image_folders(config.save_masks, config.stereo):
             (out / folder).mkdir(exist_ok=True)
         (out / output.RECORDS_DIR).mkdir(parents=True, exist_ok=True)
-        for _ in cli.progress(_run(pending, context, min(workers, todo)), quiet=quiet, total=todo,
+        for _ in progress(_run(pending, context, min(workers, todo)), quiet=quiet, total=todo,
                               desc="generate", unit="img"):
             pass
     records = output.read_records(out, output.shard_indices(shards, config.num_images), config.num_images)

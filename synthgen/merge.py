@@ -19,7 +19,7 @@ import shutil
 from collections.abc import Sequence
 from pathlib import Path
 
-from synthloc import cli
+from synthloc.progress import progress
 from synthloc.fileio import read_yaml
 
 from . import output
@@ -59,8 +59,26 @@ def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *, overwr
             no input.
         FileExistsError: ``out`` is not empty and ``overwrite`` is not given.
     """
-    folders = [Path(p) for p in inputs]
-    out = Path(out)
+    folders, out = [Path(p) for p in inputs], Path(out)
+    manifests = _read_shards(folders, out)
+    reference = manifests[0]
+    num_images = int(reference["config"]["num_images"])
+    owners = _owners(folders, manifests, num_images)  # every check before anything is written
+    shards = [shard for manifest in manifests for shard in manifest["shards"]]
+    _check_coverage(owners, shards, num_images, partial)
+    _start_output(out, folders[0], reference, shards, overwrite)
+    _copy_images(out, folders, owners, reference, quiet)
+    merged = (index for index, owner in enumerate(owners) if owner is not None)
+    records = output.read_records(out, merged, num_images)
+    splits = reference["config"]["splits"]["fractions"]
+    counts = output.write_coco_files(out, records, reference["info"], reference["categories"], splits)
+    images, annotations = counts[None]
+    return {"images": images, "annotations": annotations,
+            "files": [str(out / output.annotations_name(s)) for s in counts]}
+
+
+def _read_shards(folders: list[Path], out: Path) -> list[dict]:
+    """The inputs' manifests, checked to be shards of one run and not ``out`` itself."""
     for folder in folders:
         if not folder.is_dir():
             raise FileNotFoundError(f"merge input {folder} does not exist or is not a folder")
@@ -78,10 +96,14 @@ def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *, overwr
         if differences:
             raise ValueError(f"merge: {folder} and {folders[0]} come from different runs "
                              f"({', '.join(differences)}): expected shards of one generate run")
-    num_images = int(reference["config"]["num_images"])
+    return manifests
 
-    def owner(index: int) -> int | None:
-        """The input holding image ``index``; checks that only one claims it and has it."""
+
+def _owners(folders: list[Path], manifests: list[dict], num_images: int) -> list[int | None]:
+    """Per image index, the input holding it (None: no input); checks that only one claims it
+    and has it."""
+    owners: list[int | None] = []
+    for index in range(num_images):
         claims = [k for k, m in enumerate(manifests) if any(index % n == i - 1 for i, n in m["shards"])]
         if len(claims) > 1:
             raise ValueError(f"merge: image {index} is in both {folders[claims[0]]} and {folders[claims[1]]}: "
@@ -89,40 +111,49 @@ def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *, overwr
         if claims and not output.record_path(folders[claims[0]], index, num_images).is_file():
             raise ValueError(f"merge: {folders[claims[0]]} is incomplete (image {index} missing): finish it "
                              "with synthgen generate ... --resume")
-        return claims[0] if claims else None
+        owners.append(claims[0] if claims else None)
+    return owners
 
-    missing = [index for index in range(num_images) if owner(index) is None]  # checks before writing
-    total = num_images - len(missing)
-    shards = [shard for manifest in manifests for shard in manifest["shards"]]
-    if missing:
-        what = (f"{total} of the run's {num_images} images are in the inputs; "
-                f"{_missing_shards(shards, missing, num_images)}")
-        if not partial:
-            raise ValueError(f"merge: {what}: expected every shard of the run (or --partial to merge these alone)")
-        logger.warning("merge --partial: %s", what)
-    stereo = bool(reference["config"]["stereo"])
+
+def _check_coverage(owners: list[int | None], shards: list[list[int]], num_images: int, partial: bool) -> None:
+    """Refuse (or, with ``partial``, warn about) images of the run that no input holds."""
+    missing = [index for index, owner in enumerate(owners) if owner is None]
+    if not missing:
+        return
+    what = (f"{num_images - len(missing)} of the run's {num_images} images are in the inputs; "
+            f"{_missing_shards(shards, missing, num_images)}")
+    if not partial:
+        raise ValueError(f"merge: {what}: expected every shard of the run (or --partial to merge these alone)")
+    logger.warning("merge --partial: %s", what)
+
+
+def _start_output(out: Path, first: Path, reference: dict, shards: list[list[int]], overwrite: bool) -> None:
+    """The merged output folder with its run files (manifest, config, calib.yaml) and subfolders."""
+    num_images = int(reference["config"]["num_images"])
     calibration = None
-    if stereo:  # the same config gives the same calib.yaml in every shard
-        calibration = read_yaml(folders[0] / output.CALIB_FILE, "calibration of the shard")
+    if reference["config"]["stereo"]:  # the same config gives the same calib.yaml in every shard
+        calibration = read_yaml(first / output.CALIB_FILE, "calibration of the shard")
     output.prepare_output(out, overwrite=overwrite, resume=False)
     output.write_run_files(out, dict(reference, shards=output.normalise_shards(shards, num_images)), calibration)
-    folders_per_image = output.image_folders(bool(reference["config"]["save_masks"]), stereo)
-    for sub in (*folders_per_image, output.RECORDS_DIR):
+    for sub in (*_image_folders(reference), output.RECORDS_DIR):
         (out / sub).mkdir(parents=True, exist_ok=True)
-    jobs = ((index, folders[k]) for index in range(num_images) if (k := owner(index)) is not None)
-    for index, folder in cli.progress(jobs, quiet=quiet, total=total, desc="merge", unit="img"):
+
+
+def _image_folders(reference: dict) -> tuple[str, ...]:
+    return output.image_folders(bool(reference["config"]["save_masks"]), bool(reference["config"]["stereo"]))
+
+
+def _copy_images(out: Path, folders: list[Path], owners: list[int | None], reference: dict, quiet: bool) -> None:
+    """Link (or copy) each image's files and record from the input that holds it."""
+    num_images = int(reference["config"]["num_images"])
+    folders_per_image = _image_folders(reference)
+    jobs = [(index, folders[owner]) for index, owner in enumerate(owners) if owner is not None]
+    for index, folder in progress(jobs, quiet=quiet, total=len(jobs), desc="merge", unit="img"):
         stem = output.image_stem(index, num_images)
         for sub in folders_per_image:
             name = stem + (".pfm" if sub == output.DISPARITY_DIR else ".png")
             _link_or_copy(folder / sub / name, out / sub / name)
         _link_or_copy(output.record_path(folder, index, num_images), output.record_path(out, index, num_images))
-    merged = (index for index in range(num_images) if owner(index) is not None)
-    records = output.read_records(out, merged, num_images)
-    splits = reference["config"]["splits"]["fractions"]
-    counts = output.write_coco_files(out, records, reference["info"], reference["categories"], splits)
-    images, annotations = counts[None]
-    return {"images": images, "annotations": annotations,
-            "files": [str(out / output.annotations_name(s)) for s in counts]}
 
 
 def _missing_shards(shards: list[list[int]], missing: list[int], num_images: int) -> str:

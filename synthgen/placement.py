@@ -10,47 +10,17 @@ bounds are measured on those footprints, in paint order:
 ``perspective_factor`` is the one place where the row of an object's base sets its size in
 ground mode; in camera mode (``placement.mode: camera``, ``--stereo``) the rig does instead
 (``synthgen.camera``: pixel size ``f * size / Z``, base row from camera height and pitch), and
-``place`` only draws the column. ``base_point`` is where a footprint meets the ground.
+``place`` only draws the column. The footprint helpers themselves are ``synthgen.footprint``.
 """
 
 from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 
-from .compose import paste_window
 from .config import PlacementConfig
-
-
-def footprint_box(footprint: np.ndarray) -> tuple[int, int, int, int]:
-    """``(row0, row1, col0, col1)`` inclusive extent of a non-empty footprint (h, w) bool."""
-    x, y, w, h = cv2.boundingRect(footprint.view(np.uint8))
-    return y, y + h - 1, x, x + w - 1
-
-
-def base_point(footprint: np.ndarray) -> tuple[float, float]:
-    """Bottom centre ``(x, y)`` of a non-empty footprint in its own pixel coordinates.
-
-    ``y`` is the bottom edge of the lowest row (``row + 0.5``: where the object meets the
-    ground), ``x`` the mean centre of the lowest rows (the lowest 5 %, at least 2), so that a
-    slightly rotated base is not reduced to its lowest corner.
-    """
-    rows = np.flatnonzero(footprint.any(axis=1))
-    bottom = int(rows[-1])
-    band = rows[rows > bottom - max(2, round(0.05 * (bottom - rows[0] + 1)))]
-    centres = [(cols[0] + cols[-1]) / 2.0 for cols in (np.flatnonzero(footprint[r]) for r in band)]
-    return float(np.mean(centres)), bottom + 0.5
-
-
-def inside_count(footprint: np.ndarray, x: int, y: int, width: int, height: int) -> int:
-    """Footprint pixels that fall inside a ``width x height`` image at top-left ``(x, y)``."""
-    window = paste_window(footprint.shape, x, y, width, height)
-    if window is None:
-        return 0
-    _, (lrows, lcols) = window
-    return int(np.count_nonzero(footprint[lrows, lcols]))
+from .footprint import footprint_box, inside_count, paste_window
 
 
 def sample_bottom_row(rng: np.random.Generator, config: PlacementConfig, height: int) -> int:

@@ -26,8 +26,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .camera import Rig, rig_from_config
-from .config import GenerateConfig
+from .camera import Rig
+from .config import GenerateConfig, rig_from_config
 
 _CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)  # undistortPoints to convergence
 _CANVAS_MARGIN = 3  # canvas pixels beyond the farthest raw pixel (interpolation support)

@@ -1,4 +1,5 @@
-"""What every synthloc command line shares: argparse set-up, exit codes, logging, progress bars.
+"""What every synthloc command line shares: argparse set-up, exit codes, logging (progress bars are
+``synthloc.progress``, re-exported here as ``cli.progress``).
 
 Exit codes (SPEC): 0 success; 2 bad input or usage, reported as one line on stderr naming the
 offending file or value (a traceback only with ``--debug``); 1 an internal error; 130 Ctrl-C.
@@ -13,12 +14,10 @@ import logging
 import os
 import sys
 import traceback
-from collections.abc import Callable, Iterable, Sequence
-from typing import Any, NoReturn, TypeVar
+from collections.abc import Callable, Sequence
+from typing import Any, NoReturn
 
-from tqdm import tqdm
-
-T = TypeVar("T")
+from synthloc.progress import progress  # noqa: F401 - the CLIs call cli.progress
 
 INPUT_ERRORS = (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError,
                 IsADirectoryError, PermissionError)
@@ -96,13 +95,6 @@ def configure_logging(debug: bool = False, quiet: bool = False) -> None:
     """Route library logging to stderr; only the CLI configures handlers."""
     level = logging.DEBUG if debug else logging.WARNING if quiet else logging.INFO
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", force=True)
-
-
-def progress(iterable: Iterable[T], *, quiet: bool = False, total: int | None = None,
-             desc: str | None = None, unit: str = "it") -> Iterable[T]:
-    """A tqdm bar on a terminal; nothing with ``--quiet`` or when stderr is not a terminal."""
-    return tqdm(iterable, total=total, desc=desc, unit=unit, disable=True if quiet else None,
-                dynamic_ncols=True, leave=False)
 
 
 def parse_size(text: str, what: str = "--size") -> tuple[int, int]:

@@ -1,4 +1,6 @@
-"""The architecture's import rules (STYLE.md): imports point one way, and stereo stays torch-free."""
+"""The architecture's import rules (STYLE.md): imports point one way between the packages, no
+package has an import cycle inside it, library code does not import the CLI, and stereo stays
+torch-free."""
 
 import ast
 import subprocess
@@ -6,10 +8,11 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("synthloc", "synthgen", "detect", "stereo")
 
 
 def imports(path: Path):
-    """(module, is_top_level) for every import statement of a source file."""
+    """(module, is_top_level) for every import statement of a source file (top-level package name)."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     top = {id(node) for node in tree.body}
     for node in ast.walk(tree):
@@ -25,6 +28,115 @@ def offending(package: str, forbidden: set[str], lazy_ok_in: tuple[str, ...] = (
         for module, top_level in imports(path):
             if module in forbidden and not (path.name in lazy_ok_in and not top_level):
                 yield f"{path.relative_to(ROOT)} imports {module}"
+
+
+def module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def internal_imports(path: Path) -> set[str]:
+    """The project modules a file imports, wherever the import statement is (top level, inside a
+    function, under ``if TYPE_CHECKING``): a function-level import hides a cycle, it does not
+    remove it."""
+    name = module_name(path)
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module
+            # ``from . import output`` and ``from synthgen import output`` import a submodule.
+            found |= {f"{module}.{alias.name}" for alias in node.names} | {module}
+    return found
+
+
+def package_graph(package: str) -> dict[str, set[str]]:
+    """Module -> the modules of the same package it imports (``__init__`` re-exports aside)."""
+    files = {module_name(p): p for p in sorted((ROOT / package).rglob("*.py"))}
+    graph = {}
+    for name, path in files.items():
+        if name == package:
+            continue  # the package's __init__ may gather its modules
+        graph[name] = {m for m in internal_imports(path) if m in files and m not in (name, package)}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """One cycle (as a closed path) per strongly connected component with more than one module."""
+    index, low, stack, on_stack, found = {}, {}, [], set(), []
+
+    def visit(node: str) -> None:  # Tarjan's algorithm
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for nxt in sorted(graph[node]):
+            if nxt not in index:
+                visit(nxt)
+                low[node] = min(low[node], low[nxt])
+            elif nxt in on_stack:
+                low[node] = min(low[node], index[nxt])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                found.append(_closed_path(sorted(component), graph))
+
+    for node in sorted(graph):
+        if node not in index:
+            visit(node)
+    return found
+
+
+def _closed_path(component: list[str], graph: dict[str, set[str]]) -> list[str]:
+    """A cycle through the first module of a component, found by breadth-first search."""
+    start, members = component[0], set(component)
+    paths = {start: [start]}
+    queue = [start]
+    while queue:
+        node = queue.pop(0)
+        for nxt in sorted(graph[node] & members):
+            if nxt == start:
+                return paths[node] + [start]
+            if nxt not in paths:
+                paths[nxt] = paths[node] + [nxt]
+                queue.append(nxt)
+    raise AssertionError("a strongly connected component has a cycle")
+
+
+def test_cycle_finder_sees_hidden_and_long_cycles(tmp_path):
+    graph = {"p.a": {"p.b"}, "p.b": {"p.c"}, "p.c": {"p.a"}, "p.d": {"p.a"}, "p.e": {"p.f"}, "p.f": {"p.e"}}
+    assert cycles(graph) == [["p.a", "p.b", "p.c", "p.a"], ["p.e", "p.f", "p.e"]]
+    assert cycles({"p.a": {"p.b"}, "p.b": set()}) == []
+
+
+def test_no_import_cycles_inside_a_package():
+    for package in PACKAGES:
+        found = [" -> ".join(c) for c in cycles(package_graph(package))]
+        assert found == [], f"import cycles in {package}: {found}"
+
+
+def test_library_code_does_not_import_the_command_line():
+    # Progress bars, logging set-up and exit codes belong to the CLI layer; library modules use
+    # synthloc.progress and raise errors. Only cli.py and __main__.py import a cli module.
+    bad = []
+    for package in PACKAGES:
+        for path in sorted((ROOT / package).rglob("*.py")):
+            if path.name in ("cli.py", "__main__.py"):
+                continue
+            bad += [f"{path.relative_to(ROOT)} imports {m}" for m in sorted(internal_imports(path))
+                    if m.endswith(".cli") or m == "synthloc.cli"]
+    assert bad == []
 
 
 def test_shared_package_imports_none_of_the_three():

@@ -13,8 +13,9 @@ from hypothesis import strategies as st
 from synthgen.annotate import annotate, first_annotation_id, visible_masks
 from synthgen.compose import prepare_layer, render_background, render_image
 from synthgen.config import BLEND_MODES, GenerateConfig
-from synthgen.placement import inside_count
-from synthgen.recipe import category_probabilities, sample_recipe
+from synthgen.footprint import inside_count
+from synthgen.draws import category_probabilities
+from synthgen.sampling import sample_recipe
 from synthgen.sources import Cutout, Sources, premultiply, pyramid
 from synthgen.splits import make_pools
 from synthloc.coco import decode_segmentation

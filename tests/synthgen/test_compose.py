@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from synthgen import compose
+from synthgen.footprint import paste_window
 from synthgen.recipe import AppearanceRecipe, BackgroundRecipe, BlendRecipe, LayerRecipe
 from synthgen.sources import premultiply, pyramid
 
@@ -125,7 +126,7 @@ def test_poisson_paste_changes_exactly_the_footprint_and_keeps_the_texture(h, w)
         compose.paste(out, layer, x, y)
         changed = np.any(out != image, axis=2)
         footprint = np.zeros((height, width), bool)
-        (rows, cols), (lrows, lcols) = compose.paste_window(layer.shape, x, y, width, height)
+        (rows, cols), (lrows, lcols) = paste_window(layer.shape, x, y, width, height)
         footprint[rows, cols] = layer.footprint[lrows, lcols]
         assert not (changed & ~footprint).any()
         assert changed[footprint].mean() > 0.9

@@ -6,7 +6,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from synthgen.config import PlacementConfig
-from synthgen.placement import Occupancy, inside_count, perspective_factor, place, sample_bottom_row
+from synthgen.footprint import inside_count
+from synthgen.placement import Occupancy, perspective_factor, place, sample_bottom_row
 
 
 def test_inside_count_counts_footprint_pixels_inside_the_image():

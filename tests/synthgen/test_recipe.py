@@ -9,11 +9,12 @@ import math
 import numpy as np
 import pytest
 
-import synthgen.recipe as recipe_module
-from synthgen.camera import rig_from_config
-from synthgen.config import GenerateConfig
-from synthgen.placement import footprint_box
-from synthgen.recipe import category_probabilities, sample_recipe
+import synthgen.sample_camera
+import synthgen.sample_mono
+from synthgen.config import GenerateConfig, rig_from_config
+from synthgen.footprint import footprint_box
+from synthgen.draws import category_probabilities
+from synthgen.sampling import sample_recipe
 from synthgen.sources import Cutout, Sources, premultiply, pyramid
 from synthgen.splits import make_pools
 from synthloc.config import from_dict
@@ -30,14 +31,15 @@ def solid_cutout(h, w, category):
 def drawn_sizes(monkeypatch):
     """Rotated-box sizes ``(w, h)`` of every layer the recipe code draws."""
     sizes = []
-    original = recipe_module.prepare_layer
+    original = synthgen.sample_mono.prepare_layer
 
     def recording(levels, layer):
         c, s = abs(math.cos(math.radians(layer.rotation_deg))), abs(math.sin(math.radians(layer.rotation_deg)))
         sizes.append((layer.width_px * c + layer.height_px * s, layer.width_px * s + layer.height_px * c))
         return original(levels, layer)
 
-    monkeypatch.setattr(recipe_module, "prepare_layer", recording)
+    for module in (synthgen.sample_mono, synthgen.sample_camera):
+        monkeypatch.setattr(module, "prepare_layer", recording)
     return sizes
 
 

@@ -9,11 +9,13 @@ import numpy as np
 import pytest
 
 from synthgen.annotate import layer_shares
-from synthgen.camera import Rig, base_edge_row, rig_from_config
+from synthgen.camera import Rig, base_edge_row
 from synthgen.compose import Layer, paste
-from synthgen.config import CameraConfig, GenerateConfig
-from synthgen.placement import base_point, footprint_box
-from synthgen.recipe import StereoRecipe, category_probabilities, sample_recipe
+from synthgen.config import CameraConfig, GenerateConfig, rig_from_config
+from synthgen.footprint import base_point, footprint_box
+from synthgen.draws import category_probabilities
+from synthgen.recipe import StereoRecipe
+from synthgen.sampling import sample_recipe
 from synthgen.sources import Cutout, Sources, premultiply, pyramid
 from synthgen.splits import make_pools
 from synthgen.stereo_render import camera_differences, disparity_map, seen_in_right, shift_layer, warp_background

@@ -174,7 +174,7 @@ class CocoDetection(torch.utils.data.Dataset):
 
     def __getitem__(self, index: int):
         record = self.records[index]
-        image = load_rgb(record.path, (record.height, record.width))
+        image = load_rgb(record.path, (record.width, record.height))
         h, w = record.height, record.width
         target = {
             "boxes": tv_tensors.BoundingBoxes(torch.from_numpy(record.boxes_xyxy), format="XYXY",
@@ -192,17 +192,17 @@ class CocoDetection(torch.utils.data.Dataset):
         return image, target
 
 
-def load_rgb(path: Path, expected_hw: tuple[int, int] | None = None) -> tv_tensors.Image:
+def load_rgb(path: Path, expected_size: tuple[int, int] | None = None) -> tv_tensors.Image:
     """Read an image file as a (3, H, W) uint8 RGB ``tv_tensors.Image``.
 
     Raises:
         FileNotFoundError, ValueError: missing or undecodable file, or a size other than
-            ``expected_hw`` (height, width).
+            ``expected_size`` (width, height).
     """
     bgr = read_image(path)
-    if expected_hw is not None and bgr.shape[:2] != tuple(expected_hw):
+    if expected_size is not None and (bgr.shape[1], bgr.shape[0]) != tuple(expected_size):
         raise ValueError(f"image {path} is {bgr.shape[1]}x{bgr.shape[0]} but its COCO record says "
-                         f"{expected_hw[1]}x{expected_hw[0]}")
+                         f"{expected_size[0]}x{expected_size[1]}")
     rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
     return tv_tensors.Image(torch.from_numpy(rgb).permute(2, 0, 1).contiguous())
 

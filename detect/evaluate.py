@@ -57,17 +57,17 @@ def ground_truth(dataset: dict) -> dict:
     segmentation (or the box) rather than failing deep inside COCOeval.
     """
     gt = copy.copy(dataset)
-    sizes = {im["id"]: (im["height"], im["width"]) for im in dataset["images"]}
+    shapes = {im["id"]: (im["height"], im["width"]) for im in dataset["images"]}  # (h, w), as numpy's
     annotations = []
     for ann in dataset["annotations"]:
         ann = dict(ann)
         ann.setdefault("iscrowd", 0)
         seg = ann.get("segmentation")
         if "bbox" not in ann and seg:
-            ann["bbox"] = mask_bbox_xywh(decode_segmentation(seg, *sizes[ann["image_id"]]))
+            ann["bbox"] = mask_bbox_xywh(decode_segmentation(seg, *shapes[ann["image_id"]]))
         if "area" not in ann:
             if seg:
-                rles = segmentation_to_rles(seg, *sizes[ann["image_id"]])
+                rles = segmentation_to_rles(seg, *shapes[ann["image_id"]])
                 ann["area"] = float(mask_utils.area(mask_utils.merge(rles))) if rles else 0.0
             else:
                 ann["area"] = float(ann["bbox"][2] * ann["bbox"][3])

@@ -7,12 +7,12 @@ pipeline is
 1. photometric distortion (brightness, contrast, saturation, hue, channel order), on uint8;
 2. optional Gaussian blur (out-of-focus and motion-soft photos);
 3. horizontal (and optionally vertical) flip;
-4. scale jitter (``FitJitterCrop``): resize so the image's longer side is ``image_size`` times a
+4. scale jitter (``FitJitterCrop``): resize so the image's longer side is ``longer_side_px`` times a
    random scale, then a random crop (zero-padded where the image is smaller) of the size the image
    has at scale 1, as in large-scale jitter. The crop keeps the image's aspect ratio, so a
    portrait photo is not padded to a square (half the pixels of a 720x320 photo would be
    padding); without the crop the model, which resizes every input so its longer side is
-   ``image_size``, would undo the jitter;
+   ``longer_side_px``, would undo the jitter;
 5. boxes clamped to the canvas, degenerate boxes and their masks and labels dropped;
 6. image to float32 in 0..1 (masks stay uint8).
 
@@ -78,20 +78,20 @@ class AugmentConfig:
 class FitJitterCrop:
     """Scale jitter that keeps the aspect ratio: resize, then crop or pad to the fitted size.
 
-    The image is resized so that its longer side is ``image_size * s`` (``s`` uniform in
-    ``scale_range``), then cut to the size it has at ``s = 1`` (longer side ``image_size``) at a
+    The image is resized so that its longer side is ``longer_side_px * s`` (``s`` uniform in
+    ``scale_range``), then cut to the size it has at ``s = 1`` (longer side ``longer_side_px``) at a
     random place: a crop where it is larger, zero padding around it where it is smaller. Boxes and
     masks move with it; boxes may leave the canvas (``ClampBoundingBoxes`` follows).
     Randomness comes from torch's generator (seeded per epoch by the training loop).
     """
 
-    def __init__(self, image_size: int, scale_range: tuple[float, float]) -> None:
-        self.image_size = int(image_size)
+    def __init__(self, longer_side_px: int, scale_range: tuple[float, float]) -> None:
+        self.longer_side_px = int(longer_side_px)
         self.scale_range = (float(scale_range[0]), float(scale_range[1]))
 
     def __call__(self, image: tv_tensors.Image, target: dict) -> tuple[tv_tensors.Image, dict]:
         h, w = image.shape[-2:]
-        fit = self.image_size / max(h, w)
+        fit = self.longer_side_px / max(h, w)
         out_h, out_w = max(1, round(h * fit)), max(1, round(w * fit))
         low, high = self.scale_range
         scale = low + (high - low) * float(torch.rand(()))
@@ -112,12 +112,13 @@ def _offset(size: int, window: int) -> int:
     return low + int(torch.randint(high - low + 1, ()))
 
 
-def train_transforms(augment: AugmentConfig, image_size: int) -> v2.Compose:
+def train_transforms(augment: AugmentConfig, longer_side_px: int) -> v2.Compose:
     """The training pipeline for (image, target) pairs of ``CocoDetection``.
 
     Args:
         augment: augmentation settings.
-        image_size: the model's input size (longer side), in pixels.
+        longer_side_px: the model's input size (``model.image_size``, ``--image-size``): its
+            longer side in pixels.
 
     Returns:
         A callable taking ``tv_tensors.Image`` (3, H, W) uint8 and a target dict with
@@ -136,7 +137,7 @@ def train_transforms(augment: AugmentConfig, image_size: int) -> v2.Compose:
         steps.append(v2.RandomHorizontalFlip(augment.hflip_prob))
     if augment.vflip_prob > 0:
         steps.append(v2.RandomVerticalFlip(augment.vflip_prob))
-    steps.append(FitJitterCrop(image_size, augment.scale_range))
+    steps.append(FitJitterCrop(longer_side_px, augment.scale_range))
     steps += [
         v2.ClampBoundingBoxes(),
         v2.SanitizeBoundingBoxes(min_size=1.0),

@@ -17,8 +17,8 @@ import cv2
 import numpy as np
 
 from synthloc import coco
-from synthloc.fileio import (image_size, images_from, read_image, read_json, read_pfm, read_yaml, write_bytes_atomic,
-                             write_json_atomic, write_pfm, write_yaml_atomic)
+from synthloc.fileio import (images_from, read_image, read_image_size, read_json, read_pfm, read_yaml,
+                             write_bytes_atomic, write_json_atomic, write_pfm, write_yaml_atomic)
 
 from . import calib as calib_parsers
 from .calib import StereoCalibration
@@ -242,8 +242,8 @@ def pair_size(left_path: Path, right_path: Path) -> tuple[int, int]:
     Raises:
         FileNotFoundError, ValueError: unreadable image, or sizes that differ.
     """
-    size = image_size(left_path)
-    _same_size(left_path, size, right_path, image_size(right_path))
+    size = read_image_size(left_path)
+    _same_size(left_path, size, right_path, read_image_size(right_path))
     return size
 
 

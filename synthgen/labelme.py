@@ -193,7 +193,7 @@ def convert_folder(labelme_dir: str | os.PathLike, out_path: str | os.PathLike |
         image_path = (path.parent / data["imagePath"].replace("\\", "/")).resolve()
         if not image_path.is_file():
             raise FileNotFoundError(f"{path}: imagePath {data['imagePath']!r} -> {image_path} does not exist")
-        width, height = fileio.image_size(image_path)  # upright, as LabelMe shows it and detect reads it
+        width, height = fileio.read_image_size(image_path)  # upright, as LabelMe shows it and detect reads it
         stated = (data.get("imageHeight"), data.get("imageWidth"))
         if stated != (None, None) and stated != (height, width):
             raise ValueError(f"{path}: imageWidth x imageHeight {stated[1]}x{stated[0]} differs from {image_path}, "

@@ -378,7 +378,7 @@ def _stereo_file_problem(annotations_path: str | os.PathLike, image: Mapping, ke
     try:
         path = resolve_stereo_path(annotations_path, key, image[key], images_dir)
         if key == "right_file_name":
-            shape = fileio.image_size(path)[::-1]  # (height, width), as the PFM's
+            shape = fileio.read_image_size(path)[::-1]  # (height, width), as the PFM's
         else:
             shape = fileio.read_pfm(path).shape
     except (ValueError, FileNotFoundError) as e:

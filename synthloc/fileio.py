@@ -186,7 +186,7 @@ _REDUCED_FLAGS = {
 }
 
 
-def image_size(path: str | os.PathLike) -> tuple[int, int]:
+def read_image_size(path: str | os.PathLike) -> tuple[int, int]:
     """(width, height) of an image as ``read_image`` returns it (EXIF orientation applied).
 
     JPEG photos from phones often carry an EXIF orientation; OpenCV's colour and grayscale
@@ -203,7 +203,7 @@ def orientation_note(path: str | os.PathLike) -> str:
     A size that matches the stored pixels but not the upright image usually means that a tool
     ignored the orientation (LabelMe, OpenCV and every synthloc command apply it).
     """
-    upright = image_size(path)
+    upright = read_image_size(path)
     stored = read_image(path, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION).shape[1::-1]
     if upright == tuple(stored):
         return ""

@@ -106,7 +106,7 @@ def test_tiny_images_decode_with_reduced_flags_and_sizes_follow_exif(tmp_path):
     tiny = np.full((2, 3, 3), 7, np.uint8)
     fileio.write_image_atomic(tmp_path / "tiny.png", tiny)
     assert fileio.read_image(tmp_path / "tiny.png", cv2.IMREAD_REDUCED_COLOR_4).shape[:2] in [(2, 3), (1, 1)]
-    assert fileio.image_size(tmp_path / "tiny.png") == (3, 2)
+    assert fileio.read_image_size(tmp_path / "tiny.png") == (3, 2)
     # A JPEG whose EXIF says "rotate 90 degrees": its size is the upright one, as read_image gives.
     jpeg = bytearray(fileio.encode_image("x.jpg", np.zeros((20, 40, 3), np.uint8)))
     exif = (b"Exif\0\0" + b"MM\0*\0\0\0\x08" + b"\0\x01" + b"\x01\x12\0\x03\0\0\0\x01\0\x06\0\0"
@@ -114,7 +114,7 @@ def test_tiny_images_decode_with_reduced_flags_and_sizes_follow_exif(tmp_path):
     segment = b"\xff\xe1" + (len(exif) + 2).to_bytes(2, "big") + exif
     (tmp_path / "rot.jpg").write_bytes(bytes(jpeg[:2]) + segment + bytes(jpeg[2:]))
     assert fileio.read_image(tmp_path / "rot.jpg").shape[:2] == (40, 20)
-    assert fileio.image_size(tmp_path / "rot.jpg") == (20, 40)
+    assert fileio.read_image_size(tmp_path / "rot.jpg") == (20, 40)
 
 
 def test_hidden_files_are_not_inputs(tmp_path):

@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m synthloc.demo --out $(DEMO)
+	$(PY) examples/demo.py --out $(DEMO)
 
 test: $(STAMP)
 	$(PY) -m pytest -q tests

@@ -1,6 +1,6 @@
 """make demo's figures: runs the demo as ``make demo`` does and records its summary.
 
-``python -m synthloc.demo --out DIR`` with its default sizes and budget (the whole flow: assets,
+``python examples/demo.py --out DIR`` with its default sizes and budget (the whole flow: assets,
 a mono training set, ``--stereo`` test pairs, a Mask R-CNN trained on the CPU, ``detect eval``
 on the validation split, ``stereo localize --checkpoint`` and ``stereo eval-localization``) in a
 temporary folder; the figures are read from the ``DIR/summary.json`` the demo writes, so the
@@ -36,7 +36,8 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="bench_demo_") as tmp:
         out = Path(args.keep or tmp) / "demo_out"
         start = time.perf_counter()
-        done = subprocess.run([sys.executable, "-m", "synthloc.demo", "--out", str(out)], cwd=HERE.parent)
+        done = subprocess.run([sys.executable, str(HERE.parent / "examples" / "demo.py"), "--out", str(out)],
+                              cwd=HERE.parent)
         wall = time.perf_counter() - start
         if done.returncode != 0:
             raise SystemExit(f"the demo failed with exit code {done.returncode}")
@@ -58,7 +59,7 @@ def main() -> int:
             ("median relative diameter error", "median_rel_diameter_error", 100, "%", ".1f", "rel_diameter_error_pct")):
         if s.get(field) is not None:
             result(f"demo: {name} of the matched objects", scale * s[field], unit, fmt=fmt, key=key)
-    result("demo: wall time of python -m synthloc.demo (no install)", wall, "s", fmt=".0f", key="seconds")
+    result("demo: wall time of examples/demo.py (no install)", wall, "s", fmt=".0f", key="seconds")
     result("demo: of which the training step", s["training_seconds"], "s", fmt=".0f", key="training_seconds")
     # The machine is shared: the times mean little without the load they were measured at.
     result("machine load: load average over 1 min, at the end", os.getloadavg()[0], "", fmt=".1f", key="load")

@@ -13,7 +13,10 @@ is fixed in images and epochs, not in seconds, so what the demo learns does not 
 machine's speed, only its duration does; a detector trained for minutes on a CPU from scratch is
 weak (AP of a few hundredths), and the summary says what it got, not what a real run would get.
 
-Usage: ``python -m synthloc.demo --out demo_out`` (``--help`` for the knobs).
+It composes all three tools, so it lives outside them (as torchvision's ``references/`` live
+outside the library): it runs each command in a subprocess and imports only ``synthloc``.
+
+Usage: ``python examples/demo.py --out demo_out`` (``make demo``; ``--help`` for the knobs).
 """
 
 from __future__ import annotations

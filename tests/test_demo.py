@@ -4,14 +4,17 @@ what the steps wrote."""
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
+
+DEMO = Path(__file__).resolve().parents[1] / "examples" / "demo.py"
 
 
 @pytest.mark.slow
 def test_demo_runs_every_step_and_summarises_its_own_outputs(tmp_path):
     out = tmp_path / "demo"
-    done = subprocess.run([sys.executable, "-m", "synthloc.demo", "--out", str(out), "--num-images", "24",
+    done = subprocess.run([sys.executable, str(DEMO), "--out", str(out), "--num-images", "24",
                            "--num-pairs", "2", "--epochs", "1"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
     summary = done.stdout[done.stdout.index("== demo summary"):]

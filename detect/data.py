@@ -27,7 +27,9 @@ from torchvision import tv_tensors
 
 from synthloc.coco import (annotations_by_image, boxes_xywh_to_xyxy, decode_segmentation, load_dataset,
                            mask_bbox_xywh, resolve_image_path)
-from synthloc.fileio import read_image
+from synthloc.fileio import images_from, read_image, read_image_size
+
+from .depth_head import depth_label_files, load_depth_label
 
 log = logging.getLogger(__name__)
 
@@ -108,20 +110,23 @@ class CocoDetection(torch.utils.data.Dataset):
         with_masks: decode masks into ``target["masks"]`` (mask models only).
         transforms: v2 transform called as ``transforms(image, target)``; None returns the
             uint8 image.
+        depth_dir: a folder of depth labels (``<image stem>.pfm``, metres, as ``stereo
+            depth-labels`` writes them): images that have one get ``target["depth"]``.
 
     Items are ``(image, target)``: ``tv_tensors.Image`` (3, H, W) RGB (uint8, or what the
     transforms make of it) and a dict with ``boxes`` (N, 4) XYXY ``BoundingBoxes`` in pixels,
-    ``labels`` (N,) int64, ``masks`` (N, H, W) uint8 ``Mask`` when ``with_masks``, and
-    ``image_id``.
+    ``labels`` (N,) int64, ``masks`` (N, H, W) uint8 ``Mask`` when ``with_masks``,
+    ``image_id``, and ``depth`` (a (1, H, W) ``depth_head.DepthMap``) where labelled.
 
     Raises:
         FileNotFoundError: the COCO file or one of its images is missing.
         ValueError: malformed COCO file, no categories, an annotation without a usable box, or
-            (with masks) without a segmentation.
+            (with masks) without a segmentation; a depth folder without a label of these images,
+            or with one of another size.
     """
 
     def __init__(self, annotations_path: str | os.PathLike, images_dir: str | os.PathLike | None = None,
-                 *, with_masks: bool = True, transforms=None) -> None:
+                 *, with_masks: bool = True, transforms=None, depth_dir: str | os.PathLike | None = None) -> None:
         self.source = load_coco_images(annotations_path, images_dir)
         self.annotations_path = self.source.annotations_path
         self.categories = self.source.categories
@@ -150,6 +155,8 @@ class CocoDetection(torch.utils.data.Dataset):
                 image_id=image_id, path=path, width=image["width"], height=image["height"],
                 boxes_xyxy=boxes_xywh_to_xyxy(np.asarray(boxes, dtype=np.float64)).astype(np.float32),
                 labels=np.asarray(labels, dtype=np.int64), segmentations=tuple(segmentations)))
+        self.depth_files = None if depth_dir is None else depth_label_files(depth_dir, self.records,
+                                                                              str(self.annotations_path))
 
     def _box_xywh(self, ann: dict, image: dict) -> list[float]:
         box = ann.get("bbox")
@@ -187,6 +194,8 @@ class CocoDetection(torch.utils.data.Dataset):
             for i, segmentation in enumerate(record.segmentations):
                 masks[i] = decode_segmentation(segmentation, h, w)
             target["masks"] = tv_tensors.Mask(torch.from_numpy(masks))
+        if self.depth_files is not None and self.depth_files[index] is not None:
+            target["depth"] = load_depth_label(self.depth_files[index], h, w)
         if self.transforms is not None:
             image, target = self.transforms(image, target)
         return image, target
@@ -252,3 +261,52 @@ def category_ids_by_name(model_names: Sequence[str], categories: Sequence[dict],
     if extra:
         log.warning("categories %s of %s are unknown to the model and are not scored", extra, where)
     return mapping
+
+
+class DepthOnlyImages(torch.utils.data.Dataset):
+    """Images with depth labels and no annotations (e.g. the user's own stereo pairs' left views
+    with ``stereo depth-labels`` pseudo-labels), as (image, target) pairs with empty targets.
+
+    Args:
+        images_dir: a folder of images.
+        depth_dir: their labels, ``<image stem>.pfm``; images without one are left out.
+        transforms: the training transforms (as ``CocoDetection``'s).
+        with_masks: give targets an empty ``masks`` (mask models' transforms expect one).
+
+    Raises:
+        FileNotFoundError, ValueError: no images, no labels for them, labels of another size.
+    """
+
+    def __init__(self, images_dir: str | os.PathLike, depth_dir: str | os.PathLike, transforms=None,
+                 with_masks: bool = False) -> None:
+        paths = images_from(images_dir, what="--depth-images")
+        records = []
+        for path in paths:
+            width, height = read_image_size(path)
+            records.append(_Image(path, width, height))
+        files = depth_label_files(depth_dir, records, f"--depth-images {images_dir}")
+        self.items = [(r, f) for r, f in zip(records, files) if f is not None]
+        self.transforms, self.with_masks = transforms, with_masks
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, index: int):
+        record, file = self.items[index]
+        h, w = record.height, record.width
+        image = load_rgb(record.path, (w, h))
+        target = {"boxes": tv_tensors.BoundingBoxes(torch.zeros((0, 4)), format="XYXY", canvas_size=(h, w)),
+                  "labels": torch.zeros(0, dtype=torch.int64), "image_id": -1 - index,
+                  "depth": load_depth_label(file, h, w)}
+        if self.with_masks:
+            target["masks"] = tv_tensors.Mask(torch.zeros((0, h, w), dtype=torch.uint8))
+        if self.transforms is not None:
+            image, target = self.transforms(image, target)
+        return image, target
+
+
+@dataclass(frozen=True)
+class _Image:
+    path: Path
+    width: int
+    height: int

@@ -29,7 +29,7 @@ from torchvision import tv_tensors
 
 from synthloc.coco import (annotations_by_image, boxes_xywh_to_xyxy, decode_segmentation, load_dataset,
                            mask_bbox_xywh, resolve_image_path)
-from synthloc.fileio import read_image
+from synthloc.fileio import images_from, read_image, read_image_size
 
 from .depth_head import depth_label_files, load_depth_label
 
@@ -197,7 +197,7 @@ class CocoDetection(torch.utils.data.Dataset):
 
     def __getitem__(self, index: int):
         record = self.records[index]
-        image = load_rgb(record.path, (record.height, record.width))
+        image = load_rgb(record.path, (record.width, record.height))
         h, w = record.height, record.width
         target = {
             "boxes": tv_tensors.BoundingBoxes(torch.from_numpy(record.boxes_xyxy), format="XYXY",
@@ -217,17 +217,17 @@ class CocoDetection(torch.utils.data.Dataset):
         return image, target
 
 
-def load_rgb(path: Path, expected_hw: tuple[int, int] | None = None) -> tv_tensors.Image:
+def load_rgb(path: Path, expected_size: tuple[int, int] | None = None) -> tv_tensors.Image:
     """Read an image file as a (3, H, W) uint8 RGB ``tv_tensors.Image``.
 
     Raises:
         FileNotFoundError, ValueError: missing or undecodable file, or a size other than
-            ``expected_hw`` (height, width).
+            ``expected_size`` (width, height).
     """
     bgr = read_image(path)
-    if expected_hw is not None and bgr.shape[:2] != tuple(expected_hw):
+    if expected_size is not None and (bgr.shape[1], bgr.shape[0]) != tuple(expected_size):
         raise ValueError(f"image {path} is {bgr.shape[1]}x{bgr.shape[0]} but its COCO record says "
-                         f"{expected_hw[1]}x{expected_hw[0]}")
+                         f"{expected_size[0]}x{expected_size[1]}")
     rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
     return tv_tensors.Image(torch.from_numpy(rgb).permute(2, 0, 1).contiguous())
 
@@ -301,3 +301,52 @@ def category_ids_by_name(model_names: Sequence[str], categories: Sequence[dict],
     if extra:
         log.warning("categories %s of %s are unknown to the model and are not scored", extra, where)
     return mapping
+
+
+class DepthOnlyImages(torch.utils.data.Dataset):
+    """Images with depth labels and no annotations (e.g. the user's own stereo pairs' left views
+    with ``stereo depth-labels`` pseudo-labels), as (image, target) pairs with empty targets.
+
+    Args:
+        images_dir: a folder of images.
+        depth_dir: their labels, ``<image stem>.pfm``; images without one are left out.
+        transforms: the training transforms (as ``CocoDetection``'s).
+        with_masks: give targets an empty ``masks`` (mask models' transforms expect one).
+
+    Raises:
+        FileNotFoundError, ValueError: no images, no labels for them, labels of another size.
+    """
+
+    def __init__(self, images_dir: str | os.PathLike, depth_dir: str | os.PathLike, transforms=None,
+                 with_masks: bool = False) -> None:
+        paths = images_from(images_dir, what="--depth-images")
+        records = []
+        for path in paths:
+            width, height = read_image_size(path)
+            records.append(_Image(path, width, height))
+        files = depth_label_files(depth_dir, records, f"--depth-images {images_dir}")
+        self.items = [(r, f) for r, f in zip(records, files) if f is not None]
+        self.transforms, self.with_masks = transforms, with_masks
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, index: int):
+        record, file = self.items[index]
+        h, w = record.height, record.width
+        image = load_rgb(record.path, (w, h))
+        target = {"boxes": tv_tensors.BoundingBoxes(torch.zeros((0, 4)), format="XYXY", canvas_size=(h, w)),
+                  "labels": torch.zeros(0, dtype=torch.int64), "image_id": -1 - index,
+                  "depth": load_depth_label(file, h, w)}
+        if self.with_masks:
+            target["masks"] = tv_tensors.Mask(torch.zeros((0, h, w), dtype=torch.uint8))
+        if self.transforms is not None:
+            image, target = self.transforms(image, target)
+        return image, target
+
+
+@dataclass(frozen=True)
+class _Image:
+    path: Path
+    width: int
+    height: int

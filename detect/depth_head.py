@@ -37,7 +37,6 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -132,59 +131,6 @@ def depth_label_files(depth_dir: str | os.PathLike, records: Sequence, where: st
         if file is not None:
             load_depth_label(file, record.height, record.width)
     return files
-
-
-class DepthOnlyImages(torch.utils.data.Dataset):
-    """Images with depth labels and no annotations (e.g. the user's own stereo pairs' left views
-    with ``stereo depth-labels`` pseudo-labels), as (image, target) pairs with empty targets.
-
-    Args:
-        images_dir: a folder of images.
-        depth_dir: their labels, ``<image stem>.pfm``; images without one are left out.
-        transforms: the training transforms (as ``CocoDetection``'s).
-        with_masks: give targets an empty ``masks`` (mask models' transforms expect one).
-
-    Raises:
-        FileNotFoundError, ValueError: no images, no labels for them, labels of another size.
-    """
-
-    def __init__(self, images_dir: str | os.PathLike, depth_dir: str | os.PathLike, transforms=None,
-                 with_masks: bool = False) -> None:
-        from synthloc.fileio import image_size, images_from
-
-        paths = images_from(images_dir, what="--depth-images")
-        records = []
-        for path in paths:
-            width, height = image_size(path)
-            records.append(_Image(path, width, height))
-        files = depth_label_files(depth_dir, records, f"--depth-images {images_dir}")
-        self.items = [(r, f) for r, f in zip(records, files) if f is not None]
-        self.transforms, self.with_masks = transforms, with_masks
-
-    def __len__(self) -> int:
-        return len(self.items)
-
-    def __getitem__(self, index: int):
-        from .data import load_rgb
-
-        record, file = self.items[index]
-        h, w = record.height, record.width
-        image = load_rgb(record.path, (h, w))
-        target = {"boxes": tv_tensors.BoundingBoxes(torch.zeros((0, 4)), format="XYXY", canvas_size=(h, w)),
-                  "labels": torch.zeros(0, dtype=torch.int64), "image_id": -1 - index,
-                  "depth": load_depth_label(file, h, w)}
-        if self.with_masks:
-            target["masks"] = tv_tensors.Mask(torch.zeros((0, h, w), dtype=torch.uint8))
-        if self.transforms is not None:
-            image, target = self.transforms(image, target)
-        return image, target
-
-
-@dataclass(frozen=True)
-class _Image:
-    path: Path
-    width: int
-    height: int
 
 
 # -------------------------------------------------------------------------------------- head

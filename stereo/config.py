@@ -2,7 +2,8 @@
 
 Precedence (STYLE): command line > YAML file > the chosen preset > dataclass defaults. The
 preset (``fast`` or ``accurate``) fills the ``disparity`` section; a YAML file may change any of
-its keys, e.g. ``disparity: {block_size: 7}``. ``configs/stereo/default.yaml`` lists every key.
+its keys, e.g. ``disparity: {block_size: 7}`` or ``disparity: {completion: {segment_px: 16}}``
+(nested sections are merged key by key). ``configs/stereo/default.yaml`` lists every key.
 """
 
 from __future__ import annotations
@@ -61,6 +62,14 @@ class StereoConfig:
             raise ValueError(f"max_disparity_px {self.max_disparity_px}: expected a positive number of pixels")
 
 
+def _merged(base: dict, override: dict) -> dict:
+    """``base`` with ``override``'s keys, nested sections merged key by key (not replaced)."""
+    out = dict(base)
+    for key, value in override.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
 def load_stereo_config(path: str | os.PathLike | None = None, *, preset_name: str | None = None,
                        max_disparity_px: float | None = None, min_depth_m: float | None = None) -> StereoConfig:
     """Resolve the configuration from an optional YAML file and command-line values.
@@ -88,7 +97,7 @@ def load_stereo_config(path: str | os.PathLike | None = None, *, preset_name: st
         if not isinstance(disparity, dict):
             raise ValueError(f"disparity: expected a mapping, got {disparity!r}")
         data["preset"] = name
-        data["disparity"] = {**to_dict(preset(name)), **disparity}
+        data["disparity"] = _merged(to_dict(preset(name)), disparity)
         if min_depth_m is not None:
             data["min_depth_m"] = min_depth_m
             data["max_disparity_px"] = None

@@ -1,33 +1,38 @@
-"""SGBM disparity with presets, on a rectified pair.
+"""Disparity of a rectified pair: SGBM matches, filtered, then completed guided by the image.
 
 ``disparity_from_sgbm`` is the one place where OpenCV's fixed-point int16 output (disparity x 16)
 is divided by 16 and where invalid pixels become NaN; everything downstream works in float
 pixels of the full-resolution rectified left grid.
 
-Presets (``PRESETS``):
+The pipeline (``compute_disparity``), one parameter set for every scene:
 
-- ``fast``: half resolution, SGBM_3WAY, speckle filter and left-right check inside SGBM, then
-  upsampled (NaN-aware) to the input grid.
-- ``accurate``: full resolution, SGBM_3WAY with P1/P2 = 8/32 * channels * block^2, uniqueness
-  and speckle filtering, a right matcher (``cv2.ximgproc.createRightMatcher``, run at half
-  resolution: it only feeds the left-right check) and the ximgproc WLS filter, which uses the
-  left-right consistency to fill and smooth the map and gives a confidence map (0..1) that
-  localisation uses to keep only reliable pixels; localisation measures on SGBM's own matches
-  (``DisparityMap.matched_px``), not on the filled and smoothed values.
+1. **Match**: SGBM_3WAY on the grey pair, block 3 (a smaller block fattens foreground edges
+   less; the filter and the completion take care of its extra noise), P1/P2 = 8/32 * block^2,
+   uniqueness 10, speckle filter 100 px / 2 px, SGBM's own disp12 check. The pair is padded on
+   the left by the search range so that SGBM searches the left border too.
+2. **Filter**: the right view is matched too (the mirrored pair, same matcher, full
+   resolution) and a match is kept only when the right view's disparity at its target agrees
+   within ``lr_tolerance_px``, and when its target lies inside the right image (a left-border
+   pixel whose match falls in the padding is not a measurement).
+3. **Complete** (``stereo.completion``): slanted planes per superpixel fitted to the kept
+   matches fill every other pixel; occluded pixels take the background's disparity; a
+   per-pixel confidence says which rule gave each value.
 
-Both pad the pair on the left by the search range before matching: SGBM leaves the first
-``numDisparities`` columns without estimates otherwise.
+Presets (``PRESETS``): ``accurate`` runs this at full resolution; ``fast`` at half resolution
+(the result is resized back to the input grid). ``tuned_sgbm`` is the baseline every figure of
+ours is compared with (benchmarks and tests use it, never a copy of its parameters).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import cv2
 import numpy as np
 
+from .completion import CompletionConfig, complete
 from .geometry import StereoGeometry
 
 SGBM_MODES = {
@@ -40,47 +45,47 @@ SGBM_MODES = {
 
 @dataclass(frozen=True)
 class DisparityConfig:
-    """StereoSGBM (and WLS) parameters; ``PRESETS`` holds the named ones.
+    """Matcher, filter and completion parameters; ``PRESETS`` holds the named ones.
 
     Attributes:
         scale: matching resolution relative to the input, in (0, 1] (0.5 = half size).
         mode: SGBM mode, one of ``SGBM_MODES``.
-        grayscale: match on grey images (faster; colour changes little for SGBM).
+        grayscale: match on grey images (on the development pairs grey wins over colour at
+            SGBM's P1/P2 scaling, and costs three quarters of the time).
         block_size: matched block size in pixels (odd, 1..11).
         p1_factor, p2_factor: smoothness penalties P = factor * channels * block_size^2.
         uniqueness_ratio: percent margin the best cost must win by.
         speckle_window_size: largest speckle (pixels) removed; 0 disables the filter.
         speckle_range: largest disparity step (pixels) inside one speckle region.
         disp12_max_diff: SGBM's own left-right check tolerance in pixels; -1 disables it.
-        pre_filter_cap: clipping of the x-derivative prefilter.
+        pre_filter_cap: clipping of the x-derivative prefilter (15, OpenCV's default: a tighter clip
+            is more robust to exposure differences between the views; 63 lost on every development pair).
         min_disparity: smallest disparity searched (full-resolution pixels).
         pad_left: pad the pair on the left by the search range so the left border gets estimates.
-        wls: run the right matcher and the WLS filter.
-        wls_lambda: WLS smoothness (larger = smoother).
-        wls_sigma_color: WLS edge sensitivity to the guide image.
-        wls_right_scale: resolution of the right matcher relative to the left one's, (0, 1]. The
-            right view's disparity only serves WLS's left-right check (threshold 1.5 px), so
-            half resolution costs an eighth of a full pass and changes Middlebury bad-2 by
-            0.3 points (0.059 -> 0.062 mean over the four pairs).
+        lr_check: match the right view too and keep only matches both views agree on.
+        lr_tolerance_px: largest left-right disagreement of a kept match (matching-grid pixels).
+        complete: fill every pixel from slanted planes per superpixel (``stereo.completion``);
+            off: the filtered matches only, NaN elsewhere.
+        completion: the completion's parameters.
     """
 
     scale: float = 1.0
     mode: Literal["sgbm", "hh", "3way", "hh4"] = "3way"
     grayscale: bool = True
-    block_size: int = 5
+    block_size: int = 3
     p1_factor: int = 8
     p2_factor: int = 32
     uniqueness_ratio: int = 10
     speckle_window_size: int = 100
     speckle_range: int = 2
     disp12_max_diff: int = 1
-    pre_filter_cap: int = 63
+    pre_filter_cap: int = 15
     min_disparity: int = 0
     pad_left: bool = True
-    wls: bool = False
-    wls_lambda: float = 8000.0
-    wls_sigma_color: float = 1.5
-    wls_right_scale: float = 0.5
+    lr_check: bool = True
+    lr_tolerance_px: float = 1.0
+    complete: bool = True
+    completion: CompletionConfig = field(default_factory=CompletionConfig)
 
     def __post_init__(self) -> None:
         checks = [
@@ -90,8 +95,7 @@ class DisparityConfig:
             (0 <= self.uniqueness_ratio <= 100, "uniqueness_ratio", "0..100"),
             (self.speckle_window_size >= 0 and self.speckle_range >= 0, "speckle_*", "non-negative values"),
             (1 <= self.pre_filter_cap <= 63, "pre_filter_cap", "1..63"),
-            (self.wls_lambda > 0 and self.wls_sigma_color > 0, "wls_lambda/wls_sigma_color", "positive values"),
-            (0.0 < self.wls_right_scale <= 1.0, "wls_right_scale", "a value in (0, 1]"),
+            (self.lr_tolerance_px >= 0, "lr_tolerance_px", ">= 0"),
         ]
         for ok, name, accepted in checks:
             if not ok:
@@ -99,8 +103,8 @@ class DisparityConfig:
 
 
 PRESETS: dict[str, DisparityConfig] = {
-    "fast": DisparityConfig(scale=0.5, block_size=5, wls=False),
-    "accurate": DisparityConfig(scale=1.0, block_size=5, wls=True),
+    "fast": DisparityConfig(scale=0.5),
+    "accurate": DisparityConfig(scale=1.0),
 }
 
 
@@ -116,15 +120,14 @@ class DisparityMap:
     """A disparity map on the full-resolution rectified left grid.
 
     Attributes:
-        disparity_px: (H, W) float32 disparity in pixels; NaN where there is no estimate (after
-            WLS: filled and smoothed, the map ``stereo disparity`` writes).
-        confidence: (H, W) float32 in 0..1 (WLS confidence), or None when not computed.
+        disparity_px: (H, W) float32 disparity in pixels, the map ``stereo disparity`` writes:
+            dense after the completion, NaN where there is no estimate without it.
+        confidence: (H, W) float32 in 0..1 (``stereo.completion.CONFIDENCE``), or None when
+            the completion did not run.
         step_px: disparity quantisation in pixels (1/16 at full resolution).
         max_disparity_px: upper end of the searched range (pixels).
-        matched_px: (H, W) float32 SGBM's own disparity before the WLS filter (NaN = no match),
-            None when no filter ran. Depth per object is measured on it (``measured_px``): WLS
-            pulls a thin trunk's disparity towards the background around it (on synthgen scenes
-            20 of 57 trunks more than 2 % too far, against 2 of 57 from the matches).
+        matched_px: (H, W) float32 the matches that passed the filters (NaN elsewhere), None
+            when nothing was filled (``disparity_px`` is then the matches themselves).
     """
 
     disparity_px: np.ndarray
@@ -171,9 +174,9 @@ def disparity_from_sgbm(raw: np.ndarray, min_disparity: int, n_disparities: int)
     """OpenCV's fixed-point disparity -> float pixels, NaN where invalid (the only /16).
 
     Args:
-        raw: (H, W) int16 output of ``StereoSGBM.compute`` or of the WLS filter (disparity x 16).
+        raw: (H, W) int16 output of ``StereoSGBM.compute`` (disparity x 16).
         min_disparity, n_disparities: the matcher's search range; values outside it (SGBM's
-            ``(min - 1) * 16`` marker, WLS overflow) are invalid.
+            ``(min - 1) * 16`` marker for "no match") are invalid.
 
     Returns:
         (H, W) float32 disparity in pixels.
@@ -183,6 +186,29 @@ def disparity_from_sgbm(raw: np.ndarray, min_disparity: int, n_disparities: int)
     invalid = (raw < min_disparity * 16) | (raw > (min_disparity + n_disparities) * 16)
     disparity[invalid] = np.nan
     return disparity
+
+
+def tuned_sgbm(left: np.ndarray, right: np.ndarray, max_disparity_px: float) -> np.ndarray:
+    """The baseline every figure of ours is compared with: a tuned OpenCV SGBM, nothing else.
+
+    ``cv2.StereoSGBM_create(minDisparity=0, numDisparities=N, blockSize=5, P1=8*3*5*5,
+    P2=32*3*5*5, disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100, speckleRange=2,
+    mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)`` on the colour images, N = ``num_disparities(max)``
+    (the range rounded up to 16), output / 16, negative = missing (no padding: its first N
+    columns have no estimate, as any plain SGBM call).
+
+    Args:
+        left, right: (H, W, 3) BGR uint8 rectified images.
+        max_disparity_px: the largest disparity to search (e.g. the ground truth's).
+
+    Returns:
+        (H, W) float32 disparity in pixels, NaN = missing.
+    """
+    n = num_disparities(max_disparity_px)
+    matcher = cv2.StereoSGBM_create(minDisparity=0, numDisparities=n, blockSize=5, P1=8 * 3 * 5 * 5,
+                                    P2=32 * 3 * 5 * 5, disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100,
+                                    speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+    return disparity_from_sgbm(matcher.compute(left, right), 0, n)
 
 
 def _upsample(values: np.ndarray, size: tuple[int, int]) -> np.ndarray:
@@ -205,69 +231,76 @@ def create_matcher(config: DisparityConfig, min_disparity: int, n_disparities: i
         speckleRange=config.speckle_range, mode=SGBM_MODES[config.mode])
 
 
-def _right_disparity(matcher, config: DisparityConfig, left: np.ndarray, right: np.ndarray,
-                     max_disparity_px: float, channels: int) -> np.ndarray:
-    """The right view's fixed-point disparity for WLS, at ``wls_right_scale`` then resized back."""
-    if config.wls_right_scale >= 1.0:
-        return cv2.ximgproc.createRightMatcher(matcher).compute(right, left)
-    h, w = left.shape[:2]
-    size = (max(16, round(w * config.wls_right_scale)), max(16, round(h * config.wls_right_scale)))
-    factor = w / size[0]
-    small = create_matcher(config, int(math.floor(matcher.getMinDisparity() / factor)),
-                           num_disparities(max_disparity_px / factor), channels)
-    raw = cv2.ximgproc.createRightMatcher(small).compute(cv2.resize(right, size, interpolation=cv2.INTER_AREA),
-                                                         cv2.resize(left, size, interpolation=cv2.INTER_AREA))
-    # Fixed-point values scale with the grid; invalid markers stay far outside any valid range.
-    scaled = np.clip(raw.astype(np.float32) * np.float32(factor), -32768, 32767)
-    return cv2.resize(scaled, (w, h), interpolation=cv2.INTER_NEAREST).astype(np.int16)
+def _match(matcher, left: np.ndarray, right: np.ndarray, pad: int, min_d: int, n_d: int) -> np.ndarray:
+    """SGBM of a pair padded on the left by ``pad`` columns, as float pixels on the input grid."""
+    if pad:
+        left = cv2.copyMakeBorder(left, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+        right = cv2.copyMakeBorder(right, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
+    return disparity_from_sgbm(np.ascontiguousarray(matcher.compute(left, right)[:, pad:]), min_d, n_d)
+
+
+def left_right_consistent(left_px: np.ndarray, right_px: np.ndarray, tolerance_px: float) -> np.ndarray:
+    """Matches whose target lies in the right image and whose right disparity agrees with them.
+
+    Args:
+        left_px: (H, W) float32 left view's disparity (pixel (x, y) matches right (x - d, y)).
+        right_px: (H, W) float32 right view's disparity (right (x, y) matches left (x + d, y)).
+        tolerance_px: largest accepted |left - right| at the (rounded) target.
+
+    Returns:
+        (H, W) bool.
+    """
+    h, w = left_px.shape
+    with np.errstate(invalid="ignore"):
+        target = np.round(np.arange(w, dtype=np.float32)[None, :] - np.nan_to_num(left_px, nan=0.0)).astype(np.int32)
+        inside = np.isfinite(left_px) & (target >= 0) & (target < w)
+        there = np.take_along_axis(right_px, np.clip(target, 0, w - 1), axis=1)
+        return inside & (np.abs(left_px - there) <= tolerance_px)
 
 
 def compute_disparity(left: np.ndarray, right: np.ndarray, config: DisparityConfig,
                       max_disparity_px: float) -> DisparityMap:
-    """Disparity of the left view of a rectified pair.
+    """Disparity of the left view of a rectified pair (see the module docstring).
 
     Args:
         left, right: (H, W, 3) BGR or (H, W) grey uint8 rectified images of one size.
-        config: matcher parameters (see ``PRESETS``).
+        config: matcher, filter and completion parameters (see ``PRESETS``).
         max_disparity_px: largest disparity to search, full-resolution pixels (``search_range``).
 
     Returns:
-        The disparity (and, with WLS, confidence) on the input grid.
+        The disparity (and, with the completion, its confidence) on the input grid.
     """
     assert left.shape == right.shape, "the io layer checks that both views have one size"
     h, w = left.shape[:2]
+    guide = left
     if config.grayscale and left.ndim == 3:
         left, right = cv2.cvtColor(left, cv2.COLOR_BGR2GRAY), cv2.cvtColor(right, cv2.COLOR_BGR2GRAY)
     small_size = (max(16, round(w * config.scale)), max(16, round(h * config.scale)))
     if small_size != (w, h):
         left = cv2.resize(left, small_size, interpolation=cv2.INTER_AREA)
         right = cv2.resize(right, small_size, interpolation=cv2.INTER_AREA)
+        guide = cv2.resize(guide, small_size, interpolation=cv2.INTER_AREA)
     sx = small_size[0] / w
     min_d = int(math.floor(config.min_disparity * sx))
     n_d = num_disparities(max_disparity_px * sx, min_d)
     pad = max(0, min_d + n_d) if config.pad_left else 0
-    if pad:
-        left = cv2.copyMakeBorder(left, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
-        right = cv2.copyMakeBorder(right, 0, 0, pad, 0, cv2.BORDER_REPLICATE)
     channels = 1 if left.ndim == 2 else left.shape[2]
     matcher = create_matcher(config, min_d, n_d, channels)
-    raw = matcher.compute(left, right)
-    confidence = matched = None
-    if config.wls:
-        raw_right = _right_disparity(matcher, config, left, right, max_disparity_px * sx, channels)
-        wls = cv2.ximgproc.createDisparityWLSFilter(matcher)
-        wls.setLambda(config.wls_lambda)
-        wls.setSigmaColor(config.wls_sigma_color)
-        matched = disparity_from_sgbm(np.ascontiguousarray(raw[:, pad:]), min_d, n_d)
-        raw = wls.filter(raw, left, disparity_map_right=raw_right)
-        confidence = wls.getConfidenceMap()[:, pad:] / np.float32(255.0)
-    disparity = disparity_from_sgbm(np.ascontiguousarray(raw[:, pad:]), min_d, n_d)
+    matched = _match(matcher, left, right, pad, min_d, n_d)
+    if config.lr_check:
+        # The right view's disparity: the mirrored pair is an ordinary left-right pair.
+        right_px = cv2.flip(_match(matcher, cv2.flip(right, 1), cv2.flip(left, 1), pad, min_d, n_d), 1)
+        matched[~left_right_consistent(matched, right_px, config.lr_tolerance_px)] = np.nan
+    disparity, confidence = matched, None
+    if config.complete:
+        disparity, confidence = complete(guide, matched, np.isfinite(matched), config.completion)
     if small_size != (w, h):
-        disparity = _upsample(disparity, (w, h)) / np.float32(sx)
-        if matched is not None:
-            matched = _upsample(matched, (w, h)) / np.float32(sx)
+        dense = np.isfinite(disparity).all()
+        disparity = (cv2.resize(disparity, (w, h), interpolation=cv2.INTER_LINEAR) if dense
+                     else _upsample(disparity, (w, h))) / np.float32(sx)
+        matched = _upsample(matched, (w, h)) / np.float32(sx)
         if confidence is not None:
-            confidence = cv2.resize(confidence, (w, h), interpolation=cv2.INTER_LINEAR)
+            confidence = cv2.resize(confidence, (w, h), interpolation=cv2.INTER_NEAREST)
     return DisparityMap(disparity_px=disparity, confidence=confidence, step_px=1.0 / 16.0 / sx,
-                        max_disparity_px=float(max_disparity_px), matched_px=matched)
-
+                        max_disparity_px=float(max_disparity_px),
+                        matched_px=matched if config.complete else None)

@@ -60,7 +60,9 @@ class LocalizeConfig:
     Attributes:
         erosion_fraction: erosion radius as a fraction of the mask's median row width.
         max_erosion_px: upper bound of that radius in pixels.
-        min_confidence: smallest WLS confidence (0..1) of a usable pixel; ignored without WLS.
+        min_confidence: smallest confidence (0..1) of a usable pixel; ignored without a confidence map.
+        min_confident_share: a detection is measured on its most confident pixels that cover at
+            least this share of its sampling region (``_most_confident``).
         min_pixels: fewest inlier pixels for a measurement.
         outlier_mad: inlier band in robust standard deviations around the median depth.
         base_band_fraction: share of the mask's rows, from the bottom, that estimate the base.
@@ -73,7 +75,8 @@ class LocalizeConfig:
 
     erosion_fraction: float = 0.15
     max_erosion_px: int = 6
-    min_confidence: float = 0.3
+    min_confidence: float = 0.2
+    min_confident_share: float = 0.25
     min_pixels: int = 15
     outlier_mad: float = 3.0
     base_band_fraction: float = 0.1
@@ -89,6 +92,7 @@ class LocalizeConfig:
             (0.0 <= self.erosion_fraction < 0.5, "erosion_fraction", "0 <= value < 0.5"),
             (self.max_erosion_px >= 0, "max_erosion_px", ">= 0"),
             (0.0 <= self.min_confidence <= 1.0, "min_confidence", "0..1"),
+            (0.0 <= self.min_confident_share <= 1.0, "min_confident_share", "0..1"),
             (self.min_pixels >= 1, "min_pixels", ">= 1"),
             (self.outlier_mad > 0, "outlier_mad", "> 0"),
             (0.0 < self.base_band_fraction <= 1.0, "base_band_fraction", "(0, 1]"),
@@ -272,6 +276,25 @@ def _robust_sigma(values: np.ndarray, centre: float) -> float:
     return _MAD_TO_SIGMA * float(np.median(np.abs(values - centre)))
 
 
+def _most_confident(usable: np.ndarray, confidence: np.ndarray, region_pixels: int, config: LocalizeConfig) -> np.ndarray:
+    """The usable pixels of the highest confidence that are enough to measure on.
+
+    From the most confident level down, the first whose pixels (with every more confident one)
+    cover ``min_confident_share`` of the sampling region and ``min_pixels``: a detection on
+    well-matched pixels is measured on its matches alone, one in an occluded or unmatched area
+    on the filled values of its own surface rather than not at all. Nothing below
+    ``min_confidence`` is ever used.
+    """
+    usable = usable & (confidence >= config.min_confidence)
+    levels = np.unique(confidence[usable])[::-1]
+    need = max(config.min_pixels, config.min_confident_share * region_pixels)
+    for level in levels[:-1]:
+        chosen = usable & (confidence >= level)
+        if np.count_nonzero(chosen) >= need:
+            return chosen
+    return usable
+
+
 def _inliers(frame: _Frame, crop: MaskCrop, from_box: bool, out: dict[str, np.ndarray], i: int) -> _Samples | str:
     """Steps 1-2 for detection ``i``: its usable pixels without depth outliers, or a status."""
     config, geometry = frame.config, frame.geometry
@@ -283,8 +306,9 @@ def _inliers(frame: _Frame, crop: MaskCrop, from_box: bool, out: dict[str, np.nd
     d_crop = frame.disparity_px[r0:r1:step, c0:c1:step]
     with np.errstate(invalid="ignore"):
         usable = region & (d_crop > -geometry.doffs_px) & np.isfinite(d_crop)
-        if frame.confidence is not None and config.min_confidence > 0:
-            usable &= frame.confidence[r0:r1:step, c0:c1:step] >= config.min_confidence
+    if frame.confidence is not None:
+        usable = _most_confident(usable, frame.confidence[r0:r1:step, c0:c1:step], int(np.count_nonzero(region)),
+                                 config)
     n_usable = int(np.count_nonzero(usable))
     out["valid_fraction"][i] = n_usable / max(1, int(np.count_nonzero(region)))
     if n_usable == 0:

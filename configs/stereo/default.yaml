@@ -11,25 +11,33 @@ disparity:                # the accurate preset's values; any key given here ove
   scale: 1.0              # matching resolution (fast: 0.5)
   mode: 3way              # sgbm | hh | 3way | hh4
   grayscale: true
-  block_size: 5           # odd, 1..11
+  block_size: 3           # odd, 1..11
   p1_factor: 8            # P1 = p1_factor * channels * block_size^2
   p2_factor: 32           # P2 = p2_factor * channels * block_size^2
   uniqueness_ratio: 10
   speckle_window_size: 100
   speckle_range: 2
   disp12_max_diff: 1      # SGBM's own left-right check (px), -1 off
-  pre_filter_cap: 63
+  pre_filter_cap: 15
   min_disparity: 0
   pad_left: true          # pad by the search range so the left border gets estimates
-  wls: true               # right matcher + ximgproc WLS filter (fast: false)
-  wls_lambda: 8000.0
-  wls_sigma_color: 1.5
-  wls_right_scale: 0.5    # resolution of the right matcher (it only feeds the left-right check)
+  lr_check: true          # match the right view too; keep matches both views agree on
+  lr_tolerance_px: 1.0
+  complete: true          # fill every pixel from slanted planes per superpixel (false: matches only)
+  completion:
+    segment_px: 12        # superpixel size (px)
+    max_segment_pixels: 640000  # superpixels are computed on a copy at most this large
+    support_fraction: 0.3 # a superpixel's own plane needs inliers on this share of its area
+    min_support_px: 12
+    inlier_px: 1.0        # a match within this of a plane is its inlier
+    occlusion_step_px: 1.0  # a hole is occluded when the match on its right is this much nearer
+    max_fit_points: 400000  # plane fits use at most about this many matches
 
 localize:
   erosion_fraction: 0.15  # erode masks by this share of their width (at most max_erosion_px)
   max_erosion_px: 6
-  min_confidence: 0.3     # WLS confidence (0..1) a pixel needs
+  min_confidence: 0.2     # disparity confidence (0..1) a pixel needs at least
+  min_confident_share: 0.25  # measure on the most confident pixels covering this share of the mask
   min_pixels: 15          # fewest inlier pixels for a measurement
   outlier_mad: 3.0        # inliers lie within this many robust sigmas of the median depth
   base_band_fraction: 0.1 # lowest share of mask rows that estimates the ground contact

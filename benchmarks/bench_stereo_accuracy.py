@@ -1,19 +1,41 @@
-"""Accuracy of the stereo pipeline: disparity on Middlebury, depth per object on stereo scenes.
+"""Accuracy of the stereo pipeline against a tuned OpenCV SGBM, pair by pair.
 
-1. Middlebury v2 (../shared/data/stereo/middlebury-v2; skipped when absent): bad-2 over all
-   ground-truth pixels, a missing estimate counting as an error, of each preset and of a plain
-   ``cv2.StereoSGBM_create(numDisparities=N)`` with OpenCV's documented defaults otherwise
-   (minDisparity 0, blockSize 3, P1 = P2 = 0, no uniqueness, speckle or left-right filtering,
-   MODE_SGBM), N covering the scene's max disparity. Goal: accurate <= 0.8x plain.
-2. Stereo scenes with ground truth: the visible ground-truth masks are the detections; the
-   figure is the median relative depth error |Z - depth_m| / depth_m of ``location_3d``, next to
-   the thesis' one-pixel method (the disparity at the bottom-centre pixel of the box, an invalid
-   pixel replaced by the nearest valid one in the box) on the same ``accurate`` disparity map.
-   Goals: <= 1 %, and at most half the one-pixel error; the share of objects off by more than
-   2 % is printed too. The scenes come from
-   ``synthgen generate --stereo`` when it works; until then (issue 3) from ``stereo.synthetic``
-   (flat textured trunks on a ground plane, which is what synthgen's pasted cutouts are, and
-   round trunks, whose surface lies in front of the axis depth the ground truth gives).
+The baseline is ``stereo.disparity.tuned_sgbm`` (issue 11): ``cv2.StereoSGBM_create(
+minDisparity=0, numDisparities=N, blockSize=5, P1=8*3*5*5, P2=32*3*5*5, disp12MaxDiff=1,
+uniquenessRatio=10, speckleWindowSize=100, speckleRange=2, mode=SGBM_3WAY)`` on the colour
+images, N = the ground truth's largest disparity rounded up to 16, output / 16, negative =
+missing. Ours: the ``fast`` and ``accurate`` presets, one parameter set for every pair, given
+the same search range. Every figure is printed for every pair, then the mean over pairs.
+
+1. Dense disparity. Real pairs (../shared/data/stereo, skipped when absent): Middlebury v2
+   (tsukuba, venus, teddy, cones) and Middlebury 2005/06 at half size (Cloth3, Reindeer,
+   Wood2). Outdoor, synthetic (no real outdoor pair is available here): KITTI-like street
+   scenes ray-cast by ``stereo.synthetic.driving_scene`` (1242x375, f = 721 px, B = 0.54 m,
+   a weakly textured slanted road, facades, cars, poles, a sky without ground truth, sensor
+   noise, 4 % gain difference between the cameras). Figures over all ground-truth pixels, a
+   missing estimate counting as an error (``stereo.evaluate``): bad-2 (error > 2 px), D1
+   (KITTI's: > 3 px and > 5 %), EPE, density. Goals (tuned = 1): Middlebury bad-2 <= 0.7,
+   driving D1 <= 0.6, density 100 %. The confidence map is checked too: bad-2 of the
+   accurate map among the pixels of each confidence level, over the real pairs.
+2. Depth per object. On each pair, SLIC superpixels of about a trunk's size (side = image
+   diagonal / 16) whose ground truth is one surface (>= 95 % known, a plane fits it to 0.5 px
+   at the 95th percentile) are the detections' masks. The truth is the ground truth's plane at
+   the mask's pixel centroid (what ``location_3d`` means; the figures against the mask's median
+   ground truth are printed too); the relative depth error is |d_true / d - 1| (the depth
+   error with doffs = 0: these pairs have no metric calibration). Baseline: the median of the
+   tuned SGBM's disparities inside the mask. Ours: ``stereo.pipeline.process_pair`` on the pair
+   with the masks as detections (what ``stereo localize`` runs), ``location_3d``'s Z. An
+   object without any estimate counts as a 100 % error. Median and 90th percentile per pair
+   and over all objects of a set; goals: median <= 0.7x and p90 <= 0.3x the baseline's, and no
+   worse than the baseline on the outdoor scenes. Note the ground truth's own step: tsukuba's
+   is 1 px (whole pixels: SGBM's pixel-locked values look exact there), venus 1/8, teddy and
+   cones 1/4, the 2005 half-size pairs 1/2 px; below about a quarter of that step the figures
+   measure the ground truth, not the method.
+3. Trunks on stereo scenes (``synthgen generate --stereo``, else ``stereo.synthetic``): the
+   visible ground-truth masks are the detections; median relative depth error of
+   ``location_3d`` against ``depth_m`` for both presets, the tuned SGBM's mask median, and the
+   thesis' one-pixel method (the disparity at the bottom-centre pixel of the box, an invalid
+   pixel replaced by the nearest valid one in the box) on the accurate map.
 """
 
 from __future__ import annotations
@@ -22,6 +44,7 @@ import json
 import subprocess
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -29,48 +52,231 @@ import numpy as np
 
 from _common import result
 from stereo import synthetic
+from stereo.completion import CONFIDENCE
 from stereo.config import load_stereo_config
-from stereo.disparity import PRESETS, compute_disparity, num_disparities
+from stereo.disparity import PRESETS, compute_disparity, tuned_sgbm
 from stereo.evaluate import disparity_metrics
 from stereo.io import detections_from_entries, read_calibration, read_disparity, read_pair
-from stereo.pipeline import process_pair
+from stereo.pipeline import Detections, process_pair
 from synthloc import coco
 from synthloc.fileio import write_yaml_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
-MIDDLEBURY = ROOT.parent / "shared" / "data" / "stereo" / "middlebury-v2"
+DATA = ROOT.parent / "shared" / "data" / "stereo"
+METHODS = ("tuned", "fast", "accurate")
+LABEL = {"tuned": "tuned SGBM", "fast": "fast", "accurate": "accurate"}
 SCENES, SCENE_SIZE, FOCAL_PX, BASELINE_M = 12, (960, 600), 480.0, 0.12  # about 90 degrees of field of view
+DRIVING, DRIVING_SIZE, DRIVING_FOCAL_PX, DRIVING_BASELINE_M = 6, (1242, 375), 721.0, 0.54  # KITTI's rig
 
 
-# -------------------------------------------------------------------------------- Middlebury
-def middlebury() -> None:
-    if not MIDDLEBURY.is_dir():
-        print(f"Middlebury data not found at {MIDDLEBURY}: disparity figures skipped")
+@dataclass(frozen=True, eq=False)
+class Pair:
+    """A rectified pair with ground truth (disparity in pixels, NaN = unknown)."""
+
+    name: str
+    left: np.ndarray
+    right: np.ndarray
+    gt_px: np.ndarray
+
+    @property
+    def max_disparity_px(self) -> float:
+        return float(np.nanmax(self.gt_px))
+
+
+def middlebury_pairs() -> list[Pair]:
+    """Middlebury v2 and 2005/06 half-size pairs from ../shared/data (empty when absent)."""
+    pairs = []
+    for folder in sorted((DATA / "middlebury-v2").glob("*/info.txt"), key=lambda p: ["tsukuba", "venus", "teddy",
+                                                                                       "cones"].index(p.parent.name)):
+        scale = float(folder.read_text().split()[0])
+        left, right = read_pair(folder.parent / "imL.png", folder.parent / "imR.png")
+        pairs.append(Pair(folder.parent.name, left, right, read_disparity(folder.parent / "groundtruth.png", scale)))
+    for folder in sorted(p.parent for p in (DATA / "middlebury-2005-half").glob("*/disp1.png")):
+        left, right = read_pair(folder / "view1.png", folder / "view5.png")
+        pairs.append(Pair(folder.name, left, right, read_disparity(folder / "disp1.png", 2.0)))
+    return pairs
+
+
+def driving_pairs() -> list[Pair]:
+    """KITTI-like street scenes from ``stereo.synthetic`` (fixed seeds), sky without ground truth."""
+    rig = synthetic.rectified_rig(DRIVING_SIZE, DRIVING_FOCAL_PX, DRIVING_BASELINE_M)
+    fb = rig.calibration.rectified_geometry().fb
+    pairs = []
+    for index in range(DRIVING):
+        left, right = synthetic.render_pair(synthetic.driving_scene(np.random.default_rng(100 + index)), rig)
+        noise = np.random.default_rng(200 + index)
+        left, right = synthetic.add_sky(left, noise), synthetic.add_sky(right, noise, gain=1.04)
+        with np.errstate(divide="ignore"):
+            gt = np.where(np.isfinite(left.depth_m), fb / left.depth_m, np.nan).astype(np.float32)
+        pairs.append(Pair(f"street {index}", left.image, right.image, gt))
+    return pairs
+
+
+def estimates(pair: Pair) -> dict:
+    """Each method's disparity map (and, for ours, the DisparityMap with its confidence)."""
+    out = {"tuned": tuned_sgbm(pair.left, pair.right, pair.max_disparity_px)}
+    for name in ("fast", "accurate"):
+        out[name] = compute_disparity(pair.left, pair.right, PRESETS[name], pair.max_disparity_px)
+    return out
+
+
+def _values(estimate) -> np.ndarray:
+    return estimate if isinstance(estimate, np.ndarray) else estimate.disparity_px
+
+
+# ------------------------------------------------------------------------- dense disparity
+def disparity_figures(label: str, pairs: list[Pair], maps: list[dict], goal_key: str, goal: float) -> None:
+    """Per pair and mean: bad-2, D1, EPE, density of each method; ours / tuned on ``goal_key``."""
+    table: dict[str, dict[str, list[float]]] = {m: {"bad2": [], "d1": [], "epe": [], "density": []} for m in METHODS}
+    for pair, found in zip(pairs, maps):
+        for method in METHODS:
+            figures = disparity_metrics(_values(found[method]), pair.gt_px)
+            row = {"bad2": figures["all"]["bad2"], "d1": figures["all"]["d1"], "epe": figures["all"]["epe"],
+                   "density": figures["density"]}
+            for key, value in row.items():
+                table[method][key].append(value)
+            result(f"{label} {pair.name} {LABEL[method]}: bad-2 / D1 / EPE / density",
+                   f"{100 * row['bad2']:.2f} / {100 * row['d1']:.2f} / {row['epe']:.2f} / {100 * row['density']:.1f}",
+                   "% / % / px / %")
+        for method in ("fast", "accurate"):
+            ratio = table[method][goal_key][-1] / max(table["tuned"][goal_key][-1], 1e-12)
+            result(f"{label} {pair.name} {method} / tuned SGBM {GOAL_NAME[goal_key]}", ratio, "x", fmt=".2f")
+    for method in METHODS:
+        means = {key: float(np.mean(values)) for key, values in table[method].items()}
+        result(f"{label} mean of {len(pairs)} pairs {LABEL[method]}: bad-2 / D1 / EPE / density",
+               f"{100 * means['bad2']:.2f} / {100 * means['d1']:.2f} / {means['epe']:.2f} / {100 * means['density']:.1f}",
+               "% / % / px / %")
+    for method in ("fast", "accurate"):
+        ours, tuned = np.asarray(table[method][goal_key]), np.asarray(table["tuned"][goal_key])
+        result(f"{label} mean {GOAL_NAME[goal_key]} {method} / tuned SGBM (goal <= {goal:g})",
+               float(ours.mean() / tuned.mean()), "x", fmt=".2f")
+        result(f"{label} pairs where {method} beats tuned SGBM on {GOAL_NAME[goal_key]}",
+               f"{int(np.sum(ours < tuned))} of {len(ours)}")
+
+
+GOAL_NAME = {"bad2": "bad-2", "d1": "D1"}
+
+
+def confidence_figures(label: str, pairs: list[Pair], maps: list[dict]) -> None:
+    """bad-2 of the accurate map among the ground-truth pixels of each confidence level."""
+    bad = {value: [0, 0] for value in CONFIDENCE.values()}
+    for pair, found in zip(pairs, maps):
+        dm = found["accurate"]
+        known = np.isfinite(pair.gt_px)
+        wrong = ~(np.abs(dm.disparity_px - pair.gt_px) <= 2.0)
+        for value in bad:
+            at = known & (dm.confidence == value)
+            bad[value][0] += int(np.count_nonzero(wrong & at))
+            bad[value][1] += int(np.count_nonzero(at))
+    total = sum(n for _, n in bad.values())
+    for name, value in CONFIDENCE.items():
+        wrong, count = bad[value]
+        result(f"{label} accurate, confidence {value:g} ({name}): share of GT pixels / bad-2 among them",
+               f"{100 * count / max(total, 1):.1f} / {100 * wrong / max(count, 1):.1f}", "% / %")
+
+
+# -------------------------------------------------------------------------- depth per object
+def surface_regions(left: np.ndarray, gt_px: np.ndarray) -> list[np.ndarray]:
+    """Trunk-sized SLIC superpixels whose ground truth is one plane (masks, (H, W) bool)."""
+    h, w = gt_px.shape
+    side = max(8, int(round(np.hypot(h, w) / 16)))
+    slic = cv2.ximgproc.createSuperpixelSLIC(cv2.cvtColor(left, cv2.COLOR_BGR2Lab), cv2.ximgproc.SLIC, side)
+    slic.iterate(10)
+    slic.enforceLabelConnectivity(50)
+    labels = slic.getLabels()
+    ys, xs = np.mgrid[0:h, 0:w]
+    regions = []
+    for k in range(int(labels.max()) + 1):
+        mask = labels == k
+        known = mask & np.isfinite(gt_px)
+        n = int(np.count_nonzero(known))
+        if np.count_nonzero(mask) < 0.3 * side * side or n < 0.95 * np.count_nonzero(mask):
+            continue
+        basis = np.stack([np.ones(n), xs[known], ys[known]], 1)
+        coef, *_ = np.linalg.lstsq(basis, gt_px[known], rcond=None)
+        residual = np.abs(basis @ coef - gt_px[known])
+        if np.percentile(residual, 95) <= 0.5 and residual.max() <= 1.0:
+            regions.append(mask)
+    return regions
+
+
+def _relative(d_px: np.ndarray, truth_px: np.ndarray) -> np.ndarray:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        error = np.abs(truth_px / d_px - 1.0)
+    return np.where(np.isfinite(error) & (d_px > 0), error, 1.0)  # no estimate: a 100 % error
+
+
+def centroid_truth(mask: np.ndarray, gt_px: np.ndarray) -> tuple[float, float]:
+    """The ground-truth plane's disparity at the mask's pixel centroid, and the mask's median."""
+    known = mask & np.isfinite(gt_px)
+    ys, xs = np.nonzero(known)
+    coef, *_ = np.linalg.lstsq(np.stack([np.ones(len(xs)), xs, ys], 1), gt_px[known], rcond=None)
+    ys, xs = np.nonzero(mask)
+    return float(coef @ [1.0, xs.mean(), ys.mean()]), float(np.median(gt_px[known]))
+
+
+def object_errors(pair: Pair, found: dict) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Relative depth error per surface region for each method, against the truth at the mask's
+    centroid (what ``location_3d`` means) and, second, against the mask's median ground truth."""
+    masks = surface_regions(pair.left, pair.gt_px)
+    if not masks:
+        return {m: np.zeros(0) for m in METHODS}, {m: np.zeros(0) for m in METHODS}
+    truth, median_truth = np.array([centroid_truth(m, pair.gt_px) for m in masks]).T
+    tuned = found["tuned"]
+    with np.errstate(all="ignore"):
+        medians = np.array([np.nanmedian(tuned[m]) if np.isfinite(tuned[m]).any() else np.nan for m in masks])
+    estimated = {"tuned": medians}
+    h, w = pair.gt_px.shape
+    rig = synthetic.rectified_rig((w, h), 1000.0, 0.1)  # any f, B: relative errors do not depend on them
+    n = len(masks)
+    boxes = np.array([[xs.min(), ys.min(), xs.max() + 1, ys.max() + 1] for ys, xs in (np.nonzero(m) for m in masks)],
+                     np.float64)
+    detections = Detections(boxes, np.stack(masks), np.ones(n, bool), np.ones(n), np.ones(n, np.int64),
+                            ("surface",) * n, (None,) * n)
+    for name in ("fast", "accurate"):
+        config = load_stereo_config(preset_name=name, max_disparity_px=pair.max_disparity_px)
+        z = process_pair(pair.left, pair.right, rig.calibration, config, detections).localization.location_3d[:, 2]
+        estimated[name] = rig.calibration.rectified_geometry().fb / z
+    return ({m: _relative(d, truth) for m, d in estimated.items()},
+            {m: _relative(d, median_truth) for m, d in estimated.items()})
+
+
+def object_figures(label: str, pairs: list[Pair], maps: list[dict]) -> None:
+    """Median and p90 relative depth error per pair and over all objects; ours / tuned."""
+    pooled: dict[str, list[np.ndarray]] = {m: [] for m in METHODS}
+    pooled_median: dict[str, list[np.ndarray]] = {m: [] for m in METHODS}
+    for pair, found in zip(pairs, maps):
+        errors, against_median = object_errors(pair, found)
+        if errors["tuned"].size == 0:
+            print(f"  {pair.name}: no region of one surface")
+            continue
+        for method in METHODS:
+            pooled[method].append(errors[method])
+            pooled_median[method].append(against_median[method])
+            e = errors[method]
+            result(f"{label} {pair.name} objects ({e.size}) {LABEL[method]}: median / p90 relative depth error",
+                   f"{100 * np.median(e):.2f} / {100 * np.percentile(e, 90):.2f}", "% / %")
+    if not pooled["tuned"]:
         return
-    ratios = []
-    table = {"plain": [], "fast": [], "accurate": []}
-    for folder in sorted(p for p in MIDDLEBURY.iterdir() if (p / "info.txt").is_file()):
-        scale, max_disparity = (int(v) for v in (folder / "info.txt").read_text().split()[:2])
-        left, right = read_pair(folder / "imL.png", folder / "imR.png")
-        gt = read_disparity(folder / "groundtruth.png", scale)
-        raw = cv2.StereoSGBM_create(numDisparities=num_disparities(max_disparity)).compute(left, right)
-        plain = np.where(raw >= 0, raw / 16.0, np.nan)
-        bad2 = {"plain": disparity_metrics(plain, gt)["all"]["bad2"]}
-        for name in ("fast", "accurate"):
-            estimate = compute_disparity(left, right, PRESETS[name], max_disparity).disparity_px
-            bad2[name] = disparity_metrics(estimate, gt)["all"]["bad2"]
-        for name, value in bad2.items():
-            table[name].append(value)
-            result(f"middlebury {folder.name} bad-2 (all pixels) {name}", 100 * value, "%", fmt=".2f")
-        ratios.append(bad2["accurate"] / bad2["plain"])
-        result(f"middlebury {folder.name} accurate / plain bad-2 (goal <= 0.8)", ratios[-1], "x", fmt=".2f")
-    for name, values in table.items():
-        result(f"middlebury mean bad-2 (all pixels) {name}", 100 * float(np.mean(values)), "%", fmt=".2f")
-    result("middlebury mean accurate / plain bad-2 (goal <= 0.8)",
-           float(np.mean(table["accurate"]) / np.mean(table["plain"])), "x", fmt=".2f")
+    all_errors = {m: np.concatenate(v) for m, v in pooled.items()}
+    base_median, base_p90 = np.median(all_errors["tuned"]), np.percentile(all_errors["tuned"], 90)
+    for method in METHODS:
+        e = all_errors[method]
+        result(f"{label} all {e.size} objects {LABEL[method]}: median / p90 relative depth error",
+               f"{100 * np.median(e):.3f} / {100 * np.percentile(e, 90):.2f}", "% / %")
+    for method in METHODS:  # the same objects, the truth taken as the mask's median instead
+        e = np.concatenate(pooled_median[method])
+        result(f"{label} all {e.size} objects {LABEL[method]}, truth = the mask's median GT: median / p90",
+               f"{100 * np.median(e):.3f} / {100 * np.percentile(e, 90):.2f}", "% / %")
+    for method in ("fast", "accurate"):
+        e = all_errors[method]
+        result(f"{label} objects {method} / tuned SGBM median (goal <= 0.7)", float(np.median(e) / base_median), "x",
+               fmt=".2f")
+        result(f"{label} objects {method} / tuned SGBM p90 (goal <= 0.3)", float(np.percentile(e, 90) / base_p90), "x",
+               fmt=".2f")
 
 
-# ----------------------------------------------------------------------------- stereo scenes
+# ------------------------------------------------------------------------ trunks in scenes
 def synthgen_scenes(out: Path) -> Path | None:
     """``synthgen generate --stereo`` output, or None (with the reason printed) when it fails."""
     assets = out / "assets"
@@ -136,13 +342,12 @@ def one_pixel_depth(disparity_px: np.ndarray, bbox_xywh, geometry) -> float:
 
 
 def scene_errors(folder: Path) -> dict[str, list[float]]:
-    """Relative depth errors per object: each preset's location_3d and the one-pixel method."""
+    """Relative depth errors per trunk: each preset's location_3d, tuned SGBM, the one-pixel method."""
     calib = read_calibration(folder / "calib.yaml")
     dataset = coco.load_dataset(folder / "annotations.json")
     by_image = coco.annotations_by_image(dataset)
     configs = {name: load_stereo_config(preset_name=name, min_depth_m=1.0) for name in ("fast", "accurate")}
-    errors: dict[str, list[float]] = {"fast": [], "accurate": [], "one-pixel": []}
-    failures = {"fast": 0, "accurate": 0, "one-pixel": 0}
+    errors: dict[str, list[float]] = {"tuned": [], "fast": [], "accurate": [], "one-pixel": []}
     for image in dataset["images"]:
         annotations = by_image[image["id"]]
         if not annotations:
@@ -155,20 +360,20 @@ def scene_errors(folder: Path) -> dict[str, list[float]]:
         truth = np.array([a["depth_m"] for a in annotations])
         for name, config in configs.items():
             out = process_pair(left, right, calib, config, detections)
-            z = out.localization.location_3d[:, 2]
-            errors[name] += list(np.abs(z - truth)[np.isfinite(z)] / truth[np.isfinite(z)])
-            failures[name] += int(np.sum(~np.isfinite(z)))
+            errors[name] += list(_relative(truth, out.localization.location_3d[:, 2]))
             if name == "accurate":
-                z1 = np.array([one_pixel_depth(out.disparity.disparity_px, a["bbox"], out.rectification.geometry)
-                               for a in annotations])
-                errors["one-pixel"] += list(np.abs(z1 - truth)[np.isfinite(z1)] / truth[np.isfinite(z1)])
-                failures["one-pixel"] += int(np.sum(~np.isfinite(z1)))
-    for name, count in failures.items():
-        print(f"  {name}: {len(errors[name])} objects measured, {count} without depth")
+                geometry = out.rectification.geometry
+                z1 = np.array([one_pixel_depth(out.disparity.disparity_px, a["bbox"], geometry) for a in annotations])
+                errors["one-pixel"] += list(_relative(truth, z1))
+                tuned = tuned_sgbm(out.left, out.right, out.disparity.max_disparity_px)
+                with np.errstate(all="ignore"):
+                    d = np.array([np.nanmedian(tuned[m]) if np.isfinite(tuned[m]).any() else np.nan
+                                  for m in detections.masks])
+                errors["tuned"] += list(_relative(truth, geometry.depth_from_disparity(d)))
     return errors
 
 
-def scenes() -> None:
+def trunk_scenes() -> None:
     with tempfile.TemporaryDirectory(prefix="bench_stereo_") as tmp:
         tmp = Path(tmp)
         found = synthgen_scenes(tmp)
@@ -177,23 +382,29 @@ def scenes() -> None:
             ("synthetic round trunks", synthetic_scenes(tmp / "round", round_trunks=True))]
         for label, folder in sets:
             print(f"{label} scenes ({SCENES} pairs):")
-            errors = scene_errors(folder)
-            medians = {name: float(np.median(values)) for name, values in errors.items()}
-            for name in ("fast", "accurate"):
-                result(f"{label}: median relative depth error of location_3d, {name} (goal <= 1 %)",
-                       100 * medians[name], "%", fmt=".2f")
-                # The median hides a failing minority (a filter pulling trunks to the background did).
-                result(f"{label}: objects with a relative depth error > 2 %, {name}",
-                       100 * float(np.mean(np.asarray(errors[name]) > 0.02)), "%", fmt=".1f")
-            result(f"{label}: median relative depth error, one-pixel method (thesis)", 100 * medians["one-pixel"],
-                   "%", fmt=".2f")
-            result(f"{label}: accurate / one-pixel error (goal <= 0.5)", medians["accurate"] / medians["one-pixel"],
-                   "x", fmt=".2f")
+            errors = {name: np.asarray(values) for name, values in scene_errors(folder).items()}
+            for name in ("tuned", "fast", "accurate"):
+                result(f"{label} trunks ({errors[name].size}) {LABEL[name]}: median relative depth error / share "
+                       f"> 2 %", f"{100 * np.median(errors[name]):.2f} / {100 * np.mean(errors[name] > 0.02):.1f}",
+                       "% / %")
+            result(f"{label} trunks: median relative depth error, one-pixel method (thesis)",
+                   100 * float(np.median(errors["one-pixel"])), "%", fmt=".2f")
 
 
 def main() -> int:
-    middlebury()
-    scenes()
+    real = middlebury_pairs()
+    if real:
+        maps = [estimates(pair) for pair in real]
+        disparity_figures("middlebury", real, maps, "bad2", 0.7)
+        confidence_figures("middlebury", real, maps)
+        object_figures("middlebury", real, maps)
+    else:
+        print(f"Middlebury data not found under {DATA}: real-pair figures skipped")
+    street = driving_pairs()
+    maps = [estimates(pair) for pair in street]
+    disparity_figures("synthetic street", street, maps, "d1", 0.6)
+    object_figures("synthetic street", street, maps)
+    trunk_scenes()
     return 0
 
 

@@ -11,7 +11,9 @@ Figures (minimum over interleaved repetitions, the machine being shared):
   and the whole ``process_pair`` (all three, as the CLI runs them), and whole / bare;
 - once per calibration: the rectification maps.
 
-Goals (issue 5): ``fast`` whole pair no slower than the bare call, ``accurate`` within 2.5x.
+Goals (issue 11): ``fast`` whole pair no slower than the bare call, ``accurate`` within 3x (it
+matches both views at full resolution and completes the map: two SGBM passes are about 1.7x).
+The tuned baseline (``stereo.disparity.tuned_sgbm``) is timed too, for reference.
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ import numpy as np
 from _common import peak_rss_mib, result
 from stereo import synthetic
 from stereo.config import load_stereo_config
-from stereo.disparity import compute_disparity, num_disparities, search_range
+from stereo.disparity import compute_disparity, num_disparities, search_range, tuned_sgbm
 from stereo.pipeline import Detections, attach_3d, process_pair
 from stereo.rectify import rectification, rectify_pair
 from synthloc.coco import boxes_xywh_to_xyxy, mask_bbox_xywh
@@ -77,10 +79,12 @@ def main() -> int:
         return out
 
     bare()
+    tuned_sgbm(left, right, max_d)
     for config in configs.values():  # warm-up: caches, thread pools, first-call allocations
         process_pair(left, right, calibration, config, detections)
     for _ in range(REPEATS):
         timed("bare", bare)
+        timed("tuned", lambda: tuned_sgbm(left, right, max_d))
         for name, config in configs.items():
             left_r, right_r = timed(f"{name} rectify", lambda: rectify_pair(rect, left, right))
             disparity = timed(f"{name} disparity", lambda: compute_disparity(left_r, right_r, config.disparity, max_d))
@@ -90,6 +94,7 @@ def main() -> int:
 
     prefix = f"stereo {SIZE[0]}x{SIZE[1]}"
     result(f"{prefix} bare SGBM_3WAY (numDisparities {n_disp})", best(times["bare"]), "ms")
+    result(f"{prefix} tuned SGBM baseline (colour, block 5)", best(times["tuned"]), "ms")
     result(f"{prefix} rectification maps (once per calibration)", maps_ms, "ms")
     for name in configs:
         result(f"{prefix} {name} rectify", best(times[f"{name} rectify"]), "ms")
@@ -98,7 +103,7 @@ def main() -> int:
         result(f"{prefix} {name} whole pair", best(times[f"{name} whole"]), "ms")
         print(f"  {name}: {statuses[name].count('ok')} of {len(detections)} detections with 3D")
         ratio = min(times[f"{name} whole"]) / min(times["bare"])
-        goal = 1.0 if name == "fast" else 2.5
+        goal = 1.0 if name == "fast" else 3.0
         result(f"{prefix} {name} whole pair / bare SGBM_3WAY (goal <= {goal:g})", ratio, "x", fmt=".2f")
     result("stereo speed benchmark peak memory", peak_rss_mib(), "MiB", fmt=".0f")
     return 0

@@ -47,6 +47,9 @@ class CompletionConfig:
 
     Attributes:
         segment_px: superpixel size in pixels (the side of an average superpixel).
+        max_segments: at most this many superpixels: larger images get larger superpixels, so
+            that each keeps enough matches to fit a plane on the fitting grid and the cost of
+            handing planes on stays bounded.
         max_segment_pixels: superpixels are computed on a copy at most this large.
         support_fraction: a plane is supported when its inliers cover this share of its area.
         min_support_px: and at least this many pixels.
@@ -56,16 +59,18 @@ class CompletionConfig:
     """
 
     segment_px: int = 12
-    max_segment_pixels: int = 640_000
+    max_segments: int = 4000
+    max_segment_pixels: int = 300_000
     support_fraction: float = 0.3
     min_support_px: int = 12
     inlier_px: float = 1.0
     occlusion_step_px: float = 1.0
-    max_fit_points: int = 400_000
+    max_fit_points: int = 100_000
 
     def __post_init__(self) -> None:
         checks = [
             (4 <= self.segment_px <= 200, "segment_px", "4..200"),
+            (self.max_segments >= 16, "max_segments", ">= 16"),
             (self.max_segment_pixels >= 10_000, "max_segment_pixels", ">= 10000"),
             (0.0 < self.support_fraction <= 1.0, "support_fraction", "(0, 1]"),
             (self.min_support_px >= 3, "min_support_px", ">= 3"),
@@ -148,13 +153,15 @@ class SegmentPlanes:
         return out
 
 
-def superpixels(image_bgr: np.ndarray, segment_px: int, max_pixels: int = 640_000) -> Superpixels:
+def superpixels(image_bgr: np.ndarray, segment_px: int, max_pixels: int = 300_000,
+                max_segments: int | None = None) -> Superpixels:
     """SEEDS superpixels of a colour image (labels follow colour edges).
 
     Args:
         image_bgr: (H, W, 3) BGR or (H, W) grey uint8 image.
         segment_px: side of an average superpixel, pixels of the input.
         max_pixels: segment a resized copy of at most this many pixels.
+        max_segments: at most this many superpixels (None: no limit).
     """
     if image_bgr.ndim == 2:
         image_bgr = cv2.cvtColor(image_bgr, cv2.COLOR_GRAY2BGR)
@@ -166,6 +173,8 @@ def superpixels(image_bgr: np.ndarray, segment_px: int, max_pixels: int = 640_00
         factor = small.shape[1] / w
     sh, sw = small.shape[:2]
     count = max(4, int(round(sh * sw / (segment_px * factor) ** 2)))
+    if max_segments is not None:
+        count = min(count, max_segments)
     # num_levels 4, prior 2, 5 histogram bins, 4 iterations: OpenCV's sample values.
     seeds = cv2.ximgproc.createSuperpixelSEEDS(sw, sh, 3, count, 4, 2, 5)
     seeds.iterate(cv2.cvtColor(small, cv2.COLOR_BGR2HSV), 4)
@@ -330,7 +339,7 @@ def complete(image_bgr: np.ndarray, disparity_px: np.ndarray, valid: np.ndarray,
     h, w = valid.shape
     if not valid.any():
         return np.full((h, w), np.nan, np.float32), np.zeros((h, w), np.float32)
-    segments = superpixels(image_bgr, config.segment_px, config.max_segment_pixels)
+    segments = superpixels(image_bgr, config.segment_px, config.max_segment_pixels, config.max_segments)
     planes, source = hand_on_planes(fit_planes(segments, disparity_px, valid, config), segments, image_bgr)
     labels = segments.full_labels()
     fill = planes.evaluate(labels)  # supported superpixels keep their own plane
@@ -343,14 +352,15 @@ def complete(image_bgr: np.ndarray, disparity_px: np.ndarray, valid: np.ndarray,
     # Occlusions (a hole whose next match to the right is nearer than the surface on its left)
     # take at most the background's disparity.
     left, right = _nearest_valid_along_rows(valid)
-    rows = np.arange(h)[:, None]
-    d_left = np.where(left >= 0, disparity_px[rows, np.maximum(left, 0)], np.nan)
-    d_right = np.where(right < w, disparity_px[rows, np.minimum(right, w - 1)], np.nan)
+    d_left = np.take_along_axis(disparity_px, np.maximum(left, 0), axis=1)
+    d_left[left < 0] = np.nan
+    d_right = np.take_along_axis(disparity_px, np.minimum(right, w - 1), axis=1)
+    d_right[right >= w] = np.nan
     # The left match's surface carried on with its slope to the right match: a slanted surface
     # (a wall seen at an angle) is not an occlusion however wide its hole.
-    slope = np.take(planes.params[:, 1].astype(np.float32), labels[rows, np.maximum(left, 0)])
+    slope = np.take(planes.params[:, 1].astype(np.float32), np.take_along_axis(labels, np.maximum(left, 0), axis=1))
     with np.errstate(invalid="ignore"):
-        occluded = ~valid & (d_right > d_left + slope * (right - left) + config.occlusion_step_px)
+        occluded = ~valid & (d_right > d_left + slope * (right - left).astype(np.float32) + config.occlusion_step_px)
         fill = np.where(occluded & ~(fill <= d_left), d_left, fill)
     # Nothing to hand on from (a part of the image without any match): the nearest match of the
     # row, else the background of the whole image.

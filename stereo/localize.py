@@ -6,15 +6,17 @@ detection:
 
 1. The sampling region: the mask eroded by a fraction of its width (border pixels carry the
    background's disparity), or for a box-only detection the box's central part.
-2. Pixels with a finite, confident disparity give depths Z = f * B / (d + doffs); outliers
-   further than ``outlier_mad`` robust standard deviations (1.4826 * MAD, at least one
+2. Pixels with a finite disparity of the highest confidence that covers enough of the region
+   (``_most_confident``: the matches where there are enough, else the completed values) give
+   depths Z = f * B / (d + doffs); outliers further than ``outlier_mad`` robust standard deviations (1.4826 * MAD, at least one
    disparity quantisation step in depth) from the median are dropped.
 3. With the rectified images at hand, the inliers' disparity is refined photometrically
    (``refine_disparities``, all detections of an image in one batched Gauss-Newton): SGBM's
    sub-pixel values lean towards whole pixels, a bias of 1-2 % of depth on a trunk that no
    median removes.
-4. ``location_3d``: the mask's pixel centroid back-projected at the median depth of the final
-   (refined) points, the definition synthgen's ground truth uses. ``base_3d``: the bottom edge
+4. ``location_3d``: the mask's pixel centroid back-projected at the surface's depth there (the
+   final points' disparity with their fitted slope removed, a median, the slope put back at
+   the centroid: ``_disparity_at``), the definition synthgen's ground truth uses. ``base_3d``: the bottom edge
    of the mask's lowest rows (their median centre) at the median depth of those rows; NaN when
    the mask is cut by the bottom of the image or those rows are cut at a side. ``diameter_m``:
    the mask's width at breast height (1.3 m above the base) when visible, else its
@@ -331,13 +333,29 @@ def _inliers(frame: _Frame, crop: MaskCrop, from_box: bool, out: dict[str, np.nd
     return _Samples(i, crop, xs[inlier] + c0, ys[inlier] + r0, d[inlier], z[inlier])
 
 
+def _disparity_at(xs: np.ndarray, ys: np.ndarray, d: np.ndarray, x: float, y: float) -> float:
+    """The surface's disparity at (x, y): slopes by least squares, the level a median.
+
+    On a surface seen at an angle (a road, a wall, a trunk leaning towards the camera) the
+    median over the sampled pixels is the disparity of wherever most of them lie, not at the
+    mask's centroid: the eroded, outlier-free samples need not be centred on it. Removing the
+    fitted slope first and taking the median of what is left keeps the median's robustness.
+    """
+    u, v = xs - xs.mean(), ys - ys.mean()
+    basis = np.stack([u, v], 1)
+    normal = basis.T @ basis
+    if len(d) < 3 or np.linalg.cond(normal) > 1e8:
+        return float(np.median(d))
+    slope = np.linalg.solve(normal, basis.T @ (d - d.mean()))
+    level = float(np.median(d - basis @ slope))
+    return level + float(slope[0] * (x - xs.mean()) + slope[1] * (y - ys.mean()))
+
+
 def _measure(frame: _Frame, s: _Samples, refined_px: np.ndarray | None, out: dict[str, np.ndarray]) -> str:
     """Steps 3-4 for one detection with inliers: fill its row of ``out``, return its status."""
     config, geometry, i = frame.config, frame.geometry, s.index
+    d = s.disparity_px if refined_px is None else refined_px
     z = s.depth_m if refined_px is None else geometry.fb / np.maximum(refined_px + geometry.doffs_px, 1e-9)
-    depth = float(np.median(z))
-    if not config.min_depth_m <= depth <= config.max_depth_m:
-        return "out_of_range"
     shape = s.crop.mask
     x0, y0 = s.crop.col0, s.crop.row0
     pixels = shape.view(np.uint8)
@@ -346,6 +364,9 @@ def _measure(frame: _Frame, s: _Samples, refined_px: np.ndarray | None, out: dic
     count = float(per_row.sum())
     centre_x = float(per_col @ np.arange(len(per_col))) / count + x0
     centre_y = float(per_row @ np.arange(len(per_row))) / count + y0
+    depth = geometry.fb / max(_disparity_at(s.xs, s.ys, d, centre_x, centre_y) + geometry.doffs_px, 1e-9)
+    if not config.min_depth_m <= depth <= config.max_depth_m:
+        return "out_of_range"
     location = geometry.backproject(centre_x, centre_y, depth)
 
     has, first, last = _row_extents(shape)

@@ -41,6 +41,7 @@ class Plane:
         texel_m: size of one texel in metres.
         bounds_uv: (u0, u1, v0, v1) in metres, or None for an infinite plane.
         texture_seed: seed of the object's procedural texture.
+        contrast: texture contrast about its mean (1 = full; a road's asphalt is about 0.2).
     """
 
     point: tuple[float, float, float]
@@ -49,6 +50,7 @@ class Plane:
     texel_m: float
     bounds_uv: tuple[float, float, float, float] | None = None
     texture_seed: int = 0
+    contrast: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,7 @@ class Cylinder:
         y_top, y_bottom: vertical extent (y down, so y_top < y_bottom), metres.
         texel_m: texel size in metres.
         texture_seed: seed of the texture.
+        contrast: texture contrast about its mean (1 = full).
     """
 
     centre_xz: tuple[float, float]
@@ -69,6 +72,7 @@ class Cylinder:
     y_bottom: float
     texel_m: float
     texture_seed: int = 0
+    contrast: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -216,7 +220,11 @@ def render_view(objects: tuple, camera: Camera) -> View:
         object_id[window][nearer] = index
         map_x = (np.where(nearer, u, 0.0) / obj.texel_m).astype(np.float32)
         map_y = (np.where(nearer, v, 0.0) / obj.texel_m).astype(np.float32)
-        sampled = cv2.remap(texture(obj.texture_seed), map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        tex = texture(obj.texture_seed)
+        if obj.contrast != 1.0:
+            mean = tex.reshape(-1, 3).mean(0)
+            tex = mean + np.float32(obj.contrast) * (tex - mean)
+        sampled = cv2.remap(tex, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
         image[window][nearer] = sampled[nearer]
     hit = origin + best_t[..., None] * all_rays
     depth = np.where(np.isfinite(best_t), (hit - origin) @ np.asarray(camera.R, np.float64)[2], np.inf)
@@ -317,6 +325,74 @@ def forest_scene(rng: np.random.Generator, *, n_trunks: int = 5, depth_range_m: 
         objects.append(obj)
         trunks.append(Trunk(len(objects) - 1, float(z), (x, camera_height_m, float(z)), width, round_trunks))
     return Scene(tuple(objects), tuple(trunks))
+
+
+def driving_scene(rng: np.random.Generator, *, focal_px: float = 721.0, camera_height_m: float = 1.65,
+                  n_cars: int = 5, far_m: float = 60.0) -> Scene:
+    """A street seen from a car (KITTI-like): road, facades, parked and driving cars, poles.
+
+    The road is a weakly textured plane (contrast 0.2: asphalt), strongly slanted in disparity;
+    facades line both sides at 5-9 m along the driving direction (slanted surfaces seen at
+    grazing angles); cars are boxes (rear face and the side facing the camera) at 5-40 m;
+    nothing above the horizon beyond the facades: the sky (see ``add_sky``) has no depth, as
+    in KITTI's ground truth. ``Scene.trunks`` is empty.
+    """
+    texel = lambda z: 1.6 * z / focal_px  # noqa: E731 - about 1.6 px per texel at depth z
+    seed = lambda: int(rng.integers(1 << 30))  # noqa: E731
+    ground = camera_height_m
+    objects: list = [Plane((0, ground, 0), (0, -1, 0), (1, 0, 0), texel(4.0) * 0.6, texture_seed=seed(), contrast=0.2)]
+    for side in (-1.0, 1.0):
+        x = side * float(rng.uniform(5.0, 9.0))
+        z = 2.0
+        while z < far_m:  # facades of varying depth, height and texture, one after the other
+            length = float(rng.uniform(8.0, 20.0))
+            height = float(rng.uniform(4.0, 12.0))
+            offset = x + side * float(rng.uniform(0.0, 2.0))
+            normal, u_axis = ((1, 0, 0), (0, 0, 1)) if side < 0 else ((-1, 0, 0), (0, 0, 1))
+            # v = normal x u: -y (up) for the left facades, +y (down) for the right ones.
+            bounds = (0.0, length, 0.0, height) if side < 0 else (0.0, length, -height, 0.0)
+            objects.append(Plane((offset, ground, z), normal, u_axis, texel(8.0), bounds_uv=bounds,
+                                 texture_seed=seed(), contrast=float(rng.uniform(0.4, 0.9))))
+            z += length + float(rng.uniform(0.0, 3.0))
+    cars = []
+    for _ in range(n_cars):
+        lane = float(rng.choice([-3.5, 0.0, 3.5]))
+        cars.append((lane + float(rng.uniform(-0.6, 0.6)), float(rng.uniform(5.0, 40.0))))
+    for xc, zc in sorted(cars, key=lambda c: -c[1]):  # far to near
+        width, height, length = float(rng.uniform(1.6, 1.9)), float(rng.uniform(1.4, 1.7)), float(rng.uniform(3.8, 4.6))
+        top = ground - height
+        s_rear, s_side = seed(), seed()
+        objects.append(Plane((xc - width / 2, top, zc), (0, 0, -1), (1, 0, 0), texel(zc) * 0.5,
+                             bounds_uv=(0.0, width, -height, 0.0), texture_seed=s_rear))
+        if xc > 0.3:  # its left side faces the camera: v = +y
+            objects.append(Plane((xc - width / 2, top, zc), (-1, 0, 0), (0, 0, 1), texel(zc) * 0.5,
+                                 bounds_uv=(0.0, length, 0.0, height), texture_seed=s_side))
+        elif xc < -0.3:  # its right side: v = -y
+            objects.append(Plane((xc + width / 2, ground, zc), (1, 0, 0), (0, 0, 1), texel(zc) * 0.5,
+                                 bounds_uv=(0.0, length, 0.0, height), texture_seed=s_side))
+    for _ in range(int(rng.integers(2, 6))):  # poles and thin trunks along the kerbs
+        side = float(rng.choice([-1.0, 1.0]))
+        z = float(rng.uniform(6.0, 40.0))
+        objects.append(Cylinder((side * float(rng.uniform(4.0, 5.0)), z), float(rng.uniform(0.06, 0.2)),
+                                ground - float(rng.uniform(3.0, 6.0)), ground, texel(z) * 0.5, seed()))
+    return Scene(tuple(objects))
+
+
+def add_sky(view: View, rng: np.random.Generator, noise_sigma: float = 2.0, gain: float = 1.0) -> View:
+    """A photographic finish: a smooth sky where nothing was hit, sensor noise, a camera gain.
+
+    Args:
+        view: a rendered view (its ``depth_m`` is inf where the sky shows).
+        rng: the noise's generator (give each view its own draw).
+        noise_sigma: Gaussian sensor noise, grey levels.
+        gain: multiplies the image (the two cameras of a rig differ a little).
+    """
+    h, w = view.depth_m.shape
+    rows = np.linspace(0.0, 1.0, h, dtype=np.float32)[:, None, None]
+    sky = np.array([235.0, 200.0, 165.0], np.float32) * (1 - 0.25 * rows) + 30.0 * rows  # BGR, pale towards the horizon
+    image = np.where(np.isinf(view.depth_m)[..., None], np.broadcast_to(sky, (h, w, 3)), view.image.astype(np.float32))
+    image = gain * image + rng.normal(0.0, noise_sigma, image.shape).astype(np.float32)
+    return View(np.clip(np.round(image), 0, 255).astype(np.uint8), view.depth_m, view.object_id)
 
 
 def render_pair(scene: Scene, rig: Rig) -> tuple[View, View]:

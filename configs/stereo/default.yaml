@@ -26,12 +26,13 @@ disparity:                # the accurate preset's values; any key given here ove
   complete: true          # fill every pixel from slanted planes per superpixel (false: matches only)
   completion:
     segment_px: 12        # superpixel size (px)
-    max_segment_pixels: 640000  # superpixels are computed on a copy at most this large
+    max_segments: 4000    # at most this many superpixels (larger images: larger superpixels)
+    max_segment_pixels: 300000  # superpixels are computed on a copy at most this large
     support_fraction: 0.3 # a superpixel's own plane needs inliers on this share of its area
     min_support_px: 12
     inlier_px: 1.0        # a match within this of a plane is its inlier
     occlusion_step_px: 1.0  # a hole is occluded when the match on its right is this much nearer
-    max_fit_points: 400000  # plane fits use at most about this many matches
+    max_fit_points: 100000  # plane fits use at most about this many matches
 
 localize:
   erosion_fraction: 0.15  # erode masks by this share of their width (at most max_erosion_px)

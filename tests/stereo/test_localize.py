@@ -84,6 +84,40 @@ def test_statuses_and_nothing_is_nan_where_a_value_was_measured():
     assert np.isfinite(loc.diameter_m[4])
 
 
+def test_each_detection_is_measured_on_its_most_confident_pixels_that_are_enough():
+    d = np.full((H, W), G.disparity_from_depth(Z), np.float32)
+    confidence = np.full((H, W), 0.25, np.float32)  # filled values everywhere ...
+    masks = np.zeros((2, H, W), bool)
+    masks[0, 50:150, 50:90] = True
+    masks[1, 50:150, 250:290] = True
+    confidence[50:150, 50:75] = 1.0  # ... but matches on most of the first detection
+    d[50:150, 75:90] = G.disparity_from_depth(4.0)  # where its filled values are wrong
+    confidence[50:60, 250:290] = 1.0  # the second: matches on a tenth, too few
+    d[50:60, 250:290] = G.disparity_from_depth(6.0)
+    config = LocalizeConfig(refine=False, erosion_fraction=0.0)
+    loc = localize(d, G, boxes_of(masks), masks=masks, confidence=confidence, config=config)
+    assert loc.location_3d[0, 2] == pytest.approx(Z, rel=1e-3)  # the filled values are not used
+    assert loc.location_3d[1, 2] == pytest.approx(Z, rel=1e-3)  # all usable pixels: the majority at Z
+    assert loc.valid_fraction[0] == pytest.approx(25 / 40) and loc.valid_fraction[1] == 1.0
+    # Below min_confidence nothing is used, however few the other pixels.
+    confidence[50:150, 250:290] = 0.1
+    loc = localize(d, G, boxes_of(masks), masks=masks, confidence=confidence, config=config)
+    assert loc.status[1] == "no_valid_depth"
+
+
+def test_location_is_the_surface_at_the_mask_centroid_on_a_slanted_surface():
+    ys, xs = np.mgrid[0:H, 0:W]
+    d = (10.0 + 0.02 * xs + 0.01 * ys).astype(np.float32)  # a plane seen at an angle
+    mask = np.zeros((H, W), bool)
+    mask[100:300, 100:140] = True
+    mask[100:140, 140:300] = True  # an L: its samples are not centred on its centroid
+    loc = localize(d, G, boxes_of([mask]), masks=mask[None], config=LocalizeConfig(refine=False))
+    cy, cx = (v.mean() for v in np.nonzero(mask))
+    expected = G.depth_from_disparity(10.0 + 0.02 * cx + 0.01 * cy)
+    assert loc.location_3d[0, 2] == pytest.approx(expected, rel=1e-4)
+    np.testing.assert_allclose(loc.location_3d[0], G.backproject(cx, cy, expected), rtol=1e-4)
+
+
 def test_box_only_detections_sample_the_inner_box():
     d = np.full((H, W), 2.0, np.float32)
     d[100:300, 200:241] = G.disparity_from_depth(Z)

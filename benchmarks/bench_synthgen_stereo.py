@@ -6,9 +6,10 @@ distractors), one worker, default config; wall time includes start-up and input 
 user sees it. Each run writes both views, the disparity PFM and the annotations. Peak memory
 is the main process's largest resident set (it includes the background cache, at most 256 MiB).
 
-SGBM check: 12 pairs at 960x600 (seed 0, default config, ``--save-masks``). Plain OpenCV SGBM,
-``cv2.StereoSGBM_create(0, N, 5, P1=8*3*5*5, P2=32*3*5*5)`` with N the ground truth's largest
-disparity rounded up to 16, no post-processing; per annotated object the median of its valid
+SGBM check: 12 pairs at 960x600 (seed 0, default config, ``--save-masks``). The tuned OpenCV SGBM
+baseline (``stereo.disparity.tuned_sgbm``: block 5, P1/P2 = 8/32 * 3 * 25, disp12 1, uniqueness
+10, speckle 100/2, SGBM_3WAY) with N the ground truth's largest disparity rounded up to 16, no
+post-processing; per annotated object the median of its valid
 SGBM disparities inside the visible mask eroded by one pixel, against the ground truth
 ``f * B / depth_m``; the table also shows how much of each object the right camera sees
 (``stereo_render.seen_in_right``: an object hidden there by a nearer one cannot be matched).
@@ -39,6 +40,7 @@ from _common import result  # noqa: E402
 from _synthgen_common import default_assets, report_machine_load  # noqa: E402
 from _synthgen_common import generate as generate_run  # noqa: E402
 
+from stereo.disparity import tuned_sgbm  # noqa: E402
 from synthgen.stereo_render import seen_in_right  # noqa: E402
 from synthloc.coco import annotations_by_image  # noqa: E402
 from synthloc.fileio import read_pfm, read_yaml  # noqa: E402
@@ -68,7 +70,7 @@ def speed(assets: Path, root: Path, n: int) -> None:
 
 
 def sgbm_check(out: Path) -> None:
-    """Plain SGBM against the ground truth, per object (a table) and over all objects."""
+    """The tuned SGBM baseline against the ground truth, per object (a table) and over all objects."""
     calib = read_yaml(out / "calib.yaml", "calibration")
     fb = calib["K1"][0][0] * -calib["T"][0]
     data = json.loads((out / "annotations.json").read_text())
@@ -81,11 +83,7 @@ def sgbm_check(out: Path) -> None:
         right = cv2.imread(str(out / "right" / image["right_file_name"]))
         truth = read_pfm(out / "disparity" / image["disparity_file_name"])
         ids = cv2.imread(str(out / "masks" / image["file_name"]), cv2.IMREAD_UNCHANGED)
-        block = 5
-        sgbm = cv2.StereoSGBM_create(0, 16 * int(np.ceil((truth.max() + 1) / 16)), block,
-                                     P1=8 * 3 * block ** 2, P2=32 * 3 * block ** 2)
-        estimate = sgbm.compute(left, right).astype(np.float32) / 16.0
-        estimate[estimate < 0] = np.nan
+        estimate = tuned_sgbm(left, right, float(truth.max()))
         valid = np.isfinite(estimate)
         epe.append(float(np.mean(np.abs(estimate[valid] - truth[valid]))))
         seen = seen_in_right(truth)

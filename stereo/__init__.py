@@ -1,4 +1,4 @@
-"""stereo: calibrated stereo pairs -> SGBM disparity -> a robust 3D position per detection.
+"""stereo: calibrated stereo pairs -> dense disparity -> a robust 3D position per detection.
 
 Modules (core on numpy arrays, ``io`` for files, ``cli`` for the command line):
 
@@ -6,7 +6,9 @@ Modules (core on numpy arrays, ``io`` for files, ``cli`` for the command line):
   ``io.read_calibration(path)`` finds the format of a file.
 - ``geometry``: ``StereoGeometry`` (f, cx, cy, B, doffs; disparity <-> depth, Q).
 - ``rectify``: cached ``rectification(calibration, alpha)``; pairs, points, boxes, masks.
-- ``disparity``: ``PRESETS`` (fast, accurate), ``compute_disparity`` (the only /16).
+- ``disparity``: ``PRESETS`` (fast, accurate), ``compute_disparity`` (SGBM matches, left-right
+  filter, completion; the only /16) and ``tuned_sgbm``, the baseline every figure is compared with.
+- ``completion``: slanted planes per superpixel fill the filtered map; the per-pixel confidence.
 - ``regions``: where a detection lies on a grid (``MaskCrop``, ``crop_mask``, ``box_extent``).
 - ``localize``: ``localize(disparity, geometry, boxes_xyxy, masks=...)`` -> ``Localization``.
 - ``pipeline``: ``Detections`` and ``process_pair(left, right, calibration, config, detections)``,

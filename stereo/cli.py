@@ -67,6 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "folder")
     _matching_options(p)
     p.add_argument("--colormap", help="colour PNG with a legend; a folder when --left is a folder")
+    p.add_argument("--confidence", help="per-pixel confidence 0..1 (PFM: 1 a match its surface confirms, 0.75 another "
+                   "match, 0.5 filled from its own surface, 0.25 from a neighbouring one); a folder when --left is a "
+                   "folder")
 
     p = cli.add_command(sub, "localize", "attach a 3D position and diameter to every detection", EXAMPLES["localize"])
     _pair_options(p)
@@ -256,17 +259,22 @@ def cmd_disparity(args: argparse.Namespace) -> int:
     pairs = stereo_io.stereo_pairs(args.left, args.right)
     folder = Path(args.left).is_dir()
     targets = [(_output_path(args.out, left.stem, folder, ".pfm", "--out"),
-                _output_path(args.colormap, left.stem, folder, ".png", "--colormap") if args.colormap else None)
+                _output_path(args.colormap, left.stem, folder, ".png", "--colormap") if args.colormap else None,
+                _output_path(args.confidence, left.stem, folder, ".pfm", "--confidence") if args.confidence else None)
                for left, _ in pairs]
-    _check_apart([(option, p) for pair in targets for option, p in zip(("--out", "--colormap"), pair) if p], pairs)
+    _check_apart([(option, p) for pair in targets for option, p in zip(("--out", "--colormap", "--confidence"), pair)
+                  if p], pairs)
     _pair_sizes(pairs, calibration, args.quiet)
-    for (left_path, right_path), (pfm, colormap) in cli.progress(list(zip(pairs, targets)), quiet=args.quiet,
-                                                                 desc="disparity", unit="pair"):
+    for (left_path, right_path), (pfm, colormap, confidence) in cli.progress(
+            list(zip(pairs, targets)), quiet=args.quiet, desc="disparity", unit="pair"):
         result = process_pair(*stereo_io.read_pair(left_path, right_path), calibration, config)
         disparity = result.disparity.disparity_px
         stereo_io.write_disparity(pfm, disparity)
         if colormap is not None:
             write_image_atomic(colormap, colorize_disparity(disparity, result.disparity.max_disparity_px))
+        if confidence is not None:
+            values = result.disparity.confidence
+            stereo_io.write_disparity(confidence, np.isfinite(disparity).astype(np.float32) if values is None else values)
     out = targets[0][0].parent
     if folder:
         write_yaml_atomic(out / "config.yaml", to_dict(config))

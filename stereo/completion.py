@@ -1,6 +1,6 @@
 """Complete a filtered disparity map guided by the image: slanted planes per superpixel.
 
-The matcher's confident matches are sparse where the scene is: occluded (seen by the left camera
+The matcher's confident matches are missing where the scene is occluded (seen by the left camera
 only), outside the right image (the left border), without texture, or at depth edges. This
 module fills those pixels from the matches that remain, in the manner of the segment-based
 methods (SPS-St, Yamaguchi et al. ECCV 2014): the left image is cut into superpixels that follow
@@ -12,12 +12,12 @@ robustly to each superpixel's matches, and every pixel without a match takes a p
 2. otherwise the plane of the nearest supported superpixel, nearest along paths through
    similar colours (``hand_on_planes``), carried on with its slope (a road or a wall keeps its
    slant into the left border);
-3. pixels that look occluded along their row - the next match to the right is nearer than the
-   surface of the next match to the left, carried on with its slope: a background strip left of
-   a foreground edge - never take more than the background's disparity (the nearest match on
-   their left). Occluded regions are
-   background by construction; a foreground plane there is the classic failure of smoothing
-   fills (it "fattens" the object and pulls thin ones to the background in the other case).
+3. pixels that look occluded along their row (the next match to the right is nearer than the
+   surface of the next match to the left, carried on with its slope: a background strip left
+   of a foreground edge, seen by the left camera only) never take more than the background's
+   disparity, the nearest match on their left. Occluded regions are background by
+   construction; a foreground plane there is the classic failure of smoothing fills, which
+   fatten objects (and, the other way round, pull thin ones to the background).
 
 Kept matches stay as they are (finer than any plane). The per-pixel ``confidence`` (0..1) says
 which of these produced a value (``CONFIDENCE``); localisation and users can threshold it.
@@ -37,7 +37,7 @@ import numpy as np
 # any other consistent match, a fill from the pixel's own supported plane, a fill from a plane
 # handed on from a neighbour or from the occlusion rule.
 CONFIDENCE = {"match_on_plane": 1.0, "match": 0.75, "own_plane": 0.5, "neighbour_plane": 0.25}
-_HOP_COST = 2.0  # Lab units per superpixel step when planes are handed on (about a just noticeable difference)
+_HOP_COST = 2.0  # Lab units per superpixel step when handing planes on (about a just noticeable difference)
 _MAX_SLOPE = 1.0  # |dd/dx|, |dd/dy| px per px: steeper planes are edge artefacts, not surfaces
 
 
@@ -323,7 +323,8 @@ def _nearest_valid_along_rows(valid: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 
 def complete(image_bgr: np.ndarray, disparity_px: np.ndarray, valid: np.ndarray,
-             config: CompletionConfig = CompletionConfig()) -> tuple[np.ndarray, np.ndarray]:
+             config: CompletionConfig = CompletionConfig(),
+             range_px: tuple[float, float] = (0.0, np.inf)) -> tuple[np.ndarray, np.ndarray]:
     """Fill every pixel of a filtered disparity map from slanted planes (see the module docstring).
 
     Args:
@@ -331,10 +332,11 @@ def complete(image_bgr: np.ndarray, disparity_px: np.ndarray, valid: np.ndarray,
         disparity_px: (H, W) float32 disparity, pixels (read only where ``valid``).
         valid: (H, W) bool, the confident matches to keep and to fit.
         config: completion parameters.
+        range_px: (low, high) the searched disparity range: filled values are clipped to it.
 
     Returns:
-        ``(disparity, confidence)``: (H, W) float32 dense disparity (>= 0 px; NaN only when the
-        image has no valid match at all) and (H, W) float32 confidence in 0..1 (``CONFIDENCE``).
+        ``(disparity, confidence)``: (H, W) float32 dense disparity (NaN only when the image has
+        no valid match at all) and (H, W) float32 confidence in 0..1 (``CONFIDENCE``).
     """
     h, w = valid.shape
     if not valid.any():
@@ -369,7 +371,7 @@ def complete(image_bgr: np.ndarray, disparity_px: np.ndarray, valid: np.ndarray,
         nearest = np.where(np.isfinite(d_left), d_left, d_right)
         nearest[~np.isfinite(nearest)] = np.percentile(disparity_px[valid], 5)
         fill[missing] = nearest[missing]
-    dense = np.where(valid, disparity_px, np.maximum(fill, 0.0)).astype(np.float32)
+    dense = np.where(valid, disparity_px, np.clip(fill, *range_px)).astype(np.float32)
 
     confidence = np.full((h, w), CONFIDENCE["neighbour_plane"], np.float32)
     confidence[~valid & ~occluded & supported] = CONFIDENCE["own_plane"]

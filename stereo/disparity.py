@@ -293,7 +293,8 @@ def compute_disparity(left: np.ndarray, right: np.ndarray, config: DisparityConf
         matched[~left_right_consistent(matched, right_px, config.lr_tolerance_px)] = np.nan
     disparity, confidence = matched, None
     if config.complete:
-        disparity, confidence = complete(guide, matched, np.isfinite(matched), config.completion)
+        disparity, confidence = complete(guide, matched, np.isfinite(matched), config.completion,
+                                         (float(min_d), float(min_d + n_d - 1)))
     if small_size != (w, h):
         dense = np.isfinite(disparity).all()
         disparity = (cv2.resize(disparity, (w, h), interpolation=cv2.INTER_LINEAR) if dense

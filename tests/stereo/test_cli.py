@@ -89,9 +89,11 @@ def test_disparity_files_folders_and_colormap(tmp_path, forest_files):
     files = forest_files()
     assert run("disparity", "--calib", files["calib"], "--left", files["left"] / "pair.png", "--right",
                files["right"] / "pair.png", "--out", tmp_path / "d.pfm", "--colormap", tmp_path / "d.png",
-               "--preset", "fast", "--min-depth", 1.5) == 0
+               "--preset", "fast", "--min-depth", 1.5, "--confidence", tmp_path / "c.pfm") == 0
     d = read_pfm(tmp_path / "d.pfm")
-    assert d.shape == (360, 480) and np.isfinite(d).mean() > 0.9
+    assert d.shape == (360, 480) and np.isfinite(d).all()  # completed: 100 % density
+    confidence = read_pfm(tmp_path / "c.pfm")
+    assert confidence.shape == d.shape and 0 <= confidence.min() and confidence.max() == 1.0
     colour = cv2.imread(str(tmp_path / "d.png"))
     assert colour.shape[0] == 360 and colour.shape[1] > 480  # the legend
     assert run("disparity", "--calib", files["calib"], "--left", files["left"], "--right", files["right"],

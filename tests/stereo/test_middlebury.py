@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from stereo.cli import main
-from stereo.disparity import PRESETS, compute_disparity, num_disparities
+from stereo.disparity import PRESETS, compute_disparity, tuned_sgbm
 from stereo.evaluate import disparity_metrics
 from stereo.io import read_disparity, read_eval_mask
 from synthloc.fileio import write_pfm
@@ -20,17 +20,16 @@ def scene(shared_data, name):
 
 
 @pytest.mark.parametrize("name", ["tsukuba", "teddy"])
-def test_accurate_preset_beats_plain_sgbm_on_bad2(shared_data, name):
+def test_accurate_preset_beats_the_tuned_sgbm_on_bad2(shared_data, name):
     folder, scale, max_disparity = scene(shared_data, name)
     left, right = cv2.imread(str(folder / "imL.png")), cv2.imread(str(folder / "imR.png"))
     gt = read_disparity(folder / "groundtruth.png", scale)
-    plain = cv2.StereoSGBM_create(numDisparities=num_disparities(max_disparity)).compute(left, right)
-    plain = np.where(plain >= 0, plain / 16.0, np.nan)
-    accurate = compute_disparity(left, right, PRESETS["accurate"], max_disparity).disparity_px
-    bad2_plain = disparity_metrics(plain, gt)["all"]["bad2"]
-    bad2_accurate = disparity_metrics(accurate, gt)["all"]["bad2"]
-    assert bad2_accurate <= 0.8 * bad2_plain
-    assert bad2_accurate < 0.12
+    bad2_tuned = disparity_metrics(tuned_sgbm(left, right, max_disparity), gt)["all"]["bad2"]
+    result = compute_disparity(left, right, PRESETS["accurate"], max_disparity)
+    figures = disparity_metrics(result.disparity_px, gt)
+    assert figures["density"] == 1.0
+    assert figures["all"]["bad2"] <= 0.7 * bad2_tuned
+    assert figures["all"]["bad2"] < 0.06
 
 
 def test_eval_disparity_reads_palette_ground_truth_and_masks(shared_data, tmp_path):

@@ -36,6 +36,9 @@ the same search range. Every figure is printed for every pair, then the mean ove
    ``location_3d`` against ``depth_m`` for both presets, the tuned SGBM's mask median, and the
    thesis' one-pixel method (the disparity at the bottom-centre pixel of the box, an invalid
    pixel replaced by the nearest valid one in the box) on the accurate map.
+
+``--leave-one-out`` instead checks the matcher's two chosen values against the development
+pairs (for each pair held out, what the other pairs would choose; a few minutes).
 """
 
 from __future__ import annotations
@@ -391,7 +394,35 @@ def trunk_scenes() -> None:
                    100 * float(np.median(errors["one-pixel"])), "%", fmt=".2f")
 
 
+def leave_one_out(pairs: list[Pair]) -> None:
+    """Would the matcher's two chosen values (block 3, preFilterCap 15) be chosen without each pair?
+
+    For every pair held out, the block size (3, 5, 7) and preFilterCap (15, 31, 63) with the
+    lowest mean bad-2 / tuned on the other pairs, and the held-out pair's ratio under them.
+    """
+    import dataclasses
+    import itertools
+
+    grid = list(itertools.product((3, 5, 7), (15, 31, 63)))
+    base = [disparity_metrics(tuned_sgbm(p.left, p.right, p.max_disparity_px), p.gt_px)["all"]["bad2"] for p in pairs]
+    ratios = {}
+    for block, cap in grid:
+        config = dataclasses.replace(PRESETS["accurate"], block_size=block, pre_filter_cap=cap)
+        ratios[block, cap] = np.array([disparity_metrics(compute_disparity(p.left, p.right, config, p.max_disparity_px)
+                                                         .disparity_px, p.gt_px)["all"]["bad2"] / b
+                                       for p, b in zip(pairs, base)])
+        print(f"  block {block}, preFilterCap {cap}: bad-2 / tuned per pair {np.round(ratios[block, cap], 2)}")
+    for k, pair in enumerate(pairs):
+        others = [i for i in range(len(pairs)) if i != k]
+        block, cap = min(grid, key=lambda g: ratios[g][others].mean())
+        result(f"leave-one-out {pair.name}: chosen block / preFilterCap, held-out bad-2 / tuned",
+               f"{block} / {cap}, {ratios[block, cap][k]:.2f}")
+
+
 def main() -> int:
+    if "--leave-one-out" in sys.argv[1:]:
+        leave_one_out(middlebury_pairs())
+        return 0
     real = middlebury_pairs()
     if real:
         maps = [estimates(pair) for pair in real]

@@ -128,6 +128,9 @@ class DisparityMap:
         max_disparity_px: upper end of the searched range (pixels).
         matched_px: (H, W) float32 the matches that passed the filters (NaN elsewhere), None
             when nothing was filled (``disparity_px`` is then the matches themselves).
+            Localisation measures on ``disparity_px`` with ``confidence``: each detection on
+            its most confident pixels that are enough (``stereo.localize``), i.e. on these
+            matches wherever they cover enough of it.
     """
 
     disparity_px: np.ndarray
@@ -135,11 +138,6 @@ class DisparityMap:
     step_px: float
     max_disparity_px: float
     matched_px: np.ndarray | None = None
-
-    @property
-    def measured_px(self) -> np.ndarray:
-        """The disparity that measurements use: the matches themselves, never filled values."""
-        return self.disparity_px if self.matched_px is None else self.matched_px
 
 
 def num_disparities(max_disparity_px: float, min_disparity_px: int = 0) -> int:

@@ -106,7 +106,7 @@ def attach_3d(rect: Rectification, disparity: DisparityMap, left_rectified: np.n
 
     Args:
         rect: the pair's rectification.
-        disparity: on the rectified left grid; depth is measured on its ``measured_px``.
+        disparity: on the rectified left grid; depth is measured on its map and confidence.
         left_rectified, right_rectified: the rectified images (for the sub-pixel refinement).
         detections: on the raw left image.
         config: localisation parameters.
@@ -119,11 +119,11 @@ def attach_3d(rect: Rectification, disparity: DisparityMap, left_rectified: np.n
     masked = np.flatnonzero(detections.has_mask)
     if masked.size:
         crops = rectify_mask_crops(rect, [crop_mask(detections.masks[k], detections.boxes_xyxy[k]) for k in masked])
-        parts.append((masked, localize(disparity.measured_px, rect.geometry, rectify_boxes(
+        parts.append((masked, localize(disparity.disparity_px, rect.geometry, rectify_boxes(
             rect, detections.boxes_xyxy[masked]), masks=crops, **common)))
     boxed = np.flatnonzero(~detections.has_mask)
     if boxed.size:
-        parts.append((boxed, localize(disparity.measured_px, rect.geometry,
+        parts.append((boxed, localize(disparity.disparity_px, rect.geometry,
                                       rectify_boxes(rect, detections.boxes_xyxy[boxed]), **common)))
     merged = {"location_3d": np.full((n, 3), np.nan), "base_3d": np.full((n, 3), np.nan),
               "distance_m": np.full(n, np.nan), "diameter_m": np.full(n, np.nan),

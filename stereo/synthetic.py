@@ -135,7 +135,8 @@ def _hit_plane(plane: Plane, origin: np.ndarray, rays: np.ndarray):
     with np.errstate(divide="ignore", invalid="ignore"):
         t = ((p0 - origin) @ n) / denom
     t = np.where(np.abs(denom) > 1e-12, t, np.inf)
-    hit = origin + t[..., None] * rays
+    with np.errstate(invalid="ignore"):  # inf * 0 where a ray misses: NaN, then not "ok" below
+        hit = origin + t[..., None] * rays
     u, v = (hit - p0) @ u_axis, (hit - p0) @ v_axis
     ok = t > 1e-6
     if plane.bounds_uv is not None:
@@ -226,8 +227,9 @@ def render_view(objects: tuple, camera: Camera) -> View:
             tex = mean + np.float32(obj.contrast) * (tex - mean)
         sampled = cv2.remap(tex, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
         image[window][nearer] = sampled[nearer]
-    hit = origin + best_t[..., None] * all_rays
-    depth = np.where(np.isfinite(best_t), (hit - origin) @ np.asarray(camera.R, np.float64)[2], np.inf)
+    with np.errstate(invalid="ignore"):  # rays that hit nothing: inf * 0, replaced by inf
+        hit = origin + best_t[..., None] * all_rays
+        depth = np.where(np.isfinite(best_t), (hit - origin) @ np.asarray(camera.R, np.float64)[2], np.inf)
     return View(np.clip(np.round(image), 0, 255).astype(np.uint8), depth, object_id)
 
 

@@ -1,4 +1,4 @@
-"""Disparity presets and the stereo config (preset < YAML < command line)."""
+"""Disparity: presets against the tuned baseline, the left-right check, the stereo config (preset < YAML < CLI)."""
 
 import dataclasses
 from pathlib import Path
@@ -8,10 +8,12 @@ import numpy as np
 import pytest
 import yaml
 
-from stereo.config import StereoConfig, load_stereo_config
+from stereo import synthetic
 from stereo.completion import CONFIDENCE
+from stereo.config import StereoConfig, load_stereo_config
 from stereo.disparity import (PRESETS, DisparityConfig, compute_disparity, disparity_from_sgbm, left_right_consistent,
                               num_disparities, preset, tuned_sgbm)
+from stereo.evaluate import disparity_metrics
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -48,7 +50,7 @@ def test_matches_only_without_the_completion(forest):
     rig, scene, left, right = forest
     config = dataclasses.replace(PRESETS["accurate"], complete=False)
     result = compute_disparity(left.image, right.image, config, 60.0)
-    assert result.confidence is None and result.matched_px is None and result.measured_px is result.disparity_px
+    assert result.confidence is None and result.matched_px is None
     assert 0.5 < np.isfinite(result.disparity_px).mean() < 1.0
     # The left-right check only removes matches.
     unchecked = compute_disparity(left.image, right.image, dataclasses.replace(config, lr_check=False), 60.0)
@@ -127,3 +129,17 @@ def test_shipped_default_config_lists_the_defaults():
     assert load_stereo_config(path) == StereoConfig()
     data = yaml.safe_load(path.read_text())
     assert set(data) == {f.name for f in dataclasses.fields(StereoConfig)}
+
+
+def test_street_scene_beats_the_tuned_baseline_on_d1():
+    # A small KITTI-like street (slanted road, facades, cars, a sky without ground truth).
+    rig = synthetic.rectified_rig((414, 125), 240.0, 0.54)
+    left, right = synthetic.render_pair(synthetic.driving_scene(np.random.default_rng(3), focal_px=240.0), rig)
+    noise = np.random.default_rng(4)
+    left, right = synthetic.add_sky(left, noise), synthetic.add_sky(right, noise, gain=1.04)
+    with np.errstate(divide="ignore"):
+        gt = np.where(np.isfinite(left.depth_m), rig.calibration.rectified_geometry().fb / left.depth_m, np.nan)
+    max_d = float(np.nanmax(gt))
+    d1_tuned = disparity_metrics(tuned_sgbm(left.image, right.image, max_d), gt)["all"]["d1"]
+    figures = disparity_metrics(compute_disparity(left.image, right.image, PRESETS["accurate"], max_d).disparity_px, gt)
+    assert figures["density"] == 1.0 and figures["all"]["d1"] <= 0.6 * d1_tuned

@@ -16,7 +16,9 @@ the same search range. Every figure is printed for every pair, then the mean ove
    missing estimate counting as an error (``stereo.evaluate``): bad-2 (error > 2 px), D1
    (KITTI's: > 3 px and > 5 %), EPE, density. Goals (tuned = 1): Middlebury bad-2 <= 0.7,
    driving D1 <= 0.6, density 100 %. The confidence map is checked too: bad-2 of the
-   accurate map among the pixels of each confidence level, over the real pairs.
+   accurate map among the pixels of each confidence level, over the real pairs. The old
+   comparison against ``cv2.StereoSGBM_create(numDisparities=N)`` with OpenCV's defaults (block
+   3, P1 = P2 = 0: no smoothness term) is kept as one labelled mean; it is not the baseline.
 2. Depth per object. On each pair, SLIC superpixels of about a trunk's size (side = image
    diagonal / 16) whose ground truth is one surface (>= 95 % known, a plane fits it to 0.5 px
    at the 95th percentile) are the detections' masks. The truth is the ground truth's plane at
@@ -53,11 +55,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from _common import result
+from _common import figure_key, result
 from stereo import synthetic
 from stereo.completion import CONFIDENCE
 from stereo.config import load_stereo_config
-from stereo.disparity import PRESETS, compute_disparity, tuned_sgbm
+from stereo.disparity import PRESETS, compute_disparity, disparity_from_sgbm, num_disparities, tuned_sgbm
 from stereo.evaluate import disparity_metrics
 from stereo.io import detections_from_entries, read_calibration, read_disparity, read_pair
 from stereo.pipeline import Detections, process_pair
@@ -128,7 +130,7 @@ def _values(estimate) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------- dense disparity
-def disparity_figures(label: str, pairs: list[Pair], maps: list[dict], goal_key: str, goal: float) -> None:
+def disparity_figures(label: str, key: str, pairs: list[Pair], maps: list[dict], goal_key: str, goal: float) -> None:
     """Per pair and mean: bad-2, D1, EPE, density of each method; ours / tuned on ``goal_key``."""
     table: dict[str, dict[str, list[float]]] = {m: {"bad2": [], "d1": [], "epe": [], "density": []} for m in METHODS}
     for pair, found in zip(pairs, maps):
@@ -148,16 +150,27 @@ def disparity_figures(label: str, pairs: list[Pair], maps: list[dict], goal_key:
         means = {key: float(np.mean(values)) for key, values in table[method].items()}
         result(f"{label} mean of {len(pairs)} pairs {LABEL[method]}: bad-2 / D1 / EPE / density",
                f"{100 * means['bad2']:.2f} / {100 * means['d1']:.2f} / {means['epe']:.2f} / {100 * means['density']:.1f}",
-               "% / % / px / %")
+               "% / % / px / %", key=f"{key}_mean_{method}")
     for method in ("fast", "accurate"):
         ours, tuned = np.asarray(table[method][goal_key]), np.asarray(table["tuned"][goal_key])
         result(f"{label} mean {GOAL_NAME[goal_key]} {method} / tuned SGBM (goal <= {goal:g})",
-               float(ours.mean() / tuned.mean()), "x", fmt=".2f")
+               float(ours.mean() / tuned.mean()), "x", fmt=".2f", key=f"{key}_mean_{goal_key}_{method}_over_tuned")
         result(f"{label} pairs where {method} beats tuned SGBM on {GOAL_NAME[goal_key]}",
                f"{int(np.sum(ours < tuned))} of {len(ours)}")
 
 
 GOAL_NAME = {"bad2": "bad-2", "d1": "D1"}
+
+
+def defaults_figure(pairs: list[Pair]) -> None:
+    """The old comparison, kept for continuity and labelled for what it is: not the baseline."""
+    bad2 = []
+    for pair in pairs:
+        n = num_disparities(pair.max_disparity_px)
+        raw = cv2.StereoSGBM_create(numDisparities=n).compute(pair.left, pair.right)
+        bad2.append(disparity_metrics(disparity_from_sgbm(raw, 0, n), pair.gt_px)["all"]["bad2"])
+    result(f"middlebury mean of {len(pairs)} pairs bad-2, OpenCV defaults (block 3, P1 = P2 = 0; not the baseline)",
+           100 * float(np.mean(bad2)), "%", fmt=".2f", key="middlebury_mean_bad2_defaults")
 
 
 def confidence_figures(label: str, pairs: list[Pair], maps: list[dict]) -> None:
@@ -244,7 +257,7 @@ def object_errors(pair: Pair, found: dict) -> tuple[dict[str, np.ndarray], dict[
             {m: _relative(d, median_truth) for m, d in estimated.items()})
 
 
-def object_figures(label: str, pairs: list[Pair], maps: list[dict]) -> None:
+def object_figures(label: str, key: str, pairs: list[Pair], maps: list[dict]) -> None:
     """Median and p90 relative depth error per pair and over all objects; ours / tuned."""
     pooled: dict[str, list[np.ndarray]] = {m: [] for m in METHODS}
     pooled_median: dict[str, list[np.ndarray]] = {m: [] for m in METHODS}
@@ -266,7 +279,7 @@ def object_figures(label: str, pairs: list[Pair], maps: list[dict]) -> None:
     for method in METHODS:
         e = all_errors[method]
         result(f"{label} all {e.size} objects {LABEL[method]}: median / p90 relative depth error",
-               f"{100 * np.median(e):.3f} / {100 * np.percentile(e, 90):.2f}", "% / %")
+               f"{100 * np.median(e):.3f} / {100 * np.percentile(e, 90):.2f}", "% / %", key=f"{key}_objects_{method}")
     for method in METHODS:  # the same objects, the truth taken as the mask's median instead
         e = np.concatenate(pooled_median[method])
         result(f"{label} all {e.size} objects {LABEL[method]}, truth = the mask's median GT: median / p90",
@@ -274,9 +287,9 @@ def object_figures(label: str, pairs: list[Pair], maps: list[dict]) -> None:
     for method in ("fast", "accurate"):
         e = all_errors[method]
         result(f"{label} objects {method} / tuned SGBM median (goal <= 0.7)", float(np.median(e) / base_median), "x",
-               fmt=".2f")
+               fmt=".2f", key=f"{key}_objects_{method}_over_tuned_median")
         result(f"{label} objects {method} / tuned SGBM p90 (goal <= 0.3)", float(np.percentile(e, 90) / base_p90), "x",
-               fmt=".2f")
+               fmt=".2f", key=f"{key}_objects_{method}_over_tuned_p90")
 
 
 # ------------------------------------------------------------------------ trunks in scenes
@@ -386,12 +399,13 @@ def trunk_scenes() -> None:
         for label, folder in sets:
             print(f"{label} scenes ({SCENES} pairs):")
             errors = {name: np.asarray(values) for name, values in scene_errors(folder).items()}
+            slug = figure_key(label)
             for name in ("tuned", "fast", "accurate"):
                 result(f"{label} trunks ({errors[name].size}) {LABEL[name]}: median relative depth error / share "
                        f"> 2 %", f"{100 * np.median(errors[name]):.2f} / {100 * np.mean(errors[name] > 0.02):.1f}",
-                       "% / %")
+                       "% / %", key=f"{slug}_trunks_{name}")
             result(f"{label} trunks: median relative depth error, one-pixel method (thesis)",
-                   100 * float(np.median(errors["one-pixel"])), "%", fmt=".2f")
+                   100 * float(np.median(errors["one-pixel"])), "%", fmt=".2f", key=f"{slug}_trunks_one_pixel")
 
 
 def leave_one_out(pairs: list[Pair]) -> None:
@@ -426,15 +440,16 @@ def main() -> int:
     real = middlebury_pairs()
     if real:
         maps = [estimates(pair) for pair in real]
-        disparity_figures("middlebury", real, maps, "bad2", 0.7)
+        disparity_figures("middlebury", "middlebury", real, maps, "bad2", 0.7)
+        defaults_figure(real)
         confidence_figures("middlebury", real, maps)
-        object_figures("middlebury", real, maps)
+        object_figures("middlebury", "middlebury", real, maps)
     else:
         print(f"Middlebury data not found under {DATA}: real-pair figures skipped")
     street = driving_pairs()
     maps = [estimates(pair) for pair in street]
-    disparity_figures("synthetic street", street, maps, "d1", 0.6)
-    object_figures("synthetic street", street, maps)
+    disparity_figures("synthetic street", "street", street, maps, "d1", 0.6)
+    object_figures("synthetic street", "street", street, maps)
     trunk_scenes()
     return 0
 

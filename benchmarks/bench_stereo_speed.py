@@ -104,7 +104,8 @@ def main() -> int:
         print(f"  {name}: {statuses[name].count('ok')} of {len(detections)} detections with 3D")
         ratio = min(times[f"{name} whole"]) / min(times["bare"])
         goal = 1.0 if name == "fast" else 3.0
-        result(f"{prefix} {name} whole pair / bare SGBM_3WAY (goal <= {goal:g})", ratio, "x", fmt=".2f")
+        result(f"{prefix} {name} whole pair / bare SGBM_3WAY (goal <= {goal:g})", ratio, "x", fmt=".2f",
+               key=f"stereo_{name}_whole_pair_over_bare")
     result("stereo speed benchmark peak memory", peak_rss_mib(), "MiB", fmt=".0f")
     return 0
 

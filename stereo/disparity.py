@@ -139,6 +139,12 @@ class DisparityMap:
     max_disparity_px: float
     matched_px: np.ndarray | None = None
 
+    @property
+    def measured_px(self) -> np.ndarray:
+        """The matches themselves, never filled values (for fits that want measurements only,
+        e.g. the ground plane and pseudo-labels)."""
+        return self.disparity_px if self.matched_px is None else self.matched_px
+
 
 def num_disparities(max_disparity_px: float, min_disparity_px: int = 0) -> int:
     """SGBM's ``numDisparities``: the range min..max rounded up to a multiple of 16 (>= 16)."""

@@ -39,6 +39,7 @@ localize:
   max_erosion_px: 6
   min_confidence: 0.2     # disparity confidence (0..1) a pixel needs at least
   min_confident_share: 0.25  # measure on the most confident pixels covering this share of the mask
+  auto_min_confidence: 0.75  # with depth auto: stereo uses matches only (else the fallback sources)
   min_pixels: 15          # fewest inlier pixels for a measurement
   outlier_mad: 3.0        # inliers lie within this many robust sigmas of the median depth
   base_band_fraction: 0.1 # lowest share of mask rows that estimates the ground contact
@@ -48,3 +49,6 @@ localize:
   box_inner_fraction: [0.5, 0.8]  # box-only detections: sampled share of width and height
   refine: true            # photometric sub-pixel refinement of each detection's disparity
   refine_iterations: 10
+  depth: stereo           # --depth: stereo | mono (a depth head's depth_mono_m) | ground (the ground plane) |
+                          # auto (stereo; where it finds no depth, the first of fallback_order that has one)
+  fallback_order: [ground, mono]

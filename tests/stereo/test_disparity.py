@@ -50,7 +50,7 @@ def test_matches_only_without_the_completion(forest):
     rig, scene, left, right = forest
     config = dataclasses.replace(PRESETS["accurate"], complete=False)
     result = compute_disparity(left.image, right.image, config, 60.0)
-    assert result.confidence is None and result.matched_px is None
+    assert result.confidence is None and result.matched_px is None and result.measured_px is result.disparity_px
     assert 0.5 < np.isfinite(result.disparity_px).mean() < 1.0
     # The left-right check only removes matches.
     unchecked = compute_disparity(left.image, right.image, dataclasses.replace(config, lr_check=False), 60.0)

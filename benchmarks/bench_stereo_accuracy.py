@@ -138,8 +138,8 @@ def disparity_figures(label: str, key: str, pairs: list[Pair], maps: list[dict],
             figures = disparity_metrics(_values(found[method]), pair.gt_px)
             row = {"bad2": figures["all"]["bad2"], "d1": figures["all"]["d1"], "epe": figures["all"]["epe"],
                    "density": figures["density"]}
-            for key, value in row.items():
-                table[method][key].append(value)
+            for name, value in row.items():
+                table[method][name].append(value)
             result(f"{label} {pair.name} {LABEL[method]}: bad-2 / D1 / EPE / density",
                    f"{100 * row['bad2']:.2f} / {100 * row['d1']:.2f} / {row['epe']:.2f} / {100 * row['density']:.1f}",
                    "% / % / px / %")
@@ -147,10 +147,12 @@ def disparity_figures(label: str, key: str, pairs: list[Pair], maps: list[dict],
             ratio = table[method][goal_key][-1] / max(table["tuned"][goal_key][-1], 1e-12)
             result(f"{label} {pair.name} {method} / tuned SGBM {GOAL_NAME[goal_key]}", ratio, "x", fmt=".2f")
     for method in METHODS:
-        means = {key: float(np.mean(values)) for key, values in table[method].items()}
+        means = {name: float(np.mean(values)) for name, values in table[method].items()}
         result(f"{label} mean of {len(pairs)} pairs {LABEL[method]}: bad-2 / D1 / EPE / density",
                f"{100 * means['bad2']:.2f} / {100 * means['d1']:.2f} / {means['epe']:.2f} / {100 * means['density']:.1f}",
                "% / % / px / %", key=f"{key}_mean_{method}")
+        result(f"{label} mean of {len(pairs)} pairs {LABEL[method]}: {GOAL_NAME[goal_key]} (all pixels)",
+               100 * means[goal_key], "%", fmt=".2f", key=f"{key}_mean_{goal_key}_{method}")
     for method in ("fast", "accurate"):
         ours, tuned = np.asarray(table[method][goal_key]), np.asarray(table["tuned"][goal_key])
         result(f"{label} mean {GOAL_NAME[goal_key]} {method} / tuned SGBM (goal <= {goal:g})",

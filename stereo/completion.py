@@ -22,8 +22,8 @@ robustly to each superpixel's matches, and every pixel without a match takes a p
 Kept matches stay as they are (finer than any plane). The per-pixel ``confidence`` (0..1) says
 which of these produced a value (``CONFIDENCE``); localisation and users can threshold it.
 
-All arrays are on one grid; the superpixels are computed on a copy of at most
-``max_segment_pixels`` pixels (labels upsampled), which bounds the cost on large images.
+All arrays are on one grid. The cost is bounded on large images: planes and fills are computed
+on a grid of at most ``max_pixels`` pixels, the superpixels on one of ``max_segment_pixels``.
 """
 
 from __future__ import annotations
@@ -47,6 +47,9 @@ class CompletionConfig:
 
     Attributes:
         segment_px: superpixel size in pixels (the side of an average superpixel).
+        max_pixels: larger images are completed on a grid of at most this many pixels (their
+            matches are kept as they are; the fills are smooth planes, so a coarser grid only
+            moves where one plane gives way to another, by a pixel or two).
         max_segments: at most this many superpixels: larger images get larger superpixels, so
             that each keeps enough matches to fit a plane on the fitting grid and the cost of
             handing planes on stays bounded.
@@ -59,6 +62,7 @@ class CompletionConfig:
     """
 
     segment_px: int = 12
+    max_pixels: int = 700_000
     max_segments: int = 4000
     max_segment_pixels: int = 300_000
     support_fraction: float = 0.3
@@ -70,6 +74,7 @@ class CompletionConfig:
     def __post_init__(self) -> None:
         checks = [
             (4 <= self.segment_px <= 200, "segment_px", "4..200"),
+            (self.max_pixels >= 1000, "max_pixels", ">= 1000"),
             (self.max_segments >= 16, "max_segments", ">= 16"),
             (self.max_segment_pixels >= 10_000, "max_segment_pixels", ">= 10000"),
             (0.0 < self.support_fraction <= 1.0, "support_fraction", "(0, 1]"),
@@ -322,32 +327,15 @@ def _nearest_valid_along_rows(valid: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return left, right
 
 
-def complete(image_bgr: np.ndarray, disparity_px: np.ndarray, valid: np.ndarray,
-             config: CompletionConfig = CompletionConfig(),
-             range_px: tuple[float, float] = (0.0, np.inf)) -> tuple[np.ndarray, np.ndarray]:
-    """Fill every pixel of a filtered disparity map from slanted planes (see the module docstring).
-
-    Args:
-        image_bgr: (H, W, 3) BGR or (H, W) grey uint8 left image (guides the superpixels).
-        disparity_px: (H, W) float32 disparity, pixels (read only where ``valid``).
-        valid: (H, W) bool, the confident matches to keep and to fit.
-        config: completion parameters.
-        range_px: (low, high) the searched disparity range: filled values are clipped to it.
-
-    Returns:
-        ``(disparity, confidence)``: (H, W) float32 dense disparity (NaN only when the image has
-        no valid match at all) and (H, W) float32 confidence in 0..1 (``CONFIDENCE``).
-    """
+def _fill(image_bgr: np.ndarray, disparity_px: np.ndarray, valid: np.ndarray,
+          config: CompletionConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The plane fill of every pixel (what a hole takes), and which pixels' superpixel plane is
+    supported and which holes are occluded: (H, W) float32, bool, bool on the input grid."""
     h, w = valid.shape
-    if not valid.any():
-        return np.full((h, w), np.nan, np.float32), np.zeros((h, w), np.float32)
     segments = superpixels(image_bgr, config.segment_px, config.max_segment_pixels, config.max_segments)
     planes, source = hand_on_planes(fit_planes(segments, disparity_px, valid, config), segments, image_bgr)
     labels = segments.full_labels()
     fill = planes.evaluate(labels)  # supported superpixels keep their own plane
-    supported = planes.supported[labels]
-    with np.errstate(invalid="ignore"):
-        on_plane = valid & supported & (np.abs(disparity_px - fill) <= config.inlier_px)
     if (source < 0).any():
         fill[source[labels] < 0] = np.nan
 
@@ -371,10 +359,50 @@ def complete(image_bgr: np.ndarray, disparity_px: np.ndarray, valid: np.ndarray,
         nearest = np.where(np.isfinite(d_left), d_left, d_right)
         nearest[~np.isfinite(nearest)] = np.percentile(disparity_px[valid], 5)
         fill[missing] = nearest[missing]
-    dense = np.where(valid, disparity_px, np.clip(fill, *range_px)).astype(np.float32)
+    return fill.astype(np.float32), planes.supported[labels], occluded
 
-    confidence = np.full((h, w), CONFIDENCE["neighbour_plane"], np.float32)
-    confidence[~valid & ~occluded & supported] = CONFIDENCE["own_plane"]
-    confidence[valid] = CONFIDENCE["match"]
-    confidence[on_plane] = CONFIDENCE["match_on_plane"]
+
+def complete(image_bgr: np.ndarray, disparity_px: np.ndarray, valid: np.ndarray,
+             config: CompletionConfig = CompletionConfig(),
+             range_px: tuple[float, float] = (0.0, np.inf)) -> tuple[np.ndarray, np.ndarray]:
+    """Fill every pixel of a filtered disparity map from slanted planes (see the module docstring).
+
+    On an image larger than ``config.max_pixels`` the planes and fills are computed on an evenly
+    subsampled grid of the matches and resized back; the matches themselves keep their values.
+
+    Args:
+        image_bgr: (H, W, 3) BGR or (H, W) grey uint8 left image (guides the superpixels).
+        disparity_px: (H, W) float32 disparity, pixels (read only where ``valid``).
+        valid: (H, W) bool, the confident matches to keep and to fit.
+        config: completion parameters.
+        range_px: (low, high) the searched disparity range: filled values are clipped to it.
+
+    Returns:
+        ``(disparity, confidence)``: (H, W) float32 dense disparity (NaN only when the image has
+        no valid match at all) and (H, W) float32 confidence in 0..1 (``CONFIDENCE``).
+    """
+    h, w = valid.shape
+    if not valid.any():
+        return np.full((h, w), np.nan, np.float32), np.zeros((h, w), np.float32)
+    factor = min(1.0, float(np.sqrt(config.max_pixels / (h * w))))
+    if factor < 1.0:
+        sw, sh = max(16, round(w * factor)), max(16, round(h * factor))
+        cols = np.minimum(((np.arange(sw) + 0.5) * w / sw).astype(np.int64), w - 1)
+        rows = np.minimum(((np.arange(sh) + 0.5) * h / sh).astype(np.int64), h - 1)
+        scale = np.float32(sw / w)  # disparities scale with the grid
+        small = _fill(cv2.resize(image_bgr, (sw, sh), interpolation=cv2.INTER_AREA),
+                      disparity_px[rows][:, cols] * scale, valid[rows][:, cols], config)
+        fill = cv2.resize(small[0], (w, h), interpolation=cv2.INTER_LINEAR) / scale
+        supported, occluded = (cv2.resize(m.view(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST).view(bool)
+                               for m in small[1:])
+        occluded &= ~valid
+    else:
+        fill, supported, occluded = _fill(image_bgr, disparity_px, valid, config)
+    dense = np.where(valid, disparity_px, np.clip(fill, *range_px)).astype(np.float32)
+    with np.errstate(invalid="ignore"):
+        on_plane = valid & supported & (np.abs(disparity_px - fill) <= config.inlier_px)
+    level = np.float32
+    confidence = np.where(valid, np.where(on_plane, level(CONFIDENCE["match_on_plane"]), level(CONFIDENCE["match"])),
+                          np.where(supported & ~occluded, level(CONFIDENCE["own_plane"]),
+                                   level(CONFIDENCE["neighbour_plane"])))
     return dense, confidence

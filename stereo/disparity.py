@@ -10,10 +10,10 @@ The pipeline (``compute_disparity``), one parameter set for every scene:
    less; the filter and the completion take care of its extra noise), P1/P2 = 8/32 * block^2,
    uniqueness 10, speckle filter 100 px / 2 px, SGBM's own disp12 check. The pair is padded on
    the left by the search range so that SGBM searches the left border too.
-2. **Filter**: the right view is matched too (the mirrored pair, same matcher, full
-   resolution) and a match is kept only when the right view's disparity at its target agrees
-   within ``lr_tolerance_px``, and when its target lies inside the right image (a left-border
-   pixel whose match falls in the padding is not a measurement).
+2. **Filter**: the right view is matched too (the mirrored pair, the same matcher without its
+   speckle filter, full resolution) and a match is kept only when the right view's disparity
+   at its target agrees within ``lr_tolerance_px``, and when its target lies inside the right
+   image (a left-border pixel whose match falls in the padding is not a measurement).
 3. **Complete** (``stereo.completion``): slanted planes per superpixel fitted to the kept
    matches fill every other pixel; occluded pixels take the background's disparity; a
    per-pixel confidence says which rule gave each value.
@@ -25,6 +25,7 @@ ours is compared with (benchmarks and tests use it, never a copy of its paramete
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Literal
@@ -292,8 +293,11 @@ def compute_disparity(left: np.ndarray, right: np.ndarray, config: DisparityConf
     matcher = create_matcher(config, min_d, n_d, channels)
     matched = _match(matcher, left, right, pad, min_d, n_d)
     if config.lr_check:
-        # The right view's disparity: the mirrored pair is an ordinary left-right pair.
-        right_px = cv2.flip(_match(matcher, cv2.flip(right, 1), cv2.flip(left, 1), pad, min_d, n_d), 1)
+        # The right view's disparity: the mirrored pair is an ordinary left-right pair. It only
+        # serves the check, so it skips the speckle filter (a serial pass over the map that
+        # changes nothing on the development pairs).
+        right_matcher = create_matcher(dataclasses.replace(config, speckle_window_size=0), min_d, n_d, channels)
+        right_px = cv2.flip(_match(right_matcher, cv2.flip(right, 1), cv2.flip(left, 1), pad, min_d, n_d), 1)
         matched[~left_right_consistent(matched, right_px, config.lr_tolerance_px)] = np.nan
     disparity, confidence = matched, None
     if config.complete:

@@ -26,6 +26,7 @@ disparity:                # the accurate preset's values; any key given here ove
   complete: true          # fill every pixel from slanted planes per superpixel (false: matches only)
   completion:
     segment_px: 12        # superpixel size (px)
+    max_pixels: 700000    # larger images are completed on a grid this large (matches kept as they are)
     max_segments: 4000    # at most this many superpixels (larger images: larger superpixels)
     max_segment_pixels: 300000  # superpixels are computed on a copy at most this large
     support_fraction: 0.3 # a superpixel's own plane needs inliers on this share of its area

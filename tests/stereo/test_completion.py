@@ -67,6 +67,18 @@ def test_holes_of_a_slanted_surface_are_filled_from_its_planes():
     assert set(np.unique(confidence[~valid])) <= {CONFIDENCE["own_plane"], CONFIDENCE["neighbour_plane"]}
 
 
+def test_a_large_image_is_completed_on_a_coarser_grid_and_keeps_its_matches():
+    image = blocks([(180, 60, 60), (60, 180, 60), (60, 60, 180)])
+    truth = slanted()
+    valid = np.random.default_rng(2).random((H, W)) < 0.7
+    valid[30:50, 10:40] = False
+    d = np.where(valid, truth, np.nan).astype(np.float32)
+    dense, confidence = complete(image, d, valid, CompletionConfig(max_pixels=H * W // 4, min_support_px=4))
+    np.testing.assert_array_equal(dense[valid], truth[valid])
+    np.testing.assert_allclose(dense, truth, atol=0.3)
+    assert (confidence[valid] == CONFIDENCE["match_on_plane"]).mean() > 0.95
+
+
 def test_a_wrong_match_off_its_plane_loses_confidence():
     image = blocks([(128, 128, 128)])
     truth = slanted()

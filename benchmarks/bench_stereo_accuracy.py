@@ -140,17 +140,16 @@ def disparity_figures(label: str, key: str, pairs: list[Pair], maps: list[dict],
                    "density": figures["density"]}
             for name, value in row.items():
                 table[method][name].append(value)
-            result(f"{label} {pair.name} {LABEL[method]}: bad-2 / D1 / EPE / density",
-                   f"{100 * row['bad2']:.2f} / {100 * row['d1']:.2f} / {row['epe']:.2f} / {100 * row['density']:.1f}",
-                   "% / % / px / %")
+            result(f"{label} {pair.name} {LABEL[method]}: bad-2 % / D1 % / EPE px / density %",
+                   f"{100 * row['bad2']:.2f} / {100 * row['d1']:.2f} / {row['epe']:.2f} / {100 * row['density']:.1f}")
         for method in ("fast", "accurate"):
             ratio = table[method][goal_key][-1] / max(table["tuned"][goal_key][-1], 1e-12)
             result(f"{label} {pair.name} {method} / tuned SGBM {GOAL_NAME[goal_key]}", ratio, "x", fmt=".2f")
     for method in METHODS:
         means = {name: float(np.mean(values)) for name, values in table[method].items()}
-        result(f"{label} mean of {len(pairs)} pairs {LABEL[method]}: bad-2 / D1 / EPE / density",
+        result(f"{label} mean of {len(pairs)} pairs {LABEL[method]}: bad-2 % / D1 % / EPE px / density %",
                f"{100 * means['bad2']:.2f} / {100 * means['d1']:.2f} / {means['epe']:.2f} / {100 * means['density']:.1f}",
-               "% / % / px / %", key=f"{key}_mean_{method}")
+               key=f"{key}_mean_{method}")
         result(f"{label} mean of {len(pairs)} pairs {LABEL[method]}: {GOAL_NAME[goal_key]} (all pixels)",
                100 * means[goal_key], "%", fmt=".2f", key=f"{key}_mean_{goal_key}_{method}")
     for method in ("fast", "accurate"):
@@ -189,8 +188,8 @@ def confidence_figures(label: str, pairs: list[Pair], maps: list[dict]) -> None:
     total = sum(n for _, n in bad.values())
     for name, value in CONFIDENCE.items():
         wrong, count = bad[value]
-        result(f"{label} accurate, confidence {value:g} ({name}): share of GT pixels / bad-2 among them",
-               f"{100 * count / max(total, 1):.1f} / {100 * wrong / max(count, 1):.1f}", "% / %")
+        result(f"{label} accurate, confidence {value:g} ({name}): share of GT pixels % / bad-2 among them %",
+               f"{100 * count / max(total, 1):.1f} / {100 * wrong / max(count, 1):.1f}")
 
 
 # -------------------------------------------------------------------------- depth per object
@@ -272,20 +271,20 @@ def object_figures(label: str, key: str, pairs: list[Pair], maps: list[dict]) ->
             pooled[method].append(errors[method])
             pooled_median[method].append(against_median[method])
             e = errors[method]
-            result(f"{label} {pair.name} objects ({e.size}) {LABEL[method]}: median / p90 relative depth error",
-                   f"{100 * np.median(e):.2f} / {100 * np.percentile(e, 90):.2f}", "% / %")
+            result(f"{label} {pair.name} objects ({e.size}) {LABEL[method]}: median % / p90 % relative depth error",
+                   f"{100 * np.median(e):.2f} / {100 * np.percentile(e, 90):.2f}")
     if not pooled["tuned"]:
         return
     all_errors = {m: np.concatenate(v) for m, v in pooled.items()}
     base_median, base_p90 = np.median(all_errors["tuned"]), np.percentile(all_errors["tuned"], 90)
     for method in METHODS:
         e = all_errors[method]
-        result(f"{label} all {e.size} objects {LABEL[method]}: median / p90 relative depth error",
-               f"{100 * np.median(e):.3f} / {100 * np.percentile(e, 90):.2f}", "% / %", key=f"{key}_objects_{method}")
+        result(f"{label} all {e.size} objects {LABEL[method]}: median % / p90 % relative depth error",
+               f"{100 * np.median(e):.3f} / {100 * np.percentile(e, 90):.2f}", key=f"{key}_objects_{method}")
     for method in METHODS:  # the same objects, the truth taken as the mask's median instead
         e = np.concatenate(pooled_median[method])
-        result(f"{label} all {e.size} objects {LABEL[method]}, truth = the mask's median GT: median / p90",
-               f"{100 * np.median(e):.3f} / {100 * np.percentile(e, 90):.2f}", "% / %")
+        result(f"{label} all {e.size} objects {LABEL[method]}, truth = the mask's median GT: median % / p90 %",
+               f"{100 * np.median(e):.3f} / {100 * np.percentile(e, 90):.2f}")
     for method in ("fast", "accurate"):
         e = all_errors[method]
         result(f"{label} objects {method} / tuned SGBM median (goal <= 0.7)", float(np.median(e) / base_median), "x",
@@ -403,9 +402,9 @@ def trunk_scenes() -> None:
             errors = {name: np.asarray(values) for name, values in scene_errors(folder).items()}
             slug = figure_key(label)
             for name in ("tuned", "fast", "accurate"):
-                result(f"{label} trunks ({errors[name].size}) {LABEL[name]}: median relative depth error / share "
-                       f"> 2 %", f"{100 * np.median(errors[name]):.2f} / {100 * np.mean(errors[name] > 0.02):.1f}",
-                       "% / %", key=f"{slug}_trunks_{name}")
+                result(f"{label} trunks ({errors[name].size}) {LABEL[name]}: median relative depth error % / share "
+                       f"> 2 % off, %", f"{100 * np.median(errors[name]):.2f} / {100 * np.mean(errors[name] > 0.02):.1f}",
+                       key=f"{slug}_trunks_{name}")
             result(f"{label} trunks: median relative depth error, one-pixel method (thesis)",
                    100 * float(np.median(errors["one-pixel"])), "%", fmt=".2f", key=f"{slug}_trunks_one_pixel")
 

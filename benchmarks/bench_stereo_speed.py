@@ -18,6 +18,7 @@ The tuned baseline (``stereo.disparity.tuned_sgbm``) is timed too, for reference
 
 from __future__ import annotations
 
+import os
 import time
 
 import cv2
@@ -107,6 +108,9 @@ def main() -> int:
         result(f"{prefix} {name} whole pair / bare SGBM_3WAY (goal <= {goal:g})", ratio, "x", fmt=".2f",
                key=f"stereo_{name}_whole_pair_over_bare")
     result("stereo speed benchmark peak memory", peak_rss_mib(), "MiB", fmt=".0f")
+    # The machine is shared: SGBM's threads gain less on a loaded one than on a quiet one, so the
+    # ratios above depend a little on the load (single-threaded steps weigh more when quiet).
+    result("stereo speed benchmark: load average over 1 min at the end", os.getloadavg()[0], "", fmt=".1f")
     return 0
 
 

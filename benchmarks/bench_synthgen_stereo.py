@@ -39,6 +39,7 @@ from _common import result  # noqa: E402
 from _synthgen_common import default_assets, report_machine_load  # noqa: E402
 from _synthgen_common import generate as generate_run  # noqa: E402
 
+from stereo.disparity import disparity_from_sgbm, num_disparities  # noqa: E402
 from synthgen.stereo_render import seen_in_right  # noqa: E402
 from synthloc.coco import annotations_by_image  # noqa: E402
 from synthloc.fileio import read_pfm, read_yaml  # noqa: E402
@@ -82,10 +83,9 @@ def sgbm_check(out: Path) -> None:
         truth = read_pfm(out / "disparity" / image["disparity_file_name"])
         ids = cv2.imread(str(out / "masks" / image["file_name"]), cv2.IMREAD_UNCHANGED)
         block = 5
-        sgbm = cv2.StereoSGBM_create(0, 16 * int(np.ceil((truth.max() + 1) / 16)), block,
-                                     P1=8 * 3 * block ** 2, P2=32 * 3 * block ** 2)
-        estimate = sgbm.compute(left, right).astype(np.float32) / 16.0
-        estimate[estimate < 0] = np.nan
+        n_disparities = num_disparities(float(truth.max()))
+        sgbm = cv2.StereoSGBM_create(0, n_disparities, block, P1=8 * 3 * block ** 2, P2=32 * 3 * block ** 2)
+        estimate = disparity_from_sgbm(sgbm.compute(left, right), 0, n_disparities)
         valid = np.isfinite(estimate)
         epe.append(float(np.mean(np.abs(estimate[valid] - truth[valid]))))
         seen = seen_in_right(truth)

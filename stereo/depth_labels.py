@@ -6,8 +6,9 @@ unknown (the loss skips those pixels). Two sources, both made by ``stereo depth-
 - exact ground truth: a synthgen ``--stereo`` dataset's disparity maps (``OUT/disparity``) and
   its rig (``OUT/calib.yaml``): Z = f * B / (d + doffs) everywhere (objects, ground, background);
 - pseudo-labels from the user's own rectified stereo pairs, no labelling at all: the stereo
-  pipeline's confident matches only, SGBM's own matches (uniqueness and left-right checked,
-  never WLS-filled values) whose WLS confidence is at least ``min_confidence``. They are sparse
+  pipeline's confident matches only (``DisparityMap.measured_px``: uniqueness and left-right
+  checked, never completed values) whose confidence is at least ``min_confidence`` (1: a match
+  its superpixel's plane confirms, ``stereo.completion.CONFIDENCE``). They are sparse
   (textureless and occluded areas stay unknown) and carry stereo's errors, which grow as Z^2.
 """
 
@@ -33,14 +34,14 @@ def depth_from_disparity_labels(disparity_px: np.ndarray, geometry: StereoGeomet
     return depth.astype(np.float32)
 
 
-def pseudo_depth_labels(disparity: DisparityMap, geometry: StereoGeometry, min_confidence: float = 0.5,
+def pseudo_depth_labels(disparity: DisparityMap, geometry: StereoGeometry, min_confidence: float = 1.0,
                         max_depth_m: float = np.inf) -> np.ndarray:
     """Sparse depth labels from one stereo pair's disparity: its confident matches only.
 
     Args:
-        disparity: the pair's ``compute_disparity`` output (with WLS for a confidence map).
+        disparity: the pair's ``compute_disparity`` output (with the completion for a confidence map).
         geometry: the rectified rig.
-        min_confidence: smallest WLS confidence (0..1) of a kept pixel (ignored without WLS).
+        min_confidence: smallest confidence (0..1) of a kept match (ignored without a confidence map).
         max_depth_m: farther pixels are left unknown.
 
     Returns:

@@ -6,15 +6,18 @@ detection:
 
 1. The sampling region: the mask eroded by a fraction of its width (border pixels carry the
    background's disparity), or for a box-only detection the box's central part.
-2. Pixels with a finite, confident disparity give depths Z = f * B / (d + doffs); outliers
-   further than ``outlier_mad`` robust standard deviations (1.4826 * MAD, at least one
-   disparity quantisation step in depth) from the median are dropped.
+2. Pixels with a finite disparity of the highest confidence that covers enough of the region
+   (``_most_confident``: the matches where there are enough, else the completed values) give
+   depths Z = f * B / (d + doffs); outliers further than ``outlier_mad`` robust standard
+   deviations (1.4826 * MAD, at least one disparity quantisation step in depth) from the
+   median are dropped.
 3. With the rectified images at hand, the inliers' disparity is refined photometrically
    (``refine_disparities``, all detections of an image in one batched Gauss-Newton): SGBM's
    sub-pixel values lean towards whole pixels, a bias of 1-2 % of depth on a trunk that no
    median removes.
-4. ``location_3d``: the mask's pixel centroid back-projected at the median depth of the final
-   (refined) points, the definition synthgen's ground truth uses. ``base_3d``: the bottom edge
+4. ``location_3d``: the mask's pixel centroid back-projected at the surface's depth there (the
+   final points' disparity with their fitted slope removed, a median, the slope put back at
+   the centroid: ``_disparity_at``), the definition synthgen's ground truth uses. ``base_3d``: the bottom edge
    of the mask's lowest rows (their median centre) at the median depth of those rows; NaN when
    the mask is cut by the bottom of the image or those rows are cut at a side. ``diameter_m``:
    the mask's width at breast height (1.3 m above the base) when visible, else its
@@ -79,7 +82,13 @@ class LocalizeConfig:
     Attributes:
         erosion_fraction: erosion radius as a fraction of the mask's median row width.
         max_erosion_px: upper bound of that radius in pixels.
-        min_confidence: smallest WLS confidence (0..1) of a usable pixel; ignored without WLS.
+        min_confidence: smallest confidence (0..1) of a usable pixel; ignored without a confidence
+            map.
+        min_confident_share: a detection is measured on its most confident pixels that cover at
+            least this share of its sampling region (``_most_confident``).
+        auto_min_confidence: with ``depth: auto``, the smallest confidence of a stereo pixel
+            (0.75: a match, ``stereo.completion.CONFIDENCE``): a detection without enough
+            matches falls back to the other sources instead of the completed values.
         min_pixels: fewest inlier pixels for a measurement.
         outlier_mad: inlier band in robust standard deviations around the median depth.
         base_band_fraction: share of the mask's rows, from the bottom, that estimate the base.
@@ -95,7 +104,9 @@ class LocalizeConfig:
 
     erosion_fraction: float = 0.15
     max_erosion_px: int = 6
-    min_confidence: float = 0.3
+    min_confidence: float = 0.2
+    min_confident_share: float = 0.25
+    auto_min_confidence: float = 0.75
     min_pixels: int = 15
     outlier_mad: float = 3.0
     base_band_fraction: float = 0.1
@@ -113,6 +124,8 @@ class LocalizeConfig:
             (0.0 <= self.erosion_fraction < 0.5, "erosion_fraction", "0 <= value < 0.5"),
             (self.max_erosion_px >= 0, "max_erosion_px", ">= 0"),
             (0.0 <= self.min_confidence <= 1.0, "min_confidence", "0..1"),
+            (0.0 <= self.min_confident_share <= 1.0, "min_confident_share", "0..1"),
+            (0.0 <= self.auto_min_confidence <= 1.0, "auto_min_confidence", "0..1"),
             (self.min_pixels >= 1, "min_pixels", ">= 1"),
             (self.outlier_mad > 0, "outlier_mad", "> 0"),
             (0.0 < self.base_band_fraction <= 1.0, "base_band_fraction", "(0, 1]"),
@@ -345,6 +358,26 @@ def _robust_sigma(values: np.ndarray, centre: float) -> float:
     return _MAD_TO_SIGMA * float(np.median(np.abs(values - centre)))
 
 
+def _most_confident(usable: np.ndarray, confidence: np.ndarray, region_pixels: int, config: LocalizeConfig) -> np.ndarray:
+    """The usable pixels of the highest confidence that are enough to measure on.
+
+    From the most confident level down, the first whose pixels (with every more confident one)
+    cover ``min_confident_share`` of the sampling region and ``min_pixels``: a detection on
+    well-matched pixels is measured on its matches alone, one in an occluded or unmatched area
+    on the completed values of its own surface rather than not at all. Nothing below
+    ``min_confidence`` (with ``depth: auto``, ``auto_min_confidence``) is ever used.
+    """
+    floor = max(config.min_confidence, config.auto_min_confidence) if config.depth == "auto" else config.min_confidence
+    usable = usable & (confidence >= floor)
+    levels = np.unique(confidence[usable])[::-1]
+    need = max(config.min_pixels, config.min_confident_share * region_pixels)
+    for level in levels[:-1]:
+        chosen = usable & (confidence >= level)
+        if np.count_nonzero(chosen) >= need:
+            return chosen
+    return usable
+
+
 def _inliers(frame: _Frame, crop: MaskCrop, from_box: bool, out: dict[str, np.ndarray], i: int) -> _Samples | str:
     """Steps 1-2 for detection ``i``: its usable pixels without depth outliers, or a status."""
     config, geometry = frame.config, frame.geometry
@@ -356,8 +389,9 @@ def _inliers(frame: _Frame, crop: MaskCrop, from_box: bool, out: dict[str, np.nd
     d_crop = frame.disparity_px[r0:r1:step, c0:c1:step]
     with np.errstate(invalid="ignore"):
         usable = region & (d_crop > -geometry.doffs_px) & np.isfinite(d_crop)
-        if frame.confidence is not None and config.min_confidence > 0:
-            usable &= frame.confidence[r0:r1:step, c0:c1:step] >= config.min_confidence
+    if frame.confidence is not None:
+        usable = _most_confident(usable, frame.confidence[r0:r1:step, c0:c1:step], int(np.count_nonzero(region)),
+                                 config)
     n_usable = int(np.count_nonzero(usable))
     out["valid_fraction"][i] = n_usable / max(1, int(np.count_nonzero(region)))
     if n_usable == 0:
@@ -380,11 +414,40 @@ def _inliers(frame: _Frame, crop: MaskCrop, from_box: bool, out: dict[str, np.nd
     return _Samples(i, crop, xs[inlier] + c0, ys[inlier] + r0, d[inlier], z[inlier])
 
 
+def _disparity_at(xs: np.ndarray, ys: np.ndarray, d: np.ndarray, x: float, y: float) -> float:
+    """The surface's disparity at (x, y): slopes by least squares, the level a median.
+
+    On a surface seen at an angle (a road, a wall, a trunk leaning towards the camera) the
+    median over the sampled pixels is the disparity of wherever most of them lie, not at the
+    mask's centroid: the eroded, outlier-free samples need not be centred on it. Removing the
+    fitted slope first and taking the median of what is left keeps the median's robustness.
+    """
+    u, v = xs - xs.mean(), ys - ys.mean()
+    basis = np.stack([u, v], 1)
+    normal = basis.T @ basis
+    if len(d) < 3 or np.linalg.cond(normal) > 1e8:
+        return float(np.median(d))
+    slope = np.linalg.solve(normal, basis.T @ (d - d.mean()))
+    level = float(np.median(d - basis @ slope))
+    return level + float(slope[0] * (x - xs.mean()) + slope[1] * (y - ys.mean()))
+
+
+def _centroid(crop: MaskCrop) -> tuple[float, float]:
+    """(x, y) pixel centroid of a mask on its grid."""
+    pixels = crop.mask.view(np.uint8)
+    per_row = cv2.reduce(pixels, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()  # a fraction of numpy's bool sums
+    per_col = cv2.reduce(pixels, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()
+    count = float(per_row.sum())
+    return (float(per_col @ np.arange(len(per_col))) / count + crop.col0,
+            float(per_row @ np.arange(len(per_row))) / count + crop.row0)
+
+
 def _measure(frame: _Frame, s: _Samples, refined_px: np.ndarray | None, out: dict[str, np.ndarray]) -> str:
     """Steps 3-4 for one detection with inliers: fill its row of ``out``, return its status."""
     config, geometry, i = frame.config, frame.geometry, s.index
+    d = s.disparity_px if refined_px is None else refined_px
     z = s.depth_m if refined_px is None else geometry.fb / np.maximum(refined_px + geometry.doffs_px, 1e-9)
-    depth = float(np.median(z))
+    depth = geometry.fb / max(_disparity_at(s.xs, s.ys, d, *_centroid(s.crop)) + geometry.doffs_px, 1e-9)
     if not config.min_depth_m <= depth <= config.max_depth_m:
         return "out_of_range"
     contact = _contact(frame, s.crop)
@@ -392,7 +455,7 @@ def _measure(frame: _Frame, s: _Samples, refined_px: np.ndarray | None, out: dic
     base_depth = float(np.median(z[in_band])) if np.count_nonzero(in_band) >= max(5, config.min_pixels // 3) else depth
     _place(frame, s.crop, contact, depth, base_depth, out, i)
     quantisation = float(geometry.depth_sigma(depth, _ROUNDING_SIGMA * frame.step_px))
-    out["depth_std_m"][i] = math.hypot(_robust_sigma(z, depth), quantisation)
+    out["depth_std_m"][i] = math.hypot(_robust_sigma(z, float(np.median(z))), quantisation)
     return "ok"
 
 
@@ -441,15 +504,8 @@ def _place(frame: _Frame, crop: MaskCrop, contact: _Contact, depth: float, base_
     config, geometry = frame.config, frame.geometry
     if not config.min_depth_m <= depth <= config.max_depth_m:
         return "out_of_range"
-    shape = crop.mask
-    x0, y0 = crop.col0, crop.row0
-    pixels = shape.view(np.uint8)
-    per_row = cv2.reduce(pixels, 1, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()  # a fraction of numpy's bool sums
-    per_col = cv2.reduce(pixels, 0, cv2.REDUCE_SUM, dtype=cv2.CV_32S).ravel()
-    count = float(per_row.sum())
-    centre_x = float(per_col @ np.arange(len(per_col))) / count + x0
-    centre_y = float(per_row @ np.arange(len(per_row))) / count + y0
-    location = geometry.backproject(centre_x, centre_y, depth)
+    y0 = crop.row0
+    location = geometry.backproject(*_centroid(crop), depth)
 
     rows, cut = contact.rows, contact.cut
     widths = contact.last - contact.first + 1

@@ -114,7 +114,7 @@ class GroundFitConfig:
 
     Attributes:
         lower_fraction: share of the image rows, from the bottom, whose points may be ground.
-        step_px: the disparity map is sampled every ``step_px`` pixels.
+        max_points: the lower part is sampled on a regular grid of about this many pixels.
         max_depth_m: points farther than this are left out (their depth is least certain).
         inlier_m, inlier_rel: a point is an inlier within inlier_m + inlier_rel * Z of the
             plane (stereo depth errors grow with Z).
@@ -126,7 +126,7 @@ class GroundFitConfig:
     """
 
     lower_fraction: float = 0.5
-    step_px: int = 4
+    max_points: int = 6000
     max_depth_m: float = 30.0
     inlier_m: float = 0.03
     inlier_rel: float = 0.005
@@ -139,7 +139,7 @@ class GroundFitConfig:
     def __post_init__(self) -> None:
         checks = [
             (0 < self.lower_fraction <= 1, "lower_fraction", "(0, 1]"),
-            (self.step_px >= 1, "step_px", ">= 1"),
+            (self.max_points >= 3, "max_points", ">= 3"),
             (self.max_depth_m > 0, "max_depth_m", "> 0"),
             (self.inlier_m > 0 and self.inlier_rel >= 0, "inlier_m", "inlier_m > 0, inlier_rel >= 0"),
             (self.iterations >= 1, "iterations", ">= 1"),
@@ -166,7 +166,8 @@ def ground_candidates(disparity_px: np.ndarray, geometry: StereoGeometry, config
     """
     h, w = disparity_px.shape
     r0 = int(h * (1.0 - config.lower_fraction))
-    ys, xs = np.mgrid[r0:h:config.step_px, 0:w:config.step_px]
+    step = max(1, int(np.sqrt((h - r0) * w / config.max_points)))
+    ys, xs = np.mgrid[r0:h:step, 0:w:step]
     d = disparity_px[ys, xs].astype(np.float64)
     z = geometry.depth_from_disparity(d)
     with np.errstate(invalid="ignore"):

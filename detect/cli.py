@@ -33,7 +33,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     p = cli.add_command(sub, "train", "train a detector on a COCO dataset (also under torchrun)", EXAMPLES["train"])
-    p.add_argument("--train", required=True, help="training COCO annotations JSON")
+    p.add_argument("--train", required=True, nargs="+", metavar="ANN.json",
+                   help="training COCO annotations JSON; several are trained on as one set (e.g. synthetic "
+                        "images and real photos, with the same categories)")
     p.add_argument("--val", help="validation COCO JSON, scored with COCOeval after every epoch")
     p.add_argument("--out", required=True, help="run folder for config.yaml, last.pt, best.pt, metrics, curves")
     p.add_argument("--config", help="YAML config (configs/detect/<model>.yaml); flags override it; "

@@ -217,6 +217,48 @@ class CocoDetection(torch.utils.data.Dataset):
         return image, target
 
 
+class CocoDetectionSets(torch.utils.data.ConcatDataset):
+    """Several COCO files trained on as one set, e.g. synthetic images and real photos.
+
+    Each file is a ``CocoDetection`` (its images resolve against its own folder); the items are
+    those of the first file, then the second's, and so on. Labels follow the category order, so
+    every file must have the same category names in the same order.
+
+    Args:
+        annotations_paths: the COCO files (at least one).
+        **kwargs: passed to every ``CocoDetection`` (``with_masks``, ``transforms``, ...).
+
+    Raises:
+        ValueError: files whose categories differ (both named), and what ``CocoDetection`` raises.
+    """
+
+    def __init__(self, annotations_paths: Sequence[str | os.PathLike], **kwargs) -> None:
+        paths = list(annotations_paths)
+        if not paths:
+            raise ValueError("--train: expected at least one COCO file")
+        self.sets = [CocoDetection(path, **kwargs) for path in paths]
+        first = self.sets[0]
+        for other in self.sets[1:]:
+            if other.category_names != first.category_names:
+                raise ValueError(f"{other.annotations_path} has categories {other.category_names} but "
+                                 f"{first.annotations_path} has {first.category_names}: training files must "
+                                 "have the same category names in the same order")
+        super().__init__(self.sets)
+        self.categories = first.categories
+
+    @property
+    def category_names(self) -> list[str]:
+        return self.sets[0].category_names
+
+    @property
+    def num_negatives(self) -> int:
+        return sum(s.num_negatives for s in self.sets)
+
+    @property
+    def annotations_paths(self) -> list[Path]:
+        return [s.annotations_path for s in self.sets]
+
+
 def load_rgb(path: Path, expected_size: tuple[int, int] | None = None) -> tv_tensors.Image:
     """Read an image file as a (3, H, W) uint8 RGB ``tv_tensors.Image``.
 

@@ -47,7 +47,7 @@ from synthloc.fileio import atomic_path, check_outputs_apart, remove_temporaries
 from . import distributed
 from .checkpoint import category_names, load_checkpoint, save_checkpoint, spec_of
 from .config import DetectConfig, resumed_config
-from .data import CocoDetection, DepthOnlyImages, category_ids_by_name, collate, load_coco_images, worker_errors
+from .data import CocoDetectionSets, DepthOnlyImages, category_ids_by_name, collate, load_coco_images, worker_errors
 from .engine import RunningMean, make_optimizer, make_scheduler, resolve_device, train_steps
 from .evaluate import evaluate_predictor
 from .history import flatten_metrics, write_history
@@ -93,7 +93,8 @@ def epoch_seed(seed: int, epoch: int, rank: int) -> int:
     return int(np.random.SeedSequence([seed, epoch, rank]).generate_state(1)[0])
 
 
-def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os.PathLike,
+def train(cfg: DetectConfig, *, train_path: str | os.PathLike | Sequence[str | os.PathLike],
+          out_dir: str | os.PathLike,
           val_path: str | os.PathLike | None = None, resume: bool = False, quiet: bool = False,
           depth_labels: str | os.PathLike | None = None, depth_images: str | os.PathLike | None = None,
           inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> TrainResult:
@@ -101,7 +102,8 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os
 
     Args:
         cfg: the resolved config.
-        train_path: training COCO file.
+        train_path: training COCO file, or several (trained on as one set: synthetic images
+            and real photos, say; same categories in each).
         out_dir: the run folder.
         val_path: validation COCO file (validated with COCOeval after every epoch).
         resume: continue from ``out_dir/last.pt``.
@@ -123,7 +125,8 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os
     device = resolve_device(cfg.train.device, world.local_rank)
     distributed.init(world, device)
     try:
-        return _Run(cfg, world, device, Path(train_path), Path(out_dir),
+        paths = [train_path] if isinstance(train_path, (str, os.PathLike)) else list(train_path)
+        return _Run(cfg, world, device, [Path(p) for p in paths], Path(out_dir),
                     Path(val_path) if val_path is not None else None, resume, quiet, depth_labels,
                     depth_images, inputs).run()
     finally:
@@ -133,14 +136,15 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os
 class _Run:
     """One training run's state; ``run()`` is the epoch loop."""
 
-    def __init__(self, cfg: DetectConfig, world: distributed.World, device: torch.device, train_path: Path,
+    def __init__(self, cfg: DetectConfig, world: distributed.World, device: torch.device, train_paths: list[Path],
                  out_dir: Path, val_path: Path | None, resume: bool, quiet: bool, depth_labels=None,
                  depth_images=None, inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> None:
         self.cfg, self.world, self.device, self.out, self.quiet = cfg, world, device, out_dir, quiet
         last = out_dir / "last.pt"
         ckpt = self._checkpoint_to_resume(last, resume)  # may take settings from the resumed run's config
         family = get_family(self.cfg.model.name)
-        self._load_data(train_path, val_path, family.has_masks, depth_labels, depth_images, inputs)
+        train_path = ", ".join(str(p) for p in train_paths)  # for messages
+        self._load_data(train_paths, val_path, family.has_masks, depth_labels, depth_images, inputs)
         if ckpt is not None:
             self._rebuild_model(ckpt, last, train_path)
         else:
@@ -174,7 +178,7 @@ class _Run:
                              "or choose another --out")
         return None
 
-    def _load_data(self, train_path: Path, val_path: Path | None, with_masks: bool, depth_labels, depth_images,
+    def _load_data(self, train_paths: list[Path], val_path: Path | None, with_masks: bool, depth_labels, depth_images,
                    inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> None:
         """The training set (with depth labels when given), the depth-only images, and the
         validation set (its categories checked now rather than after the first epoch); the run
@@ -185,8 +189,8 @@ class _Run:
         if depth_images is not None and depth_labels is None:
             raise ValueError(f"--depth-images {depth_images} needs --depth-labels (the folder of their depth maps)")
         transforms = train_transforms(cfg.data.augment, cfg.model.image_size)
-        self.train_set = CocoDetection(train_path, with_masks=with_masks, transforms=transforms,
-                                       depth_dir=depth_labels)
+        self.train_set = CocoDetectionSets(train_paths, with_masks=with_masks, transforms=transforms,
+                                           depth_dir=depth_labels)
         self.depth_set = None if depth_images is None else DepthOnlyImages(depth_images, depth_labels, transforms,
                                                                             with_masks=with_masks)
         if cfg.model.depth_head != "none" and depth_labels is None:
@@ -198,9 +202,9 @@ class _Run:
             category_ids_by_name(self.train_set.category_names, self.val.categories, str(val_path))
         weights_file = None if parse_weights(cfg.model.weights) in KEYWORDS else cfg.model.weights
         check_outputs_apart(
-            [("--train", train_path), ("--val", val_path), ("--weights", weights_file), ("--depth-labels", depth_labels),
+            [*(("--train", p) for p in train_paths), ("--val", val_path), ("--weights", weights_file), ("--depth-labels", depth_labels),
              ("--depth-images", depth_images), *inputs]
-            + [("image", p) for p in self.train_set.source.image_paths]
+            + [("image", p) for part in self.train_set.sets for p in part.source.image_paths]
             + [("image", p) for p in (self.val.image_paths if self.val is not None else ())],
             output_folders=[("--out", self.out)])
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from detect.data import CocoDetection, category_ids_by_name, load_coco_images
+from detect.data import CocoDetection, CocoDetectionSets, category_ids_by_name, load_coco_images
 from detect.transforms import AugmentConfig, train_transforms
 from synthloc.coco import decode_segmentation
 
@@ -55,6 +55,20 @@ def test_scale_jitter_keeps_the_aspect_and_the_objects_scale_varies():
         if (out[:, 0, 0] == 0).all():  # a corner outside the shrunken photo is zero padding
             assert out.float().mean() < 100
     assert min(widths) < 0.7 * 10 < 10 * 1.3 < max(widths)  # 10 px at scale 1: it is jittered both ways
+
+
+def test_several_training_files_are_one_set_with_the_same_categories(tiny_coco, tmp_path):
+    one, two = CocoDetection(tiny_coco.train), CocoDetection(tiny_coco.val)
+    both = CocoDetectionSets([tiny_coco.train, tiny_coco.val])
+    assert len(both) == len(one) + len(two) and both.category_names == ["trunk"]
+    assert both.num_negatives == one.num_negatives + two.num_negatives
+    assert both[len(one)][1]["image_id"] == two[0][1]["image_id"]  # the second file's items follow
+    data = json.loads(tiny_coco.val.read_text())
+    data["categories"] = [{"id": 1, "name": "post"}]
+    (tiny_coco.root / "posts.json").write_text(json.dumps(data))
+    with pytest.raises(ValueError, match=r"posts.json has categories \['post'\] but .*annotations_train.json has "
+                                         r"\['trunk'\]: training files must have the same category names"):
+        CocoDetectionSets([tiny_coco.train, tiny_coco.root / "posts.json"])
 
 
 def test_box_models_skip_mask_decoding(tiny_coco):

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -159,6 +160,24 @@ def test_resume_extends_a_finished_run_from_its_epoch(any_run, tmp_path, detect_
     last = load_checkpoint(run / "last.pt")
     assert last["epoch"] == 3 and [h["epoch"] for h in last["history"]] == [1, 2, 3]
     assert yaml.safe_load((run / "config.yaml").read_text())["train"]["epochs"] == 3
+
+
+def test_two_training_files_train_as_one_set(tiny_coco, tmp_path, detect_cli):
+    code, out, err = detect_cli("train", "--train", tiny_coco.train, tiny_coco.val, "--out", tmp_path / "both",
+                                "--model", "retinanet", "--backbone", "resnet18", "--weights", "none",
+                                "--image-size", "64", "--epochs", "1", "--batch-size", "4", "--workers", "0",
+                                "--quiet")
+    assert code == 0, err
+    images = sum(len(json.loads(p.read_text())["images"]) for p in (tiny_coco.train, tiny_coco.val))
+    history = load_checkpoint(tmp_path / "both" / "last.pt")["history"]
+    assert len(history) == 1 and history[0]["images_per_s"] is not None
+    assert load_checkpoint(tmp_path / "both" / "last.pt")["step_in_epoch"] == 0
+    assert math.ceil(images / 4) == len_steps(tmp_path / "both")
+
+
+def len_steps(run):
+    """Optimiser steps of a finished one-epoch run, from its scheduler's step count."""
+    return load_checkpoint(run / "last.pt")["scheduler"]["last_epoch"]
 
 
 def test_early_stopping(tiny_coco, tmp_path, make_config):

@@ -81,7 +81,7 @@ def test_resume_after_ctrl_c_continues_exactly(tiny_coco, tmp_path, make_config,
     saved = load_checkpoint(tmp_path / "resumed" / "last.pt")
     assert (saved["epoch"], saved["step_in_epoch"]) == (0, 2)
 
-    run = train_module._Run(cfg, train_module.distributed.World(), torch.device("cpu"), tiny_coco.train,
+    run = train_module._Run(cfg, train_module.distributed.World(), torch.device("cpu"), [tiny_coco.train],
                             tmp_path / "resumed", None, True, True)
     assert (run.epoch, run.step_in_epoch) == (0, 2)
     _assert_same_state(run.optimizer.state_dict(), saved["optimizer"])
@@ -205,7 +205,7 @@ def test_resuming_a_run_from_before_the_warmup_bound_keeps_its_warmup(tiny_coco,
 
     resumed_cfg = from_dict(DetectConfig, dict(saved, train=dict(saved["train"], epochs=2)))
     assert resumed_cfg.optim.warmup_fraction == 0.1  # a config without the key reads as bounded...
-    run = train_module._Run(resumed_cfg, train_module.distributed.World(), torch.device("cpu"), tiny_coco.train,
+    run = train_module._Run(resumed_cfg, train_module.distributed.World(), torch.device("cpu"), [tiny_coco.train],
                             tmp_path / "old", None, True, True)
     assert run.cfg.optim.warmup_fraction is None  # ...but this run keeps its own warm-up
     step = run.scheduler.last_epoch

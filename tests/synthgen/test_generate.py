@@ -140,7 +140,7 @@ def test_resume_continues_an_interrupted_run_identically(inputs, tmp_path):
     for name in ("000004", "000009", "000011"):
         (out / ".synthgen" / "records" / f"{name}.json").unlink()
     (out / "images" / "000009.png").unlink()
-    (out / "images" / ".000004.png.tmp1.png").write_bytes(b"partial")
+    (out / "images" / ".000004.png.k3x9q2ab.tmp.png").write_bytes(b"partial")
     for path in out.glob("annotations*.json"):
         path.unlink()
     summary = run(inputs, out, resume=True)

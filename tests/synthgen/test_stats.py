@@ -69,7 +69,7 @@ def test_cli_prints_a_table_and_writes_json(tiny_coco, tmp_path, capsys):
                                          "categories": [{"id": 1, "name": "trunk"}],
                                          "annotations": [{"id": 1, "image_id": 1, "category_id": 1, "bbox": [0, 0, 1, 1],
                                                           "segmentation": [[0, 0, 1, 0, 1, 1]]}]})), p)[1],
-     r"annotation 1 needs a finite number 'area'"),
+     r"annotation 1 \(image 1\): area None: expected a finite number"),
 ])
 def test_cli_bad_input(tmp_path, capsys, make, message):
     target = make(tmp_path / "nothing")

@@ -220,7 +220,7 @@ def test_stereo_is_byte_identical_across_workers_shards_merge_and_resume(inputs,
     for stem in ("000001", "000004"):
         (out / ".synthgen" / "records" / f"{stem}.json").unlink()
     (out / "right" / "000004.png").unlink()
-    (out / "disparity" / ".000001.pfm.tmp1.pfm").write_bytes(b"Pf\n")
+    (out / "disparity" / ".000001.pfm.k3x9q2ab.tmp.pfm").write_bytes(b"Pf\n")
     (out / "annotations.json").unlink()
     assert run(inputs, out, cfg, resume=True)["made"] == 2
     assert tree(out) == reference

@@ -29,10 +29,13 @@ the same search range. Every figure is printed for every pair, then the mean ove
    with the masks as detections (what ``stereo localize`` runs), ``location_3d``'s Z. An
    object without any estimate counts as a 100 % error. Median and 90th percentile per pair
    and over all objects of a set; goals: median <= 0.7x and p90 <= 0.3x the baseline's, and no
-   worse than the baseline on the outdoor scenes. Note the ground truth's own step: tsukuba's
-   is 1 px (whole pixels: SGBM's pixel-locked values look exact there), venus 1/8, teddy and
-   cones 1/4, the 2005 half-size pairs 1/2 px; below about a quarter of that step the figures
-   measure the ground truth, not the method.
+   worse than the baseline on the outdoor scenes. The ground truth's own step (``gt_step_px``,
+   read off its values): venus 1/8, teddy and cones 1/4, the 2005 half-size pairs 1/2 px, the
+   street scenes exact; tsukuba's is 1 px, hand-labelled whole-pixel levels. There a region's
+   truth is an integer, SGBM's pixel-locked sub-pixel values hit it exactly, and a correct
+   sub-pixel estimate can be up to half a pixel off it (3.6-10 % of tsukuba's depths), so a
+   pair with a whole-pixel truth is reported (with how many objects lie within its rounding)
+   but not pooled into the goal figures; the pooled ratios with it are printed as well.
 3. Trunks on stereo scenes (``synthgen generate --stereo``, else ``stereo.synthetic``): the
    visible ground-truth masks are the detections; median relative depth error of
    ``location_3d`` against ``depth_m`` for both presets, the tuned SGBM's mask median, and the
@@ -49,7 +52,7 @@ import json
 import subprocess
 import sys
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -86,6 +89,18 @@ class Pair:
     @property
     def max_disparity_px(self) -> float:
         return float(np.nanmax(self.gt_px))
+
+    @property
+    def gt_step_px(self) -> float:
+        """The ground truth's resolution: the smallest step between its distinct values."""
+        levels = np.unique(self.gt_px[np.isfinite(self.gt_px)])
+        return float(np.diff(levels).min()) if levels.size > 1 else 0.0
+
+    @property
+    def whole_pixel_truth(self) -> bool:
+        """Ground truth in whole pixels (tsukuba's hand-labelled levels): the very grid SGBM's
+        sub-pixel output locks to, so it cannot score a depth per object (see object_figures)."""
+        return self.gt_step_px >= 1.0
 
 
 def middlebury_pairs() -> list[Pair]:
@@ -232,12 +247,17 @@ def centroid_truth(mask: np.ndarray, gt_px: np.ndarray) -> tuple[float, float]:
     return float(coef @ [1.0, xs.mean(), ys.mean()]), float(np.median(gt_px[known]))
 
 
-def object_errors(pair: Pair, found: dict) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+UNREFINED = "accurate unrefined"  # the accurate map's pixels as localize picks them, without the refinement
+
+
+def object_errors(pair: Pair, found: dict) -> tuple[dict[str, np.ndarray], ...]:
     """Relative depth error per surface region for each method, against the truth at the mask's
-    centroid (what ``location_3d`` means) and, second, against the mask's median ground truth."""
+    centroid (what ``location_3d`` means) and, second, against the mask's median ground truth;
+    third, each method's disparity error in pixels against the first truth (inf: no estimate)."""
     masks = surface_regions(pair.left, pair.gt_px)
     if not masks:
-        return {m: np.zeros(0) for m in METHODS}, {m: np.zeros(0) for m in METHODS}
+        return ({m: np.zeros(0) for m in METHODS}, {m: np.zeros(0) for m in METHODS},
+                {m: np.zeros(0) for m in METHODS})
     truth, median_truth = np.array([centroid_truth(m, pair.gt_px) for m in masks]).T
     tuned = found["tuned"]
     with np.errstate(all="ignore"):
@@ -250,47 +270,96 @@ def object_errors(pair: Pair, found: dict) -> tuple[dict[str, np.ndarray], dict[
                      np.float64)
     detections = Detections(boxes, np.stack(masks), np.ones(n, bool), np.ones(n), np.ones(n, np.int64),
                             ("surface",) * n, (None,) * n)
-    for name in ("fast", "accurate"):
-        config = load_stereo_config(preset_name=name, max_disparity_px=pair.max_disparity_px)
+    for name in ("fast", "accurate", UNREFINED):
+        config = load_stereo_config(preset_name=name.split()[0], max_disparity_px=pair.max_disparity_px)
+        if name == UNREFINED:
+            config = replace(config, localize=replace(config.localize, refine=False))
         z = process_pair(pair.left, pair.right, rig.calibration, config, detections).localization.location_3d[:, 2]
         estimated[name] = rig.calibration.rectified_geometry().fb / z
     return ({m: _relative(d, truth) for m, d in estimated.items()},
-            {m: _relative(d, median_truth) for m, d in estimated.items()})
+            {m: _relative(d, median_truth) for m, d in estimated.items()},
+            {m: np.where(np.isfinite(d), np.abs(d - truth), np.inf) for m, d in estimated.items()})
 
 
 def object_figures(label: str, key: str, pairs: list[Pair], maps: list[dict]) -> None:
-    """Median and p90 relative depth error per pair and over all objects; ours / tuned."""
+    """Median and p90 relative depth error per pair and over all objects; ours / tuned.
+
+    A pair whose ground truth is in whole pixels (``Pair.whole_pixel_truth``: tsukuba) is
+    reported but not scored: its truth per object is an integer, SGBM's sub-pixel values lock to
+    integers (its mask median is that integer exactly), and half a step is 3.6-10 % of tsukuba's
+    depths, ten times the errors measured. For such a pair the share of objects within the
+    ground truth's rounding (|d - truth| <= step / 2) is what it can say; the pooled goal figures
+    are over the other pairs, and printed with it too.
+    """
     pooled: dict[str, list[np.ndarray]] = {m: [] for m in METHODS}
     pooled_median: dict[str, list[np.ndarray]] = {m: [] for m in METHODS}
+    unscored: dict[str, list[np.ndarray]] = {m: [] for m in METHODS}
+    no_worse: dict[str, list[bool]] = {"fast": [], "accurate": []}
+    pooled_unrefined: list[np.ndarray] = []
     for pair, found in zip(pairs, maps):
-        errors, against_median = object_errors(pair, found)
+        errors, against_median, errors_px = object_errors(pair, found)
         if errors["tuned"].size == 0:
             print(f"  {pair.name}: no region of one surface")
             continue
+        whole = pair.whole_pixel_truth
+        note = ", truth in whole pixels: not scored" if whole else ""
+        if not whole:
+            pooled_unrefined.append(errors[UNREFINED])
         for method in METHODS:
-            pooled[method].append(errors[method])
-            pooled_median[method].append(against_median[method])
+            (unscored if whole else pooled)[method].append(errors[method])
+            if not whole:
+                pooled_median[method].append(against_median[method])
             e = errors[method]
-            result(f"{label} {pair.name} objects ({e.size}) {LABEL[method]}: median % / p90 % relative depth error",
-                   f"{100 * np.median(e):.2f} / {100 * np.percentile(e, 90):.2f}")
+            result(f"{label} {pair.name} objects ({e.size}{note}) {LABEL[method]}: median % / p90 % relative depth "
+                   f"error", f"{100 * np.median(e):.2f} / {100 * np.percentile(e, 90):.2f}",
+                   key=f"{figure_key(label)}_{figure_key(pair.name)}_objects_{method}")
+        if whole:
+            for method in METHODS:
+                within = errors_px[method] <= 0.5 * pair.gt_step_px
+                result(f"{label} {pair.name} objects {LABEL[method]}: within the ground truth's rounding "
+                       f"(+-{0.5 * pair.gt_step_px:g} px)", f"{int(within.sum())} of {within.size}",
+                       key=f"{figure_key(label)}_{figure_key(pair.name)}_objects_{method}_within_rounding")
+            continue
+        base = errors["tuned"]
+        for method in ("fast", "accurate"):
+            e = errors[method]
+            median, p90 = np.median(e) / np.median(base), np.percentile(e, 90) / np.percentile(base, 90)
+            result(f"{label} {pair.name} objects {method} / tuned SGBM: median x / p90 x", f"{median:.2f} / {p90:.2f}")
+            no_worse[method].append(median <= 1.0 and p90 <= 1.0)
     if not pooled["tuned"]:
         return
     all_errors = {m: np.concatenate(v) for m, v in pooled.items()}
     base_median, base_p90 = np.median(all_errors["tuned"]), np.percentile(all_errors["tuned"], 90)
+    scored = "" if not unscored["tuned"] else " (sub-pixel ground truth)"
     for method in METHODS:
         e = all_errors[method]
-        result(f"{label} all {e.size} objects {LABEL[method]}: median % / p90 % relative depth error",
+        result(f"{label} all {e.size} objects{scored} {LABEL[method]}: median % / p90 % relative depth error",
                f"{100 * np.median(e):.3f} / {100 * np.percentile(e, 90):.2f}", key=f"{key}_objects_{method}")
     for method in METHODS:  # the same objects, the truth taken as the mask's median instead
         e = np.concatenate(pooled_median[method])
-        result(f"{label} all {e.size} objects {LABEL[method]}, truth = the mask's median GT: median % / p90 %",
-               f"{100 * np.median(e):.3f} / {100 * np.percentile(e, 90):.2f}")
+        result(f"{label} all {e.size} objects{scored} {LABEL[method]}, truth = the mask's median GT: median % / p90 %",
+               f"{100 * np.median(e):.3f} / {100 * np.percentile(e, 90):.2f}",
+               key=f"{key}_objects_{method}_median_truth")
     for method in ("fast", "accurate"):
         e = all_errors[method]
-        result(f"{label} objects {method} / tuned SGBM median (goal <= 0.7)", float(np.median(e) / base_median), "x",
-               fmt=".2f", key=f"{key}_objects_{method}_over_tuned_median")
-        result(f"{label} objects {method} / tuned SGBM p90 (goal <= 0.3)", float(np.percentile(e, 90) / base_p90), "x",
-               fmt=".2f", key=f"{key}_objects_{method}_over_tuned_p90")
+        result(f"{label} objects{scored} {method} / tuned SGBM median (goal <= 0.7)",
+               float(np.median(e) / base_median), "x", fmt=".2f", key=f"{key}_objects_{method}_over_tuned_median")
+        result(f"{label} objects{scored} {method} / tuned SGBM p90 (goal <= 0.3)",
+               float(np.percentile(e, 90) / base_p90), "x", fmt=".2f", key=f"{key}_objects_{method}_over_tuned_p90")
+        result(f"{label} pairs where {method}'s objects are no worse than tuned SGBM's (median and p90)",
+               f"{sum(no_worse[method])} of {len(no_worse[method])}", key=f"{key}_objects_{method}_no_worse_pairs")
+    e = np.concatenate(pooled_unrefined)
+    result(f"{label} all {e.size} objects{scored} accurate without the photometric refinement (localize.refine "
+           "false): median % / p90 %", f"{100 * np.median(e):.3f} / {100 * np.percentile(e, 90):.2f}",
+           key=f"{key}_objects_accurate_unrefined")
+    if unscored["tuned"]:  # the same goal figures with the whole-pixel pairs' objects in the pool
+        with_all = {m: np.concatenate(pooled[m] + unscored[m]) for m in METHODS}
+        base_median, base_p90 = np.median(with_all["tuned"]), np.percentile(with_all["tuned"], 90)
+        for method in ("fast", "accurate"):
+            e = with_all[method]
+            result(f"{label} all {e.size} objects, whole-pixel truth included, {method} / tuned SGBM: median x / p90 x",
+                   f"{np.median(e) / base_median:.2f} / {np.percentile(e, 90) / base_p90:.2f}",
+                   key=f"{key}_objects_all_{method}_over_tuned")
 
 
 # ------------------------------------------------------------------------ trunks in scenes

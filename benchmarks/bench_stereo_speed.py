@@ -6,7 +6,9 @@ so rectification does real work; the 20 largest trunks' visible masks are the de
 Figures (minimum over interleaved repetitions, the machine being shared):
 
 - the bare call: ``cv2.StereoSGBM_create(numDisparities=N, mode=SGBM_3WAY).compute`` on the raw
-  full-resolution pair, N the same search range the presets use (min depth 1 m -> 128);
+  full-resolution colour pair, every other parameter at OpenCV's default (blockSize 3, P1 = P2 =
+  0, no speckle filter), N the same search range the presets use (min depth 1 m -> 128): the
+  cheapest call that gives a full-resolution map of this pair;
 - per preset: rectify (remap with cached maps), disparity, 3D attachment of 20 detections,
   and the whole ``process_pair`` (all three, as the CLI runs them), and whole / bare;
 - once per calibration: the rectification maps.
@@ -14,6 +16,12 @@ Figures (minimum over interleaved repetitions, the machine being shared):
 Goals (issue 11): ``fast`` whole pair no slower than the bare call, ``accurate`` within 3x (it
 matches both views at full resolution and completes the map: two SGBM passes are about 1.7x).
 The tuned baseline (``stereo.disparity.tuned_sgbm``) is timed too, for reference.
+
+The goal figures are wall times. On a shared machine they move with the load: a minimum over
+repetitions favours the shorter call (a 2 s call finds a quiet spell more often than a 6 s
+one), and the bare call's threads take a larger share of a busy machine than the pipeline's
+serial steps. So the ratios are also given in CPU time (all threads of this process), which
+the load changes little; the load average at the end is printed with them.
 """
 
 from __future__ import annotations
@@ -33,7 +41,7 @@ from stereo.rectify import rectification, rectify_pair
 from synthloc.coco import boxes_xywh_to_xyxy, mask_bbox_xywh
 
 SIZE, FOCAL_PX, BASELINE_M = (1982, 1218), 991.0, 0.12
-REPEATS = 5
+REPEATS = 7
 
 
 def make_pair():
@@ -71,12 +79,14 @@ def main() -> int:
         return cv2.StereoSGBM_create(numDisparities=n_disp, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY).compute(left, right)
 
     times: dict[str, list[float]] = {}
+    cpu_times: dict[str, list[float]] = {}
     statuses: dict[str, tuple[str, ...]] = {}
 
     def timed(key, fn):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         out = fn()
         times.setdefault(key, []).append(time.perf_counter() - t)
+        cpu_times.setdefault(key, []).append(time.process_time() - c)
         return out
 
     bare()
@@ -94,7 +104,9 @@ def main() -> int:
             statuses[name] = whole.localization.status
 
     prefix = f"stereo {SIZE[0]}x{SIZE[1]}"
-    result(f"{prefix} bare SGBM_3WAY (numDisparities {n_disp})", best(times["bare"]), "ms")
+    result(f"{prefix} bare SGBM_3WAY call: cv2.StereoSGBM_create(numDisparities={n_disp}, mode=SGBM_3WAY), OpenCV's "
+           "defaults otherwise (blockSize 3, P1 = P2 = 0), on the raw colour pair", best(times["bare"]), "ms",
+           key=f"stereo_1982x1218_bare_sgbm_3way_numdisparities_{n_disp}")
     result(f"{prefix} tuned SGBM baseline (colour, block 5)", best(times["tuned"]), "ms")
     result(f"{prefix} rectification maps (once per calibration)", maps_ms, "ms")
     for name in configs:
@@ -107,6 +119,11 @@ def main() -> int:
         goal = 1.0 if name == "fast" else 3.0
         result(f"{prefix} {name} whole pair / bare SGBM_3WAY (goal <= {goal:g})", ratio, "x", fmt=".2f",
                key=f"stereo_{name}_whole_pair_over_bare")
+        cpu_ratio = min(cpu_times[f"{name} whole"]) / min(cpu_times["bare"])
+        result(f"{prefix} {name} whole pair / bare SGBM_3WAY, CPU time of all threads", cpu_ratio, "x", fmt=".2f",
+               key=f"stereo_{name}_whole_pair_over_bare_cpu")
+    result(f"{prefix} bare SGBM_3WAY call, CPU time of all threads", 1000.0 * min(cpu_times["bare"]), "ms",
+           key="stereo_1982x1218_bare_sgbm_3way_cpu")
     result("stereo speed benchmark peak memory", peak_rss_mib(), "MiB", fmt=".0f")
     # The machine is shared: SGBM's threads gain less on a loaded one than on a quiet one, so the
     # ratios above depend a little on the load (single-threaded steps weigh more when quiet).

@@ -8,6 +8,7 @@ not pay for another's imports.
 from __future__ import annotations
 
 import argparse
+import contextlib
 from collections.abc import Sequence
 
 from synthloc import cli
@@ -124,7 +125,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--coco-out", metavar="FILE",
                    help="with --masks: also write the photos and their objects as a COCO file (category: the "
                         "--out folder's name), a real test set for detect eval --images")
-    p.add_argument("--overwrite", action="store_true", help="replace --out (and --coco-out) if they exist")
+    p.add_argument("--backgrounds-out", metavar="DIR",
+                   help="with --masks: also write the object-free parts of the photos (the largest rectangles "
+                        "8 px or more from every object pixel) as a background folder for generate: the place "
+                        "the detector will work in, without the objects")
+    p.add_argument("--backgrounds-per-photo", type=int, default=2, metavar="N",
+                   help="with --backgrounds-out: most crops per photo, largest first (default 2)")
+    p.add_argument("--background-min-size", type=int, default=128, metavar="PX",
+                   help="with --backgrounds-out: smallest crop width and height (default 128)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace what an earlier run wrote in --out, --backgrounds-out and --coco-out")
     p.epilog = (
         "masks: images named like the photos (cherry_1.jpg <-> cherry_1.png). Binary masks (0/255 or 0/1):\n"
         "every non-zero pixel is object. Colour-coded masks: --mask-color picks the object's colour; a mask\n"
@@ -321,20 +331,31 @@ def _cutouts(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from synthgen import output
+    from synthgen.crops import CropOptions, background_crops
     from synthgen.cutouts import CutoutOptions, cutouts_from_coco, cutouts_from_masks, parse_color
     from synthloc import fileio
 
     out = Path(args.out)
+    backgrounds = Path(args.backgrounds_out) if args.backgrounds_out else None
+    folders = [("--out", out)] + ([("--backgrounds-out", backgrounds)] if backgrounds else [])
     fileio.check_outputs_apart(
         [("--images", p) for p in fileio.input_files(args.images)]
         + [("--masks", p) for p in fileio.input_files(args.masks)] + [("--coco", args.coco)],
-        outputs=[("--coco-out", args.coco_out)], output_folders=[("--out", out)])
-    if out.exists() and not out.is_dir():
-        raise NotADirectoryError(f"--out {out} is a file: expected a folder for the cutouts")
-    if out.is_dir() and any(out.iterdir()) and not args.overwrite:
-        raise FileExistsError(f"--out {out} already holds files: pass --overwrite to replace the cutouts an "
-                              "earlier run wrote there, or choose another folder")
-    earlier = output.earlier_cutouts(out) if out.is_dir() else []  # refused now if they are not ours
+        outputs=[("--coco-out", args.coco_out)], output_folders=folders)
+    if backgrounds is not None:
+        if args.coco:
+            raise ValueError("--backgrounds-out goes with --masks: it crops the photos away from their mask pixels")
+        one, other = out.resolve(), backgrounds.resolve()
+        if one == other or one in other.parents or other in one.parents:
+            raise ValueError(f"--backgrounds-out {backgrounds} and --out {out} overlap: expected two separate "
+                             "folders (backgrounds and foregrounds)")
+        for option, value in (("--backgrounds-per-photo", args.backgrounds_per_photo),
+                              ("--background-min-size", args.background_min_size)):
+            if value < 1:
+                raise ValueError(f"{option} {value}: expected a whole number >= 1")
+        crop_options = CropOptions(min_width_px=args.background_min_size, min_height_px=args.background_min_size,
+                                   max_per_photo=args.backgrounds_per_photo)
+    earlier = {option: _earlier_cutouts(option, folder, args.overwrite) for option, folder in folders}
     dataset = None
     if args.coco_out:
         if args.coco:
@@ -369,27 +390,63 @@ def _cutouts(args: argparse.Namespace) -> int:
             raise ValueError(f"--images and --masks are the same folder {args.images}: expected the masks in a "
                              "folder of their own (named like the photos)")
         items = cutouts_from_masks(args.images, args.masks, options, dataset)
-    written: set[str] = set()
-    # All cutouts or none: staged beside --out, then moved in. --overwrite removes what an earlier
-    # run wrote (its record lists it) only then, and keeps anything else in the folder.
-    with fileio.atomic_dir(out, into_existing=True) as staged:
-        for name, cutout in cli.progress(items, quiet=args.quiet, desc="cutouts", unit="obj"):
-            if name in written:
-                raise ValueError(f"two photos give the cutout name {name}: rename one of them")
-            fileio.write_image_atomic(staged / name, cutout)
-            written.add(name)
+    # All cutouts or none: staged beside --out (and --backgrounds-out), then moved in. --overwrite
+    # removes what an earlier run wrote (its record lists it) only then, and keeps anything else.
+    with contextlib.ExitStack() as stack:
+        staged = stack.enter_context(fileio.atomic_dir(out, into_existing=True))
+        written = _write_images(staged, items, args.quiet, "cutouts")
         if not written:
             raise ValueError(f"no object of at least --min-area {args.min_area} px found in the masks: check "
                              "--mask-color/--mask-value/--min-area")
+        if backgrounds is not None:
+            staged_backgrounds = stack.enter_context(fileio.atomic_dir(backgrounds, into_existing=True))
+            crops = _write_images(staged_backgrounds, background_crops(args.images, args.masks, options, crop_options),
+                                  args.quiet, "backgrounds")
+            if not crops:
+                raise ValueError(f"no object-free part of at least --background-min-size {args.background_min_size} "
+                                                 f"px ({crop_options.margin_px} px from every object) in any photo: lower "
+                                 "--background-min-size")
+            output.write_cutouts_record(staged_backgrounds, crops)
+            output.remove_paths(earlier["--backgrounds-out"])
         output.write_cutouts_record(staged, written)
-        output.remove_paths(earlier)
+        output.remove_paths(earlier["--out"])
     print(f"wrote {len(written)} cutouts to {out}")
+    if backgrounds is not None:
+        print(f"wrote {len(crops)} backgrounds to {backgrounds} (synthgen generate --backgrounds {backgrounds})")
     if dataset is not None:
         fileio.write_json_atomic(args.coco_out, dataset)
         print(f"wrote {args.coco_out}: {len(dataset['images'])} photos, {len(dataset['annotations'])} objects of "
               f"category {dataset['categories'][0]['name']!r} (detect eval --data {args.coco_out} --images "
               f"{args.images})")
     return 0
+
+
+def _earlier_cutouts(option: str, folder: Path, overwrite: bool) -> list[Path]:
+    """What an earlier ``cutouts`` run wrote in ``folder`` (removed once the new set is in place);
+    refuses a folder that holds files unless ``overwrite``, and files that run did not write."""
+    from synthgen import output
+
+    if folder.exists() and not folder.is_dir():
+        raise NotADirectoryError(f"{option} {folder} is a file: expected a folder")
+    if not folder.is_dir():
+        return []
+    if any(folder.iterdir()) and not overwrite:
+        raise FileExistsError(f"{option} {folder} already holds files: pass --overwrite to replace what an "
+                              "earlier cutouts run wrote there, or choose another folder")
+    return output.earlier_cutouts(folder)  # refused now if they are not ours
+
+
+def _write_images(folder: Path, items, quiet: bool, what: str) -> set[str]:
+    """Write (name, image) items into ``folder``; names must be unique."""
+    from synthloc import fileio
+
+    written: set[str] = set()
+    for name, image in cli.progress(items, quiet=quiet, desc=what, unit="img"):
+        if name in written:
+            raise ValueError(f"two photos give the file name {name}: rename one of them")
+        fileio.write_image_atomic(folder / name, image)
+        written.add(name)
+    return written
 
 
 def _labelme2coco(args: argparse.Namespace) -> int:

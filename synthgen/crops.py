@@ -7,15 +7,20 @@ them that hold no labelled object make the most faithful backgrounds there are.
 ``free_rectangles`` finds those parts: the largest axis-aligned rectangles that avoid every object
 pixel by a margin, greedily, each new one disjoint from the earlier ones.
 
-Pure functions on numpy arrays; ``synthgen cutouts --backgrounds-out`` writes the crops.
+``background_crops`` cuts them out of a folder of photos and masks; ``synthgen cutouts
+--backgrounds-out`` writes them as a background folder for ``synthgen generate``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
+
+from synthgen.cutouts import CutoutOptions, object_masks, photo_mask_pairs, read_photo_and_mask
 
 
 @dataclass(frozen=True)
@@ -109,3 +114,26 @@ def free_rectangles(occupied: np.ndarray, options: CropOptions = CropOptions()) 
         if box[2] >= options.min_width_px and box[3] >= options.min_height_px:  # else clipped at the edge
             boxes.append(box)
     return boxes
+
+
+def background_crops(images_dir: str | os.PathLike, masks_dir: str | os.PathLike,
+                     mask_options: CutoutOptions = CutoutOptions(),
+                     options: CropOptions = CropOptions()) -> Iterator[tuple[str, np.ndarray]]:
+    """(file name, BGR crop) of the object-free parts of every photo that has a mask.
+
+    The objects are the pixels ``mask_options`` selects (the ones the cutouts are made of, small
+    pieces included); the crops avoid them by ``options.margin_px``. Names are
+    ``<photo>_bg<k>.png``, k = 0 for the largest crop of the photo. Photos are paired with masks
+    as ``cutouts_from_masks`` pairs them (which warns about photos without a mask).
+
+    Raises:
+        What ``photo_mask_pairs``, ``read_photo_and_mask`` and ``object_masks`` raise.
+    """
+    every_pixel = replace(mask_options, min_area_px=1, keep_together=True)
+    for photo_path, mask_path in photo_mask_pairs(images_dir, masks_dir, warn=False):
+        photo, mask_image = read_photo_and_mask(photo_path, mask_path)
+        occupied = np.zeros(photo.shape[:2], bool)
+        for mask in object_masks(mask_image, every_pixel, what=str(mask_path)):
+            occupied |= mask
+        for k, (x, y, w, h) in enumerate(free_rectangles(occupied, options)):
+            yield f"{photo_path.stem}_bg{k}.png", np.ascontiguousarray(photo[y:y + h, x:x + w])

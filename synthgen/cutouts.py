@@ -235,6 +235,42 @@ def _mask_for(photo: Path, masks_dir: Path, masks: dict[str, list[Path]]) -> Pat
     return found[0] if found else None
 
 
+def photo_mask_pairs(images_dir: str | os.PathLike, masks_dir: str | os.PathLike,
+                     warn: bool = True) -> list[tuple[Path, Path]]:
+    """(photo, mask) of every photo that has a mask, matched by file stem (``cherry_1.jpg`` <->
+    ``cherry_1.png``); photos without one are skipped (with a warning when ``warn``).
+
+    Raises:
+        FileNotFoundError: a folder is missing.
+        ValueError: an empty folder, no photo with a mask, or several masks for one photo.
+    """
+    photos = fileio.list_images(images_dir, "--images folder")
+    masks: dict[str, list[Path]] = {}
+    for path in fileio.list_images(masks_dir, "--masks folder"):
+        masks.setdefault(path.stem, []).append(path)
+    pairs = [(photo, _mask_for(photo, Path(masks_dir), masks)) for photo in photos]
+    missing = [photo.name for photo, mask in pairs if mask is None]
+    if len(missing) == len(pairs):
+        raise ValueError(f"no photo of {images_dir} has a mask of the same name in {masks_dir} "
+                         f"(e.g. {photos[0].stem}.png for {photos[0].name})")
+    if missing and warn:
+        log.warning("%d photos have no mask in %s and are skipped: %s", len(missing), masks_dir,
+                    ", ".join(missing[:5]) + (" ..." if len(missing) > 5 else ""))
+    return [(photo, mask) for photo, mask in pairs if mask is not None]
+
+
+def read_photo_and_mask(photo_path: Path, mask_path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """A photo (BGR) and its mask image (``MASK_READ_FLAGS``), which must have the same size."""
+    photo = fileio.read_image(photo_path)
+    mask_image = fileio.read_image(mask_path, MASK_READ_FLAGS)
+    if mask_image.shape[:2] != photo.shape[:2]:
+        raise ValueError(f"mask {mask_path} is {mask_image.shape[1]}x{mask_image.shape[0]}"
+                         f"{fileio.orientation_note(mask_path)} but photo {photo_path} is "
+                         f"{photo.shape[1]}x{photo.shape[0]}{fileio.orientation_note(photo_path)}: expected "
+                         "the same size")
+    return photo, mask_image
+
+
 def cutouts_from_masks(images_dir: str | os.PathLike, masks_dir: str | os.PathLike,
                        options: CutoutOptions = CutoutOptions(),
                        dataset: dict | None = None) -> Iterator[tuple[str, np.ndarray]]:
@@ -256,29 +292,10 @@ def cutouts_from_masks(images_dir: str | os.PathLike, masks_dir: str | os.PathLi
         ValueError: an empty folder, no photo with a mask, an unreadable image, a mask whose
             size differs from its photo's, or a mask the options cannot read.
     """
-    photos = fileio.list_images(images_dir, "--images folder")
-    masks: dict[str, list[Path]] = {}
-    for path in fileio.list_images(masks_dir, "--masks folder"):
-        masks.setdefault(path.stem, []).append(path)
-    pairs = [(photo, _mask_for(photo, Path(masks_dir), masks)) for photo in photos]
-    missing = [photo.name for photo, mask in pairs if mask is None]
-    if len(missing) == len(pairs):
-        raise ValueError(f"no photo of {images_dir} has a mask of the same name in {masks_dir} "
-                         f"(e.g. {photos[0].stem}.png for {photos[0].name})")
-    if missing:
-        log.warning("%d photos have no mask in %s and are skipped: %s", len(missing), masks_dir,
-                    ", ".join(missing[:5]) + (" ..." if len(missing) > 5 else ""))
+    pairs = photo_mask_pairs(images_dir, masks_dir)
     empty, made = [], 0
     for photo_path, mask_path in pairs:
-        if mask_path is None:
-            continue
-        photo = fileio.read_image(photo_path)
-        mask_image = fileio.read_image(mask_path, MASK_READ_FLAGS)
-        if mask_image.shape[:2] != photo.shape[:2]:
-            raise ValueError(f"mask {mask_path} is {mask_image.shape[1]}x{mask_image.shape[0]}"
-                             f"{fileio.orientation_note(mask_path)} but photo {photo_path} is "
-                             f"{photo.shape[1]}x{photo.shape[0]}{fileio.orientation_note(photo_path)}: expected "
-                             "the same size")
+        photo, mask_image = read_photo_and_mask(photo_path, mask_path)
         objects = object_masks(mask_image, options, what=str(mask_path))
         if not objects:
             empty.append(mask_path.name)
@@ -290,7 +307,7 @@ def cutouts_from_masks(images_dir: str | os.PathLike, masks_dir: str | os.PathLi
     if empty and made:  # with no cutout at all, the caller's error says it once
         log.warning("%d masks hold no object of at least %d px with these options: %s", len(empty),
                     options.min_area_px, ", ".join(empty[:5]) + (" ..." if len(empty) > 5 else ""))
-    used = len(pairs) - len(missing)
+    used = len(pairs)
     if options.mask_color_rgb is not None and made > MANY_PIECES_PER_PHOTO * used:
         # Many pieces of one colour per photo usually means another class was picked (a BGR
         # triple given as RGB: branches instead of trunks); it may also be a crowded scene.

@@ -350,3 +350,60 @@ def test_coco_out_turns_the_same_masks_into_a_test_set(tmp_path, capsys):
     assert main(["cutouts", "--images", str(photos), "--coco", str(real), "--out", str(tmp_path / "c"),
                  "--coco-out", str(tmp_path / "again.json")]) == 2
     assert "--coco-out goes with --masks" in capsys.readouterr().err
+
+
+def _photos_with_a_red_trunk(root, n=2):
+    """Green photos 200x160 with a red trunk, a speck of trunk below --min-area, and masks of both."""
+    (root / "photos").mkdir(parents=True)
+    (root / "masks").mkdir()
+    for k in range(n):
+        photo = np.zeros((160, 200, 3), np.uint8)
+        photo[:] = (0, 160, 0)
+        mask = np.zeros((160, 200), np.uint8)
+        mask[10:150, 90 + 10 * k:110 + 10 * k] = 255
+        mask[150:154, 20:24] = 255  # 16 px: no cutout, but no background either
+        photo[mask > 0] = (0, 0, 255)
+        cv2.imwrite(str(root / "photos" / f"p{k}.png"), photo)
+        cv2.imwrite(str(root / "masks" / f"p{k}.png"), mask)
+    return root / "photos", root / "masks"
+
+
+def test_backgrounds_out_crops_the_photos_away_from_every_object_pixel(tmp_path, capsys):
+    photos, masks = _photos_with_a_red_trunk(tmp_path)
+    out, backgrounds = tmp_path / "fg" / "trunk", tmp_path / "bg"
+    args = ["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out),
+            "--backgrounds-out", str(backgrounds), "--background-min-size", "48", "--quiet"]
+    assert main(args) == 0
+    assert _cutouts_in(out) == ["p0_0.png", "p1_0.png"]
+    crops = _cutouts_in(backgrounds)
+    assert crops == ["p0_bg0.png", "p0_bg1.png", "p1_bg0.png", "p1_bg1.png"]
+    for name in crops:
+        crop = fileio.read_image(backgrounds / name)
+        assert min(crop.shape[:2]) >= 48
+        assert (crop == (0, 160, 0)).all()  # the photo's own pixels, none of a trunk or the speck
+    assert "wrote 4 backgrounds to" in capsys.readouterr().out
+    # A rerun needs --overwrite, removes only what it wrote, and keeps the user's files.
+    assert main(args) == 2
+    assert f"--out {out} already holds files" in capsys.readouterr().err
+    (backgrounds / "mine.jpg").write_bytes(b"x")
+    assert main(args + ["--backgrounds-per-photo", "1", "--overwrite"]) == 0
+    assert _cutouts_in(backgrounds) == ["mine.jpg", "p0_bg0.png", "p1_bg0.png"]
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--backgrounds-out", "{out}/bg"], r"--backgrounds-out .*/bg and --out .* overlap"),
+    (["--backgrounds-out", "{photos}"], r"--backgrounds-out .*photos holds the input --images"),
+    (["--backgrounds-out", "{tmp}/bg", "--background-min-size", "0"], r"--background-min-size 0: expected a whole"),
+    (["--backgrounds-out", "{tmp}/bg", "--background-min-size", "500"],
+     r"no object-free part of at least --background-min-size 500 px"),
+])
+def test_backgrounds_out_bad_input(tmp_path, capsys, extra, message):
+    photos, masks = _photos_with_a_red_trunk(tmp_path)
+    out = tmp_path / "fg"
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    extra = [e.format(out=out, photos=photos, tmp=tmp_path) for e in extra]
+    assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert re.search(message, err) and len(err.splitlines()) == 1, err
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
+    assert not out.exists() and not (tmp_path / "bg").exists()

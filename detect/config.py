@@ -43,6 +43,8 @@ class ModelConfig:
             convention: 2.0 is twice as tall as wide).
         depth_head: ``none``, ``inverse`` or ``metres``: a monocular depth head on the FPN
             (``detect.depth_head``), trained where the data has depth labels (``--depth-labels``).
+        fpn_channels: width of the FPN and of the heads' convolutions (torchvision: 256; 128
+            about halves a CPU training step).
     """
 
     name: str = "maskrcnn"
@@ -58,6 +60,7 @@ class ModelConfig:
     anchor_sizes: tuple[tuple[int, ...], ...] | None = None
     anchor_aspect_ratios: tuple[float, ...] = ASPECT_RATIOS
     depth_head: str = "none"
+    fpn_channels: int = 256
 
     def __post_init__(self) -> None:
         # The checks of these fields live in ModelSpec; a trial spec applies them here.

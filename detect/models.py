@@ -36,12 +36,12 @@ from torchvision.models.detection import MaskRCNN, RetinaNet
 from torchvision.models.detection.anchor_utils import AnchorGenerator
 from torchvision.models.detection.backbone_utils import (BackboneWithFPN, _mobilenet_extractor,
                                                          _resnet_fpn_extractor)
-from torchvision.models.detection.faster_rcnn import FastRCNNConvFCHead
-from torchvision.models.detection.mask_rcnn import MaskRCNNHeads
+from torchvision.models.detection.faster_rcnn import FastRCNNConvFCHead, FastRCNNPredictor
+from torchvision.models.detection.mask_rcnn import MaskRCNNHeads, MaskRCNNPredictor
 from torchvision.models.detection.retinanet import RetinaNetHead
 from torchvision.models.detection.rpn import RPNHead
 from torchvision.ops import FrozenBatchNorm2d, MultiScaleRoIAlign
-from torchvision.ops.feature_pyramid_network import LastLevelP6P7
+from torchvision.ops.feature_pyramid_network import FeaturePyramidNetwork, LastLevelMaxPool, LastLevelP6P7
 
 from . import efficientnet_lite
 from .depth_head import DEPTH_HEADS, attach_depth_head
@@ -204,6 +204,9 @@ class ModelSpec:
         image_mean, image_std: RGB normalisation of 0..1 inputs inside the model; None: what
             the backbone's pretrained weights expect (ImageNet's for torchvision's, about
             [-1, 1] for EfficientNet-Lite).
+        fpn_channels: width of the FPN levels and of the heads' convolutions (torchvision: 256).
+            128 makes a CPU training step about half as long: the mask head's four 3x3
+            convolutions on every positive RoI cost most of it.
 
     A spec made with None fields holds the resolved values (``to_dict`` saves numbers), so a
     checkpoint rebuilds the same model even if a default changes; a checkpoint saved before a
@@ -227,6 +230,7 @@ class ModelSpec:
     image_mean: tuple[float, float, float] | None = None
     image_std: tuple[float, float, float] | None = None
     depth_head: str = "none"
+    fpn_channels: int = 256
 
     def __post_init__(self) -> None:
         family = get_family(self.name)
@@ -252,6 +256,8 @@ class ModelSpec:
                 f"{backbone.max_trainable_layers} for {self.backbone}")
         if not 0.0 <= self.score_threshold < 1.0:
             raise ValueError(f"score_threshold {self.score_threshold}: expected a value in [0, 1)")
+        if self.fpn_channels < 8:
+            raise ValueError(f"fpn_channels {self.fpn_channels}: expected at least 8")
         for name in ("detections_per_image", "proposals_train", "proposals_test", "roi_samples_per_image"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} {getattr(self, name)}: expected >= 1")
@@ -328,8 +334,9 @@ def _detector(spec: ModelSpec, network: nn.Module | None = None) -> nn.Module:
     retina = family.kind == "retinanet"
     fpn_norm = nn.BatchNorm2d if family.v2 and not retina else None  # as torchvision's v2 builders
     trainable = spec.trainable_backbone_layers
+    width = spec.fpn_channels
     if retina:
-        extra = LastLevelP6P7(backbone_info.c5_channels, 256) if family.v2 else LastLevelP6P7(256, 256)
+        extra = LastLevelP6P7(backbone_info.c5_channels, width) if family.v2 else LastLevelP6P7(width, width)
     else:
         extra = None  # the extractor's default LastLevelMaxPool ("pool")
     if backbone_info.kind == "resnet":
@@ -338,7 +345,12 @@ def _detector(spec: ModelSpec, network: nn.Module | None = None) -> nn.Module:
     elif backbone_info.kind == "mobilenet":
         body = _mobilenet_extractor(network, True, trainable, extra_blocks=extra, norm_layer=fpn_norm)
     else:
-        body = _efficientnet_lite_extractor(network, spec.backbone, trainable, extra, fpn_norm)
+        body = _efficientnet_lite_extractor(network, spec.backbone, trainable, extra, fpn_norm, width)
+    if body.out_channels != width:  # torchvision's extractors build 256-channel FPNs
+        body.fpn = FeaturePyramidNetwork([block[0].in_channels for block in body.fpn.inner_blocks], width,
+                                         extra_blocks=extra if extra is not None else LastLevelMaxPool(),
+                                         norm_layer=fpn_norm)
+        body.out_channels = width
     anchors = AnchorGenerator(spec.anchor_sizes, (spec.anchor_aspect_ratios,) * len(spec.anchor_sizes))
     common = dict(min_size=spec.image_size, max_size=spec.image_size, image_mean=list(spec.image_mean),
                   image_std=list(spec.image_std))
@@ -359,11 +371,15 @@ def _detector(spec: ModelSpec, network: nn.Module | None = None) -> nn.Module:
         kwargs["box_roi_pool"] = MultiScaleRoIAlign(roi_levels, output_size=7, sampling_ratio=2)
         kwargs["mask_roi_pool"] = MultiScaleRoIAlign(roi_levels, output_size=14, sampling_ratio=2)
     if family.v2:
-        channels = body.out_channels
-        kwargs["rpn_head"] = RPNHead(channels, anchors.num_anchors_per_location()[0], conv_depth=2)
-        kwargs["box_head"] = FastRCNNConvFCHead((channels, 7, 7), [256, 256, 256, 256], [1024],
-                                                norm_layer=nn.BatchNorm2d)
-        kwargs["mask_head"] = MaskRCNNHeads(channels, [256, 256, 256, 256], 1, norm_layer=nn.BatchNorm2d)
+        kwargs["rpn_head"] = RPNHead(width, anchors.num_anchors_per_location()[0], conv_depth=2)
+        kwargs["box_head"] = FastRCNNConvFCHead((width, 7, 7), [width] * 4, [1024], norm_layer=nn.BatchNorm2d)
+        kwargs["mask_head"] = MaskRCNNHeads(width, [width] * 4, 1, norm_layer=nn.BatchNorm2d)
+    elif width != 256:  # torchvision's v1 mask head is 256 wide whatever the FPN
+        kwargs["mask_head"] = MaskRCNNHeads(width, [width] * 4, 1)
+    if width != 256:  # and so the predictors are built here (torchvision then wants no num_classes)
+        kwargs["mask_predictor"] = MaskRCNNPredictor(width, width, spec.num_classes)
+        kwargs["box_predictor"] = FastRCNNPredictor(1024, spec.num_classes)
+        return MaskRCNN(body, num_classes=None, **kwargs)
     return MaskRCNN(body, num_classes=spec.num_classes, **kwargs)
 
 
@@ -372,7 +388,7 @@ _LITE_RETURN_LAYERS = {"3": "0", "5": "1", "7": "2"}
 
 
 def _efficientnet_lite_extractor(network: nn.Module, name: str, trainable_layers: int, extra_blocks,
-                                 norm_layer) -> BackboneWithFPN:
+                                 norm_layer, width: int = 256) -> BackboneWithFPN:
     """An FPN on an EfficientNet-Lite's stride-8/16/32 stages, as ``_mobilenet_extractor`` builds one.
 
     The trainable units are ``features[0]`` (stem) .. ``features[7]``; the first
@@ -385,7 +401,7 @@ def _efficientnet_lite_extractor(network: nn.Module, name: str, trainable_layers
             parameter.requires_grad_(False)
     channels = efficientnet_lite.stage_channels(name)
     return BackboneWithFPN(features, dict(_LITE_RETURN_LAYERS), [channels[int(k)] for k in _LITE_RETURN_LAYERS],
-                           256, extra_blocks=extra_blocks, norm_layer=norm_layer)
+                           width, extra_blocks=extra_blocks, norm_layer=norm_layer)
 
 
 def set_score_threshold(model: nn.Module, threshold: float) -> None:

@@ -29,6 +29,7 @@ model:
   anchor_sizes: null              # pixels (sqrt of the area), one list per pyramid level, e.g. [[32], [64], [128], [256]];
                                   # null: the backbone's defaults (32 px on the finest level, doubling per level)
   anchor_aspect_ratios: [0.5, 1.0, 2.0]  # anchor height / width on every level (upright objects: ratios above 1)
+  fpn_channels: 256               # FPN and head width (torchvision: 256); 128 about halves a CPU step
 
 data:
   batch_size: 4                   # per process; v2 trains its BatchNorm layers, so keep it >= 4

@@ -25,6 +25,7 @@ model:
   anchor_sizes: null              # pixels (sqrt of the area), one list per pyramid level, e.g. [[32, 40, 50], [64, 80, 101], ...];
                                   # null: the backbone's defaults (3 scales per octave of 32..512 on P3..P7)
   anchor_aspect_ratios: [0.5, 1.0, 2.0]  # anchor height / width on every level (upright objects: ratios above 1)
+  fpn_channels: 256               # FPN and head width (torchvision: 256); 128 about halves a CPU step
   # (proposals_train, proposals_test and roi_samples_per_image are Mask R-CNN settings)
 
 data:

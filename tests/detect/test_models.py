@@ -120,3 +120,27 @@ def test_checkpoints_from_before_the_anchor_fields_rebuild_as_they_were(name, ba
     assert spec.anchor_aspect_ratios == (0.5, 1.0, 2.0)
     assert (spec.image_mean, spec.image_std) == ((0.485, 0.456, 0.406), (0.229, 0.224, 0.225))
     assert spec_of({"model_spec": to_dict(spec)}) == spec  # what a new checkpoint stores: the numbers
+
+
+@pytest.mark.parametrize("name,backbone", [("maskrcnn", "efficientnet_lite0"), ("maskrcnn", "resnet18"),
+                                           ("maskrcnn_v2", "mobilenet_v3_large"), ("retinanet", "resnet18"),
+                                           ("retinanet_v2", "efficientnet_lite0")])
+def test_fpn_channels_set_the_width_of_the_pyramid_and_the_heads(name, backbone):
+    spec = ModelSpec(name, backbone, 3, image_size=128, fpn_channels=64)
+    model = build_model(spec).eval()
+    with torch.no_grad():
+        features = model.backbone(torch.zeros(1, 3, 128, 96))
+        detections = model([torch.rand(3, 128, 96)])
+    assert model.backbone.out_channels == 64 and all(v.shape[1] == 64 for v in features.values())
+    if spec.family.kind == "maskrcnn":
+        mask_convs = [m for m in model.roi_heads.mask_head.modules() if isinstance(m, torch.nn.Conv2d)]
+        assert {(m.in_channels, m.out_channels) for m in mask_convs} == {(64, 64)}
+        assert model.roi_heads.mask_predictor.mask_fcn_logits.out_channels == 3
+        assert model.roi_heads.box_predictor.cls_score.out_features == 3
+    else:
+        assert model.head.classification_head.conv[0][0].in_channels == 64
+    assert set(detections[0]) >= {"boxes", "scores", "labels"}
+    with pytest.raises(ValueError, match="fpn_channels 4: expected at least 8"):
+        ModelSpec(name, backbone, 2, fpn_channels=4)
+    # The default is torchvision's width: resnet50 builds stay its own (see above).
+    assert ModelSpec(name, backbone, 2).fpn_channels == 256

@@ -23,7 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from .geometry import StereoGeometry
+from synthloc.stereo_geometry import (CALIB_YAML_EXTRA_KEYS, CALIB_YAML_KEYS, StereoGeometry, calib_yaml,
+                                      scale_camera_matrix)
 
 MAX_BASELINE_M = 10.0  # larger "baselines" are a units mistake (millimetres) in practice
 _DISTORTION_LENGTHS = (4, 5, 8, 12, 14)  # what OpenCV accepts
@@ -168,21 +169,14 @@ class StereoCalibration:
             raise ValueError(
                 f"{what} is {w}x{h} but calibration {self.source} is for {cw}x{ch}: expected "
                 f"{cw}x{ch} or a uniform resize of it (same aspect ratio)")
-        scale = np.array([[sx, sx, sx], [1.0, sy, sy], [1.0, 1.0, 1.0]])
-        shift = np.array([[0.0, 0.0, 0.5 * sx - 0.5], [0.0, 0.0, 0.5 * sy - 0.5], [0.0, 0.0, 0.0]])
-        k1, k2 = self.k1 * scale + shift, self.k2 * scale + shift
+        k1, k2 = scale_camera_matrix(self.k1, sx, sy), scale_camera_matrix(self.k2, sx, sy)
         return StereoCalibration(image_size=(w, h), K1=k1, D1=self.D1, K2=k2, D2=self.D2, R=self.R,
                                  T=self.T, rectified=self.rectified,
                                  source=f"{self.source} (scaled to {w}x{h})")
 
     def to_dict(self) -> dict[str, Any]:
         """Plain data in calib.yaml's layout."""
-        data: dict[str, Any] = {"image_size": list(self.image_size)}
-        for name in ("K1", "D1", "K2", "D2", "R", "T"):
-            value = getattr(self, name)
-            data[name] = [list(row) for row in value] if isinstance(value[0], tuple) else list(value)
-        data["rectified"] = self.rectified
-        return data
+        return calib_yaml(self.image_size, self.K1, self.D1, self.K2, self.D2, self.R, self.T, self.rectified)
 
 
 # --------------------------------------------------------------------------------- validation
@@ -255,10 +249,6 @@ _ALIASES = {
     "R": ("R", "RotationOfCamera2"),
     "T": ("T", "TranslationOfCamera2"),
 }
-CALIB_YAML_KEYS = ("image_size", "K1", "D1", "K2", "D2", "R", "T", "rectified")
-# Written next to the calibration by `stereo calibrate` (fit figures) and by `synthgen generate
-# --stereo` for a raw rig (the rectified grid its ground truth lies on); informational here.
-CALIB_YAML_EXTRA_KEYS = ("rms_reprojection_error_px", "pairs_used", "board", "square_m", "rectification")
 _UNITS_M = {"m": 1.0, "meter": 1.0, "meters": 1.0, "metre": 1.0, "metres": 1.0,
             "cm": 0.01, "centimeter": 0.01, "centimeters": 0.01, "centimetre": 0.01, "centimetres": 0.01,
             "mm": 0.001, "millimeter": 0.001, "millimeters": 0.001, "millimetre": 0.001, "millimetres": 0.001}

@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from synthloc.stereo_geometry import StereoGeometry
+
 from .disparity import DisparityMap
-from .geometry import StereoGeometry
 
 
 def depth_from_disparity_labels(disparity_px: np.ndarray, geometry: StereoGeometry,

@@ -28,8 +28,7 @@ import numpy as np
 from pycocotools import mask as mask_utils
 
 from synthloc import coco
-
-from .geometry import StereoGeometry
+from synthloc.stereo_geometry import StereoGeometry
 
 DISTANCE_BINS_M = (("0-5", 0.0, 5.0), ("5-10", 5.0, 10.0), ("10-20", 10.0, 20.0), (">20", 20.0, np.inf))
 BAD_THRESHOLDS_PX = (1, 2, 3, 4)

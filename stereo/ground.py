@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import StereoGeometry
+from synthloc.stereo_geometry import StereoGeometry
 
 
 @dataclass(frozen=True)

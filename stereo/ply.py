@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
-from .geometry import StereoGeometry
+from synthloc.stereo_geometry import StereoGeometry
 
 
 def encode_ply(points_xyz: np.ndarray, colors_bgr: np.ndarray) -> bytes:
@@ -34,7 +33,7 @@ def encode_ply(points_xyz: np.ndarray, colors_bgr: np.ndarray) -> bytes:
 
 def scene_points(disparity_px: np.ndarray, geometry: StereoGeometry, image_bgr: np.ndarray, *,
                  mask: np.ndarray | None = None, max_depth_m: float = np.inf) -> tuple[np.ndarray, np.ndarray]:
-    """3D points and colours of every pixel with a disparity (``cv2.reprojectImageTo3D`` with Q).
+    """3D points and colours of every pixel with a disparity (``StereoGeometry.points_from_disparity``).
 
     Args:
         disparity_px: (H, W) float32 disparity, NaN = none.
@@ -46,7 +45,7 @@ def scene_points(disparity_px: np.ndarray, geometry: StereoGeometry, image_bgr: 
     Returns:
         (N, 3) float32 points (rectified left frame, metres) and (N, 3) uint8 BGR colours.
     """
-    xyz = cv2.reprojectImageTo3D(np.asarray(disparity_px, np.float32), geometry.Q.astype(np.float32))
+    xyz = geometry.points_from_disparity(disparity_px)
     keep = np.all(np.isfinite(xyz), axis=2) & (xyz[..., 2] > 0) & (xyz[..., 2] <= max_depth_m)
     if mask is not None:
         keep &= mask

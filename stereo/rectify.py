@@ -20,8 +20,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from synthloc.stereo_geometry import StereoGeometry, stereo_rectify
+
 from .calib import StereoCalibration
-from .geometry import StereoGeometry
 from .regions import MaskCrop, crop_mask
 
 
@@ -93,9 +94,8 @@ def rectification(calibration: StereoCalibration, alpha: float = 0.0) -> Rectifi
         raise ValueError(f"{calibration.source}: T[0] = {t[0]:g} m > 0 puts the right camera to the left of "
                          "the left one: swap --left and --right (or the cameras of the calibration)")
     size = calibration.image_size
-    R1, R2, P1, P2, Q, _, _ = cv2.stereoRectify(
-        calibration.k1, calibration.d1, calibration.k2, calibration.d2, size,
-        calibration.r, t.reshape(3, 1), flags=cv2.CALIB_ZERO_DISPARITY, alpha=float(alpha))
+    R1, R2, P1, P2, Q = stereo_rectify(calibration.k1, calibration.d1, calibration.k2, calibration.d2, size,
+                                       calibration.r, t, alpha)
     geometry = StereoGeometry.from_projections(P1, P2)
     assert np.allclose(geometry.Q, Q, rtol=1e-6, atol=1e-9), "StereoGeometry disagrees with stereoRectify's Q"
     maps_left = cv2.initUndistortRectifyMap(calibration.k1, calibration.d1, R1, P1, size, cv2.CV_16SC2)

@@ -25,7 +25,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from .calib import StereoCalibration
+from synthloc.stereo_geometry import StereoGeometry, rectified_calib_yaml
+
+from .calib import StereoCalibration, from_mapping
 
 TEXTURE_SIZE = 256
 
@@ -234,7 +236,7 @@ def render_view(objects: tuple, camera: Camera) -> View:
 
 
 @dataclass(frozen=True, eq=False)
-class Rig:
+class CameraPair:
     """Two cameras and the calibration that describes them (left camera frame = world frame
     when the left camera sits at the origin unrotated)."""
 
@@ -243,19 +245,18 @@ class Rig:
     calibration: StereoCalibration
 
 
-def rectified_rig(size: tuple[int, int], focal_px: float, baseline_m: float) -> Rig:
-    """An ideal rectified rig: both cameras K = [[f, 0, w/2], [0, f, h/2], [0, 0, 1]], no distortion."""
+def rectified_rig(size: tuple[int, int], focal_px: float, baseline_m: float) -> CameraPair:
+    """An ideal rectified rig: both cameras K = [[f, 0, (w-1)/2], [0, f, (h-1)/2], [0, 0, 1]], no distortion."""
     w, h = size
-    K = np.array([[focal_px, 0, (w - 1) / 2.0], [0, focal_px, (h - 1) / 2.0], [0, 0, 1.0]])
-    left = Camera(K, np.zeros(5), np.eye(3), np.zeros(3), size)
-    right = Camera(K, np.zeros(5), np.eye(3), np.array([baseline_m, 0.0, 0.0]), size)
-    calib = StereoCalibration(image_size=size, K1=K, D1=None, K2=K, D2=None, R=np.eye(3),
-                              T=[-baseline_m, 0, 0], rectified=True, source="synthetic rectified rig")
-    return Rig(left, right, calib)
+    geometry = StereoGeometry(focal_px=focal_px, cx_px=(w - 1) / 2.0, cy_px=(h - 1) / 2.0, baseline_m=baseline_m)
+    calib = from_mapping(rectified_calib_yaml(size, geometry), source="synthetic rectified rig")
+    left = Camera(calib.k1, np.zeros(5), np.eye(3), np.zeros(3), size)
+    right = Camera(calib.k2, np.zeros(5), np.eye(3), np.array([baseline_m, 0.0, 0.0]), size)
+    return CameraPair(left, right, calib)
 
 
 def raw_rig(size: tuple[int, int], focal_px: float, baseline_m: float, *, distortion=(-0.12, 0.03, 0.0005, -0.0004, 0.0),
-            rotation_deg: tuple[float, float, float] = (0.6, -1.2, 0.8)) -> Rig:
+            rotation_deg: tuple[float, float, float] = (0.6, -1.2, 0.8)) -> CameraPair:
     """An unrectified rig: lens distortion on both cameras and a small rotation of the right one.
 
     Args:
@@ -273,7 +274,7 @@ def raw_rig(size: tuple[int, int], focal_px: float, baseline_m: float, *, distor
     T = R_right @ (np.zeros(3) - centre_right)
     calib = StereoCalibration(image_size=size, K1=K1, D1=D1, K2=K2, D2=D2, R=R_right, T=T, rectified=False,
                               source="synthetic raw rig")
-    return Rig(left, right, calib)
+    return CameraPair(left, right, calib)
 
 
 @dataclass(frozen=True, eq=False)
@@ -397,6 +398,6 @@ def add_sky(view: View, rng: np.random.Generator, noise_sigma: float = 2.0, gain
     return View(np.clip(np.round(image), 0, 255).astype(np.uint8), view.depth_m, view.object_id)
 
 
-def render_pair(scene: Scene, rig: Rig) -> tuple[View, View]:
+def render_pair(scene: Scene, rig: CameraPair) -> tuple[View, View]:
     """Left and right views of a scene."""
     return render_view(scene.objects, rig.left), render_view(scene.objects, rig.right)

@@ -10,7 +10,8 @@ rendered afterwards by pure functions (STYLE: sample first, then apply).
 Modules, bottom to top (each imports only those above it in this list, never ``cli``):
 
 - ``recipe``: the frozen per-image recipe types (``ImageRecipe``, ``ItemRecipe``, ...).
-- ``camera``: the virtual ``Rig`` (pixel size from depth, the ground plane's rows, disparity).
+- ``camera``: the virtual ``Rig`` (pixel size from depth, the ground plane's rows); its disparity,
+  back-projection and calib.yaml are ``synthloc.stereo_geometry``'s, the ones stereo measures with.
 - ``config``: ``GenerateConfig`` and its sections (YAML keys = field names),
   ``rig_from_config``; ``splits``: train/val/test by image index and by input file.
 - ``footprint``: where a layer lies on the image (``paste_window``, extent, base point).

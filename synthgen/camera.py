@@ -13,16 +13,20 @@ Objects are camera-facing "billboards" at one depth Z (what a pasted photo of a 
 ``f * size / Z`` pixels tall and wide, standing on the ground, i.e. the bottom edge of their
 lowest pixel row lies on ``ground_row(Z)``. Both cameras share focal length and principal
 point (doffs = 0), so disparity is ``d = f * B / Z`` and left pixel ``(x, y)`` shows what
-right pixel ``(x - d, y)`` shows.
+right pixel ``(x - d, y)`` shows: the formulas are ``synthloc.stereo_geometry``'s, the ones
+stereo measures with (``Rig.geometry``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from synthloc.stereo_geometry import StereoGeometry, rectified_calib_yaml
 
 
 @dataclass(frozen=True)
@@ -70,14 +74,18 @@ class Rig:
         with np.errstate(divide="ignore"):
             return np.where(denominator > 0, self.height_m / np.maximum(denominator, 1e-300), np.inf)
 
-    def disparity_px(self, depth_m: np.ndarray | float) -> np.ndarray | float:
-        """Disparity ``f * B / Z`` in pixels (0 at infinite depth)."""
-        return self.focal_px * self.baseline_m / depth_m
+    @functools.cached_property
+    def geometry(self) -> StereoGeometry:
+        """The rig's camera model (``synthloc.stereo_geometry``: the formulas stereo measures with)."""
+        return StereoGeometry(focal_px=self.focal_px, cx_px=self.cx_px, cy_px=self.cy_px, baseline_m=self.baseline_m)
+
+    def disparity_px(self, depth_m: np.ndarray | float) -> np.ndarray:
+        """Disparity ``f * B / Z`` in pixels (0 at infinite depth), float64."""
+        return self.geometry.disparity_from_depth(depth_m)
 
     def backproject(self, x_px: float, y_px: float, depth_m: float) -> list[float]:
         """``[X, Y, Z]`` in metres of image point ``(x_px, y_px)`` at depth Z."""
-        z = float(depth_m)
-        return [(x_px - self.cx_px) * z / self.focal_px, (y_px - self.cy_px) * z / self.focal_px, z]
+        return self.geometry.backproject(x_px, y_px, float(depth_m)).tolist()
 
     def ground_height_m(self, point_xyz) -> float:
         """Height of a camera-frame point above the ground plane (0 on it, metres)."""
@@ -104,12 +112,7 @@ class Rig:
 
     def calibration(self) -> dict:
         """calib.yaml's mapping of the rectified pair (SPEC): D = 0, R = I, T = [-B, 0, 0]."""
-        def k() -> list[list[float]]:  # a fresh list each: YAML would write a shared one as an alias
-            return [[self.focal_px, 0.0, self.cx_px], [0.0, self.focal_px, self.cy_px], [0.0, 0.0, 1.0]]
-
-        return {"image_size": [self.width, self.height], "K1": k(), "D1": [0.0] * 5, "K2": k(), "D2": [0.0] * 5,
-                "R": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]], "T": [-self.baseline_m, 0.0, 0.0],
-                "rectified": True}
+        return rectified_calib_yaml((self.width, self.height), self.geometry)
 
 
 def base_edge_row(rig: Rig, depth_m: float) -> tuple[int, float]:

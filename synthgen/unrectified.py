@@ -4,7 +4,8 @@ The raw rig has the ``camera`` section's intrinsics K (both cameras), lens disto
 ``distortion_left``/``distortion_right`` and the right camera rotated by ``rotation_deg``
 (Rodrigues vector) at ``baseline_m`` to the right: ``x_right = R x_left + T`` with
 ``T = -R (B, 0, 0)``. Its rectification is OpenCV's, exactly as ``stereo`` computes it:
-``cv2.stereoRectify(K, D1, K, D2, size, R, T, CALIB_ZERO_DISPARITY, alpha=0)`` gives R1, R2,
+``cv2.stereoRectify(K, D1, K, D2, size, R, T, CALIB_ZERO_DISPARITY, alpha=0)``
+(``synthloc.stereo_geometry.stereo_rectify``) gives R1, R2,
 P1, P2 and a rectified grid of the image's size. The scene is rendered on that rectified grid
 (focal length, principal point and baseline from P1/P2, camera height and pitch of the
 *rectified* left camera), widened by a margin on every side into a canvas that every raw pixel
@@ -25,6 +26,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from synthloc.stereo_geometry import StereoGeometry, calib_yaml, camera_matrix, stereo_rectify
 
 from .camera import Rig
 from .config import GenerateConfig, rig_from_config
@@ -85,12 +88,10 @@ def raw_calibration(config: GenerateConfig) -> dict:
     """calib.yaml's raw part (SPEC keys, ``rectified: false``) of the configured raw rig."""
     camera = config.camera
     rig = rig_from_config(camera, config.size)
-    k = [[rig.focal_px, 0.0, rig.cx_px], [0.0, rig.focal_px, rig.cy_px], [0.0, 0.0, 1.0]]
+    k = camera_matrix(rig.focal_px, rig.cx_px, rig.cy_px)
     rotation, _ = cv2.Rodrigues(np.radians(np.asarray(camera.rotation_deg, np.float64)))
     t = -rotation @ np.array([camera.baseline_m, 0.0, 0.0])
-    return {"image_size": list(config.size), "K1": _matrix(k), "D1": [float(v) for v in camera.distortion_left],
-            "K2": _matrix(k), "D2": [float(v) for v in camera.distortion_right], "R": _matrix(rotation),
-            "T": [float(v) for v in t], "rectified": False}
+    return calib_yaml(config.size, k, camera.distortion_left, k, camera.distortion_right, rotation, t, False)
 
 
 def _rectified_positions(k, d, r, p, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -113,9 +114,8 @@ def raw_pair(config: GenerateConfig) -> RawPair:
     k1, d1 = np.array(calibration["K1"]), np.array(calibration["D1"])
     k2, d2 = np.array(calibration["K2"]), np.array(calibration["D2"])
     # The very call stereo.rectify makes on these values as calib.yaml gives them back.
-    r1, r2, p1, p2, _, _, _ = cv2.stereoRectify(k1, d1, k2, d2, size, np.array(calibration["R"]),
-                                                np.array(calibration["T"]).reshape(3, 1),
-                                                flags=cv2.CALIB_ZERO_DISPARITY, alpha=0.0)
+    r1, r2, p1, p2, _ = stereo_rectify(k1, d1, k2, d2, size, np.array(calibration["R"]), np.array(calibration["T"]),
+                                       alpha=0.0)
     calibration["rectification"] = {
         "note": "ground-truth disparity lies on this rectified grid: cv2.stereoRectify(K1, D1, K2, D2, "
                 "image_size, R, T, flags=CALIB_ZERO_DISPARITY, alpha=0)",
@@ -129,9 +129,8 @@ def raw_pair(config: GenerateConfig) -> RawPair:
     y0 = max(0, math.ceil(-ys.min())) + _CANVAS_MARGIN
     canvas_w = x0 + max(w, math.ceil(xs.max()) + 1) + _CANVAS_MARGIN
     canvas_h = y0 + max(h, math.ceil(ys.max()) + 1) + _CANVAS_MARGIN
-    f = float(p1[0, 0])
-    rectified = Rig(w, h, f, float(p1[0, 2]), float(p1[1, 2]), float(-p2[0, 3] / f),
-                    config.camera.height_m, config.camera.pitch_deg)
+    g = StereoGeometry.from_projections(p1, p2)
+    rectified = Rig(w, h, g.focal_px, g.cx_px, g.cy_px, g.baseline_m, config.camera.height_m, config.camera.pitch_deg)
     canvas = rectified.crop(-x0, -y0, canvas_w, canvas_h)
     maps_left = ((left[0] + x0).astype(np.float32), (left[1] + y0).astype(np.float32))
     maps_right = ((right[0] + x0).astype(np.float32), (right[1] + y0).astype(np.float32))

@@ -6,7 +6,7 @@ import pytest
 
 from stereo import synthetic
 from stereo.disparity import PRESETS, compute_disparity, disparity_from_sgbm, num_disparities, search_range
-from stereo.geometry import StereoGeometry
+from synthloc.stereo_geometry import StereoGeometry
 from stereo.rectify import rectification
 
 

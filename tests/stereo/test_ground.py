@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import yaml
 
-from stereo.geometry import StereoGeometry
+from synthloc.stereo_geometry import StereoGeometry
 from stereo.ground import GroundFitConfig, GroundPlane, fit_ground_plane, ground_candidates, ray_depth
 from stereo.io import read_ground
 from stereo.localize import LocalizeConfig, localize

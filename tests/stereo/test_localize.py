@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from stereo.disparity import PRESETS, compute_disparity
-from stereo.geometry import StereoGeometry
+from synthloc.stereo_geometry import StereoGeometry
 from stereo.localize import STATUSES, LocalizeConfig, localize
 from stereo.regions import crop_mask
 from synthloc.coco import boxes_xywh_to_xyxy, mask_bbox_xywh

@@ -226,8 +226,8 @@ def _predict(args: argparse.Namespace) -> int:
         if overlays is not None:
             image_bgr = np.ascontiguousarray(image_rgb.permute(1, 2, 0).numpy()[:, :, ::-1])
             drawn = draw_instances(image_bgr, masks=dets.masks, boxes_xyxy=dets.boxes_xyxy,
-                                   labels=[f"{n} {s:.2f}" for n, s in zip(dets.names, dets.scores)],
-                                   colors=palette_bgr(dets.labels))
+                                   labels=[f"{n} {s:.2f}" for n, s in zip(dets.categories, dets.scores)],
+                                   colors=palette_bgr(dets.category_ids))
             write_image_atomic(overlays / file_name, drawn)
         if args.depth_maps and dets.depth_map_m is not None:
             write_pfm(Path(args.depth_maps) / Path(file_name).with_suffix(".pfm"), dets.depth_map_m)

@@ -135,7 +135,7 @@ class CocoDetection(torch.utils.data.Dataset):
         self.categories = self.source.categories
         self.with_masks = with_masks
         self.transforms = transforms
-        label_of = {c["id"]: i + 1 for i, c in enumerate(self.categories)}
+        label_of = LabelMap.of(self.categories).label_of
         grouped = annotations_by_image(self.source.dataset)
         images = {im["id"]: im for im in self.source.dataset["images"]}
         self.records: list[ImageRecord] = []
@@ -314,6 +314,49 @@ def worker_errors(batches: Iterable[T]) -> Iterator[T]:
 def collate(batch):
     """Keep images and targets as tuples (detectors take lists of differently sized images)."""
     return tuple(zip(*batch))
+
+
+@dataclass(frozen=True)
+class LabelMap:
+    """The one map between a detector's labels and a dataset's category ids.
+
+    Category i of ``categories`` (the training set's, sorted by id) is label i + 1; label 0 is
+    the background.
+
+    Attributes:
+        ids: category id of each label, in label order (label 1 first).
+        names: category name of each label, in label order.
+    """
+
+    ids: tuple[int, ...]
+    names: tuple[str, ...]
+
+    @classmethod
+    def of(cls, categories: Sequence[dict]) -> LabelMap:
+        """The labels of ``[{"id", "name"}, ...]`` in the order given (a COCO file's, sorted by id)."""
+        return cls(tuple(int(c["id"]) for c in categories), tuple(str(c["name"]) for c in categories))
+
+    @property
+    def label_of(self) -> dict[int, int]:
+        """Category id -> label."""
+        return {cat_id: i + 1 for i, cat_id in enumerate(self.ids)}
+
+    def category_ids(self, labels: np.ndarray) -> np.ndarray:
+        """(N,) int64 category ids of (N,) labels 1..K."""
+        return np.array((0,) + self.ids, dtype=np.int64)[labels]
+
+    def category_names(self, labels: np.ndarray) -> tuple[str, ...]:
+        """The category names of (N,) labels 1..K."""
+        return tuple(np.array(("",) + self.names, dtype=object)[labels])
+
+    def to_dataset(self, categories: Sequence[dict], where: str) -> dict[int, int]:
+        """These category ids -> the ids of another dataset's ``categories``, matched by name.
+
+        Raises:
+            ValueError: no category name in common.
+        """
+        by_label = category_ids_by_name(self.names, categories, where)
+        return {self.ids[label - 1]: cat_id for label, cat_id in by_label.items()}
 
 
 def category_ids_by_name(model_names: Sequence[str], categories: Sequence[dict],

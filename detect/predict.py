@@ -4,10 +4,11 @@
 
     predictor = Predictor.from_checkpoint("runs/trunks/best.pt", device="auto", score_threshold=0.5)
     dets = predictor(image_bgr)          # (H, W, 3) uint8 BGR, as cv2.imread gives
-    dets.boxes_xyxy, dets.scores, dets.labels, dets.masks, dets.names
+    dets.boxes_xyxy, dets.scores, dets.category_ids, dets.categories, dets.masks
     many = predictor([img1, img2])       # a list in, a list out, run in batches
 
-``labels`` are the training dataset's category ids; ``predictor.categories`` maps them to names.
+``Detections`` is ``synthloc.detections``' (the class ``stereo`` consumes); ``category_ids`` are
+the training dataset's, ``predictor.categories`` maps them to names.
 Importing this module loads no model and touches no file.
 """
 
@@ -15,49 +16,22 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
 
 import cv2
 import numpy as np
 import torch
 from torch import nn
 
-from synthloc.coco import boxes_xyxy_to_xywh, encode_rle
+from synthloc.coco import boxes_xyxy_to_xywh
+from synthloc.detections import Detections
 
 from .checkpoint import load_checkpoint, model_from_checkpoint
-from .data import ImageFiles, category_ids_by_name, collate, worker_errors
+from .data import ImageFiles, LabelMap, collate, worker_errors
 from .depth_head import detection_depths
 from .engine import resolve_device
 from .models import ModelSpec, set_score_threshold
 
 MASK_THRESHOLD = 0.5
-
-
-@dataclass(frozen=True)
-class Detections:
-    """Detections on one image, on its own pixel grid, sorted by decreasing score.
-
-    Attributes:
-        boxes_xyxy: (N, 4) float32 ``x0, y0, x1, y1`` in pixels.
-        scores: (N,) float32 in 0..1.
-        labels: (N,) int64 category ids of the training dataset.
-        masks: (N, H, W) bool for mask models, None for box models.
-        names: N category names.
-        depth_mono_m: (N,) float32 monocular depth in metres of models with a depth head (NaN
-            where it cannot be measured), None for models without one.
-        depth_map_m: (H, W) float32 the depth head's dense depth map in metres, or None.
-    """
-
-    boxes_xyxy: np.ndarray
-    scores: np.ndarray
-    labels: np.ndarray
-    masks: np.ndarray | None
-    names: tuple[str, ...]
-    depth_mono_m: np.ndarray | None = None
-    depth_map_m: np.ndarray | None = None
-
-    def __len__(self) -> int:
-        return len(self.scores)
 
 
 class Predictor:
@@ -80,10 +54,8 @@ class Predictor:
             raise ValueError(f"batch size {batch_size}: expected >= 1")
         self.device = device if isinstance(device, torch.device) else resolve_device(device)
         self.spec = spec
-        self.category_list = [dict(c) for c in categories]
         self.categories = {int(c["id"]): str(c["name"]) for c in categories}
-        self._category_of_label = np.array([0] + [int(c["id"]) for c in categories], dtype=np.int64)
-        self._names = np.array([""] + [str(c["name"]) for c in categories], dtype=object)
+        self.label_map = LabelMap.of(categories)
         self.score_threshold = float(score_threshold)
         self.batch_size = batch_size
         # Dropping low scores inside the model spares it pasting their full-size masks. The model
@@ -119,8 +91,7 @@ class Predictor:
         Raises:
             ValueError: no category name in common.
         """
-        by_label = category_ids_by_name([c["name"] for c in self.category_list], categories, where)
-        return {self.category_list[label - 1]["id"]: cat_id for label, cat_id in by_label.items()}
+        return self.label_map.to_dataset(categories, where)
 
     def __call__(self, images_bgr: np.ndarray | Sequence[np.ndarray]) -> Detections | list[Detections]:
         """Detect on one (H, W, 3) uint8 BGR image, or on a list of them (batched).
@@ -158,9 +129,10 @@ class Predictor:
         if "depth" in output:
             depth_map = output["depth"].float().cpu().numpy()
             depth = detection_depths(depth_map, boxes, masks)
-        return Detections(boxes_xyxy=boxes.astype(np.float32), scores=scores.astype(np.float32),
-                          labels=self._category_of_label[labels], masks=masks,
-                          names=tuple(self._names[labels]), depth_mono_m=depth, depth_map_m=depth_map)
+        return Detections(boxes_xyxy=boxes.astype(np.float32), masks=masks,
+                          has_mask=np.full(len(scores), masks is not None), scores=scores.astype(np.float32),
+                          category_ids=self.label_map.category_ids(labels),
+                          categories=self.label_map.category_names(labels), depth_mono_m=depth, depth_map_m=depth_map)
 
 
 def _bgr_to_tensor(image: np.ndarray, index: int) -> torch.Tensor:
@@ -191,7 +163,7 @@ def coco_results(dets: Detections, *, file_name: str | None = None, image_id: in
     boxes_xywh = boxes_xyxy_to_xywh(dets.boxes_xyxy)
     entries = []
     for i in range(len(dets)):
-        category_id = int(dets.labels[i])
+        category_id = int(dets.category_ids[i])
         if category_map is not None:
             if category_id not in category_map:
                 continue
@@ -205,7 +177,7 @@ def coco_results(dets: Detections, *, file_name: str | None = None, image_id: in
         entry["bbox"] = [round(float(v), 2) for v in boxes_xywh[i]]
         entry["score"] = round(float(dets.scores[i]), 5)
         if dets.masks is not None:
-            entry["segmentation"] = encode_rle(dets.masks[i])
+            entry["segmentation"] = dets.coco_segmentation(i)
         if dets.depth_mono_m is not None:
             depth = float(dets.depth_mono_m[i])
             entry["depth_mono_m"] = round(depth, 4) if np.isfinite(depth) else None

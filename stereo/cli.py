@@ -10,6 +10,7 @@ inside ``_checkpoint_source``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import glob
 import logging
 from collections.abc import Callable, Sequence
@@ -18,13 +19,12 @@ from pathlib import Path
 import numpy as np
 
 from synthloc import cli
-from synthloc.coco import encode_rle
 from synthloc.config import to_dict
+from synthloc.detections import Detections
 from synthloc.fileio import (check_outputs_apart, images_from, write_image_atomic, write_json_atomic,
                              write_yaml_atomic)
 
 from . import io as stereo_io
-from .pipeline import Detections
 
 log = logging.getLogger(__name__)
 
@@ -479,12 +479,11 @@ def _checkpoint_source(checkpoint: str, device: str, score_threshold: float
     def on_image(left_path: Path, left: np.ndarray) -> Detections:
         found = predictor(left)
         n = len(found)
-        masks = found.masks if found.masks is not None and n else None
-        return Detections(
-            boxes_xyxy=found.boxes_xyxy.astype(np.float64), masks=masks,
-            has_mask=np.full(n, masks is not None), scores=found.scores.astype(np.float64),
-            category_ids=found.labels.astype(np.int64), categories=tuple(found.names),
-            segmentations=tuple(encode_rle(m) for m in masks) if masks is not None else (None,) * n,
+        masks = found.masks if n else None  # no detection, no mask array
+        # The predictor's own Detections; stereo computes in float64, as from a results file.
+        return dataclasses.replace(
+            found, boxes_xyxy=found.boxes_xyxy.astype(np.float64), masks=masks, has_mask=np.full(n, masks is not None),
+            scores=found.scores.astype(np.float64), depth_map_m=None,
             depth_mono_m=None if found.depth_mono_m is None else found.depth_mono_m.astype(np.float64))
 
     return on_image

@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 
 from synthloc import coco
+from synthloc.detections import Detections
 from synthloc.fileio import (images_from, read_image, read_image_size, read_json, read_pfm, read_yaml,
                              write_bytes_atomic, write_json_atomic, write_pfm, write_yaml_atomic)
 
@@ -25,7 +26,6 @@ from . import calib as calib_parsers
 from .calib import StereoCalibration
 from .ground import GroundPlane
 from .localize import DEPTH_SOURCES, Localization
-from .pipeline import Detections
 from .ply import encode_ply
 
 log = logging.getLogger(__name__)
@@ -422,7 +422,7 @@ def image_results(file_name: str, width: int, height: int, detections: Detection
             "category": detections.categories[k],
             "score": round(float(detections.scores[k]), 5),
             "bbox": [round(float(v), 2) for v in boxes[k]],
-            "segmentation": detections.segmentations[k],
+            "segmentation": detections.coco_segmentation(k),
             "location_3d": _point(localization.location_3d[k]),
             "base_3d": _point(localization.base_3d[k]),
             "distance_m": _finite(localization.distance_m[k], 4),

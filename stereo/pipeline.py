@@ -3,7 +3,7 @@
 ``process_pair`` chains the steps the CLI, the benchmarks and a caller with its own detector
 use: scale the calibration to the images, rectify (cached maps), compute the disparity with the
 configured preset, and attach 3D to detections. Detections are plain arrays
-(``Detections``): boxes and optional masks on the raw left image, scores and labels; they are
+(``synthloc.detections.Detections``, the class ``detect`` returns): boxes and optional masks on the raw left image, scores and labels; they are
 carried onto the rectified grid for the depth lookup, while the 3D results come back in the raw
 left camera's frame (identical to the rectified one for ``rectified: true``).
 """
@@ -15,6 +15,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from synthloc.detections import Detections
+
 from .calib import StereoCalibration
 from .config import StereoConfig
 from .disparity import DisparityMap, compute_disparity, search_range
@@ -22,35 +24,6 @@ from .ground import GroundFitConfig, GroundPlane, fit_ground_plane, ground_candi
 from .localize import LocalizeConfig, Localization, localize
 from .rectify import Rectification, rectification, rectify_boxes, rectify_mask_crops, rectify_pair, to_raw_frame
 from .regions import crop_mask
-
-
-@dataclass(frozen=True, eq=False)
-class Detections:
-    """N detections on one raw left image.
-
-    Attributes:
-        boxes_xyxy: (N, 4) float64 boxes ``x0, y0, x1, y1`` in pixels.
-        masks: (N, H, W) bool masks, or None when no detection has one.
-        has_mask: (N,) bool, which detections' masks are real (others use their box).
-        scores: (N,) float64 confidences.
-        category_ids: (N,) int64 category ids.
-        categories: N category names (None where unknown).
-        segmentations: N COCO segmentations as given (None where absent), written back as is.
-        depth_mono_m: (N,) float64 monocular depths in metres (a depth head's ``depth_mono_m``;
-            NaN where absent), or None when no detection has one.
-    """
-
-    boxes_xyxy: np.ndarray
-    masks: np.ndarray | None
-    has_mask: np.ndarray
-    scores: np.ndarray
-    category_ids: np.ndarray
-    categories: tuple[str | None, ...]
-    segmentations: tuple
-    depth_mono_m: np.ndarray | None = None
-
-    def __len__(self) -> int:
-        return len(self.boxes_xyxy)
 
 
 @dataclass(frozen=True, eq=False)

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 from pycocotools import mask as mask_utils
 
-from detect.predict import Detections, Predictor
+from detect.predict import Predictor
 from synthloc.coco import load_dataset
+from synthloc.detections import Detections
 
 
 def test_python_api_on_numpy_images(tiny_run):
@@ -20,7 +21,7 @@ def test_python_api_on_numpy_images(tiny_run):
     n = len(dets)
     assert dets.boxes_xyxy.shape == (n, 4) and dets.boxes_xyxy.dtype == np.float32
     assert dets.scores.shape == (n,) and np.all(np.diff(dets.scores) <= 0)
-    assert dets.labels.tolist() == [1] * n and dets.names == ("trunk",) * n
+    assert dets.category_ids.tolist() == [1] * n and dets.categories == ("trunk",) * n
     assert dets.masks.shape == (n, 96, 128) and dets.masks.dtype == bool
     many = predictor([image, image[:, ::-1].copy(), image])
     assert len(many) == 3 and np.allclose(many[0].scores, many[2].scores, atol=1e-5)

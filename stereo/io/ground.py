@@ -1,0 +1,46 @@
+"""Ground-plane files: ``stereo ground``'s output, a height and pitch, or synthgen's config.yaml."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+
+from synthloc import coco
+from synthloc.fileio import read_yaml
+
+from ..ground import GroundPlane
+
+
+def read_ground(path: str | os.PathLike) -> GroundPlane:
+    """The ground plane of a rig, in its raw left camera frame (x right, y down, z forward).
+
+    Accepted YAML/JSON mappings: ``{normal: [nx, ny, nz], height_m: h}`` (the plane
+    {P : n . P = h}, n pointing from the camera down to the ground, as ``stereo ground`` writes
+    it); ``{height_m: h, pitch_deg: p}`` (a camera h metres above level ground, pitched down by
+    p degrees, no roll); or synthgen's ``OUT/config.yaml``, whose ``camera`` section holds
+    ``height_m`` and ``pitch_deg``.
+
+    Raises:
+        FileNotFoundError, ValueError: unreadable file or values (the message names the file).
+    """
+    data = read_yaml(path, what="ground file")
+    if isinstance(data, Mapping) and isinstance(data.get("camera"), Mapping) and "normal" not in data:
+        data = data["camera"]  # synthgen's resolved config
+    if not isinstance(data, Mapping) or "height_m" not in data:
+        raise ValueError(f"ground file {path}: expected {{normal: [nx, ny, nz], height_m: h}}, {{height_m: h, "
+                         "pitch_deg: p}} or a synthgen OUT/config.yaml (its camera section)")
+    try:
+        if data.get("normal") is not None:
+            normal = data["normal"]
+            if not (isinstance(normal, list) and len(normal) == 3 and all(map(coco.is_number, normal))):
+                raise ValueError(f"normal {normal!r}: expected [nx, ny, nz]")
+            height = data["height_m"]
+            if not coco.is_number(height):
+                raise ValueError(f"height_m {height!r}: expected metres")
+            return GroundPlane(tuple(float(v) for v in normal), float(height))
+        height, pitch = data["height_m"], data.get("pitch_deg", 0.0)
+        if not (coco.is_number(height) and coco.is_number(pitch) and -90 < pitch < 90):
+            raise ValueError(f"height_m {height!r} and pitch_deg {pitch!r}: expected metres and degrees in (-90, 90)")
+        return GroundPlane.from_height_pitch(float(height), float(pitch))
+    except ValueError as e:
+        raise ValueError(f"ground file {path}: {e}") from None

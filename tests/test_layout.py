@@ -163,3 +163,56 @@ def test_stereo_cli_starts_without_torch():
             "print(bad); sys.exit(1 if bad else 0)")
     result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+# ------------------------------------------------------------------------ one home per convention
+def package_files():
+    for package in PACKAGES:
+        yield from sorted((ROOT / package).rglob("*.py"))
+
+
+def where(predicate) -> list[str]:
+    """The package files (relative paths) with an AST node for which ``predicate(node)`` holds."""
+    found = []
+    for path in package_files():
+        if any(predicate(node) for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))):
+            found.append(str(path.relative_to(ROOT)))
+    return found
+
+
+def defines_class(name: str):
+    return lambda node: isinstance(node, ast.ClassDef) and node.name == name
+
+
+def calls_cv2(function: str):
+    return lambda node: (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+                         and node.func.attr == function and isinstance(node.func.value, ast.Name)
+                         and node.func.value.id == "cv2")
+
+
+def test_each_shared_type_is_defined_once():
+    for name, home in [("Rig", "synthgen/camera.py"), ("Detections", "synthloc/detections.py"),
+                       ("StereoGeometry", "synthloc/stereo_geometry.py"), ("StereoCalibration", "stereo/calib.py"),
+                       ("LabelMap", "detect/data.py")]:
+        assert where(defines_class(name)) == [home], name
+
+
+def test_the_rectification_and_reprojection_calls_live_in_the_geometry_contract():
+    # One cv2.stereoRectify call (flags, alpha) and one Q reprojection, which synthgen and stereo share.
+    for function in ("stereoRectify", "reprojectImageTo3D"):
+        assert where(calls_cv2(function)) == ["synthloc/stereo_geometry.py"], function
+
+
+def test_calib_yaml_is_laid_out_in_one_place():
+    def calib_mapping(node):
+        keys = {k.value for k in node.keys if isinstance(k, ast.Constant)} if isinstance(node, ast.Dict) else set()
+        return {"image_size", "K1", "T"} <= keys
+
+    assert where(calib_mapping) == ["synthloc/stereo_geometry.py"]
+
+
+def test_synthgen_takes_its_stereo_formulas_from_the_contract():
+    # Disparity and back-projection of the virtual rig are the ones stereo measures with.
+    text = (ROOT / "synthgen" / "camera.py").read_text(encoding="utf-8")
+    assert "from synthloc.stereo_geometry import" in text
+    assert "baseline_m /" not in text and "* z / self.focal_px" not in text

@@ -201,7 +201,7 @@ def _predict(args: argparse.Namespace) -> int:
     paths = images_from(args.images, what="--images")
     check_outputs_apart([("--checkpoint", args.checkpoint), ("--data", args.data)] + [("--images", p) for p in paths],
                         outputs=[("--out", args.out)],
-                        output_folders=[("--overlays", args.overlays), ("--depth-maps", args.depth_maps)])
+                        folders=[("--overlays", args.overlays), ("--depth-maps", args.depth_maps)])
     predictor = Predictor.from_checkpoint(args.checkpoint, args.device, args.score_threshold, args.batch_size)
     if args.depth_maps and predictor.spec.depth_head == "none":
         raise ValueError(f"--depth-maps {args.depth_maps}: {args.checkpoint} has no depth head (train with "

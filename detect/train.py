@@ -206,7 +206,7 @@ class _Run:
              ("--depth-images", depth_images), *inputs]
             + [("image", p) for part in self.train_set.sets for p in part.source.image_paths]
             + [("image", p) for p in (self.val.image_paths if self.val is not None else ())],
-            output_folders=[("--out", self.out)])
+            folders=[("--out", self.out)])
 
     def _rebuild_model(self, ckpt: dict, last: Path, train_path: Path) -> None:
         """The resumed run's model, after checking that the config and data are the run's own."""

@@ -191,8 +191,12 @@ def _output_path(path: str | Path, stem: str, folder_mode: bool, suffix: str, op
 
     Raises:
         ValueError: a file name with folders of pairs (it would become a folder of that name).
+        NotADirectoryError: a path without a suffix that is an existing file.
     """
     path = Path(path)
+    if not path.suffix and path.exists() and not path.is_dir():
+        raise NotADirectoryError(f"{option} {path} is a file: expected a folder (one <image>{suffix} per pair) or "
+                                 f"a file name ending in {suffix}")
     if path.is_dir() or not path.suffix:
         return path / f"{stem}{suffix}"
     if folder_mode:
@@ -202,14 +206,15 @@ def _output_path(path: str | Path, stem: str, folder_mode: bool, suffix: str, op
 
 
 def _check_apart(args: argparse.Namespace, outputs: Sequence[tuple[str, Path | None]],
-                 pairs: Sequence[tuple[Path, Path]] = (), inputs: Sequence[tuple[str, str | None]] = ()) -> None:
-    """Refuse outputs that would overwrite one of the command's inputs (``fileio``'s one guard):
-    the pairs' images and every file option it reads."""
+                 pairs: Sequence[tuple[Path, Path]] = (), inputs: Sequence[tuple[str, str | None]] = (),
+                 folders: Sequence[tuple[str, Path | None]] = ()) -> None:
+    """Refuse outputs that would overwrite one of the command's inputs or each other (``fileio``'s
+    one guard): the pairs' images and every file option it reads; ``folders`` are output folders."""
     read = [(option, getattr(args, name, None)) for option, name in (
         ("--calib", "calib"), ("--config", "config"), ("--detections", "detections"),
         ("--checkpoint", "checkpoint"), ("--categories", "categories"), ("--ground", "ground"))]
     images = [(option, path) for pair in pairs for option, path in zip(("--left", "--right"), pair)]
-    check_outputs_apart(read + images + list(inputs), outputs=outputs)
+    check_outputs_apart(read + images + list(inputs), outputs=outputs, folders=folders)
 
 
 def _pair_sizes(pairs: Sequence[tuple[Path, Path]], calibration, quiet: bool) -> list[tuple[int, int]]:
@@ -297,7 +302,8 @@ def cmd_rectify(args: argparse.Namespace) -> int:
     out = Path(args.out)
     # Lossless PNG whatever the input format: re-encoding a JPEG would add a second loss.
     targets = [(out / "left" / f"{left.stem}.png", out / "right" / f"{right.stem}.png") for left, right in pairs]
-    _check_apart(args, [("--out", p) for pair in targets for p in pair] + [("--out", out / "calib.yaml")], pairs)
+    _check_apart(args, [("--out", p) for pair in targets for p in pair] + [("--out", out / "calib.yaml")], pairs,
+                 folders=[("--out", out)])
     sizes = _pair_sizes(pairs, calibration, args.quiet)
     for (left_path, _), size in zip(pairs, sizes):
         if size != sizes[0]:
@@ -365,7 +371,8 @@ def cmd_depth_labels(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if args.disparity:
         maps = _map_files(args.disparity, "--disparity")
-        _check_apart(args, [("--out", out / f"{m.stem}.pfm") for m in maps], inputs=[("--disparity", m) for m in maps])
+        _check_apart(args, [("--out", out / f"{m.stem}.pfm") for m in maps], inputs=[("--disparity", m) for m in maps],
+                     folders=[("--out", out)])
         for path in cli.progress(maps, quiet=args.quiet, desc="depth labels", unit="map"):
             disparity = stereo_io.read_disparity(path, what="--disparity")
             calib = calibration.for_image_size((disparity.shape[1], disparity.shape[0]), what=f"--disparity {path}")
@@ -378,7 +385,8 @@ def cmd_depth_labels(args: argparse.Namespace) -> int:
     config = _config(args)
     pairs = stereo_io.stereo_pairs(args.left, args.right)
     _check_apart(args, [("--out", out / f"{left.stem}.pfm") for left, _ in pairs]
-                 + [("--out", out / "images" / f"{left.stem}.png") for left, _ in pairs], pairs)
+                 + [("--out", out / "images" / f"{left.stem}.png") for left, _ in pairs], pairs,
+                 folders=[("--out", out)])
     _pair_sizes(pairs, calibration, args.quiet)
     coverage = []
     for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="depth labels", unit="pair"):
@@ -428,7 +436,8 @@ def cmd_ground(args: argparse.Namespace) -> int:
 
 
 def detection_source(args: argparse.Namespace, left_paths: Sequence[Path],
-                     sizes: Sequence[tuple[int, int]] | None = None) -> Callable[[Path, np.ndarray], Detections]:
+                     sizes: Sequence[tuple[int, int]] | None = None,
+                     mono_depth: bool = False) -> Callable[[Path, np.ndarray], Detections]:
     """The one place detections come from: a ``--detections`` file or a ``--checkpoint``.
 
     Args:
@@ -436,6 +445,8 @@ def detection_source(args: argparse.Namespace, left_paths: Sequence[Path],
         left_paths: the left images.
         sizes: their (width, height); given, every image's detections are checked against its
             image before any work (a detections file that does not fit fails up front).
+        mono_depth: ``--depth mono``: the detections must carry a depth head's ``depth_mono_m``
+            (checked up front: a model without a depth head, or a file whose entries lack it).
 
     Returns:
         ``source(left_path, left_image) -> Detections`` on the raw left image.
@@ -444,12 +455,17 @@ def detection_source(args: argparse.Namespace, left_paths: Sequence[Path],
         if args.categories:
             raise ValueError(f"--categories {args.categories}: a checkpoint carries its own category names; "
                              "use --categories only with --detections")
-        return _checkpoint_source(args.checkpoint, args.device, args.score_threshold)
+        return _checkpoint_source(args.checkpoint, args.device, args.score_threshold, mono_depth)
     entries = stereo_io.read_detections(args.detections)
     names = stereo_io.read_category_names(args.categories) if args.categories else None
     entries = stereo_io.name_categories(entries, names, f"detections file {args.detections}",
                                         f"--categories {args.categories}")
     grouped = stereo_io.detections_by_image(entries, left_paths, args.detections)
+    for name, numbers in grouped.items() if mono_depth else ():
+        if numbers and all(entries[k].get("depth_mono_m") is None for k in numbers):
+            raise ValueError(f"--depth mono: the detections of {name} in {args.detections} have no depth_mono_m: "
+                             "expected the detect predict results of a model trained with --depth-head, or "
+                             "--depth stereo/auto")
 
     def on_image(left_path: Path, width: int, height: int) -> Detections:
         numbers = grouped[left_path.name]
@@ -461,7 +477,7 @@ def detection_source(args: argparse.Namespace, left_paths: Sequence[Path],
     return lambda left_path, left: on_image(left_path, left.shape[1], left.shape[0])
 
 
-def _checkpoint_source(checkpoint: str, device: str, score_threshold: float
+def _checkpoint_source(checkpoint: str, device: str, score_threshold: float, mono_depth: bool = False
                        ) -> Callable[[Path, np.ndarray], Detections]:
     """Detections from a ``detect train`` checkpoint, run on each raw left image.
 
@@ -475,6 +491,9 @@ def _checkpoint_source(checkpoint: str, device: str, score_threshold: float
     if not 0.0 <= score_threshold <= 1.0:
         raise ValueError(f"--score-threshold {score_threshold}: expected a value in 0..1")
     predictor = Predictor.from_checkpoint(checkpoint, device=device, score_threshold=score_threshold)
+    if mono_depth and predictor.spec.depth_head == "none":
+        raise ValueError(f"--depth mono: checkpoint {checkpoint} has no depth head: expected a model trained with "
+                         "--depth-head (and --depth-labels), or --depth stereo/auto")
 
     def on_image(left_path: Path, left: np.ndarray) -> Detections:
         found = predictor(left)
@@ -503,15 +522,13 @@ def cmd_localize(args: argparse.Namespace) -> int:
     _check_apart(args, [("--out", Path(args.out))] + [(option, p) for option, paths in (("--overlay", overlays),
                  ("--ply", clouds)) for p in paths if p], pairs)
     ground = stereo_io.read_ground(args.ground) if args.ground else None
-    source = detection_source(args, [left for left, _ in pairs], _pair_sizes(pairs, calibration, args.quiet))
+    source = detection_source(args, [left for left, _ in pairs], _pair_sizes(pairs, calibration, args.quiet),
+                              mono_depth=config.localize.depth == "mono")
     images, statuses = [], []
     for (left_path, right_path), overlay, cloud in cli.progress(list(zip(pairs, overlays, clouds)), quiet=args.quiet,
                                                                 desc="localize", unit="pair"):
         left, right = stereo_io.read_pair(left_path, right_path)
         detections = source(left_path, left)
-        if config.localize.depth == "mono" and len(detections) and detections.depth_mono_m is None:
-            raise ValueError(f"--depth mono: the detections of {left_path.name} have no depth_mono_m: expected a "
-                             "model trained with --depth-head (its detect predict results, or --checkpoint)")
         result = process_pair(left, right, calibration, config, detections, ground)
         loc = result.localization
         images.append(stereo_io.image_results(left_path.name, left.shape[1], left.shape[0], detections, loc))

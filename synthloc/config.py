@@ -154,6 +154,15 @@ def load_config(cls: type[T], path: str | os.PathLike | None = None,
     try:
         return from_dict(cls, data, "config")
     except ValueError as e:
-        if path is None:
-            raise
+        if path is None or (overrides and _valid_alone(cls, path)):
+            raise  # a command-line value is at fault, not the file: the message does not blame it
         raise ValueError(f"config file {path}: {e}") from None
+
+
+def _valid_alone(cls: type, path: str | os.PathLike) -> bool:
+    """Whether the config file, without the command line's overrides, resolves."""
+    try:
+        from_dict(cls, read_config_file(path), "config")
+    except ValueError:
+        return False
+    return True

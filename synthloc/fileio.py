@@ -174,7 +174,8 @@ def write_yaml_atomic(path: str | os.PathLike, obj: Any) -> None:
 NamedPaths = Iterable[tuple[str, "str | os.PathLike | None"]]
 
 
-def check_outputs_apart(inputs: NamedPaths, outputs: NamedPaths = (), output_folders: NamedPaths = ()) -> None:
+def check_outputs_apart(inputs: NamedPaths, outputs: NamedPaths = (), output_folders: NamedPaths = (),
+                        folders: NamedPaths = ()) -> None:
     """Refuse a command whose outputs would overwrite, delete or write into one of its inputs.
 
     The one guard every command calls before it writes anything. Paths are compared after
@@ -186,11 +187,19 @@ def check_outputs_apart(inputs: NamedPaths, outputs: NamedPaths = (), output_fol
             folder that is only listed (``--images photos/``), so that a results file may go
             beside them.
         outputs: ``(option, path)`` of the files the command writes.
-        output_folders: ``(option, path)`` of the folders the command fills, replaces or
-            clears: none of them may be, hold, or lie inside an input.
+        output_folders: ``(option, path)`` of what the command fills, replaces or clears (its
+            folders, or the files it replaces there): none of them may be, hold, or lie inside an
+            input.
+        folders: ``(option, path)`` of output folders as ``output_folders``, which also must be
+            folders or new (``--overlays preds.json`` is refused before any work).
+
+    Outputs are also apart from each other: two output files (or an output file and an output
+    folder) that resolve to one path are refused, and an output file must not be a folder.
 
     Raises:
-        ValueError: naming the output and the input it would destroy (exit 2, nothing written).
+        ValueError: naming the output and the input it would destroy, or the two outputs that
+            collide (exit 2, nothing written).
+        NotADirectoryError, IsADirectoryError: an output of the wrong kind (exit 2).
     """
     by_path: dict[Path, tuple[str, Path]] = {}
     by_inode: dict[tuple[int, int], tuple[str, Path]] = {}
@@ -202,13 +211,14 @@ def check_outputs_apart(inputs: NamedPaths, outputs: NamedPaths = (), output_fol
         inode = _inode(path)
         if inode is not None:
             by_inode.setdefault(inode, (option, path))
-    folders = {resolved: named for resolved, named in by_path.items() if named[1].is_dir()}
+    input_folders = {resolved: named for resolved, named in by_path.items() if named[1].is_dir()}
 
     def refuse(option: str, path: Path, why: str, named: tuple[str, Path]) -> ValueError:
         return ValueError(f"{option} {path} {why} the input {named[0]} {named[1]}: expected outputs apart "
                           "from the inputs (nothing was written)")
 
-    for kind, entries in (("file", outputs), ("folder", output_folders)):
+    written: dict[Path, tuple[str, Path, str]] = {}  # output path -> (option, path, kind)
+    for kind, entries in (("file", outputs), ("folder", output_folders), ("folder", folders)):
         for option, given in entries:
             if given is None:
                 continue
@@ -220,12 +230,25 @@ def check_outputs_apart(inputs: NamedPaths, outputs: NamedPaths = (), output_fol
             if inode in by_inode:
                 raise refuse(option, path, "is a link to", by_inode[inode])
             for parent in resolved.parents:
-                if parent in folders:
-                    raise refuse(option, path, "lies inside", folders[parent])
+                if parent in input_folders:
+                    raise refuse(option, path, "lies inside", input_folders[parent])
             if kind == "folder":
                 for input_path, named in by_path.items():
                     if resolved in input_path.parents:
                         raise refuse(option, path, "holds", named)
+            if kind == "file" and path.is_dir():
+                raise IsADirectoryError(f"{option} {path} is a folder: expected a file name (nothing was written)")
+            if entries is folders and path.exists() and not path.is_dir():
+                raise NotADirectoryError(f"{option} {path} is a file: expected a folder, new or existing "
+                                         "(nothing was written)")
+            earlier = written.get(resolved)
+            if earlier is not None and "file" in (kind, earlier[2]):
+                if earlier[:2] == (option, path):
+                    raise ValueError(f"{option} {path} would be written twice (two inputs of one name): expected "
+                                     "inputs whose names differ (nothing was written)")
+                raise ValueError(f"{option} {path} is also {earlier[0]} {earlier[1]}: expected each output its own "
+                                 "path (nothing was written)")
+            written.setdefault(resolved, (option, path, kind))
 
 
 def input_files(path: str | os.PathLike | None) -> list[Path]:

@@ -28,7 +28,7 @@ def read_ground(path: str | os.PathLike) -> GroundPlane:
         data = data["camera"]  # synthgen's resolved config
     if not isinstance(data, Mapping) or "height_m" not in data:
         raise ValueError(f"ground file {path}: expected {{normal: [nx, ny, nz], height_m: h}}, {{height_m: h, "
-                         "pitch_deg: p}} or a synthgen OUT/config.yaml (its camera section)")
+                         "pitch_deg: p} or a synthgen OUT/config.yaml (its camera section)")
     try:
         if data.get("normal") is not None:
             normal = data["normal"]

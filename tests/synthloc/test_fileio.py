@@ -172,6 +172,30 @@ def test_outputs_apart_from_inputs(tmp_path):
             fileio.check_outputs_apart(inputs, outputs, folders)
 
 
+def test_outputs_apart_from_each_other_and_of_their_kind(tmp_path):
+    """Two outputs on one path, an output file that is a folder, an output folder that is a file:
+    refused before anything is written, naming both options (or the option and what it expected)."""
+    afile, folder = tmp_path / "plain", tmp_path / "dir"
+    afile.write_text("x")
+    folder.mkdir()
+    out = tmp_path / "d.pfm"
+    fileio.check_outputs_apart([], outputs=[("--out", out), ("--confidence", tmp_path / "c.pfm")],
+                               output_folders=[("--out", tmp_path / "run"), ("--out", tmp_path / "run")],
+                               folders=[("--overlays", folder), ("--depth-maps", folder)])  # a folder may hold both
+    for kwargs, error, words in [
+        ({"outputs": [("--out", out), ("--confidence", tmp_path / "." / "d.pfm")]}, ValueError,
+         f"--confidence {tmp_path / '.' / 'd.pfm'} is also --out {out}: expected each output its own path"),
+        ({"outputs": [("--out", out), ("--out", out)]}, ValueError, "would be written twice"),
+        ({"outputs": [("--out", out)], "folders": [("--depth-maps", out)]}, ValueError,
+         f"--depth-maps {out} is also --out {out}"),
+        ({"outputs": [("--json", folder)]}, IsADirectoryError, f"--json {folder} is a folder: expected a file name"),
+        ({"folders": [("--overlays", afile)]}, NotADirectoryError, f"--overlays {afile} is a file: expected a folder"),
+    ]:
+        with pytest.raises(error, match=re.escape(words)):
+            fileio.check_outputs_apart([], **kwargs)
+    assert afile.read_text() == "x" and not out.exists()
+
+
 def test_atomic_dir_into_existing_keeps_other_files(tmp_path):
     out = tmp_path / "cut"
     out.mkdir()

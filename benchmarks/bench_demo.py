@@ -42,7 +42,7 @@ def main() -> int:
         if done.returncode != 0:
             raise SystemExit(f"the demo failed with exit code {done.returncode}")
         s = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-    what = f"{s['epochs']} epochs from scratch"
+    what = f"{s['epochs']} epochs from pretrained EfficientNet-Lite0"
     for kind in ("segm", "bbox"):
         if kind in s:
             for metric in ("AP", "AP50"):

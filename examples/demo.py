@@ -1,17 +1,18 @@
 """``make demo``: the whole synthloc flow on the embedded default assets, CPU only, in minutes.
 
-assets -> a mono training set with a validation split -> a ``--stereo`` test set -> a small
-Mask R-CNN trained from scratch for a fixed short budget -> ``detect eval`` on the validation
+assets -> a mono training set with a validation split -> a ``--stereo`` test set -> a Mask R-CNN
+on the ImageNet-pretrained EfficientNet-Lite0 (its weights come in a wheel: no download)
+fine-tuned for a fixed short budget -> ``detect eval`` on the validation
 split -> ``stereo localize --checkpoint`` on the stereo test pairs -> ``stereo eval-localization``
 against their ground truth, then a summary of the figures this run measured, written as
 ``OUT/summary.json`` (``summary`` below says what it holds) and printed from that file's data.
 
 Each step is the real command a user would type (printed before it runs), so the demo is also a
-worked example. Both datasets come from the same virtual camera (``placement.mode: camera``), so
-the detector trains on objects of the sizes and places it meets in the stereo pairs. The budget
-is fixed in images and epochs, not in seconds, so what the demo learns does not depend on the
-machine's speed, only its duration does; a detector trained for minutes on a CPU from scratch is
-weak (AP of a few hundredths), and the summary says what it got, not what a real run would get.
+worked example. Both datasets come from the same virtual camera (``placement.mode: camera``) and
+the model works at half the stereo pairs' width, the training images' own size, so the detector
+trains on trunks of the sizes it meets in the pairs. The budget is fixed in images and epochs,
+not in seconds, so what the demo learns does not depend on the machine's speed, only its
+duration does; the summary says what this run got.
 
 It composes all three tools, so it lives outside them (as torchvision's ``references/`` live
 outside the library): it runs each command in a subprocess and imports only ``synthloc``.
@@ -35,8 +36,7 @@ import yaml
 from synthloc.fileio import write_json_atomic, write_text_atomic
 
 # The synthgen config both datasets share (on top of configs/synthgen/default.yaml's defaults):
-# trunks placed by a 60 degree camera at 2.5-7 m, so that they are large enough for a detector
-# working at 160 px, and a few per image.
+# trunks placed by a 60 degree camera at 2.5-7 m, a few per image.
 SYNTHGEN_CONFIG = {
     "objects": {"min_count": 1, "max_count": 4, "negative_fraction": 0.05},
     "distractors": {"min_count": 0, "max_count": 2},
@@ -45,14 +45,12 @@ SYNTHGEN_CONFIG = {
     "scene": {"depth_range_m": [2.5, 7.0]},
 }
 
-# detect train: resnet18 FPN Mask R-CNN from scratch at 160 px, AdamW with a short warm-up and a
-# cosine decay (the best of the short CPU schedules we tried), fewer proposals than torchvision's
-# defaults (the images hold at most 4 trunks).
-TRAIN_SETTINGS = [
-    "optim.name=adamw", "optim.lr=0.001", "optim.warmup_iters=20", "optim.schedule=cosine",
-    "model.proposals_train=300", "model.proposals_test=150", "model.roi_samples_per_image=64",
-    "model.detections_per_image=20", "data.augment.scale_range=[0.9,1.1]",
-]
+# detect train: the CPU recipe of configs/detect/maskrcnn_lite0.yaml (Mask R-CNN on the pretrained
+# EfficientNet-Lite0, FPN 128, tall anchors, AdamW with a cosine decay) at the training images'
+# size; the images hold at most 4 trunks.
+RECIPE = Path(__file__).resolve().parents[1] / "configs" / "detect" / "maskrcnn_lite0.yaml"
+TRAIN_SIZE = (320, 200)  # mono training images; the stereo pairs are twice as large
+TRAIN_SETTINGS = ["model.detections_per_image=20"]
 
 
 def step(title: str, argv: list[str]) -> float:
@@ -102,7 +100,7 @@ def print_summary(figures: dict) -> None:
     for kind in ("segm", "bbox"):
         if kind in figures:
             print(f"  {kind:4s} AP {_fmt(figures[kind]['AP'])}  AP50 {_fmt(figures[kind]['AP50'])}"
-                  f"   (validation split, {figures['epochs']} epochs from scratch)")
+                  f"   (validation split, {figures['epochs']} epochs from ImageNet-pretrained EfficientNet-Lite0)")
     print(f"  matched objects     {figures['matched']} of {figures['objects']} in {figures['num_pairs']} stereo pairs"
           " (mask IoU >= 0.5)")
     print(f"  depth error         median {_fmt(figures['median_abs_depth_error_m'], digits=3, unit=' m')}"
@@ -121,9 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="demo_out", help="folder for everything the demo writes")
     parser.add_argument("--num-images", type=int, default=200, help="synthetic mono images (85%% train, 15%% val)")
     parser.add_argument("--num-pairs", type=int, default=12, help="synthetic stereo test pairs")
-    parser.add_argument("--epochs", type=int, default=2, help="training epochs over the training split")
-    parser.add_argument("--score-threshold", type=float, default=0.3,
-                        help="detections kept for 3D (a short from-scratch run scores low)")
+    parser.add_argument("--epochs", type=int, default=4, help="training epochs over the training split")
+    parser.add_argument("--score-threshold", type=float, default=0.5, help="detections kept for 3D")
     args = parser.parse_args(argv)
     out = Path(args.out)
     assets, train, test, run = out / "assets", out / "train", out / "test", out / "run"
@@ -139,15 +136,16 @@ def main(argv: list[str] | None = None) -> int:
     step("write the embedded default assets", ["synthgen", "assets", "--out", str(assets), "--seed", "0", "--overwrite"])
     step("generate a mono training set with a validation split", [
         "synthgen", "generate", *sources, "--out", str(train), "--num-images", str(args.num_images),
-        "--size", "160x100", "--split", "train=0.85,val=0.15", "--workers", "2", "--seed", "0", "--overwrite"])
+        "--size", "x".join(map(str, TRAIN_SIZE)), "--split", "train=0.85,val=0.15", "--workers", "2", "--seed", "0",
+        "--overwrite"])
     step("check it against the COCO conventions", ["synthgen", "validate", str(train / "annotations.json")])
     step("draw a preview grid", ["synthgen", "preview", str(train), "--num", "16", "--out", str(train / "preview.png")])
     step("render stereo test pairs with ground-truth disparity and 3D", [
         "synthgen", "generate", *sources, "--stereo", "--out", str(test), "--num-images", str(args.num_pairs),
-        "--size", "640x400", "--workers", "2", "--seed", "1", "--overwrite"])
-    train_s = step("train a small Mask R-CNN from scratch (CPU, fixed short budget)", [
+        "--size", "x".join(str(2 * v) for v in TRAIN_SIZE), "--workers", "2", "--seed", "1", "--overwrite"])
+    train_s = step("fine-tune Mask R-CNN on the pretrained EfficientNet-Lite0 (CPU, fixed short budget)", [
         "detect", "train", "--train", str(train / "annotations_train.json"), "--out", str(run),
-        "--model", "maskrcnn", "--backbone", "resnet18", "--weights", "none", "--image-size", "160",
+        "--config", str(RECIPE), "--weights", "DEFAULT", "--image-size", str(max(TRAIN_SIZE)),
         "--epochs", str(args.epochs), "--batch-size", "4", "--workers", "0", "--device", "cpu",
         *[a for s in TRAIN_SETTINGS for a in ("--set", s)]])
     step("score it on the validation split (COCO AP)", [

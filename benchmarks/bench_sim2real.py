@@ -17,7 +17,8 @@ and are never used for anything else. Everything is made with the commands a use
 Trainings: (a) synthetic only, (b) real only (the 40 training photos), (c) synthetic + real (the
 photos listed as often as makes them half of the samples: ``detect train --train`` samples each
 listed file in turn);
-ablations on (a): from scratch instead of ImageNet-pretrained, hard paste only instead of the
+ablations on (a): from scratch instead of ImageNet-pretrained (every backbone stage trained), hard
+paste only instead of the
 blend mix, no distractors, and no JPEG round trip (synthgen's ``jpeg`` realism feature).
 Scores on the 40 test photos: bbox and segm AP50 (COCOeval), and the "main trunk found" rate:
 the top-scoring detection's mask has IoU >= 0.5 with the labelled trunk. Other trees in these
@@ -146,7 +147,7 @@ def main_trunk_rate(predictions: list[dict], truth: dict) -> float:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=200, help="optimiser steps of every training")
+    parser.add_argument("--steps", type=int, default=150, help="optimiser steps of every training")
     parser.add_argument("--batch-size", type=int, default=4)
     parser.add_argument("--num-images", type=int,
                         help="synthetic images per variant (default: steps x batch size / 2, so that every "
@@ -201,6 +202,8 @@ def main() -> int:
             run_dir, own_log = work / f"run_{name}", work / f"commands_{name}.log"
             cpu = run(["detect", "train", "--train", *map(str, train_files), "--out", str(run_dir),
                        "--config", str(RECIPE), "--weights", "DEFAULT" if pretrained else "none",
+                       # from scratch every stage learns (frozen random filters would be a strawman)
+                       *([] if pretrained else ["--set", "model.trainable_backbone_layers=8"]),
                        "--epochs", str(epochs), "--batch-size", str(args.batch_size), "--workers", "0",
                        "--device", "cpu", "--quiet"], own_log)
             preds_file, metrics_file = work / f"predictions_{name}.json", work / f"metrics_{name}.json"

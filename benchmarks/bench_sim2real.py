@@ -28,7 +28,9 @@ The model and recipe are ``configs/detect/maskrcnn_lite0.yaml`` (Mask R-CNN on E
 ImageNet weights from the wheel). Budget: ``--steps`` optimiser steps of ``--batch-size`` images
 for every training, one CPU thread each, ``--jobs`` trainings at a time (the CPU time each took is
 recorded). Usage: ``python benchmarks/bench_sim2real.py [--steps N] [--jobs J] [--keep DIR]
-[--only a b ...]`` (under ``make bench``: the defaults, and ``$BENCH_SIM2REAL_KEEP`` for --keep). Without the shared data it prints why and records nothing.
+[--only a b ...]`` (under ``make bench``: the defaults, and ``$BENCH_SIM2REAL_KEEP`` for --keep);
+``--collect DIR`` reports the trainings that finished in the --keep folder of a run that was
+stopped (each finished training leaves ``row_<name>.json`` there). Without the shared data it prints why and records nothing.
 """
 
 from __future__ import annotations
@@ -154,12 +156,17 @@ def main() -> int:
                              "training takes the same number of steps)")
     parser.add_argument("--jobs", type=int, default=2, help="trainings run at a time (one CPU thread each)")
     parser.add_argument("--only", nargs="*", choices=sorted(TRAININGS), help="trainings to run (default all)")
+    parser.add_argument("--collect", metavar="DIR",
+                        help="only report the trainings that finished in a --keep folder of an earlier run")
     parser.add_argument("--keep", default=os.environ.get("BENCH_SIM2REAL_KEEP"),
                         help="new folder for everything written, to look at afterwards (default: "
                              "$BENCH_SIM2REAL_KEEP, else a temporary one)")
     args = parser.parse_args()
     if args.num_images is None:
         args.num_images = args.steps * args.batch_size // 2
+    if args.collect:
+        report(collect(Path(args.collect), args.batch_size, args.steps), args.batch_size)
+        return 0
     if not CHERRY.is_dir():
         print(f"bench_sim2real: {CHERRY} is absent: nothing measured")
         return 0
@@ -212,38 +219,66 @@ def main() -> int:
                  "--device", "cpu", "--workers", "0", "--quiet"], own_log)
             run(["detect", "eval", "--predictions", str(preds_file), "--data", str(real_test),
                  "--images", str(test_photos / "images"), "--out", str(metrics_file), "--quiet"], own_log)
-            metrics = json.loads(metrics_file.read_text())
-            # No detection at all: eval cannot tell masks were expected, and scores bbox only.
-            return {"bbox": metrics["bbox"]["AP50"], "segm": metrics.get("segm", {"AP50": 0.0})["AP50"],
-                    "rate": main_trunk_rate(json.loads(preds_file.read_text()), truth),
-                    "cpu": cpu, "steps": epochs * math.ceil(images / args.batch_size), "images": images}
+            row = scored(work, name, truth) | {"cpu": cpu, "steps": epochs * math.ceil(images / args.batch_size),
+                                                "images": images}
+            (work / f"row_{name}.json").write_text(json.dumps(row))
+            return row
 
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
             rows = dict(zip(trainings, pool.map(train_and_score, trainings)))
-        for name, row in rows.items():
-            what = NAMES[name]
-            print(f"{what}: bbox AP50 {row['bbox']:.3f}, segm AP50 {row['segm']:.3f}, main trunk found "
-                  f"{100 * row['rate']:.0f} %, {row['steps']} steps of {args.batch_size} from {row['images']} "
-                  f"samples, {row['cpu'] / 60:.1f} CPU-min")
-            result(f"sim2real {what}: bbox AP50 on the real test photos", row["bbox"], "", fmt=".3f",
-                   key=f"{name}_bbox_ap50")
-            result(f"sim2real {what}: segm AP50 on the real test photos", row["segm"], "", fmt=".3f",
-                   key=f"{name}_segm_ap50")
-            result(f"sim2real {what}: main trunk found (top detection's mask IoU >= 0.5)", 100 * row["rate"], "%",
-                   fmt=".0f", key=f"{name}_main_trunk_pct")
-            result(f"sim2real {what}: training CPU time ({row['steps']} steps of {args.batch_size} images)",
-                   row["cpu"] / 60.0, "min", key=f"{name}_train_cpu_min")
-        for kind in ("bbox", "segm"):
-            if "b" in rows and rows["b"][kind]:
-                for name, goal in (("a", 0.9), ("c", 1.1)):
-                    if name in rows:
-                        result(f"sim2real {NAMES[name]} / real only, {kind} AP50 (goal >= {goal})",
-                               rows[name][kind] / rows["b"][kind], "x", fmt=".2f", key=f"{name}_over_b_{kind}")
-        if "a" in rows and "scratch" in rows:
-            for kind in ("bbox", "segm"):
-                result(f"sim2real synthetic only, pretrained minus from scratch, {kind} AP50",
-                       rows["a"][kind] - rows["scratch"][kind], "", fmt=".3f", key=f"pretrained_gain_{kind}_ap50")
+        report(rows, args.batch_size)
     return 0
+
+
+def scored(work: Path, name: str, truth: dict) -> dict:
+    """AP50s and the main-trunk rate of training ``name`` from its files in ``work``."""
+    metrics = json.loads((work / f"metrics_{name}.json").read_text())
+    predictions = json.loads((work / f"predictions_{name}.json").read_text())
+    # No detection at all: eval cannot tell masks were expected, and scores bbox only.
+    return {"bbox": metrics["bbox"]["AP50"], "segm": metrics.get("segm", {"AP50": 0.0})["AP50"],
+            "rate": main_trunk_rate(predictions, truth)}
+
+
+def collect(work: Path, batch_size: int, steps: int) -> dict:
+    """The rows of the trainings that finished in a kept folder (``--collect``): for a run that was
+    stopped before the last training ended; a row without its CPU time (written by an earlier
+    version) reports the steps only."""
+    truth = json.loads((work / "photos_test" / "annotations.json").read_text())
+    rows = {}
+    for name in TRAININGS:
+        if (work / f"row_{name}.json").is_file():
+            rows[name] = json.loads((work / f"row_{name}.json").read_text())
+        elif (work / f"metrics_{name}.json").is_file() and (work / f"predictions_{name}.json").is_file():
+            rows[name] = scored(work, name, truth) | {"cpu": None, "steps": steps, "images": None}
+    return rows
+
+
+def report(rows: dict, batch_size: int) -> None:
+    """Print the figures of the trainings in ``rows`` (``result`` lines for run_all)."""
+    for name, row in rows.items():
+        what = NAMES[name]
+        cpu = "" if row["cpu"] is None else f", {row['cpu'] / 60:.1f} CPU-min"
+        print(f"{what}: bbox AP50 {row['bbox']:.3f}, segm AP50 {row['segm']:.3f}, main trunk found "
+              f"{100 * row['rate']:.0f} %, {row['steps']} steps of {batch_size}{cpu}")
+        result(f"sim2real {what}: bbox AP50 on the real test photos", row["bbox"], "", fmt=".3f",
+               key=f"{name}_bbox_ap50")
+        result(f"sim2real {what}: segm AP50 on the real test photos", row["segm"], "", fmt=".3f",
+               key=f"{name}_segm_ap50")
+        result(f"sim2real {what}: main trunk found (top detection's mask IoU >= 0.5)", 100 * row["rate"], "%",
+               fmt=".0f", key=f"{name}_main_trunk_pct")
+        if row["cpu"] is not None:
+            result(f"sim2real {what}: training CPU time ({row['steps']} steps of {batch_size} images)",
+                   row["cpu"] / 60.0, "min", key=f"{name}_train_cpu_min")
+    for kind in ("bbox", "segm"):
+        if "b" in rows and rows["b"][kind]:
+            for name, goal in (("a", 0.9), ("c", 1.1)):
+                if name in rows:
+                    result(f"sim2real {NAMES[name]} / real only, {kind} AP50 (goal >= {goal})",
+                           rows[name][kind] / rows["b"][kind], "x", fmt=".2f", key=f"{name}_over_b_{kind}")
+    if "a" in rows and "scratch" in rows:
+        for kind in ("bbox", "segm"):
+            result(f"sim2real synthetic only, pretrained minus from scratch, {kind} AP50",
+                   rows["a"][kind] - rows["scratch"][kind], "", fmt=".3f", key=f"pretrained_gain_{kind}_ap50")
 
 
 if __name__ == "__main__":

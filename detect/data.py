@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import logging
 import os
-from collections.abc import Sequence
+import re
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import cv2
 import numpy as np
@@ -27,11 +29,12 @@ from torchvision import tv_tensors
 
 from synthloc.coco import (annotations_by_image, boxes_xywh_to_xyxy, decode_segmentation, load_dataset,
                            mask_bbox_xywh, resolve_image_path)
-from synthloc.fileio import read_image
+from synthloc.fileio import images_from, read_image, read_image_size
 
 from .depth_head import depth_label_files, load_depth_label
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -136,6 +139,7 @@ class CocoDetection(torch.utils.data.Dataset):
         grouped = annotations_by_image(self.source.dataset)
         images = {im["id"]: im for im in self.source.dataset["images"]}
         self.records: list[ImageRecord] = []
+        tiny: list[dict] = []
         for image_id, path in zip(self.source.image_ids, self.source.image_paths):
             image = images[image_id]
             boxes, labels, segmentations = [], [], []
@@ -143,7 +147,15 @@ class CocoDetection(torch.utils.data.Dataset):
                 if ann.get("iscrowd", 0):
                     continue  # crowd regions are ignored in evaluation and not trained on
                 box = self._box_xywh(ann, image)
-                if box[2] < 1 or box[3] < 1:
+                x, y, w, h = box
+                if x < -1 or y < -1 or x + w > image["width"] + 1 or y + h > image["height"] + 1:
+                    # Clipped by the transforms, the object would be trained on as background.
+                    raise ValueError(f"{self.annotations_path}: annotation {ann.get('id')} (image {image_id}, "
+                                     f"{image['file_name']}): bbox {[round(v, 2) for v in box]} reaches outside the "
+                                     f"{image['width']}x{image['height']} image: expected boxes on the image "
+                                     "(synthgen validate --tolerance 1 lists every problem of the file)")
+                if w < 1 or h < 1:
+                    tiny.append(ann)
                     continue  # degenerate: nothing to learn a box from
                 if with_masks and not ann.get("segmentation"):
                     raise ValueError(f"{self.annotations_path}: annotation {ann.get('id')} has no segmentation; "
@@ -155,6 +167,10 @@ class CocoDetection(torch.utils.data.Dataset):
                 image_id=image_id, path=path, width=image["width"], height=image["height"],
                 boxes_xyxy=boxes_xywh_to_xyxy(np.asarray(boxes, dtype=np.float64)).astype(np.float32),
                 labels=np.asarray(labels, dtype=np.int64), segmentations=tuple(segmentations)))
+        if tiny:
+            log.warning("%s: %d annotation(s) with a box under 1 px wide or high are left out of training (first: "
+                        "annotation %s, bbox %s)", self.annotations_path, len(tiny), tiny[0].get("id"),
+                        tiny[0].get("bbox"))
         self.depth_files = None if depth_dir is None else depth_label_files(depth_dir, self.records,
                                                                               str(self.annotations_path))
 
@@ -181,7 +197,7 @@ class CocoDetection(torch.utils.data.Dataset):
 
     def __getitem__(self, index: int):
         record = self.records[index]
-        image = load_rgb(record.path, (record.height, record.width))
+        image = load_rgb(record.path, (record.width, record.height))
         h, w = record.height, record.width
         target = {
             "boxes": tv_tensors.BoundingBoxes(torch.from_numpy(record.boxes_xyxy), format="XYXY",
@@ -201,17 +217,59 @@ class CocoDetection(torch.utils.data.Dataset):
         return image, target
 
 
-def load_rgb(path: Path, expected_hw: tuple[int, int] | None = None) -> tv_tensors.Image:
+class CocoDetectionSets(torch.utils.data.ConcatDataset):
+    """Several COCO files trained on as one set, e.g. synthetic images and real photos.
+
+    Each file is a ``CocoDetection`` (its images resolve against its own folder); the items are
+    those of the first file, then the second's, and so on. Labels follow the category order, so
+    every file must have the same category names in the same order.
+
+    Args:
+        annotations_paths: the COCO files (at least one).
+        **kwargs: passed to every ``CocoDetection`` (``with_masks``, ``transforms``, ...).
+
+    Raises:
+        ValueError: files whose categories differ (both named), and what ``CocoDetection`` raises.
+    """
+
+    def __init__(self, annotations_paths: Sequence[str | os.PathLike], **kwargs) -> None:
+        paths = list(annotations_paths)
+        if not paths:
+            raise ValueError("--train: expected at least one COCO file")
+        self.sets = [CocoDetection(path, **kwargs) for path in paths]
+        first = self.sets[0]
+        for other in self.sets[1:]:
+            if other.category_names != first.category_names:
+                raise ValueError(f"{other.annotations_path} has categories {other.category_names} but "
+                                 f"{first.annotations_path} has {first.category_names}: training files must "
+                                 "have the same category names in the same order")
+        super().__init__(self.sets)
+        self.categories = first.categories
+
+    @property
+    def category_names(self) -> list[str]:
+        return self.sets[0].category_names
+
+    @property
+    def num_negatives(self) -> int:
+        return sum(s.num_negatives for s in self.sets)
+
+    @property
+    def annotations_paths(self) -> list[Path]:
+        return [s.annotations_path for s in self.sets]
+
+
+def load_rgb(path: Path, expected_size: tuple[int, int] | None = None) -> tv_tensors.Image:
     """Read an image file as a (3, H, W) uint8 RGB ``tv_tensors.Image``.
 
     Raises:
         FileNotFoundError, ValueError: missing or undecodable file, or a size other than
-            ``expected_hw`` (height, width).
+            ``expected_size`` (width, height).
     """
     bgr = read_image(path)
-    if expected_hw is not None and bgr.shape[:2] != tuple(expected_hw):
+    if expected_size is not None and (bgr.shape[1], bgr.shape[0]) != tuple(expected_size):
         raise ValueError(f"image {path} is {bgr.shape[1]}x{bgr.shape[0]} but its COCO record says "
-                         f"{expected_hw[1]}x{expected_hw[0]}")
+                         f"{expected_size[0]}x{expected_size[1]}")
     rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
     return tv_tensors.Image(torch.from_numpy(rgb).permute(2, 0, 1).contiguous())
 
@@ -227,6 +285,30 @@ class ImageFiles(torch.utils.data.Dataset):
 
     def __getitem__(self, index: int):
         return index, load_rgb(self.paths[index]).as_subclass(torch.Tensor)
+
+
+def worker_errors(batches: Iterable[T]) -> Iterator[T]:
+    """A DataLoader's batches, with an error of a worker process re-raised with its own message.
+
+    PyTorch re-raises a worker's exception in the main process as the same type, but with the
+    worker's whole traceback as its message ("Caught ValueError in DataLoader worker process 0.
+    Original Traceback ..."): the one-line message a bad image gets with ``--workers 0`` would
+    become 1.5 KB of traceback. The original message is the traceback's last entry.
+    """
+    try:
+        yield from batches
+    except Exception as e:  # noqa: BLE001 - re-raised, as itself or with the worker's message
+        text = str(e)
+        found = None
+        if text.startswith("Caught ") and "DataLoader worker process" in text and "Original Traceback" in text:
+            found = list(re.finditer(rf"^(?:[\w.]+\.)?{re.escape(type(e).__name__)}: (.*)$", text, re.M | re.S))
+        if not found:
+            raise
+        try:
+            error = type(e)(found[-1].group(1).strip())
+        except Exception:  # noqa: BLE001 - a type that wants other arguments: keep PyTorch's
+            raise e from None
+        raise error from None
 
 
 def collate(batch):
@@ -261,3 +343,52 @@ def category_ids_by_name(model_names: Sequence[str], categories: Sequence[dict],
     if extra:
         log.warning("categories %s of %s are unknown to the model and are not scored", extra, where)
     return mapping
+
+
+class DepthOnlyImages(torch.utils.data.Dataset):
+    """Images with depth labels and no annotations (e.g. the user's own stereo pairs' left views
+    with ``stereo depth-labels`` pseudo-labels), as (image, target) pairs with empty targets.
+
+    Args:
+        images_dir: a folder of images.
+        depth_dir: their labels, ``<image stem>.pfm``; images without one are left out.
+        transforms: the training transforms (as ``CocoDetection``'s).
+        with_masks: give targets an empty ``masks`` (mask models' transforms expect one).
+
+    Raises:
+        FileNotFoundError, ValueError: no images, no labels for them, labels of another size.
+    """
+
+    def __init__(self, images_dir: str | os.PathLike, depth_dir: str | os.PathLike, transforms=None,
+                 with_masks: bool = False) -> None:
+        paths = images_from(images_dir, what="--depth-images")
+        records = []
+        for path in paths:
+            width, height = read_image_size(path)
+            records.append(_Image(path, width, height))
+        files = depth_label_files(depth_dir, records, f"--depth-images {images_dir}")
+        self.items = [(r, f) for r, f in zip(records, files) if f is not None]
+        self.transforms, self.with_masks = transforms, with_masks
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, index: int):
+        record, file = self.items[index]
+        h, w = record.height, record.width
+        image = load_rgb(record.path, (w, h))
+        target = {"boxes": tv_tensors.BoundingBoxes(torch.zeros((0, 4)), format="XYXY", canvas_size=(h, w)),
+                  "labels": torch.zeros(0, dtype=torch.int64), "image_id": -1 - index,
+                  "depth": load_depth_label(file, h, w)}
+        if self.with_masks:
+            target["masks"] = tv_tensors.Mask(torch.zeros((0, h, w), dtype=torch.uint8))
+        if self.transforms is not None:
+            image, target = self.transforms(image, target)
+        return image, target
+
+
+@dataclass(frozen=True)
+class _Image:
+    path: Path
+    width: int
+    height: int

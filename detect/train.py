@@ -7,10 +7,15 @@ bbox AP for box models, the lowest training loss without ``--val``), ``metrics.c
 
 Reproducibility: the sample order of epoch e comes from ``(seed, e)`` and the RNG is reseeded
 from ``(seed, e, rank)`` when the epoch starts, so ``--resume`` from ``last.pt`` repeats what an
-uninterrupted run would have done (up to non-deterministic GPU kernels). Ctrl-C writes
-``last.pt`` with the batches done so far in the current epoch and the RNG state; resuming from
-it continues with the next batch of the same order (exactly so with ``data.workers: 0`` in one
-process; worker processes restart their augmentation streams).
+uninterrupted run would have done (up to non-deterministic GPU kernels). Ctrl-C lets the batch
+in progress finish, then writes ``last.pt`` as it stands after that batch: the batches done in
+the current epoch, the RNG state, and the epoch's running losses and time. Resuming from it
+continues with the next batch of the same order, so parameters, BatchNorm statistics,
+optimizer state and the epoch's row of metrics.csv (but its time) equal an uninterrupted run's
+exactly with ``data.workers: 0``; worker processes restart their augmentation streams, so with
+workers > 0 the same images follow in the same order, augmented with other random draws. A
+second Ctrl-C stops at once and saves nothing (``last.pt`` stays as saved before). Temporary
+files a killed save leaves (``.last.pt.*.tmp.pt``) are removed when the run starts again.
 
 Under ``torchrun --nproc_per_node N`` the same call trains with DistributedDataParallel: each
 process trains on its share of every epoch, validation is split across processes, and only rank
@@ -19,12 +24,15 @@ process trains on its share of every epoch, validation is split across processes
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
 import shutil
+import signal
+import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,22 +40,21 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, DistributedSampler, Sampler
 
-from synthloc.cli import progress
+from synthloc.progress import progress
 from synthloc.config import to_dict
-from synthloc.fileio import atomic_path, write_yaml_atomic
+from synthloc.fileio import atomic_path, check_outputs_apart, remove_temporaries, write_yaml_atomic
 
 from . import distributed
 from .checkpoint import category_names, load_checkpoint, save_checkpoint, spec_of
-from .config import DetectConfig
-from .data import CocoDetection, category_ids_by_name, collate, load_coco_images
-from .depth_head import DepthOnlyImages
+from .config import DetectConfig, resumed_config
+from .data import CocoDetectionSets, DepthOnlyImages, category_ids_by_name, collate, load_coco_images, worker_errors
 from .engine import RunningMean, make_optimizer, make_scheduler, resolve_device, train_steps
 from .evaluate import evaluate_predictor
 from .history import flatten_metrics, write_history
 from .models import build_model, get_family
 from .predict import Predictor
 from .transforms import train_transforms
-from .weights import initial_model, resolve_weights
+from .weights import KEYWORDS, initial_model, parse_weights, resolve_weights
 
 log = logging.getLogger(__name__)
 
@@ -86,14 +93,17 @@ def epoch_seed(seed: int, epoch: int, rank: int) -> int:
     return int(np.random.SeedSequence([seed, epoch, rank]).generate_state(1)[0])
 
 
-def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os.PathLike,
+def train(cfg: DetectConfig, *, train_path: str | os.PathLike | Sequence[str | os.PathLike],
+          out_dir: str | os.PathLike,
           val_path: str | os.PathLike | None = None, resume: bool = False, quiet: bool = False,
-          depth_labels: str | os.PathLike | None = None, depth_images: str | os.PathLike | None = None) -> TrainResult:
+          depth_labels: str | os.PathLike | None = None, depth_images: str | os.PathLike | None = None,
+          inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> TrainResult:
     """Train a detector; the Python form of ``detect train``.
 
     Args:
         cfg: the resolved config.
-        train_path: training COCO file.
+        train_path: training COCO file, or several (trained on as one set: synthetic images
+            and real photos, say; same categories in each).
         out_dir: the run folder.
         val_path: validation COCO file (validated with COCOeval after every epoch).
         resume: continue from ``out_dir/last.pt``.
@@ -102,6 +112,8 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os
             and of ``depth_images``, for a model with a depth head (``model.depth_head``).
         depth_images: a folder of images without annotations whose labels are in
             ``depth_labels``: each step adds a batch of them to the depth head's loss only.
+        inputs: ``(option, path)`` of further files the run is made from (its ``--config``),
+            which, like the data and ``--weights``, the run folder must not hold.
 
     Raises:
         FileNotFoundError: missing data, or ``resume`` without ``last.pt``.
@@ -113,8 +125,10 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os
     device = resolve_device(cfg.train.device, world.local_rank)
     distributed.init(world, device)
     try:
-        return _Run(cfg, world, device, Path(train_path), Path(out_dir),
-                    Path(val_path) if val_path is not None else None, resume, quiet, depth_labels, depth_images).run()
+        paths = [train_path] if isinstance(train_path, (str, os.PathLike)) else list(train_path)
+        return _Run(cfg, world, device, [Path(p) for p in paths], Path(out_dir),
+                    Path(val_path) if val_path is not None else None, resume, quiet, depth_labels,
+                    depth_images, inputs).run()
     finally:
         distributed.shutdown(world)
 
@@ -122,95 +136,144 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike, out_dir: str | os
 class _Run:
     """One training run's state; ``run()`` is the epoch loop."""
 
-    def __init__(self, cfg: DetectConfig, world: distributed.World, device: torch.device, train_path: Path,
+    def __init__(self, cfg: DetectConfig, world: distributed.World, device: torch.device, train_paths: list[Path],
                  out_dir: Path, val_path: Path | None, resume: bool, quiet: bool, depth_labels=None,
-                 depth_images=None) -> None:
+                 depth_images=None, inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> None:
         self.cfg, self.world, self.device, self.out, self.quiet = cfg, world, device, out_dir, quiet
         last = out_dir / "last.pt"
-        ckpt = None
-        if resume:
-            if not last.is_file():
-                raise FileNotFoundError(f"--resume: no checkpoint {last} to resume from "
-                                        f"(train without --resume to start a run in {out_dir})")
-            ckpt = load_checkpoint(last)
-        elif last.exists():
-            raise ValueError(f"{out_dir} already holds a training run ({last}): pass --resume to continue it, "
-                             "or choose another --out")
-        family = get_family(cfg.model.name)
-        if (depth_labels is not None or depth_images is not None) and cfg.model.depth_head == "none":
-            raise ValueError("--depth-labels/--depth-images train a depth head: pass --depth-head inverse (or metres)")
-        if depth_images is not None and depth_labels is None:
-            raise ValueError(f"--depth-images {depth_images} needs --depth-labels (the folder of their depth maps)")
-        transforms = train_transforms(cfg.data.augment, cfg.model.image_size)
-        self.train_set = CocoDetection(train_path, with_masks=family.has_masks, transforms=transforms,
-                                       depth_dir=depth_labels)
-        self.depth_set = None if depth_images is None else DepthOnlyImages(depth_images, depth_labels, transforms,
-                                                                            with_masks=family.has_masks)
-        if cfg.model.depth_head != "none" and depth_labels is None:
-            log.warning("model.depth_head %s without --depth-labels: the depth head is not trained",
-                        cfg.model.depth_head)
-        self.categories = self.train_set.categories
-        names = self.train_set.category_names
-        self.val = load_coco_images(val_path) if val_path is not None else None
-        if self.val is not None:  # categories checked now rather than after the first epoch
-            category_ids_by_name(names, self.val.categories, str(val_path))
+        ckpt = self._checkpoint_to_resume(last, resume)  # may take settings from the resumed run's config
+        family = get_family(self.cfg.model.name)
+        train_path = ", ".join(str(p) for p in train_paths)  # for messages
+        self._load_data(train_paths, val_path, family.has_masks, depth_labels, depth_images, inputs)
         if ckpt is not None:
-            self.spec = spec_of(ckpt, last)
-            if (self.spec.name, self.spec.backbone) != (cfg.model.name, cfg.model.backbone):
-                raise ValueError(f"{last} is a checkpoint of {self.spec.name}/{self.spec.backbone}, but the config "
-                                 f"asks for {cfg.model.name}/{cfg.model.backbone}: resume with the run's own "
-                                 "model (drop --model/--backbone) or start a new run")
-            saved = {k: v for k, v in ckpt.get("config", {}).get("model", {}).items() if k != "weights"}
-            changed = sorted(k for k, v in to_dict(cfg.model).items() if k in saved and saved[k] != v)
-            if changed:
-                keys = ", ".join(f"model.{k}" for k in changed)
-                raise ValueError(f"--resume keeps the run's model settings, but {keys} differ from {last}'s: "
-                                 "drop those options or start a new run")
-            if category_names(ckpt) != names:
-                raise ValueError(f"{last} was trained on categories {category_names(ckpt)}, but {train_path} has "
-                                 f"{names}: resume on the same training data")
-            self.model = build_model(self.spec)
-            self.model.load_state_dict(ckpt["model"])
+            self._rebuild_model(ckpt, last, train_path)
         else:
-            weights = resolve_weights(cfg.model.weights, cfg.model.name, cfg.model.backbone, names)
-            torch.manual_seed(cfg.train.seed)  # the same initial heads on every process
-            spec_fields = {k: v for k, v in to_dict(cfg.model).items() if k != "weights"}
-            self.model, self.spec = initial_model(weights, num_classes=len(names) + 1, **spec_fields)
-        self.model.to(device)
-        self.ddp = self.model
-        if world.distributed:
-            self.ddp = torch.nn.parallel.DistributedDataParallel(
-                self.model, device_ids=[device.index] if device.type == "cuda" else None)
-        self.optimizer = make_optimizer(self.model, cfg.optim)
-        per_process = math.ceil(len(self.train_set) / world.size)
-        self.steps_per_epoch = math.ceil(per_process / cfg.data.batch_size)
-        self.scheduler = make_scheduler(self.optimizer, cfg.optim, self.steps_per_epoch, cfg.train.epochs)
-        self.use_amp = cfg.optim.amp and device.type == "cuda"
-        self.scaler = torch.amp.GradScaler(device.type, enabled=self.use_amp)
+            self._initial_model()
+        self._distribute()
+        self._optimisation()
         self.monitor = ("segm_AP" if family.has_masks else "bbox_AP") if self.val is not None else "loss"
         self.epoch, self.step_in_epoch = 0, 0
         self.history: list[dict] = []
         self.best = {"value": None, "epoch": None, "stale": 0}
         self.resumed_rng = None
+        self.resumed_running = None
         if ckpt is not None:
-            self.optimizer.load_state_dict(ckpt["optimizer"])
-            self.scheduler.load_state_dict(ckpt["scheduler"])
-            self.scaler.load_state_dict(ckpt["scaler"])
-            self.epoch, self.step_in_epoch = int(ckpt["epoch"]), int(ckpt.get("step_in_epoch", 0))
-            self.history = list(ckpt.get("history", []))
-            self.best = dict(ckpt.get("best", self.best))
-            self.resumed_rng = ckpt.get("rng") if world.size == 1 else None
-            log.info("resuming %s at epoch %d%s", last, self.epoch + 1,
-                     f", batch {self.step_in_epoch + 1}" if self.step_in_epoch else "")
+            self._restore_state(ckpt, last)
         log.info("training %s/%s on %d images (%d without objects) of %s, %d categories, on %s%s",
                  self.spec.name, self.spec.backbone, len(self.train_set), self.train_set.num_negatives,
-                 train_path, len(names), device, f" x {world.size} processes" if world.distributed else "")
+                 train_path, len(self.train_set.category_names), device,
+                 f" x {world.size} processes" if world.distributed else "")
+
+    def _checkpoint_to_resume(self, last: Path, resume: bool) -> dict | None:
+        """``last.pt`` when resuming; refuses to start over an existing run without ``resume``."""
+        if resume:
+            if not last.is_file():
+                raise FileNotFoundError(f"--resume: no checkpoint {last} to resume from "
+                                        f"(train without --resume to start a run in {self.out})")
+            ckpt = load_checkpoint(last)
+            self.cfg = resumed_config(self.cfg, ckpt.get("config", {}))
+            return ckpt
+        if last.exists():
+            raise ValueError(f"{self.out} already holds a training run ({last}): pass --resume to continue it, "
+                             "or choose another --out")
+        return None
+
+    def _load_data(self, train_paths: list[Path], val_path: Path | None, with_masks: bool, depth_labels, depth_images,
+                   inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> None:
+        """The training set (with depth labels when given), the depth-only images, and the
+        validation set (its categories checked now rather than after the first epoch); the run
+        folder, which gets config.yaml, checkpoints and metrics, must hold none of them."""
+        cfg = self.cfg
+        if (depth_labels is not None or depth_images is not None) and cfg.model.depth_head == "none":
+            raise ValueError("--depth-labels/--depth-images train a depth head: pass --depth-head inverse (or metres)")
+        if depth_images is not None and depth_labels is None:
+            raise ValueError(f"--depth-images {depth_images} needs --depth-labels (the folder of their depth maps)")
+        transforms = train_transforms(cfg.data.augment, cfg.model.image_size)
+        self.train_set = CocoDetectionSets(train_paths, with_masks=with_masks, transforms=transforms,
+                                           depth_dir=depth_labels)
+        self.depth_set = None if depth_images is None else DepthOnlyImages(depth_images, depth_labels, transforms,
+                                                                            with_masks=with_masks)
+        if cfg.model.depth_head != "none" and depth_labels is None:
+            log.warning("model.depth_head %s without --depth-labels: the depth head is not trained",
+                        cfg.model.depth_head)
+        self.categories = self.train_set.categories
+        self.val = load_coco_images(val_path) if val_path is not None else None
+        if self.val is not None:
+            category_ids_by_name(self.train_set.category_names, self.val.categories, str(val_path))
+        weights_file = None if parse_weights(cfg.model.weights) in KEYWORDS else cfg.model.weights
+        check_outputs_apart(
+            [*(("--train", p) for p in train_paths), ("--val", val_path), ("--weights", weights_file), ("--depth-labels", depth_labels),
+             ("--depth-images", depth_images), *inputs]
+            + [("image", p) for part in self.train_set.sets for p in part.source.image_paths]
+            + [("image", p) for p in (self.val.image_paths if self.val is not None else ())],
+            output_folders=[("--out", self.out)])
+
+    def _rebuild_model(self, ckpt: dict, last: Path, train_path: Path) -> None:
+        """The resumed run's model, after checking that the config and data are the run's own."""
+        cfg, names = self.cfg, self.train_set.category_names
+        self.spec = spec_of(ckpt, last)
+        if (self.spec.name, self.spec.backbone) != (cfg.model.name, cfg.model.backbone):
+            raise ValueError(f"{last} is a checkpoint of {self.spec.name}/{self.spec.backbone}, but the config "
+                             f"asks for {cfg.model.name}/{cfg.model.backbone}: resume with the run's own "
+                             "model (drop --model/--backbone) or start a new run")
+        saved = {k: v for k, v in ckpt.get("config", {}).get("model", {}).items() if k != "weights"}
+        changed = sorted(k for k, v in to_dict(cfg.model).items() if k in saved and saved[k] != v)
+        if changed:
+            keys = ", ".join(f"model.{k}" for k in changed)
+            raise ValueError(f"--resume keeps the run's model settings, but {keys} differ from {last}'s: "
+                             "drop those options or start a new run")
+        if category_names(ckpt) != names:
+            raise ValueError(f"{last} was trained on categories {category_names(ckpt)}, but {train_path} has "
+                             f"{names}: resume on the same training data")
+        self.model = build_model(self.spec)
+        self.model.load_state_dict(ckpt["model"])
+
+    def _initial_model(self) -> None:
+        """A new run's model from ``model.weights`` (the same initial heads on every process)."""
+        cfg, names = self.cfg, self.train_set.category_names
+        weights = resolve_weights(cfg.model.weights, cfg.model.name, cfg.model.backbone, names)
+        torch.manual_seed(cfg.train.seed)
+        spec_fields = {k: v for k, v in to_dict(cfg.model).items() if k != "weights"}
+        self.model, self.spec = initial_model(weights, num_classes=len(names) + 1, **spec_fields)
+
+    def _distribute(self) -> None:
+        """The model on its device, wrapped in DistributedDataParallel under torchrun."""
+        self.model.to(self.device)
+        self.ddp = self.model
+        if self.world.distributed:
+            self.ddp = torch.nn.parallel.DistributedDataParallel(
+                self.model, device_ids=[self.device.index] if self.device.type == "cuda" else None)
+
+    def _optimisation(self) -> None:
+        """Optimiser, per-iteration schedule and AMP scaler."""
+        cfg = self.cfg
+        self.optimizer = make_optimizer(self.model, cfg.optim)
+        per_process = math.ceil(len(self.train_set) / self.world.size)
+        self.steps_per_epoch = math.ceil(per_process / cfg.data.batch_size)
+        self.scheduler = make_scheduler(self.optimizer, cfg.optim, self.steps_per_epoch, cfg.train.epochs)
+        self.use_amp = cfg.optim.amp and self.device.type == "cuda"
+        self.scaler = torch.amp.GradScaler(self.device.type, enabled=self.use_amp)
+
+    def _restore_state(self, ckpt: dict, last: Path) -> None:
+        """Optimiser, schedule, scaler, position, history and best value of the resumed run."""
+        self.optimizer.load_state_dict(ckpt["optimizer"])
+        self.scheduler.load_state_dict(ckpt["scheduler"])
+        self.scaler.load_state_dict(ckpt["scaler"])
+        self.epoch, self.step_in_epoch = int(ckpt["epoch"]), int(ckpt.get("step_in_epoch", 0))
+        self.history = list(ckpt.get("history", []))
+        self.best = dict(ckpt.get("best", self.best))
+        self.resumed_rng = ckpt.get("rng") if self.world.size == 1 else None
+        self.resumed_running = ckpt.get("running") if self.step_in_epoch else None
+        log.info("resuming %s at epoch %d%s", last, self.epoch + 1,
+                 f", batch {self.step_in_epoch + 1}" if self.step_in_epoch else "")
 
     # ------------------------------------------------------------------------------ the loop
     def run(self) -> TrainResult:
         cfg, world = self.cfg, self.world
         if world.is_main:
             self.out.mkdir(parents=True, exist_ok=True)
+            for path in remove_temporaries(self.out):  # what a kill -9 in a save left, e.g. .last.pt.*.tmp.pt
+                log.info("removed %s, left by an earlier start of this run", path)
             write_yaml_atomic(self.out / "config.yaml", to_dict(cfg))
         if self.epoch >= cfg.train.epochs:
             log.info("%s already has %d of %d epochs: raise --epochs to train on", self.out, self.epoch,
@@ -258,32 +321,52 @@ class _Run:
                             sampler=_Skip(sampler, skip * cfg.data.batch_size), num_workers=cfg.data.workers,
                             collate_fn=collate, pin_memory=self.device.type == "cuda",
                             generator=torch.Generator().manual_seed(seed))
-        bar = progress(loader, quiet=self.quiet or not world.is_main, total=len(loader),
+        bar = progress(worker_errors(loader), quiet=self.quiet or not world.is_main, total=len(loader),
                        desc=f"epoch {epoch + 1}/{cfg.train.epochs}", unit="batch")
-        running = RunningMean()
+        running, earlier_s = RunningMean(), 0.0
+        if skip and self.resumed_running is not None:  # the interrupted part of this epoch
+            running.sums, running.count = dict(self.resumed_running["sums"]), int(self.resumed_running["count"])
+            earlier_s = float(self.resumed_running["time_s"])
+        self.resumed_running = None
         self.ddp.train()
         started = time.perf_counter()
-        try:
-            for losses in train_steps(self.ddp, self.optimizer, self.scheduler, self.scaler, bar, self.device,
-                                      amp=self.use_amp, grad_clip_norm=cfg.optim.grad_clip_norm,
-                                      extra_losses=self._depth_only_losses(seed)):
-                self.step_in_epoch += 1
-                running.add(losses)
-                bar.set_postfix(running.short(), refresh=False)
-        except KeyboardInterrupt:
-            if world.is_main and self.step_in_epoch > 0:
-                self._save(self.out / "last.pt")
-                log.warning("interrupted in epoch %d after %d of %d batches: saved %s; continue with --resume",
-                            epoch + 1, self.step_in_epoch, self.steps_per_epoch, self.out / "last.pt")
-            raise
-        finally:
-            bar.close()
-        elapsed = time.perf_counter() - started
+        with _deferred_interrupt(world) as ctrl_c:
+            try:
+                for losses in train_steps(self.ddp, self.optimizer, self.scheduler, self.scaler, bar, self.device,
+                                          amp=self.use_amp, grad_clip_norm=cfg.optim.grad_clip_norm,
+                                          extra_losses=self._depth_only_losses(seed)):
+                    self.step_in_epoch += 1
+                    running.add(losses)
+                    bar.set_postfix(running.short(), refresh=False)
+                    if ctrl_c.stop_now():  # between batches: the state is exactly that of this batch's end
+                        raise KeyboardInterrupt
+            except BaseException as e:
+                if not isinstance(e, KeyboardInterrupt) and not ctrl_c.requested:
+                    raise  # (a worker killed by the same Ctrl-C fails the loader: still an interrupt)
+                self._interrupted(running, earlier_s + time.perf_counter() - started, ctrl_c.forced)
+                raise KeyboardInterrupt from None
+            finally:
+                bar.close()
+        elapsed = earlier_s + time.perf_counter() - started
         losses = distributed.mean(world, running.means())
         images = running.count * cfg.data.batch_size * world.size
         return {"epoch": epoch + 1, "lr": self.optimizer.param_groups[0]["lr"], "time_s": round(elapsed, 2),
                 "images_per_s": round(images / elapsed, 3) if elapsed > 0 else None,
                 **{k: round(v, 5) for k, v in losses.items()}}
+
+    def _interrupted(self, running: RunningMean, elapsed_s: float, forced: bool) -> None:
+        """Ctrl-C inside an epoch: save the state at the end of the last completed batch."""
+        if not self.world.is_main:
+            return
+        last = self.out / "last.pt"
+        if forced:
+            log.warning("stopped at once in epoch %d, in the middle of batch %d: nothing saved (that batch was half "
+                        "done); --resume continues from %s", self.epoch + 1, self.step_in_epoch + 1,
+                        f"{last} as saved before" if last.exists() else "the start")
+        elif self.step_in_epoch > 0:
+            self._save(last, running={"sums": dict(running.sums), "count": running.count, "time_s": elapsed_s})
+            log.warning("interrupted in epoch %d after %d of %d batches: saved %s; continue with --resume",
+                        self.epoch + 1, self.step_in_epoch, self.steps_per_epoch, last)
 
     def _depth_only_losses(self, seed: int):
         """Per step, the depth loss of the next batch of ``--depth-images`` (cycling), or None."""
@@ -334,7 +417,7 @@ class _Run:
             self.best["stale"] += 1
         return improved
 
-    def _save(self, path: Path) -> None:
+    def _save(self, path: Path, running: dict | None = None) -> None:
         save_checkpoint(path, {
             "model_spec": to_dict(self.spec),
             "categories": self.categories,
@@ -349,7 +432,51 @@ class _Run:
             "history": self.history,
             "best": self.best,
             "monitor": self.monitor,
+            "running": running,
         })
+
+
+class _CtrlC:
+    """What Ctrl-C asked of a training epoch (see ``_deferred_interrupt``)."""
+
+    def __init__(self, world: distributed.World) -> None:
+        self.world, self.requested, self.forced = world, False, False
+
+    def stop_now(self) -> bool:
+        """Whether to stop after the batch just done (every process agrees, so none is left
+        waiting for the others in the next batch's gradient exchange)."""
+        if self.world.distributed:
+            return any(distributed.gather_lists(self.world, [self.requested]))
+        return self.requested
+
+
+@contextlib.contextmanager
+def _deferred_interrupt(world: distributed.World) -> Iterator[_CtrlC]:
+    """Turn the first Ctrl-C into a request to stop after the current batch; a second stops at once.
+
+    A Ctrl-C in the middle of a batch would leave its forward pass's BatchNorm statistics (and
+    the RNG draws of the steps so far) in the model without the optimizer step: the checkpoint
+    saved then is not the state after any batch, and resuming repeats the batch on top of it.
+    Stopping between batches makes ``last.pt`` exactly the state after the last batch done.
+    Only the main thread can receive signals; elsewhere Ctrl-C behaves as usual.
+    """
+    ctrl_c = _CtrlC(world)
+    if threading.current_thread() is not threading.main_thread():
+        yield ctrl_c
+        return
+
+    def on_ctrl_c(signum, frame):
+        if ctrl_c.requested:
+            ctrl_c.forced = True
+            raise KeyboardInterrupt
+        ctrl_c.requested = True
+        log.warning("Ctrl-C: stopping after this batch and saving last.pt (Ctrl-C again to stop at once, unsaved)")
+
+    previous = signal.signal(signal.SIGINT, on_ctrl_c)
+    try:
+        yield ctrl_c
+    finally:
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.default_int_handler)
 
 
 def _copy_atomic(source: Path, target: Path) -> None:

@@ -20,7 +20,8 @@ import numpy as np
 from synthloc import cli
 from synthloc.coco import encode_rle
 from synthloc.config import to_dict
-from synthloc.fileio import images_from, write_image_atomic, write_json_atomic, write_yaml_atomic
+from synthloc.fileio import (check_outputs_apart, images_from, write_image_atomic, write_json_atomic,
+                             write_yaml_atomic)
 
 from . import io as stereo_io
 from .pipeline import Detections
@@ -73,6 +74,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "folder")
     _matching_options(p)
     p.add_argument("--colormap", help="colour PNG with a legend; a folder when --left is a folder")
+    p.add_argument("--confidence", help="per-pixel confidence 0..1 (PFM: 1 a match its surface confirms, 0.75 another "
+                   "match, 0.5 filled from its own surface, 0.25 from a neighbouring one); a folder when --left is a "
+                   "folder")
 
     p = cli.add_command(sub, "localize", "attach a 3D position and diameter to every detection", EXAMPLES["localize"])
     _pair_options(p)
@@ -108,8 +112,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--right", help="with --left: right image or folder (pairs matched by name)")
     p.add_argument("--out", required=True, help="folder: <image stem>.pfm per image, NaN = unknown (and images/ with "
                    "the rectified left views, the labels' grid, when the pairs are not rectified)")
-    p.add_argument("--min-confidence", type=float, default=0.5,
-                   help="pseudo-labels: smallest WLS confidence of a kept match, 0..1 (default 0.5)")
+    p.add_argument("--min-confidence", type=float, default=1.0,
+                   help="pseudo-labels: smallest disparity confidence of a kept pixel, 0..1 (default 1: matches "
+                   "their surface's plane confirms; 0.75: every match the left-right check kept)")
     p.add_argument("--max-depth", type=float, default=80.0, help="farther pixels are left unknown (default 80 m)")
     p.add_argument("--min-disparity", type=float, default=2.0,
                    help="pseudo-labels: matches of a smaller disparity are left unknown: stereo's depth error grows "
@@ -196,12 +201,15 @@ def _output_path(path: str | Path, stem: str, folder_mode: bool, suffix: str, op
     return path
 
 
-def _check_apart(outputs: Sequence[tuple[str, Path]], pairs: Sequence[tuple[Path, Path]]) -> None:
-    """Refuse outputs that would overwrite an input image (e.g. --colormap given the --left folder)."""
-    inputs = {p.resolve() for pair in pairs for p in pair}
-    for option, path in outputs:
-        if path.resolve() in inputs:
-            raise ValueError(f"{option} would overwrite the input image {path}: expected outputs apart from the inputs")
+def _check_apart(args: argparse.Namespace, outputs: Sequence[tuple[str, Path | None]],
+                 pairs: Sequence[tuple[Path, Path]] = (), inputs: Sequence[tuple[str, str | None]] = ()) -> None:
+    """Refuse outputs that would overwrite one of the command's inputs (``fileio``'s one guard):
+    the pairs' images and every file option it reads."""
+    read = [(option, getattr(args, name, None)) for option, name in (
+        ("--calib", "calib"), ("--config", "config"), ("--detections", "detections"),
+        ("--checkpoint", "checkpoint"), ("--categories", "categories"), ("--ground", "ground"))]
+    images = [(option, path) for pair in pairs for option, path in zip(("--left", "--right"), pair)]
+    check_outputs_apart(read + images + list(inputs), outputs=outputs)
 
 
 def _pair_sizes(pairs: Sequence[tuple[Path, Path]], calibration, quiet: bool) -> list[tuple[int, int]]:
@@ -247,6 +255,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         raise ValueError(f"--left {args.left!r} and --right {args.right!r} match the same files: expected the left "
                          "and the right views apart")
     pairs = stereo_io.pair_by_name(lefts, rights, f"--left {args.left!r}", f"--right {args.right!r}")
+    _check_apart(args, [("--out", Path(args.out))], pairs)
     size = None
     corners_left, corners_right, unusable = [], [], []
     for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="chessboards"):
@@ -288,7 +297,7 @@ def cmd_rectify(args: argparse.Namespace) -> int:
     out = Path(args.out)
     # Lossless PNG whatever the input format: re-encoding a JPEG would add a second loss.
     targets = [(out / "left" / f"{left.stem}.png", out / "right" / f"{right.stem}.png") for left, right in pairs]
-    _check_apart([("--out", p) for pair in targets for p in pair], pairs)
+    _check_apart(args, [("--out", p) for pair in targets for p in pair] + [("--out", out / "calib.yaml")], pairs)
     sizes = _pair_sizes(pairs, calibration, args.quiet)
     for (left_path, _), size in zip(pairs, sizes):
         if size != sizes[0]:
@@ -315,17 +324,23 @@ def cmd_disparity(args: argparse.Namespace) -> int:
     pairs = stereo_io.stereo_pairs(args.left, args.right)
     folder = Path(args.left).is_dir()
     targets = [(_output_path(args.out, left.stem, folder, ".pfm", "--out"),
-                _output_path(args.colormap, left.stem, folder, ".png", "--colormap") if args.colormap else None)
+                _output_path(args.colormap, left.stem, folder, ".png", "--colormap") if args.colormap else None,
+                _output_path(args.confidence, left.stem, folder, ".pfm", "--confidence") if args.confidence else None)
                for left, _ in pairs]
-    _check_apart([(option, p) for pair in targets for option, p in zip(("--out", "--colormap"), pair) if p], pairs)
+    _check_apart(args, [(option, p) for pair in targets
+                        for option, p in zip(("--out", "--colormap", "--confidence"), pair) if p]
+                 + ([("--out", targets[0][0].parent / "config.yaml")] if folder else []), pairs)
     _pair_sizes(pairs, calibration, args.quiet)
-    for (left_path, right_path), (pfm, colormap) in cli.progress(list(zip(pairs, targets)), quiet=args.quiet,
-                                                                 desc="disparity", unit="pair"):
+    for (left_path, right_path), (pfm, colormap, confidence) in cli.progress(
+            list(zip(pairs, targets)), quiet=args.quiet, desc="disparity", unit="pair"):
         result = process_pair(*stereo_io.read_pair(left_path, right_path), calibration, config)
         disparity = result.disparity.disparity_px
         stereo_io.write_disparity(pfm, disparity)
         if colormap is not None:
             write_image_atomic(colormap, colorize_disparity(disparity, result.disparity.max_disparity_px))
+        if confidence is not None:
+            values = result.disparity.confidence
+            stereo_io.write_disparity(confidence, np.isfinite(disparity).astype(np.float32) if values is None else values)
     out = targets[0][0].parent
     if folder:
         write_yaml_atomic(out / "config.yaml", to_dict(config))
@@ -350,7 +365,7 @@ def cmd_depth_labels(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if args.disparity:
         maps = _map_files(args.disparity, "--disparity")
-        _check_apart([("--out", out / f"{m.stem}.pfm") for m in maps], [(m, m) for m in maps])
+        _check_apart(args, [("--out", out / f"{m.stem}.pfm") for m in maps], inputs=[("--disparity", m) for m in maps])
         for path in cli.progress(maps, quiet=args.quiet, desc="depth labels", unit="map"):
             disparity = stereo_io.read_disparity(path, what="--disparity")
             calib = calibration.for_image_size((disparity.shape[1], disparity.shape[0]), what=f"--disparity {path}")
@@ -362,7 +377,7 @@ def cmd_depth_labels(args: argparse.Namespace) -> int:
 
     config = _config(args)
     pairs = stereo_io.stereo_pairs(args.left, args.right)
-    _check_apart([("--out", out / f"{left.stem}.pfm") for left, _ in pairs]
+    _check_apart(args, [("--out", out / f"{left.stem}.pfm") for left, _ in pairs]
                  + [("--out", out / "images" / f"{left.stem}.png") for left, _ in pairs], pairs)
     _pair_sizes(pairs, calibration, args.quiet)
     coverage = []
@@ -389,7 +404,7 @@ def cmd_ground(args: argparse.Namespace) -> int:
     config = _config(args)
     calibration = stereo_io.read_calibration(args.calib)
     pairs = stereo_io.stereo_pairs(args.left, args.right)
-    _check_apart([("--out", Path(args.out))], pairs)
+    _check_apart(args, [("--out", Path(args.out))], pairs)
     _pair_sizes(pairs, calibration, args.quiet)
     fit = GroundFitConfig()
     points, rotation = [], None
@@ -486,8 +501,8 @@ def cmd_localize(args: argparse.Namespace) -> int:
     overlays = [_output_path(args.overlay, left.stem, folder, ".png", "--overlay") if args.overlay else None
                 for left, _ in pairs]
     clouds = [_output_path(args.ply, left.stem, folder, ".ply", "--ply") if args.ply else None for left, _ in pairs]
-    _check_apart([("--out", Path(args.out))] + [(option, p) for option, paths in (("--overlay", overlays),
-                                                ("--ply", clouds)) for p in paths if p], pairs)
+    _check_apart(args, [("--out", Path(args.out))] + [(option, p) for option, paths in (("--overlay", overlays),
+                 ("--ply", clouds)) for p in paths if p], pairs)
     ground = stereo_io.read_ground(args.ground) if args.ground else None
     source = detection_source(args, [left for left, _ in pairs], _pair_sizes(pairs, calibration, args.quiet))
     images, statuses = [], []
@@ -553,18 +568,22 @@ def _status_counts(statuses: Sequence[str]) -> str:
 def cmd_eval_disparity(args: argparse.Namespace) -> int:
     from .evaluate import depth_metrics, disparity_metrics
 
+    _check_apart(args, [("--json", args.json)],
+                 inputs=[("--pred", args.pred), ("--gt", args.gt), ("--mask", args.mask)])
     pred = stereo_io.read_disparity(args.pred, args.pred_scale, what="--pred")
     gt = stereo_io.read_disparity(args.gt, args.gt_scale, what="--gt")
     if pred.shape != gt.shape:
         raise ValueError(f"--pred {args.pred} is {pred.shape[1]}x{pred.shape[0]} but --gt {args.gt} is "
                          f"{gt.shape[1]}x{gt.shape[0]}: expected one size")
     mask = stereo_io.read_eval_mask(args.mask, gt.shape) if args.mask else None
-    figures = disparity_metrics(pred, gt, mask)
+    calib = None  # every input read before any figure is computed
     if args.calib:
-        from .rectify import rectification
-
         calib = stereo_io.read_calibration(args.calib).for_image_size((gt.shape[1], gt.shape[0]),
                                                                        what=f"--gt {args.gt}")
+    figures = disparity_metrics(pred, gt, mask)
+    if calib is not None:
+        from .rectify import rectification
+
         figures["depth"] = depth_metrics(pred, gt, rectification(calib).geometry, mask)
     print(_disparity_table(figures))
     if args.json:
@@ -620,6 +639,8 @@ def cmd_eval_depth(args: argparse.Namespace) -> int:
     if disparity_inputs and not args.calib:
         raise ValueError(f"{disparity_inputs[0]} needs --calib (the rig that turns disparity into depth)")
     preds, gts = _map_files(pred_path, pred_option), _map_files(gt_path, gt_option)
+    _check_apart(args, [("--json", args.json)], inputs=[(pred_option, p) for p in preds]
+                 + [(gt_option, p) for p in gts] + [("--mask", args.mask)])
     gt_by_stem = {p.stem: p for p in gts}
     if len(preds) == 1 and len(gts) == 1 and not Path(pred_path).is_dir():
         pairs = [(preds[0], gts[0])]
@@ -677,6 +698,7 @@ def cmd_eval_localization(args: argparse.Namespace) -> int:
 
     if not 0.0 < args.iou <= 1.0:
         raise ValueError(f"--iou {args.iou}: expected a value in (0, 1]")
+    _check_apart(args, [("--json", args.json)], inputs=[("--results", args.results), ("--gt", args.gt)])
     results = stereo_io.read_results(args.results)
     dataset = stereo_io.read_localization_gt(args.gt)
     outcomes, false_positives = localization_outcomes(results, dataset, args.iou, where=f"results file {args.results}",

@@ -2,7 +2,8 @@
 
 Precedence (STYLE): command line > YAML file > the chosen preset > dataclass defaults. The
 preset (``fast`` or ``accurate``) fills the ``disparity`` section; a YAML file may change any of
-its keys, e.g. ``disparity: {block_size: 7}``. ``configs/stereo/default.yaml`` lists every key.
+its keys, e.g. ``disparity: {block_size: 7}`` or ``disparity: {completion: {segment_px: 16}}``
+(nested sections are merged key by key). ``configs/stereo/default.yaml`` lists every key.
 """
 
 from __future__ import annotations
@@ -11,8 +12,7 @@ import os
 from dataclasses import dataclass, field
 from typing import Literal
 
-from synthloc.config import from_dict, to_dict
-from synthloc.fileio import read_yaml
+from synthloc.config import from_dict, read_config_file, to_dict
 
 from .disparity import DisparityConfig, preset
 from .localize import LocalizeConfig
@@ -61,6 +61,14 @@ class StereoConfig:
             raise ValueError(f"max_disparity_px {self.max_disparity_px}: expected a positive number of pixels")
 
 
+def _merged(base: dict, override: dict) -> dict:
+    """``base`` with ``override``'s keys, nested sections merged key by key (not replaced)."""
+    out = dict(base)
+    for key, value in override.items():
+        out[key] = _merged(out[key], value) if isinstance(value, dict) and isinstance(out.get(key), dict) else value
+    return out
+
+
 def load_stereo_config(path: str | os.PathLike | None = None, *, preset_name: str | None = None,
                        max_disparity_px: float | None = None, min_depth_m: float | None = None,
                        depth: str | None = None) -> StereoConfig:
@@ -77,12 +85,7 @@ def load_stereo_config(path: str | os.PathLike | None = None, *, preset_name: st
         FileNotFoundError, ValueError: unreadable file, unknown key (the valid ones are listed),
             bad value; messages name the file.
     """
-    data = {}
-    if path is not None:
-        loaded = read_yaml(path, what="config file")
-        if loaded is not None and not isinstance(loaded, dict):
-            raise ValueError(f"config file {path}: expected a mapping of keys to values at the top level")
-        data = dict(loaded or {})
+    data = read_config_file(path) if path is not None else {}
     where = f"config file {path}" if path is not None else "config"
     try:
         name = preset_name or data.get("preset", DEFAULT_PRESET)
@@ -90,7 +93,7 @@ def load_stereo_config(path: str | os.PathLike | None = None, *, preset_name: st
         if not isinstance(disparity, dict):
             raise ValueError(f"disparity: expected a mapping, got {disparity!r}")
         data["preset"] = name
-        data["disparity"] = {**to_dict(preset(name)), **disparity}
+        data["disparity"] = _merged(to_dict(preset(name)), disparity)
         if min_depth_m is not None:
             data["min_depth_m"] = min_depth_m
             data["max_disparity_px"] = None

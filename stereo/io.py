@@ -9,6 +9,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -17,8 +18,8 @@ import cv2
 import numpy as np
 
 from synthloc import coco
-from synthloc.fileio import (image_size, images_from, read_image, read_json, read_pfm, read_yaml, write_bytes_atomic,
-                             write_json_atomic, write_pfm, write_yaml_atomic)
+from synthloc.fileio import (images_from, read_image, read_image_size, read_json, read_pfm, read_yaml,
+                             write_bytes_atomic, write_json_atomic, write_pfm, write_yaml_atomic)
 
 from . import calib as calib_parsers
 from .calib import StereoCalibration
@@ -51,17 +52,26 @@ def _filestorage_value(node: Any) -> Any:
 
 
 def _read_filestorage(path: Path) -> dict:
+    """The top-level keys of an OpenCV FileStorage file (.xml, or YAML with ``!!opencv-matrix``).
+
+    OpenCV reports a malformed file in three ways: ``isOpened()`` False, ``cv2.error`` (a matrix
+    with fewer values than rows x cols) and, from its Python binding, ``SystemError`` (a file
+    cut short or with unparsable markup); each becomes one ValueError naming the file.
+    """
+    storage = None
     try:
         storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-    except cv2.error as e:
-        raise ValueError(f"calibration {path} is not a readable OpenCV FileStorage file ({e.err})") from None
-    try:
         if not storage.isOpened():
             raise ValueError(f"calibration {path} is not a readable OpenCV FileStorage file")
         root = storage.root()
         return {key: _filestorage_value(storage.getNode(key)) for key in root.keys()}
+    except (cv2.error, SystemError) as e:
+        detail = " ".join(str(getattr(e, "err", None) or "malformed or truncated markup").split())
+        raise ValueError(f"calibration {path} is not a readable OpenCV FileStorage file ({detail}): "
+                         "expected one written by cv2.FileStorage (e.g. stereoCalibrate's output)") from None
     finally:
-        storage.release()
+        if storage is not None:
+            storage.release()
 
 
 def _unwrap_opencv_json(value: Any) -> Any:
@@ -243,25 +253,15 @@ def pair_size(left_path: Path, right_path: Path) -> tuple[int, int]:
     Raises:
         FileNotFoundError, ValueError: unreadable image, or sizes that differ.
     """
-    size = image_size(left_path)
-    _same_size(left_path, size, right_path, image_size(right_path))
+    size = read_image_size(left_path)
+    _same_size(left_path, size, right_path, read_image_size(right_path))
     return size
 
 
 # ------------------------------------------------------------------------------- detections
-def _number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def _check_box(bbox: Any, where: str) -> None:
-    if not (isinstance(bbox, list) and len(bbox) == 4 and all(_number(v) for v in bbox)
-            and bbox[2] >= 0 and bbox[3] >= 0):
-        raise ValueError(f"{where}: bbox {bbox!r}: expected [x, y, w, h] of finite numbers with w, h >= 0")
-
-
 def _check_depth(entry: dict, key: str, where: str) -> None:
     value = entry.get(key)
-    if value is not None and not (_number(value) and value > 0):
+    if value is not None and not (coco.is_number(value) and value > 0):
         raise ValueError(f"{where}: {key} {value!r}: expected a depth in metres (> 0) or null")
 
 
@@ -271,7 +271,9 @@ def read_detections(path: str | os.PathLike) -> list[dict]:
     Each entry needs ``file_name`` (matched by basename), ``bbox`` [x, y, w, h] and
     ``category_id``; ``score`` defaults to 1, ``segmentation`` (RLE or polygons) is optional
     (its pixels are checked against the image in ``detections_from_entries``), ``category`` (a
-    name) is passed through, ``depth_mono_m`` (a depth head's depth, metres) is optional.
+    name) is passed through, ``depth_mono_m`` (a depth head's depth, metres) is optional. The
+    entry checks are ``synthloc.coco.result_problem``'s, the ones ``detect eval --predictions``
+    makes.
 
     Raises:
         FileNotFoundError, ValueError: naming the file and the entry.
@@ -281,20 +283,13 @@ def read_detections(path: str | os.PathLike) -> list[dict]:
         raise ValueError(f"detections file {path}: expected a JSON list of detections (detect predict's output)")
     for k, entry in enumerate(data):
         where = f"detections file {path}, entry {k}"
-        if not isinstance(entry, dict):
-            raise ValueError(f"{where}: expected an object with file_name, bbox, category_id, score")
+        problem = coco.result_problem(entry, score_required=False)
+        if problem:
+            raise ValueError(f"{where}: {problem}")
         if not isinstance(entry.get("file_name"), str) or not entry["file_name"]:
             raise ValueError(f"{where}: needs a 'file_name' (the left image it belongs to)")
-        _check_box(entry.get("bbox"), where)
-        if not isinstance(entry.get("category_id"), int) or isinstance(entry.get("category_id"), bool):
-            raise ValueError(f"{where}: category_id {entry.get('category_id')!r}: expected an integer")
-        if "score" in entry and not _number(entry["score"]):
-            raise ValueError(f"{where}: score {entry['score']!r}: expected a number")
         if entry.get("category") is not None and not isinstance(entry["category"], str):
             raise ValueError(f"{where}: category {entry['category']!r}: expected a name (a string)")
-        if not isinstance(entry.get("segmentation"), (dict, list, type(None))):
-            raise ValueError(f"{where}: segmentation of type {type(entry['segmentation']).__name__}: expected "
-                             "polygons or RLE")
         _check_depth(entry, "depth_mono_m", where)
     return data
 
@@ -472,14 +467,15 @@ def read_results(path: str | os.PathLike) -> list[dict]:
             where = f"results file {path}, image {image['file_name']!r}, detection {j}"
             if not isinstance(det, dict):
                 raise ValueError(f"{where}: expected an object with bbox, segmentation, location_3d, ...")
-            _check_box(det.get("bbox"), where)
-            if "score" in det and not _number(det["score"]):
-                raise ValueError(f"{where}: score {det['score']!r}: expected a number")
-            for key in ("location_3d", "base_3d"):
+            problem = coco.result_problem(det, score_required=False)
+            if problem:
+                raise ValueError(f"{where}: {problem}")
+            for key in coco.POINT_FIELDS:
                 value = det.get(key)
-                if value is not None and not (isinstance(value, list) and len(value) == 3 and all(map(_number, value))):
+                if value is not None and not (isinstance(value, list) and len(value) == 3
+                                              and all(map(coco.is_number, value))):
                     raise ValueError(f"{where}: {key} {value!r}: expected [X, Y, Z] in metres or null")
-            if det.get("diameter_m") is not None and not _number(det["diameter_m"]):
+            if det.get("diameter_m") is not None and not coco.is_number(det["diameter_m"]):
                 raise ValueError(f"{where}: diameter_m {det['diameter_m']!r}: expected metres or null")
             for key in ("depth_mono_m", "depth_ground_m"):
                 _check_depth(det, key, where)
@@ -490,21 +486,21 @@ def read_results(path: str | os.PathLike) -> list[dict]:
 
 
 def read_localization_gt(path: str | os.PathLike) -> dict:
-    """A synthgen ``--stereo`` COCO file, checked for the 3D fields eval-localization needs.
+    """A synthgen ``--stereo`` COCO file, checked for the 3D fields eval-localization needs
+    (``synthloc.coco``'s rules for ``depth_m``, ``location_3d``, ``base_3d``, ``width_m``).
 
     Raises:
-        FileNotFoundError, ValueError: not COCO, or an annotation without a positive ``depth_m``.
+        FileNotFoundError, ValueError: not COCO, an annotation without ``depth_m``, or a 3D
+            field out of range.
     """
     dataset = coco.load_dataset(path)
     for ann in dataset["annotations"]:
-        depth = ann.get("depth_m")
-        if not (_number(depth) and depth > 0):
-            raise ValueError(f"{path}: annotation {ann.get('id')} has depth_m {depth!r}: expected a synthgen --stereo "
+        if "depth_m" not in ann:
+            raise ValueError(f"{path}: annotation {ann.get('id')} has no depth_m: expected a synthgen --stereo "
                              "annotations file (depth_m, location_3d, base_3d per annotation)")
-        for key in ("location_3d", "base_3d"):
-            value = ann.get(key)
-            if value is not None and not (isinstance(value, list) and len(value) == 3 and all(map(_number, value))):
-                raise ValueError(f"{path}: annotation {ann.get('id')}: {key} {value!r}: expected [X, Y, Z] in metres")
+        problem = next(iter(coco.annotation_field_problems(ann)), None)
+        if problem:
+            raise ValueError(f"{path}: annotation {ann.get('id')}: {problem}")
     return dataset
 
 
@@ -531,8 +527,9 @@ def read_disparity(path: str | os.PathLike, scale: float | None = None, what: st
         try:
             loaded = np.load(path, allow_pickle=False)
             data = loaded if suffix == ".npy" else loaded[loaded.files[0]]
-        except (ValueError, OSError, IndexError) as e:
-            raise ValueError(f"{what} {path} is not a readable NumPy array file ({e})") from None
+        except (ValueError, OSError, IndexError, EOFError, zipfile.BadZipFile) as e:
+            detail = " ".join(str(e).split()) or type(e).__name__
+            raise ValueError(f"{what} {path} is not a readable NumPy {suffix} file ({detail})") from None
         if data.ndim != 2 or not np.issubdtype(data.dtype, np.number):
             raise ValueError(f"{what} {path} holds a {data.dtype} array of shape {data.shape}: expected (H, W) numbers")
         data = data.astype(np.float32)
@@ -597,14 +594,14 @@ def read_ground(path: str | os.PathLike) -> GroundPlane:
     try:
         if data.get("normal") is not None:
             normal = data["normal"]
-            if not (isinstance(normal, list) and len(normal) == 3 and all(map(_number, normal))):
+            if not (isinstance(normal, list) and len(normal) == 3 and all(map(coco.is_number, normal))):
                 raise ValueError(f"normal {normal!r}: expected [nx, ny, nz]")
             height = data["height_m"]
-            if not _number(height):
+            if not coco.is_number(height):
                 raise ValueError(f"height_m {height!r}: expected metres")
             return GroundPlane(tuple(float(v) for v in normal), float(height))
         height, pitch = data["height_m"], data.get("pitch_deg", 0.0)
-        if not (_number(height) and _number(pitch) and -90 < pitch < 90):
+        if not (coco.is_number(height) and coco.is_number(pitch) and -90 < pitch < 90):
             raise ValueError(f"height_m {height!r} and pitch_deg {pitch!r}: expected metres and degrees in (-90, 90)")
         return GroundPlane.from_height_pitch(float(height), float(pitch))
     except ValueError as e:

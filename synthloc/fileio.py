@@ -11,9 +11,10 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import re
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -41,38 +42,54 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     target is either the old file or the complete new one, never a partial one.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + path.suffix, dir=path.parent)
+    except OSError as e:  # a read-only or missing folder: name the user's file, not the temporary
+        raise _cannot_write(e, path) from None
     os.close(fd)
     tmp_path = Path(tmp)
     os.chmod(tmp_path, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs get the usual permissions
     try:
         yield tmp_path
         os.replace(tmp_path, path)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
+        if isinstance(e, OSError) and e.filename in (str(tmp_path), tmp_path):
+            raise _cannot_write(e, path) from None  # disk full while writing, say
         raise
 
 
 @contextlib.contextmanager
-def atomic_dir(path: str | os.PathLike) -> Iterator[Path]:
+def atomic_dir(path: str | os.PathLike, into_existing: bool = False) -> Iterator[Path]:
     """Yield an empty temporary folder beside ``path``; put it in place of ``path`` on success.
 
     For outputs that are a whole folder of files (asset sets, cutouts): an interrupted or failed
     run leaves the previous folder (or none), never a partly written set, and removes the
     parent folders it had to create. A previous folder at ``path`` is replaced, so callers
-    decide beforehand whether that is allowed.
+    decide beforehand whether that is allowed; with ``into_existing`` it is kept instead, and
+    the new files (plain files only) are moved into it, replacing those of the same name.
     """
     path = Path(path)
     created = [parent for parent in path.parents if not parent.exists()]  # deepest first
-    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise _cannot_write(e, path) from None
     tmp = None
     try:
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+        try:
+            tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+        except OSError as e:
+            raise _cannot_write(e, path) from None
         os.chmod(tmp, 0o777 & ~_UMASK)  # mkdtemp makes 0700
         yield tmp
-        if path.exists():
+        if path.is_dir() and into_existing:
+            for entry in sorted(tmp.iterdir()):
+                os.replace(entry, path / entry.name)
+            tmp.rmdir()
+        elif path.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
             os.replace(path, old / path.name)
             os.replace(tmp, path)
@@ -93,6 +110,40 @@ def _remove_empty(folders: list[Path]) -> None:
             folder.rmdir()
         except OSError:
             return
+
+
+# ``atomic_path``/``atomic_dir`` temporaries: ".<target name>.<8 random characters>.tmp[<suffix>]"
+# (and ".old" folders): hidden, named for their target, and recognisable after a kill -9.
+_TEMPORARY = re.compile(r"^\..+\.[a-z0-9_]{8}\.(?:tmp(?:\.[^.]*)?|old)$")
+
+
+def remove_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Remove the temporaries a killed writer left in ``folder`` (not in its subfolders).
+
+    Only for a folder whose writer is known to be gone: the next start of the same run
+    (``generate --resume``, ``detect train`` in its run folder).
+
+    Returns:
+        What was removed.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return []
+    removed = []
+    for path in sorted(folder.iterdir()):
+        if _TEMPORARY.match(path.name):
+            if path.is_dir() and not path.is_symlink():
+                shutil.rmtree(path, ignore_errors=True)
+            else:
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+            removed.append(path)
+    return removed
+
+
+def _cannot_write(error: OSError, path: Path) -> OSError:
+    """The error of a temporary file, told about the file the user asked for."""
+    return type(error)(error.errno, f"cannot write {path}: {error.strerror or error}")
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
@@ -119,6 +170,83 @@ def write_yaml_atomic(path: str | os.PathLike, obj: Any) -> None:
     write_text_atomic(path, yaml.safe_dump(obj, sort_keys=False, default_flow_style=None))
 
 
+# ----------------------------------------------------------------- outputs apart from inputs
+NamedPaths = Iterable[tuple[str, "str | os.PathLike | None"]]
+
+
+def check_outputs_apart(inputs: NamedPaths, outputs: NamedPaths = (), output_folders: NamedPaths = ()) -> None:
+    """Refuse a command whose outputs would overwrite, delete or write into one of its inputs.
+
+    The one guard every command calls before it writes anything. Paths are compared after
+    resolving symlinks and ``..``, and existing files also by inode (a hard link is the same file).
+
+    Args:
+        inputs: ``(option, path)`` of what the command reads (None entries are skipped). A
+            folder is protected as a whole: nothing may be written into it. Give the files of a
+            folder that is only listed (``--images photos/``), so that a results file may go
+            beside them.
+        outputs: ``(option, path)`` of the files the command writes.
+        output_folders: ``(option, path)`` of the folders the command fills, replaces or
+            clears: none of them may be, hold, or lie inside an input.
+
+    Raises:
+        ValueError: naming the output and the input it would destroy (exit 2, nothing written).
+    """
+    by_path: dict[Path, tuple[str, Path]] = {}
+    by_inode: dict[tuple[int, int], tuple[str, Path]] = {}
+    for option, given in inputs:
+        if given is None:
+            continue
+        path = Path(given)
+        by_path.setdefault(path.resolve(), (option, path))
+        inode = _inode(path)
+        if inode is not None:
+            by_inode.setdefault(inode, (option, path))
+    folders = {resolved: named for resolved, named in by_path.items() if named[1].is_dir()}
+
+    def refuse(option: str, path: Path, why: str, named: tuple[str, Path]) -> ValueError:
+        return ValueError(f"{option} {path} {why} the input {named[0]} {named[1]}: expected outputs apart "
+                          "from the inputs (nothing was written)")
+
+    for kind, entries in (("file", outputs), ("folder", output_folders)):
+        for option, given in entries:
+            if given is None:
+                continue
+            path = Path(given)
+            resolved = path.resolve()
+            if resolved in by_path:
+                raise refuse(option, path, "is", by_path[resolved])
+            inode = _inode(path)
+            if inode in by_inode:
+                raise refuse(option, path, "is a link to", by_inode[inode])
+            for parent in resolved.parents:
+                if parent in folders:
+                    raise refuse(option, path, "lies inside", folders[parent])
+            if kind == "folder":
+                for input_path, named in by_path.items():
+                    if resolved in input_path.parents:
+                        raise refuse(option, path, "holds", named)
+
+
+def input_files(path: str | os.PathLike | None) -> list[Path]:
+    """For ``check_outputs_apart``: the files directly in a folder that a command lists (its
+    images, masks), or ``[path]`` for a file; nothing for None or a missing path."""
+    if path is None:
+        return []
+    path = Path(path)
+    if path.is_dir():
+        return sorted(p for p in path.iterdir() if p.is_file())
+    return [path] if path.exists() else []
+
+
+def _inode(path: Path) -> tuple[int, int] | None:
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return (st.st_dev, st.st_ino) if path.is_file() else None
+
+
 # ------------------------------------------------------------------------------- plain reads
 def read_json(path: str | os.PathLike, what: str = "JSON file") -> Any:
     """Read a JSON file; a missing or malformed file raises an error naming it."""
@@ -130,6 +258,9 @@ def read_json(path: str | os.PathLike, what: str = "JSON file") -> Any:
             return json.load(f)
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise ValueError(f"{what} {path} is not valid JSON ({e})") from None
+    except RecursionError:  # json's decoder recurses once per nesting level
+        raise ValueError(f"{what} {path} is nested too deeply to read (thousands of [ or {{): expected a "
+                         "plain JSON file") from None
 
 
 def read_yaml(path: str | os.PathLike, what: str = "YAML file") -> Any:
@@ -186,7 +317,7 @@ _REDUCED_FLAGS = {
 }
 
 
-def image_size(path: str | os.PathLike) -> tuple[int, int]:
+def read_image_size(path: str | os.PathLike) -> tuple[int, int]:
     """(width, height) of an image as ``read_image`` returns it (EXIF orientation applied).
 
     JPEG photos from phones often carry an EXIF orientation; OpenCV's colour and grayscale
@@ -203,7 +334,7 @@ def orientation_note(path: str | os.PathLike) -> str:
     A size that matches the stored pixels but not the upright image usually means that a tool
     ignored the orientation (LabelMe, OpenCV and every synthloc command apply it).
     """
-    upright = image_size(path)
+    upright = read_image_size(path)
     stored = read_image(path, cv2.IMREAD_GRAYSCALE | cv2.IMREAD_IGNORE_ORIENTATION).shape[1::-1]
     if upright == tuple(stored):
         return ""

@@ -2,6 +2,7 @@
 
 import csv
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -42,11 +43,13 @@ def test_run_folder_holds_everything(tiny_run, make_config):
     assert best["epoch"] == tiny_run.result.best_epoch
 
 
-@pytest.mark.parametrize("name,backbone", [("maskrcnn_v2", "mobilenet_v3_large"), ("retinanet", "resnet18"),
-                                           ("retinanet_v2", "mobilenet_v3_large")])
-def test_one_epoch_runs_for_every_model(tiny_coco, tmp_path, make_config, name, backbone):
-    # maskrcnn itself is the tiny_run fixture's model.
-    cfg = make_config(model={"name": name, "backbone": backbone})
+@pytest.mark.parametrize("name,backbone,weights", [
+    ("maskrcnn_v2", "mobilenet_v3_large", "none"), ("retinanet", "resnet18", "none"),
+    ("retinanet_v2", "mobilenet_v3_large", "none"), ("maskrcnn_v2", "efficientnet_lite0", "DEFAULT"),
+    ("retinanet_v2", "efficientnet_lite0", "none")])
+def test_one_epoch_runs_for_every_model(tiny_coco, tmp_path, make_config, name, backbone, weights):
+    # maskrcnn itself is the tiny_run (resnet18) and tiny_lite_run (efficientnet_lite0) fixtures' model.
+    cfg = make_config(model={"name": name, "backbone": backbone, "weights": weights})
     result = train(cfg, train_path=tiny_coco.train, val_path=tiny_coco.val, out_dir=tmp_path / name, quiet=True)
     row = result.history[0]
     assert result.epochs == 1 and row["epoch"] == 1 and row["loss"] > 0
@@ -78,7 +81,7 @@ def test_resume_after_ctrl_c_continues_exactly(tiny_coco, tmp_path, make_config,
     saved = load_checkpoint(tmp_path / "resumed" / "last.pt")
     assert (saved["epoch"], saved["step_in_epoch"]) == (0, 2)
 
-    run = train_module._Run(cfg, train_module.distributed.World(), torch.device("cpu"), tiny_coco.train,
+    run = train_module._Run(cfg, train_module.distributed.World(), torch.device("cpu"), [tiny_coco.train],
                             tmp_path / "resumed", None, True, True)
     assert (run.epoch, run.step_in_epoch) == (0, 2)
     _assert_same_state(run.optimizer.state_dict(), saved["optimizer"])
@@ -91,6 +94,45 @@ def test_resume_after_ctrl_c_continues_exactly(tiny_coco, tmp_path, make_config,
     _assert_same_state(final["model"], reference["model"])
     _assert_same_state(final["optimizer"], reference["optimizer"])
     assert straight.epochs == resumed.epochs == 2
+
+
+def test_a_real_ctrl_c_in_the_middle_of_a_batch_resumes_exactly(tiny_coco, tmp_path, make_config, monkeypatch):
+    """SIGINT while a batch's forward pass is half done (its BatchNorm statistics already
+    updated): the batch still finishes, last.pt is the state after it, and the resumed run ends
+    with the uninterrupted run's parameters, BatchNorm buffers (num_batches_tracked included),
+    optimizer state and metrics row."""
+    import signal
+
+    from torchvision.models.detection.retinanet import RetinaNetHead
+
+    cfg = make_config(model=FAST, data={"batch_size": 1}, train={"epochs": 1})
+    straight = train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "straight", quiet=True)
+    real, calls = RetinaNetHead.forward, []
+
+    def forward(self, *args, **kwargs):  # runs after the backbone, inside the third batch
+        calls.append(1)
+        if len(calls) == 3:
+            os.kill(os.getpid(), signal.SIGINT)
+        return real(self, *args, **kwargs)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(RetinaNetHead, "forward", forward)
+        with pytest.raises(KeyboardInterrupt):
+            train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "resumed", quiet=True)
+    saved = load_checkpoint(tmp_path / "resumed" / "last.pt")
+    assert (saved["epoch"], saved["step_in_epoch"]) == (0, 3) and saved["running"]["count"] == 3
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    resumed = train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "resumed", resume=True, quiet=True)
+    final = load_checkpoint(tmp_path / "resumed" / "last.pt")
+    reference = load_checkpoint(tmp_path / "straight" / "last.pt")
+    tracked = [k for k in reference["model"] if k.endswith("num_batches_tracked")]
+    assert tracked and all(int(final["model"][k]) == int(reference["model"][k]) for k in tracked)
+    for key in reference["model"]:  # parameters and BatchNorm statistics, bit for bit
+        assert torch.equal(final["model"][key], reference["model"][key]), key
+    _assert_same_state(final["optimizer"], reference["optimizer"])
+    row, expected = resumed.history[0], straight.history[0]
+    assert {k: v for k, v in row.items() if "time" not in k and k != "images_per_s"} == \
+        {k: v for k, v in expected.items() if "time" not in k and k != "images_per_s"}
 
 
 def _assert_same_state(a, b):
@@ -108,7 +150,8 @@ def _assert_same_state(a, b):
         assert a == b
 
 
-def test_resume_extends_a_finished_run_from_its_epoch(tiny_run, tmp_path, detect_cli):
+def test_resume_extends_a_finished_run_from_its_epoch(any_run, tmp_path, detect_cli):
+    tiny_run = any_run
     run = tmp_path / "run"
     shutil.copytree(tiny_run.dir, run)
     code, out, err = detect_cli("train", "--train", tiny_run.data.train, "--out", run, "--resume",
@@ -119,6 +162,24 @@ def test_resume_extends_a_finished_run_from_its_epoch(tiny_run, tmp_path, detect
     assert yaml.safe_load((run / "config.yaml").read_text())["train"]["epochs"] == 3
 
 
+def test_two_training_files_train_as_one_set(tiny_coco, tmp_path, detect_cli):
+    code, out, err = detect_cli("train", "--train", tiny_coco.train, tiny_coco.val, "--out", tmp_path / "both",
+                                "--model", "retinanet", "--backbone", "resnet18", "--weights", "none",
+                                "--image-size", "64", "--epochs", "1", "--batch-size", "4", "--workers", "0",
+                                "--quiet")
+    assert code == 0, err
+    images = sum(len(json.loads(p.read_text())["images"]) for p in (tiny_coco.train, tiny_coco.val))
+    history = load_checkpoint(tmp_path / "both" / "last.pt")["history"]
+    assert len(history) == 1 and history[0]["images_per_s"] is not None
+    assert load_checkpoint(tmp_path / "both" / "last.pt")["step_in_epoch"] == 0
+    assert math.ceil(images / 4) == len_steps(tmp_path / "both")
+
+
+def len_steps(run):
+    """Optimiser steps of a finished one-epoch run, from its scheduler's step count."""
+    return load_checkpoint(run / "last.pt")["scheduler"]["last_epoch"]
+
+
 def test_early_stopping(tiny_coco, tmp_path, make_config):
     # Nothing counts as better than the first epoch, so patience 1 stops after epoch 2.
     cfg = make_config(model=FAST, train={"epochs": 5, "early_stopping_patience": 1, "min_delta": 1e9})
@@ -127,6 +188,30 @@ def test_early_stopping(tiny_coco, tmp_path, make_config):
     # best.pt still holds epoch 1 after last.pt was replaced by epoch 2.
     assert load_checkpoint(tmp_path / "early" / "best.pt")["epoch"] == 1
     assert load_checkpoint(tmp_path / "early" / "last.pt")["epoch"] == 2
+
+
+def test_resuming_a_run_from_before_the_warmup_bound_keeps_its_warmup(tiny_coco, tmp_path, make_config):
+    # Runs saved before optim.warmup_fraction existed warmed up for warmup_iters however short the
+    # run was; resumed, they go on with that schedule rather than jump to the bounded one.
+    cfg = make_config(model=FAST, optim={"warmup_iters": 50, "warmup_fraction": None}, train={"epochs": 1})
+    train(cfg, train_path=tiny_coco.train, out_dir=tmp_path / "old", quiet=True)
+    last = tmp_path / "old" / "last.pt"
+    ckpt = torch.load(last, weights_only=True)
+    del ckpt["config"]["optim"]["warmup_fraction"]  # what an older detect saved
+    torch.save(ckpt, last)
+    saved = yaml.safe_load((tmp_path / "old" / "config.yaml").read_text())
+    del saved["optim"]["warmup_fraction"]
+    (tmp_path / "old" / "config.yaml").write_text(yaml.safe_dump(saved))
+
+    resumed_cfg = from_dict(DetectConfig, dict(saved, train=dict(saved["train"], epochs=2)))
+    assert resumed_cfg.optim.warmup_fraction == 0.1  # a config without the key reads as bounded...
+    run = train_module._Run(resumed_cfg, train_module.distributed.World(), torch.device("cpu"), [tiny_coco.train],
+                            tmp_path / "old", None, True, True)
+    assert run.cfg.optim.warmup_fraction is None  # ...but this run keeps its own warm-up
+    step = run.scheduler.last_epoch
+    assert step == 3 and run.scheduler.lr_lambdas[0](step) == pytest.approx(0.001 + 0.999 * step / 50)
+    run.run()
+    assert yaml.safe_load((tmp_path / "old" / "config.yaml").read_text())["optim"]["warmup_fraction"] is None
 
 
 @pytest.mark.slow

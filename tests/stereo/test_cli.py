@@ -92,9 +92,11 @@ def test_disparity_files_folders_and_colormap(tmp_path, forest_files):
     files = forest_files()
     assert run("disparity", "--calib", files["calib"], "--left", files["left"] / "pair.png", "--right",
                files["right"] / "pair.png", "--out", tmp_path / "d.pfm", "--colormap", tmp_path / "d.png",
-               "--preset", "fast", "--min-depth", 1.5) == 0
+               "--preset", "fast", "--min-depth", 1.5, "--confidence", tmp_path / "c.pfm") == 0
     d = read_pfm(tmp_path / "d.pfm")
-    assert d.shape == (360, 480) and np.isfinite(d).mean() > 0.9
+    assert d.shape == (360, 480) and np.isfinite(d).all()  # completed: 100 % density
+    confidence = read_pfm(tmp_path / "c.pfm")
+    assert confidence.shape == d.shape and 0 <= confidence.min() and confidence.max() == 1.0
     colour = cv2.imread(str(tmp_path / "d.png"))
     assert colour.shape[0] == 360 and colour.shape[1] > 480  # the legend
     assert run("disparity", "--calib", files["calib"], "--left", files["left"], "--right", files["right"],
@@ -219,7 +221,7 @@ def test_empty_masks_keep_their_entry_with_nulls(forest_files, tmp_path):
     files = forest_files()
     preds = json.loads(files["preds"].read_text())
     preds.append({"file_name": "pair.png", "category_id": 1, "bbox": [10, 10, 0, 0], "score": 0.3,
-                  "segmentation": {"size": [360, 480], "counts": "PPb4"}})  # an all-zero RLE
+                  "segmentation": {"size": [360, 480], "counts": "PhX5"}})  # an all-zero RLE
     files["preds"].write_text(json.dumps(preds))
     out = tmp_path / "r.json"
     assert main(localize_args(files, **{"--out": out}) + ["--quiet"]) == 0
@@ -268,7 +270,7 @@ def test_nan_or_huge_polygon_coordinates_in_detections(forest_files, tmp_path, c
     preds[1]["segmentation"] = [[100, 100, float("nan"), 100, 120, 150]]  # json writes NaN, json reads it back
     files["preds"].write_text(json.dumps(preds))
     expect_error(capsys, localize_args(files), f"detections file {files['preds']}, entry 1 (pair.png)",
-                 "polygon with a NaN or infinite coordinate")
+                 "polygon 0 holds a non-numeric or non-finite coordinate")
     preds[1]["segmentation"] = [[100, 100, 1e12, 100, 120, 150]]  # clipped to the image, not a crash
     files["preds"].write_text(json.dumps(preds))
     assert main(localize_args(files, **{"--out": tmp_path / "r.json"}) + ["--quiet"]) == 0
@@ -276,7 +278,7 @@ def test_nan_or_huge_polygon_coordinates_in_detections(forest_files, tmp_path, c
     results["images"][0]["detections"][0]["segmentation"] = [[1, 1, float("nan"), 1, 5, 5]]
     (tmp_path / "r.json").write_text(json.dumps(results))
     expect_error(capsys, ["eval-localization", "--results", tmp_path / "r.json", "--gt", files["gt"]],
-                 f"results file {tmp_path / 'r.json'}: image 'pair.png', detection 0: polygon with a NaN")
+                 f"results file {tmp_path / 'r.json'}: image 'pair.png', detection 0: polygon 0 holds a non-numeric")
 
 
 def folder_of_pairs(files, names=("a", "b", "c")):
@@ -322,7 +324,7 @@ def test_folder_outputs_are_folders(forest_files, tmp_path, capsys):
         assert not (tmp_path / name).exists()
     expect_error(capsys, localize_args(files, **{"--overlay": tmp_path / "o.png"}), "--overlay", "is a folder")
     expect_error(capsys, ["disparity", *pair, "--out", tmp_path / "maps", "--colormap", files["left"]],
-                 f"--colormap would overwrite the input image {files['left'] / 'pair.png'}")
+                 f"--colormap {files['left'] / 'pair.png'} is the input --left {files['left'] / 'pair.png'}")
     assert not (tmp_path / "maps").exists()
     # A single pair may name its files; a folder name (no suffix) works for it too.
     single = ["--calib", files["calib"], "--left", files["left"] / "pair.png", "--right", files["right"] / "pair.png"]

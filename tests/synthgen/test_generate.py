@@ -140,7 +140,7 @@ def test_resume_continues_an_interrupted_run_identically(inputs, tmp_path):
     for name in ("000004", "000009", "000011"):
         (out / ".synthgen" / "records" / f"{name}.json").unlink()
     (out / "images" / "000009.png").unlink()
-    (out / "images" / ".000004.png.tmp1.png").write_bytes(b"partial")
+    (out / "images" / ".000004.png.k3x9q2ab.tmp.png").write_bytes(b"partial")
     for path in out.glob("annotations*.json"):
         path.unlink()
     summary = run(inputs, out, resume=True)
@@ -429,7 +429,7 @@ def test_merge_refuses_what_is_not_shards_of_one_run(inputs, tmp_path, capsys):
     code, _, err = cli(["merge", str(a), str(tmp_path / "plain"), "--out", str(tmp_path / "m")], capsys)
     assert code == 2 and "is not a synthgen generate output" in err
     code, _, err = cli(["merge", str(a), "--out", str(a)], capsys)
-    assert code == 2 and "is also an input" in err
+    assert code == 2 and f"--out {a / 'images'} lies inside the input folder {a}" in err
     next((a / ".synthgen" / "records").iterdir()).unlink()
     code, _, err = cli(["merge", str(a), "--out", str(tmp_path / "m")], capsys)
     assert code == 2 and "is incomplete" in err and "--resume" in err

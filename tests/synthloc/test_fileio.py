@@ -1,4 +1,6 @@
 import json
+import os
+import re
 
 import numpy as np
 import pytest
@@ -106,7 +108,7 @@ def test_tiny_images_decode_with_reduced_flags_and_sizes_follow_exif(tmp_path):
     tiny = np.full((2, 3, 3), 7, np.uint8)
     fileio.write_image_atomic(tmp_path / "tiny.png", tiny)
     assert fileio.read_image(tmp_path / "tiny.png", cv2.IMREAD_REDUCED_COLOR_4).shape[:2] in [(2, 3), (1, 1)]
-    assert fileio.image_size(tmp_path / "tiny.png") == (3, 2)
+    assert fileio.read_image_size(tmp_path / "tiny.png") == (3, 2)
     # A JPEG whose EXIF says "rotate 90 degrees": its size is the upright one, as read_image gives.
     jpeg = bytearray(fileio.encode_image("x.jpg", np.zeros((20, 40, 3), np.uint8)))
     exif = (b"Exif\0\0" + b"MM\0*\0\0\0\x08" + b"\0\x01" + b"\x01\x12\0\x03\0\0\0\x01\0\x06\0\0"
@@ -114,7 +116,7 @@ def test_tiny_images_decode_with_reduced_flags_and_sizes_follow_exif(tmp_path):
     segment = b"\xff\xe1" + (len(exif) + 2).to_bytes(2, "big") + exif
     (tmp_path / "rot.jpg").write_bytes(bytes(jpeg[:2]) + segment + bytes(jpeg[2:]))
     assert fileio.read_image(tmp_path / "rot.jpg").shape[:2] == (40, 20)
-    assert fileio.image_size(tmp_path / "rot.jpg") == (20, 40)
+    assert fileio.read_image_size(tmp_path / "rot.jpg") == (20, 40)
 
 
 def test_hidden_files_are_not_inputs(tmp_path):
@@ -142,3 +144,42 @@ def test_orientation_note_only_for_images_whose_exif_turns_them(tmp_path):
     (tmp_path / "rot.jpg").write_bytes(bytes(jpeg[:2]) + segment + bytes(jpeg[2:]))
     assert fileio.orientation_note(tmp_path / "rot.jpg") == (
         " (its EXIF orientation turns the stored 40x20 pixels upright to 20x40, the size it is read at)")
+
+
+def test_outputs_apart_from_inputs(tmp_path):
+    photos = tmp_path / "proj" / "photos"
+    photos.mkdir(parents=True)
+    (photos / "a.jpg").write_bytes(b"x")
+    data = tmp_path / "data.json"
+    data.write_text("{}")
+    (tmp_path / "link.json").symlink_to(data)
+    os.link(data, tmp_path / "hard.json")
+    inputs = [("--data", data), ("--images", photos / "a.jpg"), ("--tree", tmp_path / "tree"), ("--none", None)]
+    (tmp_path / "tree").mkdir()
+    fileio.check_outputs_apart(inputs, outputs=[("--out", tmp_path / "new.json"), ("--out", photos / "p.json")],
+                               output_folders=[("--overlays", photos / "drawn"), ("--x", None)])
+    for outputs, folders, words in [
+        ([("--out", data)], [], f"--out {data} is the input --data {data}"),
+        ([("--out", tmp_path / "proj" / ".." / "data.json")], [], "is the input --data"),
+        ([("--out", tmp_path / "link.json")], [], "is the input --data"),
+        ([("--out", tmp_path / "hard.json")], [], f"--out {tmp_path / 'hard.json'} is a link to the input --data"),
+        ([("--out", tmp_path / "tree" / "x.json")], [], "lies inside the input --tree"),
+        ([], [("--out", tmp_path / "proj")], f"--out {tmp_path / 'proj'} holds the input --images {photos / 'a.jpg'}"),
+        ([], [("--out", tmp_path / "tree" / "sub")], "lies inside the input --tree"),
+        ([], [("--out", tmp_path)], "holds the input --data"),
+    ]:
+        with pytest.raises(ValueError, match=re.escape(words) + ".*expected outputs apart from the inputs"):
+            fileio.check_outputs_apart(inputs, outputs, folders)
+
+
+def test_atomic_dir_into_existing_keeps_other_files(tmp_path):
+    out = tmp_path / "cut"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    (out / "a.png").write_bytes(b"old")
+    with fileio.atomic_dir(out, into_existing=True) as staged:
+        (staged / "a.png").write_bytes(b"new")
+        (staged / "b.png").write_bytes(b"new")
+    assert sorted(p.name for p in out.iterdir()) == ["a.png", "b.png", "notes.txt"]
+    assert (out / "a.png").read_bytes() == b"new" and (out / "notes.txt").read_text() == "mine"
+    assert [p.name for p in tmp_path.iterdir()] == ["cut"]  # no staging folder left

@@ -1,0 +1,751 @@
+"""The bad-input suite: one table of hostile calls to every command, each with its expected outcome.
+
+A row (``Case``) is a command line, the exit code it must give, words its one-line message must
+hold, and the files that must be byte-identical afterwards (checked by hash; every input file of
+the call is checked anyway). SPEC's rule is checked for every exit-2 row: exactly one line on
+stderr, no traceback, and no new file where the call would have written one.
+
+Rows come from two places: ``ISSUE_CASES``, the failures a bad-input audit found (issue 12), and
+``generated_cases()``, which gives every file-typed argument of every command a missing, an empty,
+a truncated and a wrong-type file, and every output argument each of the command's inputs.
+
+The inputs are made once per session (``World``): a tiny mono and a tiny stereo synthgen set,
+photos and masks, a LabelMe folder, a 1-epoch Mask R-CNN (trained only when a row needs it), its
+predictions, and results of ``stereo localize``. Paths in rows are ``{name}`` placeholders.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import re
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+
+# ------------------------------------------------------------------------------------- the world
+MONO_CONFIG = {
+    "num_images": 4, "size": [64, 48],
+    "objects": {"min_count": 1, "max_count": 2, "negative_fraction": 0.0, "height_range": [0.6, 1.0]},
+    "annotation": {"min_visible_px": 20}, "blending": {"poisson": 0.0},
+}
+STEREO_CONFIG = {
+    "num_images": 2, "size": [128, 80],
+    "objects": {"min_count": 1, "max_count": 2, "negative_fraction": 0.0,
+                "size_m": {"width_range_m": [0.25, 0.6], "height_range_m": [1.0, 2.5]}},
+    "scene": {"depth_range_m": [3.0, 6.0], "far_depth_range_m": [30.0, 60.0]},
+    "camera": {"gain_range": [1.0, 1.0], "noise_sigma_range": [0.0, 0.0]},
+    "annotation": {"min_visible_px": 20, "min_visible_fraction": 0.1},
+}
+TINY_MODEL = {
+    "model": {"name": "maskrcnn", "backbone": "resnet18", "weights": "none", "image_size": 64,
+              "score_threshold": 0.0, "proposals_train": 50, "proposals_test": 20, "roi_samples_per_image": 16},
+    "data": {"batch_size": 2, "workers": 0, "augment": {"scale_range": [1.0, 1.0], "photometric_prob": 0.0}},
+    "optim": {"lr": 0.01, "warmup_iters": 1, "schedule": "constant"},
+    "train": {"epochs": 1, "device": "cpu", "seed": 0},
+}
+
+
+def _cli(name: str):
+    if name == "synthgen":
+        from synthgen.cli import main
+    elif name == "detect":
+        from detect.cli import main
+    else:
+        from stereo.cli import main
+    return main
+
+
+def _ok(argv: list) -> None:
+    """Run a command that must succeed while the world is built."""
+    code = _cli(argv[0])([str(a) for a in argv[1:]] + ["--quiet"])
+    assert code == 0, f"building the bad-input world: {' '.join(map(str, argv))} gave {code}"
+
+
+class World:
+    """Every input the rows use, made on first use, under one temporary folder.
+
+    ``world[name]`` is the path of ``name`` as a string (``str.format_map`` fills the rows'
+    placeholders with it); names are its cached properties.
+    """
+
+    def __init__(self, root: Path) -> None:
+        self.root = root
+
+    def __getitem__(self, name: str) -> str:
+        return str(getattr(self, name))
+
+    # -- folders and plain paths
+    @functools.cached_property
+    def nope(self) -> Path:
+        """A folder that does not exist: ``{nope}/x.json`` is a missing file."""
+        return self.root / "nope"
+
+    @functools.cached_property
+    def bad(self) -> Path:
+        """Empty, truncated and wrong-type files (``_bad_files``)."""
+        folder = self.root / "bad"
+        folder.mkdir()
+        _bad_files(self, folder)
+        return folder
+
+    @functools.cached_property
+    def out(self) -> Path:
+        """A folder for outputs; each row gets fresh names inside it (see ``run_case``)."""
+        folder = self.root / "out"
+        folder.mkdir()
+        return folder
+
+    @functools.cached_property
+    def assets(self) -> Path:
+        folder = self.root / "assets"
+        _ok(["synthgen", "assets", "--out", folder, "--seed", "0", "--num-trunks", "3", "--num-backgrounds", "2",
+             "--num-distractors", "1"])
+        return folder
+
+    @functools.cached_property
+    def fg(self) -> Path:
+        return self.assets / "foregrounds"
+
+    @functools.cached_property
+    def bg(self) -> Path:
+        return self.assets / "backgrounds"
+
+    @functools.cached_property
+    def mono(self) -> Path:
+        """A 4-image 64x48 generate output (polygon masks)."""
+        config = self.root / "mono.yaml"
+        config.write_text(yaml.safe_dump(MONO_CONFIG))
+        folder = self.root / "mono"
+        _ok(["synthgen", "generate", "--foregrounds", self.fg, "--backgrounds", self.bg, "--out", folder,
+             "--config", config, "--seed", "0"])
+        return folder
+
+    @functools.cached_property
+    def coco(self) -> Path:
+        return self.mono / "annotations.json"
+
+    @functools.cached_property
+    def image(self) -> Path:
+        return self.mono / "images" / "000000.png"
+
+    @functools.cached_property
+    def stereo(self) -> Path:
+        """A 2-pair 128x80 generate --stereo output (calib.yaml, right/, disparity/)."""
+        config = self.root / "stereo.yaml"
+        config.write_text(yaml.safe_dump(STEREO_CONFIG))
+        folder = self.root / "stereo"
+        _ok(["synthgen", "generate", "--foregrounds", self.fg, "--backgrounds", self.bg, "--out", folder,
+             "--config", config, "--seed", "0", "--stereo"])
+        return folder
+
+    @functools.cached_property
+    def calib(self) -> Path:
+        return self.stereo / "calib.yaml"
+
+    @functools.cached_property
+    def left(self) -> Path:
+        return self.stereo / "images" / "000000.png"
+
+    @functools.cached_property
+    def right(self) -> Path:
+        return self.stereo / "right" / "000000.png"
+
+    @functools.cached_property
+    def gt_disp(self) -> Path:
+        return self.stereo / "disparity" / "000000.pfm"
+
+    @functools.cached_property
+    def stereo_coco(self) -> Path:
+        return self.stereo / "annotations.json"
+
+    @functools.cached_property
+    def dets(self) -> Path:
+        """Detections of both stereo pairs made from their ground truth (RLE masks)."""
+        from synthloc.coco import decode_segmentation, encode_rle
+
+        data = json.loads(self.stereo_coco.read_text())
+        images = {im["id"]: im for im in data["images"]}
+        entries = []
+        for ann in data["annotations"]:
+            image = images[ann["image_id"]]
+            mask = decode_segmentation(ann["segmentation"], image["height"], image["width"])
+            entries.append({"file_name": image["file_name"], "category_id": ann["category_id"], "bbox": ann["bbox"],
+                            "score": 0.9, "segmentation": encode_rle(mask)})
+        path = self.root / "dets.json"
+        path.write_text(json.dumps(entries))
+        return path
+
+    @functools.cached_property
+    def results(self) -> Path:
+        """``stereo localize`` results of the stereo set."""
+        path = self.root / "results.json"
+        _ok(["stereo", "localize", "--calib", self.calib, "--left", self.stereo / "images", "--right",
+             self.stereo / "right", "--detections", self.dets, "--out", path, "--preset", "fast"])
+        return path
+
+    @functools.cached_property
+    def disp(self) -> Path:
+        """``stereo disparity`` of the first pair."""
+        path = self.root / "disp.pfm"
+        _ok(["stereo", "disparity", "--calib", self.calib, "--left", self.left, "--right", self.right, "--out", path,
+             "--preset", "fast"])
+        return path
+
+    @functools.cached_property
+    def model(self) -> Path:
+        """``best.pt`` of a 1-epoch Mask R-CNN (resnet18, from scratch) on the mono set."""
+        config = self.root / "model.yaml"
+        config.write_text(yaml.safe_dump(TINY_MODEL))
+        run = self.root / "run"
+        _ok(["detect", "train", "--train", self.coco, "--out", run, "--config", config])
+        return run / "best.pt"
+
+    @functools.cached_property
+    def preds(self) -> Path:
+        """``detect predict`` results of the model on the mono images."""
+        path = self.root / "preds.json"
+        _ok(["detect", "predict", "--checkpoint", self.model, "--images", self.mono / "images", "--out", path,
+             "--score-threshold", "0", "--workers", "0", "--data", self.coco])
+        return path
+
+    @functools.cached_property
+    def photos(self) -> Path:
+        """``proj/photos`` and ``proj/masks`` (two photos with two blobs each) and ``proj/notes.txt``."""
+        proj = self.root / "proj"
+        for folder in ("photos", "masks"):
+            (proj / folder).mkdir(parents=True)
+        mask = np.zeros((60, 80), np.uint8)
+        mask[10:50, 10:30] = 255
+        mask[20:40, 50:70] = 255
+        for k in range(2):
+            cv2.imwrite(str(proj / "photos" / f"p{k}.jpg"), np.full((60, 80, 3), 90 + 40 * k, np.uint8))
+            cv2.imwrite(str(proj / "masks" / f"p{k}.png"), mask)
+        (proj / "notes.txt").write_text("the user's own notes\n")
+        return proj / "photos"
+
+    @functools.cached_property
+    def masks(self) -> Path:
+        return self.photos.parent / "masks"
+
+    @functools.cached_property
+    def proj(self) -> Path:
+        return self.photos.parent
+
+    @functools.cached_property
+    def labelme(self) -> Path:
+        """A LabelMe folder: one photo with one polygon."""
+        folder = self.root / "labelme"
+        folder.mkdir()
+        cv2.imwrite(str(folder / "a.jpg"), np.full((40, 60, 3), 128, np.uint8))
+        shape = {"label": "trunk", "points": [[10, 5], [20, 5], [20, 35], [10, 35]], "group_id": None,
+                 "shape_type": "polygon", "flags": {}}
+        (folder / "a.json").write_text(json.dumps({"version": "5.4.1", "flags": {}, "shapes": [shape],
+                                                   "imagePath": "a.jpg", "imageData": None,
+                                                   "imageHeight": 40, "imageWidth": 60}))
+        return folder
+
+
+    # -- copies with one thing broken (issue 12, items 3-7)
+    @functools.cached_property
+    def broken(self) -> Path:
+        """Inputs with one defect each (see ``_broken_files``)."""
+        folder = self.root / "broken"
+        folder.mkdir()
+        _broken_files(self, folder)
+        return folder
+
+    @functools.cached_property
+    def bad_images(self) -> Path:
+        """A folder whose only image is a PNG cut in half."""
+        folder = self.root / "bad_images"
+        folder.mkdir()
+        data = self.image.read_bytes()
+        (folder / "cut.png").write_bytes(data[: len(data) // 2])
+        return folder
+
+    @functools.cached_property
+    def full_mask(self) -> Path:
+        """An evaluation mask of the stereo set's size that keeps every pixel (255)."""
+        path = self.root / "full_mask.png"
+        cv2.imwrite(str(path), np.full(cv2.imread(str(self.left)).shape[:2], 255, np.uint8))
+        return path
+
+    @functools.cached_property
+    def read_only(self) -> Path:
+        folder = self.root / "read_only"
+        folder.mkdir()
+        folder.chmod(0o555)
+        return folder
+
+    @functools.cached_property
+    def mono_config(self) -> Path:
+        return self.mono / "config.yaml"
+
+    @functools.cached_property
+    def model_config(self) -> Path:
+        self.model  # written with the model
+        return self.root / "model.yaml"
+
+    @functools.cached_property
+    def stereo_config(self) -> Path:
+        path = self.root / "stereo_run.yaml"
+        path.write_text(yaml.safe_dump({"preset": "fast"}))
+        return path
+
+
+def _edited_json(source: Path, target: Path, edit) -> None:
+    data = json.loads(source.read_text())
+    edit(data)
+    target.write_text(json.dumps(data))
+
+
+def _broken_files(world: World, folder: Path) -> None:
+    """Files made from good ones with one defect (the rows of ISSUE_CASES name them)."""
+    import torch
+
+    def first_rle(counts):
+        def edit(entries):
+            entries[0]["segmentation"]["counts"] = counts
+        return edit
+
+    for name, counts in (("rle_empty", ""), ("rle_list", []), ("rle_zero", "0")):
+        _edited_json(world.dets, folder / f"{name}.json", first_rle(counts))
+    polygons = json.loads(world.preds.read_text())
+    for entry in polygons:  # detect eval must take polygons as COCO tools do
+        entry["segmentation"] = [[10, 10, 30, 10, 30, 30, 10, 30]]
+    (folder / "polygon_preds.json").write_text(json.dumps(polygons))
+    (folder / "nan_score.json").write_text(world.preds.read_text().replace('"score": ', '"score": NaN, "x": ', 1))
+    _edited_json(world.preds, folder / "rle_preds.json", lambda d: d[0].update(segmentation={"size": [48, 64],
+                                                                                             "counts": "0"}))
+
+    def annotation(edit):
+        def apply(data):
+            edit(data["annotations"][0])
+        return apply
+
+    _edited_json(world.coco, folder / "rle_train.json", annotation(lambda a: a.update(
+        segmentation={"size": [48, 64], "counts": "0"})))
+    _edited_json(world.coco, folder / "negative_box.json", annotation(lambda a: a.update(bbox=[1, 1, -5, 10])))
+    _edited_json(world.coco, folder / "outside_box.json", annotation(lambda a: a.update(bbox=[60, 40, 20, 20])))
+    (folder / "images").mkdir()  # the images beside those files
+    for image in (world.mono / "images").iterdir():
+        shutil.copy(image, folder / "images" / image.name)
+
+    def zero_width(data):  # one image, its first annotation 0 px wide (the other one stays)
+        first = data["images"][0]["id"]
+        data["images"] = data["images"][:1]
+        data["annotations"] = [a for a in data["annotations"] if a["image_id"] == first]
+        data["annotations"][0]["bbox"][2] = 0
+    _edited_json(world.coco, folder / "zero_width.json", zero_width)
+    shutil.copytree(world.mono / "images", folder / "cut_set" / "images")  # one image of the set cut short
+    shutil.copy(world.coco, folder / "cut_set" / "annotations.json")
+    cut = folder / "cut_set" / "images" / json.loads(world.coco.read_text())["images"][1]["file_name"]
+    cut.write_bytes(cut.read_bytes()[:100])
+
+    results = json.loads(world.results.read_text())
+    twice = dict(results, images=results["images"] + results["images"][:1])
+    (folder / "results_twice.json").write_text(json.dumps(twice))
+    (folder / "results_empty.json").write_text(json.dumps(dict(results, images=[])))
+
+    ckpt = torch.load(world.model, map_location="cpu", weights_only=True)
+    torch.save(dict(ckpt, categories="trunk"), folder / "string_categories.pt")
+    torch.save(dict(ckpt, model_spec=["resnet18"]), folder / "list_spec.pt")
+    torch.save(ckpt["model"], folder / "state_dict.pt")  # a bare state dict, no checkpoint
+    (folder / "json.pt").write_text("{}")
+
+    fs = cv2.FileStorage(str(folder / "good.xml"), cv2.FILE_STORAGE_WRITE)
+    fs.write("K1", np.eye(3))
+    fs.release()
+    good = (folder / "good.xml").read_text()
+    (folder / "few_values.xml").write_text(good.replace("1. 0. 0. 0. 1. 0. 0. 0. 1.", "1. 0. 0."))
+    (folder / "cut.xml").write_text(good[: len(good) // 2])
+    (folder / "cut.yml").write_text("%YAML:1.0\n---\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n"
+                                    "   data: [ 1., 0.")
+    (folder / "text.npz").write_text("not a zip\n")
+    (folder / "run").mkdir()  # a finished run with what a kill -9 during a save leaves
+    for name in ("best.pt", "last.pt", "config.yaml"):
+        shutil.copy(world.model.parent / name, folder / "run" / name)
+    (folder / "run" / ".last.pt.k3j9x0_q.tmp.pt").write_bytes(b"half a checkpoint")
+
+
+def _bad_files(world: World, folder: Path) -> None:
+    """Empty files of every extension the commands read, and truncated ones of real inputs."""
+    for ext in (".json", ".yaml", ".pt", ".png", ".pfm", ".npy", ".npz", ".xml", ".txt", ".jpg"):
+        (folder / f"empty{ext}").write_bytes(b"")
+    (folder / "text.png").write_text("not an image\n")
+    (folder / "image.json").write_bytes(world.image.read_bytes())
+    (folder / "list.json").write_text("[]\n")
+    (folder / "object.json").write_text("{}\n")
+    (folder / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    (folder / "text.yaml").write_text("just a sentence\n")
+    (folder / "image.yaml").write_bytes(world.image.read_bytes())
+    (folder / "text.pfm").write_text("not a PFM\n")
+    (folder / "emptydir").mkdir()
+
+
+def truncated(world: World, name: str) -> str:
+    """A copy of ``world[name]`` cut to half its bytes (made on first use)."""
+    source = Path(world[name])
+    target = world.bad / f"trunc_{name}{source.suffix}"
+    if not target.exists():
+        data = source.read_bytes()
+        target.write_bytes(data[: len(data) // 2])
+    return str(target)
+
+
+# --------------------------------------------------------------------------------------- the rows
+@dataclass(frozen=True)
+class Case:
+    """One hostile call.
+
+    Attributes:
+        id: pytest id, ``command-what``.
+        argv: the command line (CLI name first); ``{name}`` is a ``World`` path,
+            ``{trunc:name}`` a truncated copy of one, ``{new:x.ext}`` a fresh output path.
+        code: the exit code it must give.
+        words: each must appear in stderr (placeholders filled in).
+        unchanged: further paths that must be byte-identical afterwards (every existing file
+            or folder in ``argv`` is checked anyway).
+        absent: paths that must not exist afterwards.
+        needs: ``"non-root"``: skipped as root (who may write into read-only folders).
+        partial: the error comes in the middle of the work (a training batch), so new output
+            files may exist; those already there must still be whole.
+    """
+
+    id: str
+    argv: tuple[str, ...]
+    code: int = 2
+    words: tuple[str, ...] = ()
+    unchanged: tuple[str, ...] = ()
+    absent: tuple[str, ...] = ()
+    needs: str | None = None
+    partial: bool = False
+
+
+def _tuple(value) -> tuple[str, ...]:
+    return (value,) if isinstance(value, str) else tuple(value)
+
+
+def case(id: str, argv: str, code: int = 2, words=(), unchanged=(), absent=(), needs=None, partial=False) -> Case:
+    return Case(id, tuple(argv.split()), code, _tuple(words), _tuple(unchanged), _tuple(absent), needs, partial)
+
+
+SAME = "expected outputs apart from the inputs"
+
+# Issue 12, items 1 and 2: outputs that resolve to inputs, and folders that hold them.
+ISSUE_CASES = [
+    case("cutouts-overwrite-out-is-the-project",
+         "synthgen cutouts --images {photos} --masks {masks} --out {proj} --overwrite --min-area 50",
+         words=("--out {proj} holds the input --images {photos}/p0.jpg", SAME), unchanged="{proj}/notes.txt"),
+    case("cutouts-overwrite-out-is-the-photos",
+         "synthgen cutouts --images {photos} --masks {masks} --out {photos} --overwrite --min-area 50",
+         words=("--out {photos} holds the input --images {photos}/p0.jpg",)),
+    case("cutouts-coco-out-is-a-mask",
+         "synthgen cutouts --images {photos} --masks {masks} --out {new:cut} --coco-out {masks}/p0.png",
+         words="--coco-out {masks}/p0.png is the input --masks {masks}/p0.png"),
+    case("localize-out-is-detections",
+         "stereo localize --calib {calib} --left {left} --right {right} --detections {dets} --out {dets}",
+         words="--out {dets} is the input --detections {dets}"),
+    case("disparity-out-is-calib", "stereo disparity --calib {calib} --left {left} --right {right} --out {calib}",
+         words="--out {calib} is the input --calib {calib}"),
+    case("disparity-colormap-is-left", "stereo disparity --calib {calib} --left {left} --right {right} "
+         "--out {new:d.pfm} --colormap {left}", words="--colormap {left} is the input --left {left}"),
+    case("eval-disparity-json-is-pred", "stereo eval-disparity --pred {disp} --gt {gt_disp} --json {disp}",
+         words="--json {disp} is the input --pred {disp}"),
+    case("eval-localization-json-is-gt", "stereo eval-localization --results {results} --gt {stereo_coco} "
+         "--json {stereo_coco}", words="--json {stereo_coco} is the input --gt {stereo_coco}"),
+    case("rectify-out-holds-left", "stereo rectify --calib {calib} --left {stereo}/images --right {stereo}/right "
+         "--out {stereo}", words="--out {stereo}/right/000000.png is the input --right {stereo}/right/000000.png"),
+    case("depth-labels-out-is-the-disparity-folder", "stereo depth-labels --calib {calib} --disparity "
+         "{stereo}/disparity --out {stereo}/disparity", words="--out {stereo}/disparity/000000.pfm is the input "
+         "--disparity {stereo}/disparity/000000.pfm"),
+    case("calibrate-out-is-left", "stereo calibrate --left {left} --right {right} --board 9x6 --square 0.025 "
+         "--out {left}", words="--out {left} is the input --left {left}"),
+    case("predict-out-is-checkpoint", "detect predict --checkpoint {model} --images {image} --out {model}",
+         words="--out {model} is the input --checkpoint {model}"),
+    case("predict-overlays-is-images", "detect predict --checkpoint {model} --images {mono}/images "
+         "--out {new:p.json} --overlays {mono}/images", words="--overlays {mono}/images holds the input --images"),
+    case("export-out-is-checkpoint", "detect export --checkpoint {model} --format torchscript --out {model}",
+         words="--out {model} is the input --checkpoint {model}"),
+    case("eval-out-is-data", "detect eval --checkpoint {model} --data {coco} --out {coco}",
+         words="--out {coco} is the input --data {coco}"),
+    case("eval-out-is-predictions", "detect eval --predictions {preds} --data {coco} --out {preds}",
+         words="--out {preds} is the input --predictions {preds}"),
+    case("train-out-is-the-dataset", "detect train --train {coco} --out {mono} --epochs 1 --device cpu",
+         words="--out {mono} holds the input --train {coco}", unchanged="{mono}/config.yaml"),
+    case("stats-json-is-dataset", "synthgen stats {coco} --json {coco}", words="--json {coco} is the input dataset"),
+    case("preview-out-is-an-image", "synthgen preview {mono} --out {image}", words="--out {image} is the input image"),
+    case("generate-out-is-backgrounds", "synthgen generate --foregrounds {fg} --backgrounds {bg} --out {bg} "
+         "--num-images 1 --overwrite", words="lies inside the input --backgrounds {bg}"),
+    case("generate-config-in-out", "synthgen generate --foregrounds {fg} --backgrounds {bg} --out {mono} "
+         "--config {mono}/config.yaml --overwrite", words="is the input --config {mono}/config.yaml",
+         unchanged="{mono}/images"),
+    case("merge-out-is-input", "synthgen merge {mono} --out {mono} --overwrite",
+         words="lies inside the input folder {mono}"),
+    case("labelme2coco-out-is-labelme-file", "synthgen labelme2coco --labelme {labelme} --out {labelme}/a.json",
+         words="--out {labelme}/a.json is the input --labelme {labelme}/a.json"),
+]
+
+
+BROKEN = "{broken}"
+ISSUE_CASES += [
+    # Item 3: RLE whose runs do not cover the image, in every reader.
+    *[case(f"localize-rle-{name}", "stereo localize --calib {calib} --left {stereo}/images --right {stereo}/right "
+           f"--detections {BROKEN}/rle_{name}.json --out {{new:r.json}} --preset fast",
+           words=(f"{BROKEN}/rle_{name}.json, entry 0", "RLE runs cover 0 pixels"))
+      for name in ("empty", "list", "zero")],
+    case("eval-predictions-rle-short", "detect eval --predictions {broken}/rle_preds.json --data {coco}",
+         words=("{broken}/rle_preds.json: entry 0", "RLE runs cover 0 pixels")),
+    case("validate-rle-short", "synthgen validate {broken}/rle_train.json --skip-images",
+         words="{broken}/rle_train.json: 1 problem"),
+    # Item 4: exit 1 that must be 2.
+    case("disparity-filestorage-few-values", "stereo disparity --calib {broken}/few_values.xml --left {left} "
+         "--right {right} --out {new:d.pfm}", words=("calibration {broken}/few_values.xml", "FileStorage")),
+    case("disparity-filestorage-cut-xml", "stereo disparity --calib {broken}/cut.xml --left {left} --right {right} "
+         "--out {new:d.pfm}", words="calibration {broken}/cut.xml is not a readable OpenCV FileStorage file"),
+    case("disparity-filestorage-cut-yml", "stereo disparity --calib {broken}/cut.yml --left {left} --right {right} "
+         "--out {new:d.pfm}", words="calibration {broken}/cut.yml is not a readable OpenCV FileStorage file"),
+    case("eval-disparity-npz-not-zip", "stereo eval-disparity --pred {broken}/text.npz --gt {gt_disp}",
+         words="--pred {broken}/text.npz is not a readable NumPy .npz file"),
+    case("validate-deep-json", "synthgen validate {bad}/deep.json", words="{bad}/deep.json is nested too deeply"),
+    case("localize-deep-json", "stereo localize --calib {calib} --left {left} --right {right} "
+         "--detections {bad}/deep.json --out {new:r.json}", words="{bad}/deep.json is nested too deeply"),
+    case("eval-polygon-predictions", "detect eval --predictions {broken}/polygon_preds.json --data {coco} "
+         "--out {new:m.json}", code=0),
+    # Item 5: a worker's error is the same one line as with --workers 0.
+    case("predict-cut-image-workers", "detect predict --checkpoint {model} --images {bad_images} --out {new:p.json} "
+         "--workers 2", words="image {bad_images}/cut.png cannot be decoded"),
+    case("predict-cut-image-no-workers", "detect predict --checkpoint {model} --images {bad_images} "
+         "--out {new:p.json} --workers 0", words="image {bad_images}/cut.png cannot be decoded"),
+    case("train-cut-image-workers", "detect train --train {broken}/cut_set/annotations.json --out {new:run} "
+         "--config {model_config} --workers 1", words="{broken}/cut_set/images/000001.png cannot be decoded",
+         partial=True),
+    # Item 6: miscounts.
+    case("eval-localization-image-twice", "stereo eval-localization --results {broken}/results_twice.json "
+         "--gt {stereo_coco}", words="is listed twice"),
+    case("eval-localization-no-images", "stereo eval-localization --results {broken}/results_empty.json "
+         "--gt {stereo_coco}", words="holds no images: nothing to score"),
+    # Item 7: training data and values that must be refused or warned about.
+    case("train-negative-box", "detect train --train {broken}/negative_box.json --out {new:run} "
+         "--config {model_config}", words=("{broken}/negative_box.json: annotation", "negative width")),
+    case("train-box-outside-image", "detect train --train {broken}/outside_box.json --out {new:run} "
+         "--config {model_config}", words=("{broken}/outside_box.json: annotation", "reaches outside the 64x48")),
+    case("train-zero-width-box-warns", "detect train --train {broken}/zero_width.json --out {new:run} "
+         "--config {model_config}", code=0, words="annotation(s) with a box under 1 px wide or high are left out"),
+    case("train-broken-rle", "detect train --train {broken}/rle_train.json --out {new:run} --config {model_config}",
+         words=("{broken}/rle_train.json: annotation", "RLE runs cover 0 pixels")),
+    case("train-lr-nan", "detect train --train {coco} --out {new:run} --config {model_config} --lr nan",
+         words=("optim.lr", "NaN")),
+    case("eval-nan-score", "detect eval --predictions {broken}/nan_score.json --data {coco}",
+         words=("{broken}/nan_score.json: entry 0", "score nan")),
+    case("predict-checkpoint-string-categories", "detect predict --checkpoint {broken}/string_categories.pt "
+         "--images {image} --out {new:p.json}", words="checkpoint {broken}/string_categories.pt: categories trunk"),
+    case("export-checkpoint-list-spec", "detect export --checkpoint {broken}/list_spec.pt --format torchscript "
+         "--out {new:m.pt}", words="checkpoint {broken}/list_spec.pt: model_spec"),
+    # Item 9: what a kill -9 during a checkpoint save leaves goes at the next start of the run.
+    case("train-resume-removes-orphan-temp", "detect train --train {coco} --out {broken}/run --resume", code=0,
+         absent="{broken}/run/.last.pt.k3j9x0_q.tmp.pt"),
+    # Item 10: the user's path, not a temporary file's.
+    case("stats-json-in-a-file", "synthgen stats {coco} --json {image}/s.json", words="cannot write {image}/s.json"),
+    case("stats-json-read-only", "synthgen stats {coco} --json {read_only}/s.json", words="cannot write "
+         "{read_only}/s.json", needs="non-root"),
+]
+
+
+# -------------------------------------------------------------------- generated from the commands
+# Each command (a "/name" tells two calls of one apart): a valid call (option -> value; "" keys
+# are positional), the kind of every file-typed input, and its output options. Every input gets
+# each bad file of its kind, every output each of the command's input files.
+BAD_FILES = {
+    "json": {"missing": "{nope}/x.json", "empty": "{bad}/empty.json", "truncated": "{trunc:NAME}",
+             "wrong-type": "{bad}/image.json", "deep": "{bad}/deep.json", "a-list": "{bad}/list.json"},
+    "json-list": {"missing": "{nope}/x.json", "empty": "{bad}/empty.json", "truncated": "{trunc:NAME}",
+                  "wrong-type": "{bad}/image.json", "deep": "{bad}/deep.json", "an-object": "{bad}/object.json"},
+    "config": {"missing": "{nope}/x.yaml", "empty": "{bad}/empty.yaml", "wrong-type": "{bad}/image.yaml",
+               "not-a-mapping": "{bad}/text.yaml"},
+    "calib": {"missing": "{nope}/c.yaml", "empty": "{bad}/empty.yaml", "truncated": "{trunc:NAME}",
+              "wrong-type": "{bad}/image.yaml", "not-a-mapping": "{bad}/text.yaml", "empty-xml": "{bad}/empty.xml"},
+    "checkpoint": {"missing": "{nope}/m.pt", "empty": "{bad}/empty.pt", "truncated": "{trunc:NAME}",
+                   "wrong-type": "{broken}/json.pt", "state-dict": "{broken}/state_dict.pt"},
+    "weights": {"missing": "{nope}/m.pt", "empty": "{bad}/empty.pt", "truncated": "{trunc:NAME}",
+                "wrong-type": "{broken}/json.pt"},
+    "image": {"missing": "{nope}/i.png", "empty": "{bad}/empty.png", "truncated": "{trunc:NAME}",
+              "wrong-type": "{bad}/text.png"},
+    "images": {"missing": "{nope}/images", "empty": "{bad}/emptydir", "truncated": "{bad_images}",
+               "wrong-type": "{bad}/text.png"},
+    "folder": {"missing": "{nope}/dir", "empty": "{bad}/emptydir", "wrong-type": "{coco}"},
+    "disparity": {"missing": "{nope}/d.pfm", "empty": "{bad}/empty.pfm", "truncated": "{trunc:NAME}",
+                  "wrong-type": "{bad}/text.pfm", "empty-npy": "{bad}/empty.npy", "empty-npz": "{bad}/empty.npz",
+                  "not-zip-npz": "{broken}/text.npz"},
+}
+COMMANDS = {
+    "synthgen generate": ({"--foregrounds": "{fg}", "--backgrounds": "{bg}", "--out": "{new:gen}",
+                           "--config": "{mono_config}", "--num-images": "1"},
+                          {"--foregrounds": "folder", "--backgrounds": "images", "--config": "config"}, ()),
+    "synthgen merge": ({"": "{mono}", "--out": "{new:merged}"}, {"": "folder"}, ()),
+    "synthgen validate": ({"": "{coco}"}, {"": "json"}, ()),
+    "synthgen stats": ({"": "{coco}", "--json": "{new:s.json}"}, {"": "json"}, ("--json",)),
+    "synthgen preview": ({"": "{coco}", "--out": "{new:g.png}", "--num": "2"}, {"": "json"}, ("--out",)),
+    "synthgen cutouts": ({"--images": "{photos}", "--masks": "{masks}", "--out": "{new:cut}", "--min-area": "50"},
+                         {"--images": "images", "--masks": "images"}, ()),
+    "synthgen cutouts/coco": ({"--images": "{mono}/images", "--coco": "{coco}", "--out": "{new:cut}",
+                               "--min-area": "5"}, {"--coco": "json"}, ()),
+    "synthgen labelme2coco": ({"--labelme": "{labelme}", "--out": "{new:lm.json}"}, {"--labelme": "folder"}, ()),
+    "detect train": ({"--train": "{coco}", "--out": "{new:run}", "--config": "{model_config}"},
+                     {"--train": "json", "--config": "config"}, ()),
+    "detect train/val": ({"--train": "{coco}", "--val": "{coco}", "--out": "{new:run}", "--config": "{model_config}",
+                          "--weights": "{model}"}, {"--val": "json", "--weights": "weights"}, ()),
+    "detect eval": ({"--checkpoint": "{model}", "--data": "{coco}", "--out": "{new:m.json}", "--workers": "0"},
+                    {"--checkpoint": "checkpoint", "--data": "json"}, ("--out",)),
+    "detect eval/predictions": ({"--predictions": "{preds}", "--data": "{coco}", "--out": "{new:m.json}"},
+                                {"--predictions": "json-list"}, ("--out",)),
+    "detect predict": ({"--checkpoint": "{model}", "--images": "{image}", "--out": "{new:p.json}",
+                        "--data": "{coco}", "--workers": "0"},
+                       {"--checkpoint": "checkpoint", "--images": "image", "--data": "json"}, ("--out",)),
+    "detect predict/folder": ({"--checkpoint": "{model}", "--images": "{mono}/images", "--out": "{new:p.json}",
+                               "--workers": "0"}, {"--images": "images"}, ()),
+    "detect export": ({"--checkpoint": "{model}", "--format": "torchscript", "--out": "{new:m.ts}",
+                       "--image": "{image}"}, {"--checkpoint": "checkpoint", "--image": "image"}, ("--out",)),
+    "stereo calibrate": ({"--left": "{left}", "--right": "{right}", "--board": "9x6", "--square": "0.025",
+                          "--out": "{new:c.yaml}"}, {"--left": "image", "--right": "image"}, ("--out",)),
+    "stereo rectify": ({"--calib": "{calib}", "--left": "{left}", "--right": "{right}", "--out": "{new:rect}"},
+                       {"--calib": "calib", "--left": "image", "--right": "image"}, ()),
+    "stereo disparity": ({"--calib": "{calib}", "--left": "{left}", "--right": "{right}", "--out": "{new:d.pfm}",
+                          "--config": "{stereo_config}", "--colormap": "{new:d.png}"},
+                         {"--calib": "calib", "--left": "image", "--right": "image", "--config": "config"},
+                         ("--out", "--colormap")),
+    "stereo localize": ({"--calib": "{calib}", "--left": "{left}", "--right": "{right}", "--detections": "{dets}",
+                         "--out": "{new:r.json}", "--categories": "{stereo_coco}", "--overlay": "{new:o.png}",
+                         "--ply": "{new:s.ply}", "--preset": "fast"},
+                        {"--calib": "calib", "--left": "image", "--right": "image", "--detections": "json-list",
+                         "--categories": "json"}, ("--out", "--overlay", "--ply")),
+    "stereo localize/checkpoint": ({"--calib": "{calib}", "--left": "{left}", "--right": "{right}",
+                                    "--checkpoint": "{model}", "--out": "{new:r.json}", "--preset": "fast"},
+                                   {"--checkpoint": "checkpoint"}, ()),
+    "stereo eval-disparity": ({"--pred": "{disp}", "--gt": "{gt_disp}", "--mask": "{full_mask}", "--calib": "{calib}",
+                               "--json": "{new:e.json}"},
+                              {"--pred": "disparity", "--gt": "disparity", "--mask": "image", "--calib": "calib"},
+                              ("--json",)),
+    "stereo ground": ({"--calib": "{calib}", "--left": "{left}", "--right": "{right}", "--out": "{new:g.yaml}",
+                       "--preset": "fast"}, {"--calib": "calib", "--left": "image", "--right": "image"}, ("--out",)),
+    "stereo depth-labels": ({"--calib": "{calib}", "--disparity": "{gt_disp}", "--out": "{new:labels}"},
+                            {"--calib": "calib", "--disparity": "disparity"}, ()),
+    "stereo eval-depth": ({"--pred-disparity": "{disp}", "--gt-disparity": "{gt_disp}", "--calib": "{calib}",
+                           "--json": "{new:e.json}"},
+                          {"--pred-disparity": "disparity", "--gt-disparity": "disparity", "--calib": "calib"},
+                          ("--json",)),
+    "stereo eval-localization": ({"--results": "{results}", "--gt": "{stereo_coco}", "--json": "{new:l.json}"},
+                                 {"--results": "json", "--gt": "json"}, ("--json",)),
+}
+
+
+def _argv(command: str, options: dict[str, str]) -> str:
+    words = command.split("/")[0].split()  # "detect eval/predictions": detect eval, a second call
+    for option, value in options.items():
+        words += [value] if option == "" else [option, value]
+    return " ".join(words)
+
+
+def generated_cases() -> list[Case]:
+    """Every file-typed argument of every command: each bad file of its kind; every output
+    argument: each file input of its command (it must be refused and the input left whole)."""
+    cases = []
+    for command, (base, inputs, outputs) in COMMANDS.items():
+        slug = command.replace(" ", "-").replace("/", "-")
+        for option, kind in inputs.items():
+            name = base[option].strip("{}")
+            for variant, bad in BAD_FILES[kind].items():
+                if variant == "truncated" and "/" in name:
+                    continue
+                bad = bad.replace("NAME", name)
+                argv = _argv(command, {**base, option: bad})
+                cases.append(case(f"{slug}-{option.strip('-') or 'input'}-{variant}", argv, words=bad))
+        for output in outputs:
+            for option, kind in inputs.items():
+                if kind in ("folder", "images") or base[option].startswith("{new"):
+                    continue
+                argv = _argv(command, {**base, output: base[option]})
+                cases.append(case(f"{slug}-{output.strip('-')}-is-{option.strip('-') or 'input'}", argv,
+                                  words=f"{output} {base[option]}"))
+    return cases
+
+
+def all_cases() -> list[Case]:
+    return ISSUE_CASES + generated_cases()
+
+
+# -------------------------------------------------------------------------------------- running
+@pytest.fixture(scope="module")
+def world(tmp_path_factory) -> World:
+    return World(tmp_path_factory.mktemp("bad_input"))
+
+
+def fill(text: str, world: World, case_id: str) -> str:
+    """Replace ``{name}``, ``{trunc:name}`` and ``{new:file}`` placeholders with paths."""
+
+    def path(match: re.Match) -> str:
+        kind, _, name = match.group(1).partition(":")
+        if kind == "trunc":
+            return truncated(world, name)
+        if kind == "new":
+            return str(world.out / case_id / name)
+        return world[kind]
+
+    return re.sub(r"\{([a-z_]+(?::[^{}]+)?)\}", path, text)
+
+
+def _digest(path: Path) -> str:
+    """sha256 of a file, or of every file (by relative name) of a folder."""
+    h = hashlib.sha256()
+    if path.is_dir():
+        for p in sorted(path.rglob("*")):
+            if p.is_file():
+                h.update(p.relative_to(path).as_posix().encode() + b"\0")
+                h.update(hashlib.sha256(p.read_bytes()).digest())
+    else:
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def run_case(c: Case, world: World, capsys) -> None:
+    if c.needs == "non-root" and os.geteuid() == 0:
+        pytest.skip("root may write into a read-only folder")
+    argv = [fill(a, world, c.id) for a in c.argv]
+    absent = [Path(fill(a, world, c.id)) for a in c.absent]
+    watched = {Path(p) for p in argv if p.startswith("/") and Path(p).exists()
+               and not any(a == Path(p) or Path(p) in a.parents for a in absent)}
+    watched |= {Path(fill(p, world, c.id)) for p in c.unchanged}
+    fresh = [Path(p) for p in argv if p.startswith(str(world.out)) and not Path(p).exists()]
+    before = {p: _digest(p) for p in watched}
+    capsys.readouterr()
+    code = _cli(argv[0])(argv[1:] + ["--quiet"])
+    err = capsys.readouterr().err
+    assert code == c.code, f"exit {code}, expected {c.code}; stderr: {err}"
+    for word in c.words:
+        assert fill(word, world, c.id) in err, f"{fill(word, world, c.id)!r} not in stderr: {err}"
+    if c.code == 2:
+        assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, f"not one line: {err}"
+        assert c.partial or not [p for p in fresh if p.exists()], f"written although refused: {fresh}"
+    changed = [str(p) for p, digest in before.items() if (p.exists() and _digest(p)) != digest]
+    assert not changed, f"changed or removed: {changed}"
+    present = [str(a) for a in absent if a.exists()]
+    assert not present, f"still there: {present}"
+
+
+@pytest.mark.parametrize("c", all_cases(), ids=lambda c: c.id)
+def test_bad_input(c: Case, world: World, capsys) -> None:
+    run_case(c, world, capsys)
+
+
+def test_case_ids_are_unique() -> None:
+    ids = [c.id for c in all_cases()]
+    assert len(ids) == len(set(ids))

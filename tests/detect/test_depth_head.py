@@ -65,15 +65,17 @@ def test_loss_is_l1_in_the_heads_unit_over_labelled_pixels():
     assert float(metres.loss(depth_m, [None], sizes)) == 0.0
 
 
-@pytest.mark.parametrize("name,backbone", [("maskrcnn", "resnet18"), ("retinanet", "resnet18"),
-                                           ("maskrcnn_v2", "mobilenet_v3_large"),
-                                           ("retinanet_v2", "mobilenet_v3_large")])
-def test_every_family_gets_a_depth_head(name, backbone):
+@pytest.mark.parametrize("name,backbone,fpn_channels", [("maskrcnn", "resnet18", 256), ("retinanet", "resnet18", 256),
+                                                        ("maskrcnn_v2", "mobilenet_v3_large", 256),
+                                                        ("retinanet_v2", "mobilenet_v3_large", 256),
+                                                        ("maskrcnn", "efficientnet_lite0", 128)])
+def test_every_family_gets_a_depth_head(name, backbone, fpn_channels):
     torch.manual_seed(0)
     spec = ModelSpec(name, backbone, 2, image_size=64, depth_head="inverse", proposals_train=50, proposals_test=20,
-                     roi_samples_per_image=16)
+                     roi_samples_per_image=16, fpn_channels=fpn_channels)
     model = build_model(spec)
     assert any(k.startswith("depth_head.") for k in model.state_dict())
+    assert model.depth_head.reduce[0][0].in_channels == fpn_channels  # the head reads the FPN's width
     images = [torch.rand(3, 48, 64), torch.rand(3, 48, 64)]
     labelled = {"boxes": torch.tensor([[8.0, 8.0, 30.0, 40.0]]), "labels": torch.tensor([1]),
                 "masks": torch.ones((1, 48, 64), dtype=torch.uint8), "depth": DepthMap(torch.full((1, 48, 64), 5.0))}

@@ -13,7 +13,8 @@ Modules (core on numpy arrays, ``io`` for files, ``cli`` for the command line):
   filter, completion; the only /16) and ``tuned_sgbm``, the baseline every figure is compared with.
 - ``completion``: slanted planes per superpixel fill the filtered map; the per-pixel confidence.
 - ``regions``: where a detection lies on a grid (``MaskCrop``, ``crop_mask``, ``box_extent``).
-- ``localize``: ``localize(disparity, geometry, boxes_xyxy, masks=...)`` -> ``Localization``.
+- ``localize``: ``localize(disparity, geometry, boxes_xyxy, masks=...)`` -> ``Localization``;
+  ``refine``: the sub-pixel photometric refinement it applies (one batched Gauss-Newton).
 - ``pipeline``: ``process_pair(left, right, calibration, config, detections)``, the whole chain
   for one raw pair (what a caller with its own detector uses); detections are
   ``synthloc.detections.Detections``, the class ``detect``'s predictor returns.

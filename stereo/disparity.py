@@ -33,8 +33,9 @@ from typing import Literal
 import cv2
 import numpy as np
 
+from synthloc.stereo_geometry import StereoGeometry
+
 from .completion import CompletionConfig, complete
-from .geometry import StereoGeometry
 
 SGBM_MODES = {
     "sgbm": cv2.STEREO_SGBM_MODE_SGBM,

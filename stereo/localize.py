@@ -12,7 +12,7 @@ detection:
    deviations (1.4826 * MAD, at least one disparity quantisation step in depth) from the
    median are dropped.
 3. With the rectified images at hand, the inliers' disparity is refined photometrically
-   (``refine_disparities``, all detections of an image in one batched Gauss-Newton): SGBM's
+   (``stereo.refine.refine_disparities``, all detections of an image in one batched Gauss-Newton): SGBM's
    sub-pixel values lean towards whole pixels, a bias of 1-2 % of depth on a trunk that no
    median removes.
 4. ``location_3d``: the mask's pixel centroid back-projected at the surface's depth there (the
@@ -29,7 +29,7 @@ detection:
    deviation of rounding to the map's disparity step.
 
 Per detection the work is a few vectorised operations on its own crop (statistics on at most
-``_MAX_SAMPLES`` evenly spread pixels, the refinement on ``_REFINE_PIXELS``); nothing touches
+``_MAX_SAMPLES`` evenly spread pixels, the refinement on ``REFINE_PIXELS``); nothing touches
 the full image per detection (``benchmarks/bench_stereo_speed.py`` measures 20 detections on a
 2-Mpixel pair). Failures are statuses, never exceptions: ``empty_mask``, ``no_valid_depth``,
 ``too_few_pixels``, ``out_of_range``.
@@ -58,8 +58,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .geometry import StereoGeometry
+from synthloc.stereo_geometry import StereoGeometry
+
 from .ground import GroundPlane, ray_depth
+from .refine import MAD_TO_SIGMA, REFINE_PIXELS, refine_disparities
 from .regions import MaskCrop, base_band, box_extent, crop_mask, row_extents
 
 STATUSES = ("ok", "empty_mask", "no_valid_depth", "too_few_pixels", "out_of_range", "no_mono_depth",
@@ -68,11 +70,8 @@ DEPTH_POLICIES = ("stereo", "mono", "ground", "auto")
 DEPTH_SOURCES = ("stereo", "mono", "ground")
 FALLBACK_STATUSES = ("no_valid_depth", "too_few_pixels")  # stereo failures that ``auto`` replaces
 DIAMETER_CUT = "cut_by_image_border"
-_MAD_TO_SIGMA = 1.4826
 _ROUNDING_SIGMA = 1.0 / math.sqrt(12.0)  # std of a uniform rounding error over one step
-_SAMPLE_COLUMNS = 1024
 _MAX_SAMPLES = 4096
-_REFINE_PIXELS = 1024
 
 
 @dataclass(frozen=True)
@@ -355,7 +354,7 @@ def _box_crop(box_xyxy: np.ndarray, width: int, height: int) -> MaskCrop | None:
 
 
 def _robust_sigma(values: np.ndarray, centre: float) -> float:
-    return _MAD_TO_SIGMA * float(np.median(np.abs(values - centre)))
+    return MAD_TO_SIGMA * float(np.median(np.abs(values - centre)))
 
 
 def _most_confident(usable: np.ndarray, confidence: np.ndarray, region_pixels: int, config: LocalizeConfig) -> np.ndarray:
@@ -404,7 +403,7 @@ def _inliers(frame: _Frame, crop: MaskCrop, from_box: bool, out: dict[str, np.nd
     ys, xs = np.divmod(flat, usable.shape[1])
     d = d_crop[ys, xs].astype(np.float64)
     ys, xs = ys * step, xs * step
-    z = geometry.fb / (d + geometry.doffs_px)
+    z = geometry.depth_from_disparity(d)  # finite: d + doffs > 0 on usable pixels
     median = float(np.median(z))
     # A depth one quantisation step away is no outlier, however tight the rest of the points.
     band = config.outlier_mad * max(_robust_sigma(z, median), float(geometry.depth_sigma(median, frame.step_px)))
@@ -446,8 +445,8 @@ def _measure(frame: _Frame, s: _Samples, refined_px: np.ndarray | None, out: dic
     """Steps 3-4 for one detection with inliers: fill its row of ``out``, return its status."""
     config, geometry, i = frame.config, frame.geometry, s.index
     d = s.disparity_px if refined_px is None else refined_px
-    z = s.depth_m if refined_px is None else geometry.fb / np.maximum(refined_px + geometry.doffs_px, 1e-9)
-    depth = geometry.fb / max(_disparity_at(s.xs, s.ys, d, *_centroid(s.crop)) + geometry.doffs_px, 1e-9)
+    z = s.depth_m if refined_px is None else geometry.depth_from_disparity_clamped(refined_px)
+    depth = float(geometry.depth_from_disparity_clamped(_disparity_at(s.xs, s.ys, d, *_centroid(s.crop))))
     if not config.min_depth_m <= depth <= config.max_depth_m:
         return "out_of_range"
     contact = _contact(frame, s.crop)
@@ -554,116 +553,3 @@ def _ground_depth(frame: _Frame, crops: Sequence[MaskCrop | None], i: int,
         return np.nan, np.nan, "out_of_range"
     spread = abs(depths[1] - depths[2]) / math.sqrt(12.0) if np.isfinite(depths[1:]).all() else np.nan
     return float(depths[0]), float(spread), "ok"
-
-
-def refine_disparities(left: np.ndarray, right: np.ndarray,
-                       surfaces: Sequence[tuple[np.ndarray, np.ndarray, np.ndarray]], *, iterations: int = 10,
-                       max_shift_px: float = 1.0, max_pixels: int = _REFINE_PIXELS) -> list[np.ndarray | None]:
-    """Sub-pixel photometric refinement of surfaces' disparities (batched Gauss-Newton).
-
-    SGBM's sub-pixel interpolation is biased towards whole pixels ("pixel locking"), and on a
-    surface of nearly constant disparity that bias does not average out. Here each surface's
-    disparity is modelled as a plane d = a + b*u + c*v (u, v about its pixels' centroid) and,
-    with a gain and offset between the views, fitted so that left(x, y) matches
-    right(x - d, y), starting from a least-squares plane through SGBM's values; Huber weights
-    keep stray pixels from pulling it. All surfaces are fitted together (one image lookup per
-    step for all of them); each stops on its own once its plane moves less than 1e-3 px, or
-    is given up once its offset has run more than ``max_shift_px`` from the start.
-
-    Args:
-        left, right: (H, W) float32 grey rectified images.
-        surfaces: per surface, (xs, ys, disparity_px): (n,) int pixel coordinates on the left
-            image and their (n,) float initial (SGBM) disparities, n >= 1.
-        iterations: most Gauss-Newton steps.
-        max_shift_px: a refined plane may move at most this far from its initial one.
-        max_pixels: a fit uses at most this many (evenly spread) pixels per surface: five
-            parameters need no more, and the cost stays flat for large objects.
-
-    Returns:
-        Per surface, (n,) float64 refined disparities, or None when the fit does not improve
-        the match (the caller keeps SGBM's values).
-    """
-    k = len(surfaces)
-    if k == 0:
-        return []
-    centres = np.array([(xs.mean(), ys.mean()) for xs, ys, _ in surfaces], np.float64)
-    picks = [np.linspace(0, len(xs) - 1, max_pixels).astype(np.int64) if len(xs) > max_pixels else slice(None)
-             for xs, _, _ in surfaces]
-    xs = np.concatenate([x[p] for (x, _, _), p in zip(surfaces, picks)]).astype(np.float64)
-    ys = np.concatenate([y[p] for (_, y, _), p in zip(surfaces, picks)]).astype(np.float64)
-    d0 = np.concatenate([d[p] for (_, _, d), p in zip(surfaces, picks)]).astype(np.float64)
-    counts = np.array([len(x[p]) for (x, _, _), p in zip(surfaces, picks)])
-    ends = np.cumsum(counts)
-    bounds = list(zip(ends - counts, ends))
-    seg = np.repeat(np.arange(k), counts)
-    basis = np.stack([np.ones_like(xs), xs - centres[seg, 0], ys - centres[seg, 1]], axis=1)
-    initial = np.stack([np.linalg.lstsq(basis[a:b], d0[a:b], rcond=None)[0] for a, b in bounds])
-    params = np.concatenate([initial, np.ones((k, 1)), np.zeros((k, 1))], axis=1)  # plane a, b, c; gain; offset
-    target = left[ys.astype(np.int64), xs.astype(np.int64)].astype(np.float64)
-
-    def sample(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """right(x, y), bilinear; the points are folded into rows (remap maps stay < 32767 a side)."""
-        n = len(x)
-        rows = -(-n // _SAMPLE_COLUMNS)
-        maps = np.zeros((2, rows * _SAMPLE_COLUMNS), np.float32)
-        maps[0, :n], maps[1, :n] = x, y
-        maps = maps.reshape(2, rows, _SAMPLE_COLUMNS)
-        values = cv2.remap(right, maps[0], maps[1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        return values.reshape(-1)[:n].astype(np.float64)
-
-    def residual(p: np.ndarray, at: tuple):
-        """Residuals, warped values and right x of the samples ``at`` (their arrays) under ``p``."""
-        x0, y0, base, value, where = at
-        x = x0 - np.einsum("ij,ij->i", base, p[where, :3])
-        warped = sample(x, y0)
-        return value - (p[where, 3] * warped + p[where, 4]), warped, x
-
-    r, warped, x = residual(params, (xs, ys, basis, target, seg))
-    scale = np.array([max(1.0, _MAD_TO_SIGMA * float(np.median(np.abs(r[a:b])))) for a, b in bounds])
-    cost0 = _huber_costs(r, scale, seg, k)
-    active, diverged = np.ones(k, bool), np.zeros(k, bool)
-    ids = np.arange(k)
-    sel = np.arange(len(xs))
-    at = (xs, ys, basis, target, seg)
-    r_s, warped_s, x_s = r.copy(), warped, x
-    for _ in range(iterations):
-        if len(ids) != np.count_nonzero(active):  # only surfaces still moving are evaluated
-            keep = active[at[4]]
-            ids, sel = np.flatnonzero(active), sel[keep]
-            at = tuple(a[keep] for a in at)
-            r_s, warped_s, x_s = r_s[keep], warped_s[keep], x_s[keep]
-        gradient = sample(x_s + 0.5, at[1]) - sample(x_s - 0.5, at[1])  # dR/dx, central difference over 1 px
-        jac = np.column_stack([(params[at[4], 3] * gradient)[:, None] * at[2], -warped_s, -np.ones_like(warped_s)])
-        jw = jac * np.minimum(1.0, 1.345 * scale[at[4]] / np.maximum(np.abs(r_s), 1e-12))[:, None]
-        step = np.zeros((k, 5))
-        start = 0
-        for j in ids:
-            a, b = start, start + counts[j]
-            start = b
-            try:
-                step[j] = np.linalg.solve(jw[a:b].T @ jac[a:b] + 1e-6 * np.eye(5), -(jw[a:b].T @ r_s[a:b]))
-            except np.linalg.LinAlgError:
-                step[j] = np.nan  # rejected below
-        params = params + step
-        r_s, warped_s, x_s = residual(params, at)
-        r[sel] = r_s
-        # A plane that ran off further than allowed is rejected: its pixels average that shift.
-        diverged |= np.abs(params[:, 0] - initial[:, 0]) > max_shift_px
-        active &= (np.abs(step[:, 0]) >= 1e-3) & ~diverged
-        if not active.any():
-            break
-    cost = _huber_costs(r, scale, seg, k)
-    out: list[np.ndarray | None] = []
-    for j, (sx, sy, _) in enumerate(surfaces):
-        u, v = sx - centres[j, 0], sy - centres[j, 1]
-        refined = params[j, 0] + params[j, 1] * u + params[j, 2] * v
-        moved = np.abs(refined - (initial[j, 0] + initial[j, 1] * u + initial[j, 2] * v))
-        good = (not diverged[j] and np.all(np.isfinite(params[j])) and moved.max() <= max_shift_px and 0.5 < params[j, 3] < 2.0
-                and cost[j] < cost0[j])
-        out.append(refined if good else None)
-    return out
-
-
-def _huber_costs(r: np.ndarray, scale: np.ndarray, seg: np.ndarray, k: int) -> np.ndarray:
-    a = np.abs(r) / scale[seg]
-    return np.bincount(seg, np.where(a <= 1.345, 0.5 * a * a, 1.345 * a - 0.5 * 1.345 ** 2), minlength=k)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from synthloc.stereo_geometry import StereoGeometry, stereo_rectify
+from synthloc.stereo_geometry import StereoGeometry, on_image, stereo_rectify
 
 from .calib import StereoCalibration
 from .regions import MaskCrop, crop_mask
@@ -101,9 +101,7 @@ def rectification(calibration: StereoCalibration, alpha: float = 0.0) -> Rectifi
     maps_left = cv2.initUndistortRectifyMap(calibration.k1, calibration.d1, R1, P1, size, cv2.CV_16SC2)
     maps_right = cv2.initUndistortRectifyMap(calibration.k2, calibration.d2, R2, P2, size, cv2.CV_16SC2)
     mask_maps = cv2.initUndistortRectifyMap(calibration.k1, calibration.d1, R1, P1, size, cv2.CV_32FC1)
-    w, h = size
-    map_x, map_y = mask_maps
-    observed = (map_x >= -0.5) & (map_x < w - 0.5) & (map_y >= -0.5) & (map_y < h - 0.5)
+    observed = on_image(*mask_maps, size)
     return Rectification(calibration, geometry, R1, P1, P2, Q, maps_left, maps_right, mask_maps, observed)
 
 

@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from synthloc.stereo_geometry import StereoGeometry, calib_yaml, camera_matrix, stereo_rectify
+from synthloc.stereo_geometry import StereoGeometry, calib_yaml, camera_matrix, on_image, stereo_rectify
 
 from .camera import Rig
 from .config import GenerateConfig, rig_from_config
@@ -139,5 +139,5 @@ def raw_pair(config: GenerateConfig) -> RawPair:
     p_canvas[0, 2] += x0
     p_canvas[1, 2] += y0
     raw_x, raw_y = cv2.initUndistortRectifyMap(k1, d1, r1, p_canvas, (canvas_w, canvas_h), cv2.CV_32FC1)
-    seen = (raw_x >= -0.5) & (raw_x < w - 0.5) & (raw_y >= -0.5) & (raw_y < h - 0.5)
+    seen = on_image(raw_x, raw_y, size)
     return RawPair(calibration, canvas, (x0, y0), size, r1, maps_left, maps_right, seen)

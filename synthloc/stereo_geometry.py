@@ -104,6 +104,15 @@ class StereoGeometry:
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(d > 0, self.fb / d, np.nan)
 
+    def depth_from_disparity_clamped(self, disparity_px: np.ndarray | float) -> np.ndarray:
+        """Depth Z in metres with d + doffs clamped at 1e-9 px: never NaN for a finite disparity, a
+        disparity at or below -doffs gives a depth beyond any range (a fitted surface's value).
+
+        Args:
+            disparity_px: float array of any shape (or a number), pixels.
+        """
+        return self.fb / np.maximum(np.asarray(disparity_px, dtype=np.float64) + self.doffs_px, 1e-9)
+
     def disparity_from_depth(self, depth_m: np.ndarray | float) -> np.ndarray:
         """Disparity in pixels of points at depth Z (metres): f * B / Z - doffs."""
         return self.fb / np.asarray(depth_m, dtype=np.float64) - self.doffs_px
@@ -151,6 +160,19 @@ class StereoGeometry:
 def camera_matrix(focal_px: float, cx_px: float, cy_px: float) -> list[list[float]]:
     """``[[f, 0, cx], [0, f, cy], [0, 0, 1]]`` as a fresh nested list (square pixels, no skew)."""
     return [[float(focal_px), 0.0, float(cx_px)], [0.0, float(focal_px), float(cy_px)], [0.0, 0.0, 1.0]]
+
+
+def on_image(x_px: np.ndarray, y_px: np.ndarray, image_size: tuple[int, int]) -> np.ndarray:
+    """Which points fall on a pixel of a (width, height) image: ``-0.5 <= x < w - 0.5`` (and y).
+
+    Args:
+        x_px, y_px: float arrays of one shape, pixel coordinates (e.g. a remap's maps).
+
+    Returns:
+        bool array of that shape.
+    """
+    w, h = image_size
+    return (x_px >= -0.5) & (x_px < w - 0.5) & (y_px >= -0.5) & (y_px < h - 0.5)
 
 
 def scale_camera_matrix(k: np.ndarray, sx: float, sy: float) -> np.ndarray:

@@ -216,3 +216,14 @@ def test_synthgen_takes_its_stereo_formulas_from_the_contract():
     text = (ROOT / "synthgen" / "camera.py").read_text(encoding="utf-8")
     assert "from synthloc.stereo_geometry import" in text
     assert "baseline_m /" not in text and "* z / self.focal_px" not in text
+
+
+def test_depth_and_disparity_convert_in_one_module():
+    # Z = f * B / (d + doffs) and its inverse: a division by or of f * B happens in the contract only.
+    def uses_fb(node):
+        if not (isinstance(node, ast.BinOp) and isinstance(node.op, (ast.Div, ast.Mult))):
+            return False
+        names = {n.attr for n in (node.left, node.right) if isinstance(n, ast.Attribute)}
+        return (isinstance(node.op, ast.Div) and "fb" in names) or {"focal_px", "baseline_m"} <= names
+
+    assert where(uses_fb) == ["synthloc/stereo_geometry.py"]

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from synthloc import cli
+from synthloc.config import add_set_option
 
 log = logging.getLogger("detect")
 
@@ -59,8 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--depth-images", help="with --depth-labels: folder of images without annotations (your own "
                    "rectified left views) whose labels train the depth head only")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="any config key, e.g. --set optim.name=adamw --set data.augment.scale_range=[1,1]")
+    add_set_option(p, "optim.name=adamw --set data.augment.scale_range=[1,1]")
 
     p = cli.add_command(sub, "eval", "COCO AP of a checkpoint (or of a predictions file) on a dataset",
                         EXAMPLES["eval"])
@@ -100,26 +100,17 @@ def _add_inference_options(p: argparse.ArgumentParser, batch_size: int) -> None:
 
 # ------------------------------------------------------------------------------------ train
 def train_config(args: argparse.Namespace):
-    """The resolved ``DetectConfig`` of a ``detect train`` call: defaults < YAML < flags."""
-    import yaml
-
+    """The resolved ``DetectConfig`` of a ``detect train`` call: defaults < YAML < flags (``--set`` last)."""
     from synthloc.config import load_config
 
     from .config import FLAG_KEYS, DetectConfig
 
     overrides = {key: getattr(args, flag) for flag, key in FLAG_KEYS.items()}
-    for item in args.set:
-        key, sep, text = item.partition("=")
-        if not sep or not key:
-            raise ValueError(f"--set {item!r}: expected KEY=VALUE, e.g. optim.name=adamw")
-        try:
-            overrides[key.strip()] = yaml.safe_load(text)
-        except yaml.YAMLError:
-            raise ValueError(f"--set {item!r}: the value is not valid YAML") from None
+    names = {key: "--" + flag.replace("_", "-") for flag, key in FLAG_KEYS.items()}
     config_path = args.config
     if config_path is None and args.resume and (Path(args.out) / "config.yaml").is_file():
         config_path = Path(args.out) / "config.yaml"
-    return load_config(DetectConfig, config_path, overrides)
+    return load_config(DetectConfig, config_path, overrides, sets=args.set, flags=names)
 
 
 def _train(args: argparse.Namespace) -> int:

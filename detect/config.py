@@ -8,19 +8,18 @@ the valid ones. The resolved config is saved as ``RUN/config.yaml`` and inside e
 from __future__ import annotations
 
 import dataclasses
-import re
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Literal
+
+from synthloc.config import Config, Matches, NonNegative, Positive, Range, Satisfies, setting, setting_from
 
 from .models import ASPECT_RATIOS, ModelSpec
 from .transforms import AugmentConfig
 
-_DEVICE = re.compile(r"^(auto|cpu|cuda(:\d+)?)$")
-
 
 @dataclass(frozen=True)
-class ModelConfig:
+class ModelConfig(Config):
     """``model``: which detector, its initial weights and input size.
 
     Attributes:
@@ -62,7 +61,7 @@ class ModelConfig:
     depth_head: str = "none"
     fpn_channels: int = 256
 
-    def __post_init__(self) -> None:
+    def rules(self) -> None:
         # The checks of these fields live in ModelSpec; a trial spec applies them here.
         fields = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "weights"}
         if fields["trainable_backbone_layers"] is None:
@@ -71,7 +70,7 @@ class ModelConfig:
 
 
 @dataclass(frozen=True)
-class DataConfig:
+class DataConfig(Config):
     """``data``: batching and augmentation.
 
     Attributes:
@@ -80,19 +79,20 @@ class DataConfig:
         augment: see ``AugmentConfig``.
     """
 
-    batch_size: int = 2
-    workers: int = 2
-    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    batch_size: int = setting(2, Range(1))
+    workers: int = setting(2, NonNegative())
+    augment: AugmentConfig = setting_from(AugmentConfig)
 
-    def __post_init__(self) -> None:
-        if self.batch_size < 1:
-            raise ValueError(f"data.batch_size {self.batch_size}: expected >= 1")
-        if self.workers < 0:
-            raise ValueError(f"data.workers {self.workers}: expected >= 0")
+
+def _milestones_ok(milestones: tuple[float, ...]) -> bool:
+    m = list(milestones)
+    fractions = all(0.0 < x < 1.0 for x in m) and all(a < b for a, b in zip(m, m[1:]))
+    epochs = all(x >= 1 and float(x).is_integer() for x in m) and m == sorted(m)
+    return fractions or epochs
 
 
 @dataclass(frozen=True)
-class OptimConfig:
+class OptimConfig(Config):
     """``optim``: optimiser and learning-rate schedule (stepped per iteration).
 
     The schedule follows the run's length. Over a run of T iterations (``train.epochs`` times
@@ -126,34 +126,20 @@ class OptimConfig:
     """
 
     name: Literal["sgd", "adamw"] = "sgd"
-    lr: float = 0.01
+    lr: float = setting(0.01, Positive())
     momentum: float = 0.9
     weight_decay: float = 1e-4
-    warmup_iters: int = 200
-    warmup_fraction: float | None = 0.1
-    warmup_factor: float = 0.001
+    warmup_iters: int = setting(200, NonNegative())
+    warmup_fraction: float | None = setting(0.1, Satisfies(lambda f: 0.0 <= f <= 1.0, "a fraction of the run in "
+                                                           "[0, 1], or null for no bound"))
+    warmup_factor: float = setting(0.001, Range(0.0, 1.0, low_open=True))
     schedule: Literal["multistep", "cosine", "constant"] = "multistep"
-    milestones: tuple[float, ...] = (0.67, 0.92)
+    milestones: tuple[float, ...] = setting((0.67, 0.92), Satisfies(_milestones_ok, (
+        "increasing fractions of the run in (0, 1), e.g. [0.67, 0.92], or increasing epochs (whole numbers >= 1), "
+        "e.g. [8, 11]")))
     gamma: float = 0.1
-    grad_clip_norm: float | None = 10.0
+    grad_clip_norm: float | None = setting(10.0, Positive())
     amp: bool = True
-
-    def __post_init__(self) -> None:
-        if self.lr <= 0:
-            raise ValueError(f"optim.lr {self.lr}: expected a positive learning rate")
-        if self.warmup_iters < 0 or not 0 < self.warmup_factor <= 1:
-            raise ValueError("optim.warmup_iters must be >= 0 and optim.warmup_factor in (0, 1]")
-        if self.warmup_fraction is not None and not 0.0 <= self.warmup_fraction <= 1.0:
-            raise ValueError(f"optim.warmup_fraction {self.warmup_fraction}: expected a fraction of the run "
-                             "in [0, 1], or null for no bound")
-        if self.grad_clip_norm is not None and self.grad_clip_norm <= 0:
-            raise ValueError(f"optim.grad_clip_norm {self.grad_clip_norm}: expected a positive norm or null")
-        m = list(self.milestones)
-        fractions = all(0.0 < x < 1.0 for x in m) and all(a < b for a, b in zip(m, m[1:]))
-        epochs = all(x >= 1 and float(x).is_integer() for x in m) and m == sorted(m)
-        if not (fractions or epochs):
-            raise ValueError(f"optim.milestones {m}: expected increasing fractions of the run in (0, 1), "
-                             "e.g. [0.67, 0.92], or increasing epochs (whole numbers >= 1), e.g. [8, 11]")
 
     @property
     def milestones_are_fractions(self) -> bool:
@@ -161,7 +147,7 @@ class OptimConfig:
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class TrainConfig(Config):
     """``train``: the loop.
 
     Attributes:
@@ -174,29 +160,21 @@ class TrainConfig:
         min_delta: smallest improvement that counts.
     """
 
-    epochs: int = 12
-    device: str = "auto"
-    seed: int = 0
-    early_stopping_patience: int | None = None
+    epochs: int = setting(12, Range(1))
+    device: str = setting("auto", Matches(r"auto|cpu|cuda(:\d+)?", "auto, cpu, cuda or cuda:N"))
+    seed: int = setting(0, NonNegative())
+    early_stopping_patience: int | None = setting(None, Range(1))
     min_delta: float = 0.0
-
-    def __post_init__(self) -> None:
-        if self.epochs < 1:
-            raise ValueError(f"train.epochs {self.epochs}: expected >= 1")
-        if not _DEVICE.match(self.device):
-            raise ValueError(f"device {self.device!r}: expected auto, cpu, cuda or cuda:N")
-        if self.early_stopping_patience is not None and self.early_stopping_patience < 1:
-            raise ValueError(f"train.early_stopping_patience {self.early_stopping_patience}: expected >= 1 or null")
 
 
 @dataclass(frozen=True)
-class DetectConfig:
+class DetectConfig(Config):
     """The whole ``detect train`` config."""
 
-    model: ModelConfig = field(default_factory=ModelConfig)
-    data: DataConfig = field(default_factory=DataConfig)
-    optim: OptimConfig = field(default_factory=OptimConfig)
-    train: TrainConfig = field(default_factory=TrainConfig)
+    model: ModelConfig = setting_from(ModelConfig)
+    data: DataConfig = setting_from(DataConfig)
+    optim: OptimConfig = setting_from(OptimConfig)
+    train: TrainConfig = setting_from(TrainConfig)
 
 
 def resumed_config(cfg: DetectConfig, saved: Mapping[str, Any]) -> DetectConfig:

@@ -27,7 +27,7 @@ is the i-th category of the checkpoint's category list.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import MISSING, dataclass
 from functools import partial
 
 import torchvision
@@ -42,6 +42,8 @@ from torchvision.models.detection.retinanet import RetinaNetHead
 from torchvision.models.detection.rpn import RPNHead
 from torchvision.ops import FrozenBatchNorm2d, MultiScaleRoIAlign
 from torchvision.ops.feature_pyramid_network import FeaturePyramidNetwork, LastLevelMaxPool, LastLevelP6P7
+
+from synthloc.config import Config, Each, OneOf, Positive, Range, Satisfies, require, setting
 
 from . import efficientnet_lite
 from .depth_head import DEPTH_HEADS, attach_depth_head
@@ -174,7 +176,7 @@ def default_anchor_sizes(backbone: str, family: Family) -> tuple[tuple[int, ...]
 
 
 @dataclass(frozen=True)
-class ModelSpec:
+class ModelSpec(Config):
     """Everything needed to rebuild a detector's architecture (saved in every checkpoint).
 
     Attributes:
@@ -216,27 +218,32 @@ class ModelSpec:
     name: str
     backbone: str
     num_classes: int
-    image_size: int = 512
+    num_classes: int = setting(MISSING, Satisfies(lambda n: n >= 2, "at least 2: a detector needs at least one category + background"))
+    image_size: int = setting(512, Range(32, unit="pixels"))
     trainable_backbone_layers: int = 5
     frozen_batchnorm: bool = False
     batchnorm_eps: float | None = None
-    score_threshold: float = 0.05
-    detections_per_image: int = 100
-    proposals_train: int = 2000
-    proposals_test: int = 1000
-    roi_samples_per_image: int = 512
+    score_threshold: float = setting(0.05, Range(0.0, 1.0, high_open=True))
+    detections_per_image: int = setting(100, Range(1))
+    proposals_train: int = setting(2000, Range(1))
+    proposals_test: int = setting(1000, Range(1))
+    roi_samples_per_image: int = setting(512, Range(1))
     anchor_sizes: tuple[tuple[int, ...], ...] | None = None
-    anchor_aspect_ratios: tuple[float, ...] = ASPECT_RATIOS
+    anchor_aspect_ratios: tuple[float, ...] = setting(ASPECT_RATIOS, Satisfies(
+        lambda r: len(r) > 0 and all(x > 0 for x in r), "positive height/width ratios, e.g. [0.5, 1.0, 2.0]"))
     image_mean: tuple[float, float, float] | None = None
-    image_std: tuple[float, float, float] | None = None
-    depth_head: str = "none"
-    fpn_channels: int = 256
+    image_std: tuple[float, float, float] | None = setting(None, Each(Positive()))
+    depth_head: str = setting("none", OneOf(*DEPTH_HEADS))
+    fpn_channels: int = setting(256, Range(8))
 
     def __post_init__(self) -> None:
-        family = get_family(self.name)
-        if self.depth_head not in DEPTH_HEADS:
-            raise ValueError(f"depth_head {self.depth_head!r}: expected one of {', '.join(DEPTH_HEADS)}")
-        backbone = get_backbone(self.backbone)
+        get_family(self.name), get_backbone(self.backbone)  # unknown names: errors listing the valid ones
+        self._resolve()
+        super().__post_init__()
+
+    def _resolve(self) -> None:
+        """Fill the None fields with the backbone's values (frozen: the one place fields are set)."""
+        family, backbone = get_family(self.name), get_backbone(self.backbone)
         resolved = {"batchnorm_eps": backbone.batchnorm_eps, "image_mean": backbone.image_mean,
                     "image_std": backbone.image_std,
                     "anchor_sizes": default_anchor_sizes(self.backbone, family)}
@@ -246,39 +253,17 @@ class ModelSpec:
         for key in ("image_mean", "image_std", "anchor_aspect_ratios"):
             object.__setattr__(self, key, tuple(getattr(self, key)))
         object.__setattr__(self, "anchor_sizes", tuple(tuple(level) for level in self.anchor_sizes))
-        if self.num_classes < 2:
-            raise ValueError(f"num_classes {self.num_classes}: a detector needs at least one category + background")
-        if self.image_size < 32:
-            raise ValueError(f"image_size {self.image_size}: expected at least 32 pixels")
-        if not 0 <= self.trainable_backbone_layers <= backbone.max_trainable_layers:
-            raise ValueError(
-                f"trainable_backbone_layers {self.trainable_backbone_layers}: expected 0.."
-                f"{backbone.max_trainable_layers} for {self.backbone}")
-        if not 0.0 <= self.score_threshold < 1.0:
-            raise ValueError(f"score_threshold {self.score_threshold}: expected a value in [0, 1)")
-        if self.fpn_channels < 8:
-            raise ValueError(f"fpn_channels {self.fpn_channels}: expected at least 8")
-        for name in ("detections_per_image", "proposals_train", "proposals_test", "roi_samples_per_image"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} {getattr(self, name)}: expected >= 1")
-        self._check_anchors(family)
-        if any(s <= 0 for s in self.image_std):
-            raise ValueError(f"image_std {list(self.image_std)}: expected positive values")
 
-    def _check_anchors(self, family: Family) -> None:
-        levels = pyramid_levels(self.backbone, family)
-        sizes = self.anchor_sizes
+    def rules(self) -> None:
+        family, most = self.family, get_backbone(self.backbone).max_trainable_layers
+        require(0 <= self.trainable_backbone_layers <= most, "trainable_backbone_layers",
+                self.trainable_backbone_layers, f"0..{most} for {self.backbone}")
+        levels, sizes = pyramid_levels(self.backbone, family), self.anchor_sizes
         example = [list(s) for s in default_anchor_sizes(self.backbone, family)]
-        if len(sizes) != levels or not all(sizes) or len({len(s) for s in sizes}) != 1 \
-                or any(x <= 0 for level in sizes for x in level):
-            raise ValueError(
-                f"anchor_sizes {[list(s) for s in sizes]}: {self.name}/{self.backbone} has {levels} pyramid "
-                f"levels, so expected {levels} lists of positive sizes in pixels, as many on each level "
-                f"(default {example})")
-        ratios = self.anchor_aspect_ratios
-        if not ratios or any(r <= 0 for r in ratios):
-            raise ValueError(f"anchor_aspect_ratios {list(ratios)}: expected positive height/width ratios, "
-                             "e.g. [0.5, 1.0, 2.0]")
+        require(len(sizes) == levels and all(sizes) and len({len(s) for s in sizes}) == 1
+                and all(x > 0 for level in sizes for x in level), "anchor_sizes", sizes,
+                f"{levels} lists of positive sizes in pixels, as many on each level: {self.name}/{self.backbone} "
+                f"has {levels} pyramid levels (default {example})")
 
     @property
     def family(self) -> Family:

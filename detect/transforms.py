@@ -30,9 +30,11 @@ from torchvision import tv_tensors
 from torchvision.transforms import v2
 from torchvision.transforms.v2 import functional as F
 
+from synthloc.config import Config, Fraction, Interval, setting
+
 
 @dataclass(frozen=True)
-class AugmentConfig:
+class AugmentConfig(Config):
     """Augmentation settings (the ``data.augment`` section of a detect config).
 
     Attributes:
@@ -46,33 +48,16 @@ class AugmentConfig:
         blur_sigma: (min, max) of its sigma in pixels of the input image.
     """
 
-    hflip_prob: float = 0.5
-    vflip_prob: float = 0.0
-    scale_range: tuple[float, float] = (0.75, 1.25)
-    photometric_prob: float = 0.5
-    brightness: tuple[float, float] = (0.875, 1.125)
-    contrast: tuple[float, float] = (0.5, 1.5)
-    saturation: tuple[float, float] = (0.5, 1.5)
-    hue: tuple[float, float] = (-0.05, 0.05)
-    blur_prob: float = 0.0
-    blur_sigma: tuple[float, float] = (0.1, 1.5)
-
-    def __post_init__(self) -> None:
-        for name in ("hflip_prob", "vflip_prob", "photometric_prob", "blur_prob"):
-            value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"data.augment.{name} {value}: expected a probability in 0..1")
-        low, high = self.scale_range
-        if not 0.0 < low <= high:
-            raise ValueError(f"data.augment.scale_range {list(self.scale_range)}: expected 0 < min <= max")
-        for name in ("brightness", "contrast", "saturation"):
-            low, high = getattr(self, name)
-            if not 0.0 <= low <= high:
-                raise ValueError(f"data.augment.{name} {[low, high]}: expected 0 <= min <= max")
-        if not -0.5 <= self.hue[0] <= self.hue[1] <= 0.5:
-            raise ValueError(f"data.augment.hue {list(self.hue)}: expected -0.5 <= min <= max <= 0.5")
-        if not 0.0 < self.blur_sigma[0] <= self.blur_sigma[1] <= 10.0:
-            raise ValueError(f"data.augment.blur_sigma {list(self.blur_sigma)}: expected 0 < min <= max <= 10 px")
+    hflip_prob: float = setting(0.5, Fraction())
+    vflip_prob: float = setting(0.0, Fraction())
+    scale_range: tuple[float, float] = setting((0.75, 1.25), Interval(0.0, low_open=True))
+    photometric_prob: float = setting(0.5, Fraction())
+    brightness: tuple[float, float] = setting((0.875, 1.125), Interval(0.0))
+    contrast: tuple[float, float] = setting((0.5, 1.5), Interval(0.0))
+    saturation: tuple[float, float] = setting((0.5, 1.5), Interval(0.0))
+    hue: tuple[float, float] = setting((-0.05, 0.05), Interval(-0.5, 0.5))
+    blur_prob: float = setting(0.0, Fraction())
+    blur_sigma: tuple[float, float] = setting((0.1, 1.5), Interval(0.0, 10.0, low_open=True))
 
 
 class FitJitterCrop:

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from synthloc import cli
-from synthloc.config import to_dict
+from synthloc.config import add_set_option, to_dict
 from synthloc.detections import Detections
 from synthloc.fileio import (check_outputs_apart, images_from, write_image_atomic, write_json_atomic,
                              write_yaml_atomic)
@@ -181,6 +181,7 @@ def _matching_options(p: argparse.ArgumentParser) -> None:
     search.add_argument("--max-disparity", type=float, help="largest disparity searched, pixels")
     search.add_argument("--min-depth", type=float, help="nearest depth to resolve, metres (default 1)")
     p.add_argument("--config", help="YAML config (see configs/stereo/default.yaml); flags override it")
+    add_set_option(p, "disparity.completion.segment_px=16")
 
 
 # ------------------------------------------------------------------------------------ helpers
@@ -233,7 +234,8 @@ def _config(args: argparse.Namespace):
 
     return load_stereo_config(getattr(args, "config", None), preset_name=getattr(args, "preset", None),
                               max_disparity_px=getattr(args, "max_disparity", None),
-                              min_depth_m=getattr(args, "min_depth", None), depth=getattr(args, "depth", None))
+                              min_depth_m=getattr(args, "min_depth", None), depth=getattr(args, "depth", None),
+                              sets=getattr(args, "set", ()))
 
 
 def _glob_images(pattern: str, what: str) -> list[Path]:
@@ -406,7 +408,7 @@ def cmd_depth_labels(args: argparse.Namespace) -> int:
 
 
 def cmd_ground(args: argparse.Namespace) -> int:
-    from .ground import GroundFitConfig, fit_ground_plane, ground_candidates
+    from .ground import fit_ground_plane, ground_candidates
     from .pipeline import process_pair
 
     config = _config(args)
@@ -414,7 +416,7 @@ def cmd_ground(args: argparse.Namespace) -> int:
     pairs = stereo_io.stereo_pairs(args.left, args.right)
     _check_apart(args, [("--out", Path(args.out))], pairs)
     _pair_sizes(pairs, calibration, args.quiet)
-    fit = GroundFitConfig()
+    fit = config.ground
     points, rotation = [], None
     for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="ground", unit="pair"):
         result = process_pair(*stereo_io.read_pair(left_path, right_path), calibration, config)
@@ -540,7 +542,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
         if cloud is not None:
             _write_point_clouds(cloud, result, _drawable_masks(detections) if args.ply_objects else None,
                                 config.localize.max_depth_m)
-    extra = {"calibration": str(args.calib), **({"ground": str(args.ground)} if args.ground else {})}
+    extra = {"calibration": str(args.calib), **({"ground_file": str(args.ground)} if args.ground else {})}
     stereo_io.write_results(args.out, images, {**to_dict(config), **extra})
     ok = statuses.count("ok")
     print(f"{len(statuses)} detections in {len(pairs)} pair{'s' if len(pairs) != 1 else ''}: {ok} with 3D"

@@ -33,58 +33,14 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from .config import CompletionConfig
+
 # Confidence of each kind of value (``complete``): a match confirmed by its superpixel's plane,
 # any other consistent match, a fill from the pixel's own supported plane, a fill from a plane
 # handed on from a neighbour or from the occlusion rule.
 CONFIDENCE = {"match_on_plane": 1.0, "match": 0.75, "own_plane": 0.5, "neighbour_plane": 0.25}
 _HOP_COST = 2.0  # Lab units per superpixel step when handing planes on (about a just noticeable difference)
 _MAX_SLOPE = 1.0  # |dd/dx|, |dd/dy| px per px: steeper planes are edge artefacts, not surfaces
-
-
-@dataclass(frozen=True)
-class CompletionConfig:
-    """Parameters of the plane completion (one set for every scene; see ``complete``).
-
-    Attributes:
-        segment_px: superpixel size in pixels (the side of an average superpixel).
-        max_pixels: larger images are completed on a grid of at most this many pixels (their
-            matches are kept as they are; the fills are smooth planes, so a coarser grid only
-            moves where one plane gives way to another, by a pixel or two).
-        max_segments: at most this many superpixels: larger images get larger superpixels, so
-            that each keeps enough matches to fit a plane on the fitting grid and the cost of
-            handing planes on stays bounded.
-        max_segment_pixels: superpixels are computed on a copy at most this large.
-        support_fraction: a plane is supported when its inliers cover this share of its area.
-        min_support_px: and at least this many pixels.
-        inlier_px: a match within this distance of a plane is its inlier (and "on the plane").
-        occlusion_step_px: a hole is occluded when the match right of it is this much nearer.
-        max_fit_points: the plane fits use at most about this many matches (an even subsample).
-    """
-
-    segment_px: int = 12
-    max_pixels: int = 700_000
-    max_segments: int = 4000
-    max_segment_pixels: int = 300_000
-    support_fraction: float = 0.3
-    min_support_px: int = 12
-    inlier_px: float = 1.0
-    occlusion_step_px: float = 1.0
-    max_fit_points: int = 100_000
-
-    def __post_init__(self) -> None:
-        checks = [
-            (4 <= self.segment_px <= 200, "segment_px", "4..200"),
-            (self.max_pixels >= 1000, "max_pixels", ">= 1000"),
-            (self.max_segments >= 16, "max_segments", ">= 16"),
-            (self.max_segment_pixels >= 10_000, "max_segment_pixels", ">= 10000"),
-            (0.0 < self.support_fraction <= 1.0, "support_fraction", "(0, 1]"),
-            (self.min_support_px >= 3, "min_support_px", ">= 3"),
-            (self.inlier_px > 0 and self.occlusion_step_px >= 0, "inlier_px", "inlier_px > 0, occlusion_step_px >= 0"),
-            (self.max_fit_points >= 1000, "max_fit_points", ">= 1000"),
-        ]
-        for ok, name, accepted in checks:
-            if not ok:
-                raise ValueError(f"completion.{name}: got {getattr(self, name)!r}, expected {accepted}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -27,15 +27,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
-from typing import Literal
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from synthloc.stereo_geometry import StereoGeometry
 
-from .completion import CompletionConfig, complete
+from .completion import complete
+from .config import PRESETS, CompletionConfig, DisparityConfig, preset
 
 SGBM_MODES = {
     "sgbm": cv2.STEREO_SGBM_MODE_SGBM,
@@ -43,78 +43,6 @@ SGBM_MODES = {
     "3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY,
     "hh4": cv2.STEREO_SGBM_MODE_HH4,
 }
-
-
-@dataclass(frozen=True)
-class DisparityConfig:
-    """Matcher, filter and completion parameters; ``PRESETS`` holds the named ones.
-
-    Attributes:
-        scale: matching resolution relative to the input, in (0, 1] (0.5 = half size).
-        mode: SGBM mode, one of ``SGBM_MODES``.
-        grayscale: match on grey images (on the development pairs grey wins over colour at
-            SGBM's P1/P2 scaling, and costs three quarters of the time).
-        block_size: matched block size in pixels (odd, 1..11).
-        p1_factor, p2_factor: smoothness penalties P = factor * channels * block_size^2.
-        uniqueness_ratio: percent margin the best cost must win by.
-        speckle_window_size: largest speckle (pixels) removed; 0 disables the filter.
-        speckle_range: largest disparity step (pixels) inside one speckle region.
-        disp12_max_diff: SGBM's own left-right check tolerance in pixels; -1 disables it.
-        pre_filter_cap: clipping of the x-derivative prefilter (15, OpenCV's default: a tighter clip
-            is more robust to exposure differences between the views; 63 lost on every development pair).
-        min_disparity: smallest disparity searched (full-resolution pixels).
-        pad_left: pad the pair on the left by the search range so the left border gets estimates.
-        lr_check: match the right view too and keep only matches both views agree on.
-        lr_tolerance_px: largest left-right disagreement of a kept match (matching-grid pixels).
-        complete: fill every pixel from slanted planes per superpixel (``stereo.completion``);
-            off: the filtered matches only, NaN elsewhere.
-        completion: the completion's parameters.
-    """
-
-    scale: float = 1.0
-    mode: Literal["sgbm", "hh", "3way", "hh4"] = "3way"
-    grayscale: bool = True
-    block_size: int = 3
-    p1_factor: int = 8
-    p2_factor: int = 32
-    uniqueness_ratio: int = 10
-    speckle_window_size: int = 100
-    speckle_range: int = 2
-    disp12_max_diff: int = 1
-    pre_filter_cap: int = 15
-    min_disparity: int = 0
-    pad_left: bool = True
-    lr_check: bool = True
-    lr_tolerance_px: float = 1.0
-    complete: bool = True
-    completion: CompletionConfig = field(default_factory=CompletionConfig)
-
-    def __post_init__(self) -> None:
-        checks = [
-            (0.0 < self.scale <= 1.0, "scale", "a value in (0, 1]"),
-            (self.block_size % 2 == 1 and 1 <= self.block_size <= 11, "block_size", "an odd integer 1..11"),
-            (0 <= self.p1_factor < self.p2_factor, "p1_factor/p2_factor", "0 <= p1_factor < p2_factor"),
-            (0 <= self.uniqueness_ratio <= 100, "uniqueness_ratio", "0..100"),
-            (self.speckle_window_size >= 0 and self.speckle_range >= 0, "speckle_*", "non-negative values"),
-            (1 <= self.pre_filter_cap <= 63, "pre_filter_cap", "1..63"),
-            (self.lr_tolerance_px >= 0, "lr_tolerance_px", ">= 0"),
-        ]
-        for ok, name, accepted in checks:
-            if not ok:
-                raise ValueError(f"disparity.{name}: got {getattr(self, name.split('/')[0], None)!r}, expected {accepted}")
-
-
-PRESETS: dict[str, DisparityConfig] = {
-    "fast": DisparityConfig(scale=0.5),
-    "accurate": DisparityConfig(scale=1.0),
-}
-
-
-def preset(name: str) -> DisparityConfig:
-    """The named preset; a wrong name lists the valid ones."""
-    if name not in PRESETS:
-        raise ValueError(f"disparity preset {name!r}: expected one of {', '.join(PRESETS)}")
-    return PRESETS[name]
 
 
 @dataclass(frozen=True, eq=False)

@@ -34,6 +34,8 @@ import numpy as np
 
 from synthloc.stereo_geometry import StereoGeometry
 
+from .config import GroundFitConfig
+
 
 @dataclass(frozen=True)
 class GroundPlane:
@@ -106,50 +108,6 @@ def ray_depth(geometry: StereoGeometry, plane: GroundPlane, x_px: np.ndarray | f
     towards = rays @ np.asarray(plane.normal)
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(towards > 1e-9, plane.height_m / towards, np.nan)
-
-
-@dataclass(frozen=True)
-class GroundFitConfig:
-    """Parameters of ``fit_ground_plane``.
-
-    Attributes:
-        lower_fraction: share of the image rows, from the bottom, whose points may be ground.
-        max_points: the lower part is sampled on a regular grid of about this many pixels.
-        max_depth_m: points farther than this are left out (their depth is least certain).
-        inlier_m, inlier_rel: a point is an inlier within inlier_m + inlier_rel * Z of the
-            plane (stereo depth errors grow with Z).
-        iterations: RANSAC hypotheses.
-        max_tilt_deg: the plane's normal lies within this of the camera's down axis.
-        min_inliers: fewest inliers (and share of the sampled points, ``min_inlier_fraction``)
-            of an accepted plane.
-        seed: RANSAC's random generator (a fit is reproducible).
-    """
-
-    lower_fraction: float = 0.5
-    max_points: int = 6000
-    max_depth_m: float = 30.0
-    inlier_m: float = 0.03
-    inlier_rel: float = 0.005
-    iterations: int = 256
-    max_tilt_deg: float = 30.0
-    min_inliers: int = 200
-    min_inlier_fraction: float = 0.15
-    seed: int = 0
-
-    def __post_init__(self) -> None:
-        checks = [
-            (0 < self.lower_fraction <= 1, "lower_fraction", "(0, 1]"),
-            (self.max_points >= 3, "max_points", ">= 3"),
-            (self.max_depth_m > 0, "max_depth_m", "> 0"),
-            (self.inlier_m > 0 and self.inlier_rel >= 0, "inlier_m", "inlier_m > 0, inlier_rel >= 0"),
-            (self.iterations >= 1, "iterations", ">= 1"),
-            (0 < self.max_tilt_deg < 90, "max_tilt_deg", "0 < value < 90"),
-            (self.min_inliers >= 3, "min_inliers", ">= 3"),
-            (0 <= self.min_inlier_fraction <= 1, "min_inlier_fraction", "0..1"),
-        ]
-        for ok, name, accepted in checks:
-            if not ok:
-                raise ValueError(f"ground.{name}: got {getattr(self, name)!r}, expected {accepted}")
 
 
 def ground_candidates(disparity_px: np.ndarray, geometry: StereoGeometry, config: GroundFitConfig = GroundFitConfig(),

@@ -60,86 +60,18 @@ import numpy as np
 
 from synthloc.stereo_geometry import StereoGeometry
 
+from .config import DEPTH_POLICIES, LocalizeConfig
 from .ground import GroundPlane, ray_depth
 from .refine import MAD_TO_SIGMA, REFINE_PIXELS, refine_disparities
 from .regions import MaskCrop, base_band, box_extent, crop_mask, row_extents
 
 STATUSES = ("ok", "empty_mask", "no_valid_depth", "too_few_pixels", "out_of_range", "no_mono_depth",
             "no_ground_plane", "base_not_visible", "base_occluded", "above_horizon")
-DEPTH_POLICIES = ("stereo", "mono", "ground", "auto")
 DEPTH_SOURCES = ("stereo", "mono", "ground")
 FALLBACK_STATUSES = ("no_valid_depth", "too_few_pixels")  # stereo failures that ``auto`` replaces
 DIAMETER_CUT = "cut_by_image_border"
 _ROUNDING_SIGMA = 1.0 / math.sqrt(12.0)  # std of a uniform rounding error over one step
 _MAX_SAMPLES = 4096
-
-
-@dataclass(frozen=True)
-class LocalizeConfig:
-    """Parameters of the 3D attachment.
-
-    Attributes:
-        erosion_fraction: erosion radius as a fraction of the mask's median row width.
-        max_erosion_px: upper bound of that radius in pixels.
-        min_confidence: smallest confidence (0..1) of a usable pixel; ignored without a confidence
-            map.
-        min_confident_share: a detection is measured on its most confident pixels that cover at
-            least this share of its sampling region (``_most_confident``).
-        auto_min_confidence: with ``depth: auto``, the smallest confidence of a stereo pixel
-            (0.75: a match, ``stereo.completion.CONFIDENCE``): a detection without enough
-            matches falls back to the other sources instead of the completed values.
-        min_pixels: fewest inlier pixels for a measurement.
-        outlier_mad: inlier band in robust standard deviations around the median depth.
-        base_band_fraction: share of the mask's rows, from the bottom, that estimate the base.
-        breast_height_m: height above the base where the diameter is measured.
-        min_depth_m, max_depth_m: depths outside this range are reported ``out_of_range``.
-        box_inner_fraction: (width, height) share of a box sampled for box-only detections.
-        refine: refine the inliers' disparity photometrically (needs the rectified images).
-        refine_iterations: most Gauss-Newton iterations of that refinement.
-        depth: which depth places a detection: ``stereo``, ``mono``, ``ground`` or ``auto``
-            (stereo, else the first source of ``fallback_order`` with a depth).
-        fallback_order: the sources ``auto`` tries, in order, where stereo fails.
-    """
-
-    erosion_fraction: float = 0.15
-    max_erosion_px: int = 6
-    min_confidence: float = 0.2
-    min_confident_share: float = 0.25
-    auto_min_confidence: float = 0.75
-    min_pixels: int = 15
-    outlier_mad: float = 3.0
-    base_band_fraction: float = 0.1
-    breast_height_m: float = 1.3
-    min_depth_m: float = 0.1
-    max_depth_m: float = 500.0
-    box_inner_fraction: tuple[float, float] = (0.5, 0.8)
-    refine: bool = True
-    refine_iterations: int = 10
-    depth: str = "stereo"
-    fallback_order: tuple[str, ...] = ("ground", "mono")
-
-    def __post_init__(self) -> None:
-        checks = [
-            (0.0 <= self.erosion_fraction < 0.5, "erosion_fraction", "0 <= value < 0.5"),
-            (self.max_erosion_px >= 0, "max_erosion_px", ">= 0"),
-            (0.0 <= self.min_confidence <= 1.0, "min_confidence", "0..1"),
-            (0.0 <= self.min_confident_share <= 1.0, "min_confident_share", "0..1"),
-            (0.0 <= self.auto_min_confidence <= 1.0, "auto_min_confidence", "0..1"),
-            (self.min_pixels >= 1, "min_pixels", ">= 1"),
-            (self.outlier_mad > 0, "outlier_mad", "> 0"),
-            (0.0 < self.base_band_fraction <= 1.0, "base_band_fraction", "(0, 1]"),
-            (self.breast_height_m > 0, "breast_height_m", "> 0"),
-            (0 < self.min_depth_m < self.max_depth_m, "min_depth_m", "0 < min_depth_m < max_depth_m"),
-            (all(0 < f <= 1 for f in self.box_inner_fraction), "box_inner_fraction", "values in (0, 1]"),
-            (self.refine_iterations >= 1, "refine_iterations", ">= 1"),
-            (self.depth in DEPTH_POLICIES, "depth", " | ".join(DEPTH_POLICIES)),
-            (len(self.fallback_order) >= 1 and set(self.fallback_order) <= {"ground", "mono"}
-             and len(set(self.fallback_order)) == len(self.fallback_order), "fallback_order",
-             "a list of ground and/or mono"),
-        ]
-        for ok, name, accepted in checks:
-            if not ok:
-                raise ValueError(f"localize.{name}: got {getattr(self, name)!r}, expected {accepted}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -20,7 +20,7 @@ from synthloc.detections import Detections
 from .calib import StereoCalibration
 from .config import StereoConfig
 from .disparity import DisparityMap, compute_disparity, search_range
-from .ground import GroundFitConfig, GroundPlane, fit_ground_plane, ground_candidates
+from .ground import GroundPlane, fit_ground_plane, ground_candidates
 from .localize import LocalizeConfig, Localization, localize
 from .rectify import Rectification, rectification, rectify_boxes, rectify_mask_crops, rectify_pair, to_raw_frame
 from .regions import crop_mask
@@ -55,7 +55,7 @@ def grey_float(image: np.ndarray) -> np.ndarray:
 
 def process_pair(left: np.ndarray, right: np.ndarray, calibration: StereoCalibration, config: StereoConfig,
                  detections: Detections | None = None, ground: GroundPlane | None = None,
-                 ground_fit: GroundFitConfig | None = GroundFitConfig()) -> PairResult:
+                 fit_ground: bool = True) -> PairResult:
     """Rectify, match and (optionally) localise one pair.
 
     Args:
@@ -65,7 +65,8 @@ def process_pair(left: np.ndarray, right: np.ndarray, calibration: StereoCalibra
         detections: on the raw left image, or None.
         ground: the ground plane in the raw left camera frame (e.g. ``stereo.io.read_ground``),
             or None: then, when ``config.localize.depth`` may use ground-plane depths (``ground``
-            or ``auto``), one is fitted to this pair's disparity with ``ground_fit`` (None: never).
+            or ``auto``), one is fitted to this pair's disparity with ``config.ground`` (``fit_ground``
+            False: never).
 
     Raises:
         ValueError: the images do not match the calibration.
@@ -77,9 +78,9 @@ def process_pair(left: np.ndarray, right: np.ndarray, calibration: StereoCalibra
     max_d = search_range(rect.geometry, w, max_disparity_px=config.max_disparity_px, min_depth_m=config.min_depth_m)
     disparity = compute_disparity(left_r, right_r, config.disparity, max_d)
     plane = ground.rotated(rect.R1) if ground is not None else None
-    if plane is None and ground_fit is not None and detections is not None and config.localize.depth in ("ground", "auto"):
-        plane = fit_ground_plane(ground_candidates(disparity.measured_px, rect.geometry, ground_fit,
-                                                   disparity.confidence, config.localize.min_confidence), ground_fit)
+    if plane is None and fit_ground and detections is not None and config.localize.depth in ("ground", "auto"):
+        plane = fit_ground_plane(ground_candidates(disparity.measured_px, rect.geometry, config.ground,
+                                                   disparity.confidence, config.localize.min_confidence), config.ground)
     localization = None
     if detections is not None:
         localization = attach_3d(rect, disparity, left_r, right_r, detections, config.localize, plane)

@@ -12,6 +12,7 @@ import contextlib
 from collections.abc import Sequence
 
 from synthloc import cli
+from synthloc.config import add_set_option
 
 EXAMPLES = {
     "assets": "synthgen assets --out assets --seed 0",
@@ -51,6 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--distractors", help="folder of RGBA objects pasted but never annotated")
     p.add_argument("--config", help="YAML config (see configs/synthgen/default.yaml); flags override it")
+    add_set_option(p, "placement.max_occlusion=0.3")
     p.add_argument("--num-images", type=int, help="number of images")
     p.add_argument("--size", help="image size WxH, e.g. 640x480")
     p.add_argument("--max-objects", type=int, help="most annotated objects per image")
@@ -204,9 +206,9 @@ def _assets(args: argparse.Namespace) -> int:
     return 0
 
 
-def _generate(args: argparse.Namespace) -> int:
+def generate_config(args: argparse.Namespace):
+    """The resolved ``GenerateConfig`` of a ``synthgen generate`` call: defaults < YAML < flags (``--set`` last)."""
     from synthgen.config import GenerateConfig
-    from synthgen.generate import generate, parse_shard
     from synthgen.splits import parse_split
     from synthloc.config import load_config
 
@@ -216,6 +218,13 @@ def _generate(args: argparse.Namespace) -> int:
         "save_masks": args.save_masks, "stereo": args.stereo,
         "splits.fractions": parse_split(args.split) if args.split else None,
     }
+    flags = {"num_images": "--num-images", "size": "--size", "objects.max_count": "--max-objects", "seed": "--seed",
+             "splits.fractions": "--split"}
+    return load_config(GenerateConfig, args.config, overrides, sets=args.set, flags=flags)
+
+
+def _generate(args: argparse.Namespace) -> int:
+    from synthgen.generate import generate, parse_shard
     from pathlib import Path
 
     from synthgen import output
@@ -231,7 +240,7 @@ def _generate(args: argparse.Namespace) -> int:
         [("--foregrounds", args.foregrounds), ("--backgrounds", args.backgrounds),
          ("--distractors", args.distractors), ("--config", args.config)],
         output_folders=[("--out", p) for p in output.owned_outputs(out) if p not in kept])
-    config = load_config(GenerateConfig, args.config, overrides)
+    config = generate_config(args)
     shard = parse_shard(args.shard) if args.shard else (1, 1)
     summary = generate(config, args.foregrounds, args.backgrounds, args.out, args.distractors,
                        workers=args.workers, shard=shard, resume=args.resume, overwrite=args.overwrite,

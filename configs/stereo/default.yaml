@@ -53,3 +53,15 @@ localize:
   depth: stereo           # --depth: stereo | mono (a depth head's depth_mono_m) | ground (the ground plane) |
                           # auto (stereo; where it finds no depth, the first of fallback_order that has one)
   fallback_order: [ground, mono]
+
+ground:                   # the ground-plane fit (stereo ground; --depth ground/auto without --ground)
+  lower_fraction: 0.5     # share of the image rows, from the bottom, whose points may be ground
+  max_points: 6000        # the lower part is sampled on a grid of about this many pixels
+  max_depth_m: 30.0       # farther points are left out
+  inlier_m: 0.03          # inlier within inlier_m + inlier_rel * Z of the plane
+  inlier_rel: 0.005
+  iterations: 256         # RANSAC hypotheses
+  max_tilt_deg: 30.0      # the plane's normal lies within this of the camera's down axis
+  min_inliers: 200        # fewest inliers of an accepted plane
+  min_inlier_fraction: 0.15  # and share of the sampled points
+  seed: 0                 # RANSAC's random generator

@@ -59,7 +59,7 @@ def test_unknown_model_backbone_and_config_key(detect_cli, tiny_coco, tmp_path):
     one_line_error(code, err, "unknown backbone 'vgg'", "resnet18, resnet34, resnet50, resnet101, mobilenet_v3_large")
     code, _, err = detect_cli("train", "--train", tiny_coco.train, "--out", tmp_path / "run",
                               "--set", "optim.lrate=0.1")
-    one_line_error(code, err, "unknown key 'lrate'", "valid keys: name, lr,")
+    one_line_error(code, err, "optim.lrate: got an unknown key", "expected one of the keys name, lr,")
 
 
 def test_resume_needs_a_checkpoint(detect_cli, tiny_coco, tmp_path):
@@ -117,3 +117,17 @@ def test_default_weights_offline_say_how_to_proceed(detect_cli, tiny_coco, tmp_p
     code, _, err = _train(detect_cli, tiny_coco, tmp_path, "--weights", "DEFAULT")
     one_line_error(code, err, "--weights DEFAULT for retinanet/mobilenet_v3_large needs https://",
                    "could not be downloaded", str(tmp_path / "torch_home"), "--weights PATH", "--weights none")
+
+
+def test_train_precedence_flags_beat_yaml_beat_defaults(tmp_path):
+    from detect.cli import build_parser, train_config
+
+    path = tmp_path / "c.yaml"
+    path.write_text("optim:\n  lr: 1e-3\n  momentum: 0.8\ntrain:\n  epochs: 3\n  seed: 5\n")  # 1e-3: a number
+    base = ["train", "--train", "t.json", "--out", str(tmp_path / "run"), "--config", str(path)]
+    cfg = train_config(build_parser().parse_args(base + ["--epochs", "4", "--set", "train.seed=6",
+                                                         "--set", "optim.weight_decay=5e-5"]))
+    assert cfg.train.epochs == 4 and cfg.train.seed == 6 and cfg.optim.weight_decay == 5e-5  # flags beat the YAML
+    assert cfg.optim.lr == 1e-3 and cfg.optim.momentum == 0.8  # the YAML beats the defaults
+    assert cfg.data.batch_size == 2  # the default
+    assert train_config(build_parser().parse_args(base + ["--lr", "0.5", "--set", "optim.lr=0.25"])).optim.lr == 0.25

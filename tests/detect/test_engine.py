@@ -60,9 +60,9 @@ def test_whole_milestones_are_still_epochs_and_fractions_are_checked():
     assert milestone_steps(epochs, 9, 270) == [72, 99]  # after epochs 8 and 11, whatever the length
     assert warmup_steps(OptimConfig(warmup_fraction=None), 270) == 200
     for bad in ((0.5, 8.0), (0.9, 0.5), (1.5,), (0.0, 0.5)):
-        with pytest.raises(ValueError, match=r"optim.milestones .*expected increasing fractions of the run"):
+        with pytest.raises(ValueError, match=r"^milestones: got .*, expected increasing fractions of the run"):
             OptimConfig(milestones=bad)
-    with pytest.raises(ValueError, match=r"optim.warmup_fraction 1.5: expected a fraction of the run"):
+    with pytest.raises(ValueError, match=r"^warmup_fraction: got 1.5, expected a fraction of the run"):
         OptimConfig(warmup_fraction=1.5)
 
 

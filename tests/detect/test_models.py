@@ -39,7 +39,7 @@ def test_resnet50_builds_are_torchvisions_so_its_coco_weights_fit(name):
 
 
 def test_spec_checks_ranges():
-    with pytest.raises(ValueError, match="trainable_backbone_layers 7: expected 0..5 for resnet18"):
+    with pytest.raises(ValueError, match="^trainable_backbone_layers: got 7, expected 0..5 for resnet18$"):
         ModelSpec("maskrcnn", "resnet18", 2, trainable_backbone_layers=7)
     with pytest.raises(ValueError, match="at least one category"):
         ModelSpec("retinanet", "resnet18", 1)
@@ -79,7 +79,7 @@ def test_efficientnet_lite_trainable_stages_and_frozen_batchnorm(trainable, froz
         assert grads == {unit >= frozen_units}, unit
     norms = [m for m in model.backbone.body.modules() if isinstance(m, (FrozenBatchNorm2d, torch.nn.BatchNorm2d))]
     assert norms and all(isinstance(m, FrozenBatchNorm2d) and m.eps == 1e-3 for m in norms)
-    with pytest.raises(ValueError, match="trainable_backbone_layers 9: expected 0..8 for efficientnet_lite0"):
+    with pytest.raises(ValueError, match="^trainable_backbone_layers: got 9, expected 0..8 for efficientnet_lite0$"):
         ModelSpec("maskrcnn", "efficientnet_lite0", 2, trainable_backbone_layers=9)
 
 
@@ -91,12 +91,12 @@ def test_anchor_sizes_and_aspect_ratios_are_options():
     anchor = generator.cell_anchors[0][2]  # size 24, ratio 8 (torchvision: ratio = height / width)
     width, height = float(anchor[2] - anchor[0]), float(anchor[3] - anchor[1])
     assert height / width == pytest.approx(8.0, rel=0.1) and (width * height) ** 0.5 == pytest.approx(24, rel=0.1)
-    with pytest.raises(ValueError, match=r"anchor_sizes \[\[32\], \[64\]\]: maskrcnn/efficientnet_lite0 has 4 "
-                                         r"pyramid levels.*default \[\[32\], \[64\], \[128\], \[256\]\]"):
+    with pytest.raises(ValueError, match=r"anchor_sizes: got \[\[32\], \[64\]\], expected 4 lists.*"
+                                         r"maskrcnn/efficientnet_lite0 has 4 pyramid levels.*default \[\[32\], \[64\], \[128\], \[256\]\]"):
         ModelSpec("maskrcnn", "efficientnet_lite0", 2, anchor_sizes=((32,), (64,)))
     with pytest.raises(ValueError, match="as many on each level"):
         ModelSpec("retinanet", "resnet18", 2, anchor_sizes=((32,), (64, 80), (128,), (256,), (512,)))
-    with pytest.raises(ValueError, match=r"anchor_aspect_ratios \[0.0, 1.0\]: expected positive"):
+    with pytest.raises(ValueError, match=r"^anchor_aspect_ratios: got \[0.0, 1.0\], expected positive"):
         ModelSpec("retinanet", "resnet18", 2, anchor_aspect_ratios=(0.0, 1.0))
 
 
@@ -140,7 +140,7 @@ def test_fpn_channels_set_the_width_of_the_pyramid_and_the_heads(name, backbone)
     else:
         assert model.head.classification_head.conv[0][0].in_channels == 64
     assert set(detections[0]) >= {"boxes", "scores", "labels"}
-    with pytest.raises(ValueError, match="fpn_channels 4: expected at least 8"):
+    with pytest.raises(ValueError, match="^fpn_channels: got 4, expected a value >= 8$"):
         ModelSpec(name, backbone, 2, fpn_channels=4)
     # The default is torchvision's width: resnet50 builds stay its own (see above).
     assert ModelSpec(name, backbone, 2).fpn_channels == 256

@@ -123,7 +123,7 @@ def test_nothing_to_complete_from():
 
 
 def test_config_values_are_checked():
-    with pytest.raises(ValueError, match="completion.segment_px"):
+    with pytest.raises(ValueError, match=r"^segment_px: got 2, expected a value in \[4, 200\]"):
         CompletionConfig(segment_px=2)
-    with pytest.raises(ValueError, match="completion.support_fraction"):
+    with pytest.raises(ValueError, match=r"^support_fraction: got 0.0, expected a value in \(0, 1\]"):
         CompletionConfig(support_fraction=0.0)

@@ -108,17 +108,17 @@ def test_yaml_changes_one_completion_key_and_keeps_the_rest(tmp_path):
     assert config.scale == 0.5 and config.completion.segment_px == 16
     assert config.completion.support_fraction == PRESETS["fast"].completion.support_fraction
     path.write_text(yaml.safe_dump({"disparity": {"completion": {"segmentpx": 16}}}))
-    with pytest.raises(ValueError, match=r"unknown key 'segmentpx' \(valid keys: segment_px"):
+    with pytest.raises(ValueError, match=r"disparity.completion.segmentpx: got an unknown key, expected one of the keys segment_px"):
         load_stereo_config(path)
 
 
 def test_unknown_and_bad_keys_name_the_file(tmp_path):
     path = tmp_path / "stereo.yaml"
     path.write_text(yaml.safe_dump({"disparity": {"blocksize": 7}}))
-    with pytest.raises(ValueError, match=r"stereo.yaml.*unknown key 'blocksize' \(valid keys: scale, mode"):
+    with pytest.raises(ValueError, match=r"stereo.yaml: disparity.blocksize: got an unknown key, expected one of the keys scale, mode"):
         load_stereo_config(path)
     path.write_text(yaml.safe_dump({"rectify": {"alpha": 3}}))
-    with pytest.raises(ValueError, match="alpha 3"):
+    with pytest.raises(ValueError, match=r"stereo.yaml: rectify.alpha: got 3.0, expected a value in \[0, 1\], or -1"):
         load_stereo_config(path)
     with pytest.raises(FileNotFoundError, match="config file"):
         load_stereo_config(tmp_path / "missing.yaml")

@@ -310,7 +310,7 @@ def bad_input(root, kind):
         return ["--foregrounds", str(root / "nothing")], r"foregrounds folder .*nothing does not exist"
     if kind == "unknown config key":
         (root / "c.yaml").write_text("placement:\n  mdoe: uniform\n")
-        return ["--config", str(root / "c.yaml")], r"c\.yaml: config\.placement: unknown key 'mdoe' \(valid keys"
+        return ["--config", str(root / "c.yaml")], r"c\.yaml: placement\.mdoe: got an unknown key, expected one of the keys"
     if kind == "bad config value":
         (root / "c.yaml").write_text("blending:\n  poisson: lots\n")
         return ["--config", str(root / "c.yaml")], r"c\.yaml: config\.blending\.poisson: expected a number, got 'lots'"

@@ -118,17 +118,17 @@ def test_camera_mode_places_real_sizes_on_the_ground_far_to_near(pitch_deg):
 def test_stereo_promotes_ground_placement_and_refuses_uniform():
     assert from_dict(GenerateConfig, {"stereo": True}).placement.mode == "camera"
     assert from_dict(GenerateConfig, {"stereo": False}).placement.mode == "ground"
-    with pytest.raises(ValueError, match=r"placement.mode 'uniform': expected camera or ground with --stereo"):
+    with pytest.raises(ValueError, match=r"^placement.mode: got 'uniform', expected camera or ground with --stereo"):
         from_dict(GenerateConfig, {"stereo": True, "placement": {"mode": "uniform"}})
-    with pytest.raises(ValueError, match=r"camera.rectified False: expected true without --stereo"):
+    with pytest.raises(ValueError, match=r"^camera.rectified: got false, expected true without --stereo"):
         from_dict(GenerateConfig, {"camera": {"rectified": False}})
-    with pytest.raises(ValueError, match=r"scene.far_depth_range_m \[10.0, 20.0\]: expected \[low, high\] with 20.0 <"):
+    with pytest.raises(ValueError, match=r"^scene.far_depth_range_m: got \[10.0, 20.0\], expected \[low, high\] with 20 <"):
         from_dict(GenerateConfig, {"stereo": True, "scene": {"depth_range_m": [2, 20], "far_depth_range_m": [10, 20]}})
-    with pytest.raises(ValueError, match=r"camera.pitch_deg -50.0: expected a pitch that keeps the horizon"):
+    with pytest.raises(ValueError, match=r"^camera.pitch_deg: got -50.0, expected a pitch that keeps the horizon"):
         from_dict(GenerateConfig, {"stereo": True, "camera": {"pitch_deg": -50.0}})
-    with pytest.raises(ValueError, match=r"camera.principal_point \[700.0, 10.0\]: expected \[cx, cy\] inside"):
+    with pytest.raises(ValueError, match=r"^camera.principal_point: got \[700.0, 10.0\], expected \[cx, cy\] inside"):
         from_dict(GenerateConfig, {"stereo": True, "size": [640, 480], "camera": {"principal_point": [700, 10]}})
-    with pytest.raises(ValueError, match=r"objects.size_m.width_range_m \[0.0, 0.5\]"):
+    with pytest.raises(ValueError, match=r"^objects.size_m.width_range_m: got \[0.0, 0.5\]"):
         from_dict(GenerateConfig, {"objects": {"size_m": {"width_range_m": [0.0, 0.5]}}})
 
 

@@ -218,7 +218,8 @@ class ModelSpec(Config):
     name: str
     backbone: str
     num_classes: int
-    num_classes: int = setting(MISSING, Satisfies(lambda n: n >= 2, "at least 2: a detector needs at least one category + background"))
+    num_classes: int = setting(MISSING, Satisfies(lambda n: n >= 2, "at least 2: a detector needs at least one "
+                                                                    "category + background"))
     image_size: int = setting(512, Range(32, unit="pixels"))
     trainable_backbone_layers: int = 5
     frozen_batchnorm: bool = False

@@ -35,7 +35,7 @@ import numpy as np
 from synthloc.stereo_geometry import StereoGeometry
 
 from .completion import complete
-from .config import PRESETS, CompletionConfig, DisparityConfig, preset
+from .config import PRESETS, CompletionConfig, DisparityConfig, preset  # noqa: F401 - their old home re-exports them
 
 SGBM_MODES = {
     "sgbm": cv2.STEREO_SGBM_MODE_SGBM,

@@ -60,7 +60,7 @@ import numpy as np
 
 from synthloc.stereo_geometry import StereoGeometry
 
-from .config import DEPTH_POLICIES, LocalizeConfig
+from .config import DEPTH_POLICIES, LocalizeConfig  # noqa: F401 - DEPTH_POLICIES: re-exported
 from .ground import GroundPlane, ray_depth
 from .refine import MAD_TO_SIGMA, REFINE_PIXELS, refine_disparities
 from .regions import MaskCrop, base_band, box_extent, crop_mask, row_extents

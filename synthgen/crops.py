@@ -21,10 +21,11 @@ import cv2
 import numpy as np
 
 from synthgen.cutouts import CutoutOptions, object_masks, photo_mask_pairs, read_photo_and_mask
+from synthloc.config import Config, NonNegative, Range, setting
 
 
 @dataclass(frozen=True)
-class CropOptions:
+class CropOptions(Config):
     """Which object-free rectangles become backgrounds (pixels of the photo).
 
     Attributes:
@@ -35,18 +36,11 @@ class CropOptions:
             so a crop may miss up to ``cell_px - 1`` free pixels at each side.
     """
 
-    margin_px: int = 8
-    min_width_px: int = 64
-    min_height_px: int = 64
-    max_per_photo: int = 2
-    cell_px: int = 8
-
-    def __post_init__(self) -> None:
-        for name in ("margin_px", "min_width_px", "min_height_px", "max_per_photo", "cell_px"):
-            value = getattr(self, name)
-            low = 0 if name == "margin_px" else 1
-            if not isinstance(value, int) or value < low:
-                raise ValueError(f"background crops: {name} {value!r}: expected an integer >= {low}")
+    margin_px: int = setting(8, NonNegative("pixels"))
+    min_width_px: int = setting(64, Range(1, unit="pixels"))
+    min_height_px: int = setting(64, Range(1, unit="pixels"))
+    max_per_photo: int = setting(2, Range(1))
+    cell_px: int = setting(8, Range(1, unit="pixels"))
 
 
 def _largest_free_block(free: np.ndarray, min_cols: int = 1, min_rows: int = 1) -> tuple[int, int, int, int] | None:

@@ -27,12 +27,14 @@ import os
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import ClassVar
 
 import cv2
 import numpy as np
 
 from synthgen.validate import read_dataset_image
 from synthloc import coco, fileio
+from synthloc.config import Config, NonNegative, OneOf, Range, Satisfies, require, setting
 
 log = logging.getLogger(__name__)
 
@@ -46,34 +48,31 @@ MANY_PIECES_PER_PHOTO = 8  # more cutouts of one colour per photo than this gets
 
 
 @dataclass(frozen=True)
-class CutoutOptions:
-    """How masks are read and cutouts made (pixels; colours RGB)."""
+class CutoutOptions(Config):
+    """How masks are read and cutouts made (pixels; colours RGB); messages name the flags."""
 
-    mode: str = "auto"
+    key_names: ClassVar[dict[str, str]] = {
+        "mode": "--mask-mode", "mask_color_rgb": "--mask-color", "mask_value": "--mask-value",
+        "keep_together": "--keep-together", "min_area_px": "--min-area", "margin_px": "--margin",
+        "feather_px": "--feather"}
+
+    mode: str = setting("auto", OneOf(*MASK_MODES))
     mask_color_rgb: tuple[int, int, int] | None = None
     mask_value: int | None = None
     keep_together: bool = False   # one cutout per colour/value instead of per connected piece
-    min_area_px: int = 400
-    margin_px: int = 4
-    feather_px: float = 1.0
+    min_area_px: int = setting(400, Range(1, unit="pixels"))
+    margin_px: int = setting(4, NonNegative("pixels"))
+    feather_px: float = setting(1.0, Satisfies(lambda v: math.isfinite(v) and v >= 0, "a number of pixels >= 0"))
 
-    def __post_init__(self):
-        if self.mode not in MASK_MODES:
-            raise ValueError(f"--mask-mode {self.mode!r}: expected one of {', '.join(MASK_MODES)}")
-        if self.mask_color_rgb is not None and self.mask_value is not None:
-            raise ValueError("--mask-color and --mask-value: expected at most one of them")
-        if self.mask_color_rgb is not None and self.mode in ("binary", "instance"):
-            raise ValueError(f"--mask-color picks a colour of a colour-coded mask: expected --mask-mode auto or "
-                             f"color with it, not {self.mode}")
-        if self.mask_value is not None and (self.mode == "color" or self.mask_value < 0):
-            raise ValueError(f"--mask-value {self.mask_value} with --mask-mode {self.mode}: expected a value >= 0 "
-                             "of a gray or instance-id mask (--mask-mode auto, binary or instance)")
-        if self.min_area_px < 1:
-            raise ValueError(f"--min-area {self.min_area_px}: expected a number of pixels >= 1")
-        if self.margin_px < 0:
-            raise ValueError(f"--margin {self.margin_px}: expected a number of pixels >= 0")
-        if not (math.isfinite(self.feather_px) and self.feather_px >= 0):
-            raise ValueError(f"--feather {self.feather_px}: expected a number of pixels >= 0")
+    def rules(self) -> None:
+        require(self.mask_color_rgb is None or self.mask_value is None, "--mask-color", self.mask_color_rgb,
+                "no --mask-value with it (at most one of them)")
+        require(self.mask_color_rgb is None or self.mode not in ("binary", "instance"), "--mask-color",
+                self.mask_color_rgb, f"--mask-mode auto or color with it (it picks a colour of a colour-coded mask), "
+                f"not {self.mode}")
+        require(self.mask_value is None or (self.mode != "color" and self.mask_value >= 0), "--mask-value",
+                self.mask_value, f"a value >= 0 of a gray or instance-id mask (--mask-mode auto, binary or "
+                f"instance), not with --mask-mode {self.mode}")
 
 
 def parse_color(text: str) -> tuple[int, int, int]:

@@ -748,6 +748,27 @@ LATER_CASES = [
          "--weights {model}", words="is a checkpoint of maskrcnn/resnet18, not of maskrcnn/efficientnet_lite0"),
     case("train-unknown-backbone", f"{TRAIN} --train {{coco}} --backbone efficientnet_lite3",
          words=("unknown backbone 'efficientnet_lite3'", "efficientnet_lite2")),
+    # --- issue 20 round 3: config values (cfg) ---
+    # 22: 1e-3 (a string to PyYAML) is a number in a float field: the call gets past it to the next bad value.
+    case("train-set-lr-with-exponent", f"{TRAIN} --train {{coco}} --set optim.lr=1e-3 --set train.epochs=0",
+         words="train.epochs: got 0, expected a value >= 1"),
+    case("generate-set-fraction-with-exponent", "synthgen generate --foregrounds {fg} --backgrounds {bg} --out "
+         "{new:gen} --set placement.max_occlusion=5e-1 --num-images 0",
+         words="--num-images (num_images): got 0, expected a value >= 1"),
+    # 23: a --set value out of range names its key, in one shape: "key: got X, expected Y".
+    case("train-set-negative-seed", f"{TRAIN} --train {{coco}} --set train.seed=-1",
+         words="train.seed: got -1, expected a value >= 0"),
+    case("train-set-unknown-key", f"{TRAIN} --train {{coco}} --set train.sed=1",
+         words="train.sed: got an unknown key, expected one of the keys epochs, device, seed"),
+    case("train-set-inside-a-value", f"{TRAIN} --train {{coco}} --set train.seed.x=1",
+         words="train.seed: got 0, expected a section (mapping) to set train.seed.x in"),
+    case("disparity-set-completion-key", "stereo disparity --calib {calib} --left {left} --right {right} "
+         "--out {new:d.pfm} --set disparity.completion.segment_px=2",
+         words="disparity.completion.segment_px: got 2, expected a value in [4, 200]"),
+    case("localize-set-ground-key", "stereo localize --calib {calib} --left {left} --right {right} --detections "
+         "{dets} --out {new:r.json} --set ground.min_inliers=2", words="ground.min_inliers: got 2, expected a value >= 3"),
+    case("localize-set-without-equals", "stereo localize --calib {calib} --left {left} --right {right} --detections "
+         "{dets} --out {new:r.json} --set depth", words="--set 'depth': expected KEY=VALUE"),
 ]
 
 

@@ -63,7 +63,7 @@ def test_nothing_large_enough_gives_no_crop():
 
 
 def test_bad_options_are_named():
-    with pytest.raises(ValueError, match="margin_px -1: expected an integer >= 0"):
+    with pytest.raises(ValueError, match="^margin_px: got -1, expected a value >= 0 pixels$"):
         CropOptions(margin_px=-1)
-    with pytest.raises(ValueError, match="max_per_photo 0: expected an integer >= 1"):
+    with pytest.raises(ValueError, match="^max_per_photo: got 0, expected a value >= 1$"):
         CropOptions(max_per_photo=0)

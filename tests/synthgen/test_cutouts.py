@@ -66,17 +66,17 @@ def test_mask_mode_errors():
         object_masks(np.zeros((4, 4), np.uint8), CutoutOptions(mode="color"))
     with pytest.raises(ValueError, match=r"mask of shape \(4, 4, 2\)"):
         object_masks(np.zeros((4, 4, 2), np.uint8))
-    with pytest.raises(ValueError, match="--mask-mode 'fancy': expected one of auto, binary, color, instance"):
+    with pytest.raises(ValueError, match="^--mask-mode: got 'fancy', expected one of auto, binary, color, instance$"):
         CutoutOptions(mode="fancy")
-    with pytest.raises(ValueError, match="--mask-color and --mask-value: expected at most one"):
+    with pytest.raises(ValueError, match=r"^--mask-color: got \[1, 2, 3\], expected no --mask-value with it \(at most one of them\)$"):
         CutoutOptions(mask_color_rgb=(1, 2, 3), mask_value=3)
-    with pytest.raises(ValueError, match="--mask-color picks a colour .*: expected --mask-mode auto or color with "
-                                         "it, not binary"):
+    with pytest.raises(ValueError, match="^--mask-color: got .*, expected --mask-mode auto or color with it .*, "
+                                         "not binary$"):
         CutoutOptions(mode="binary", mask_color_rgb=(1, 2, 3))
-    with pytest.raises(ValueError, match=r"--mask-value 3 with --mask-mode color: expected a value >= 0 of a gray"):
+    with pytest.raises(ValueError, match=r"^--mask-value: got 3, expected a value >= 0 of a gray.*not with --mask-mode color$"):
         CutoutOptions(mode="color", mask_value=3)
-    for bad, message in (({"min_area_px": 0}, "--min-area 0: expected"), ({"margin_px": -1}, "--margin -1: expected"),
-                         ({"feather_px": float("nan")}, "--feather nan: expected a number of pixels >= 0")):
+    for bad, message in (({"min_area_px": 0}, "^--min-area: got 0, expected"), ({"margin_px": -1}, "^--margin: got -1, expected"),
+                         ({"feather_px": float("nan")}, "^--feather: got NaN, expected a number of pixels >= 0$")):
         with pytest.raises(ValueError, match=message):
             CutoutOptions(**bad)
 
@@ -199,7 +199,7 @@ def test_overwrite_never_deletes_the_inputs_or_files_cutouts_did_not_write(tmp_p
     ("category with masks", r"--category applies to --coco only"),
     ("colour of a gray mask", r"p0.png: --mask-color needs a colour mask, this one has one channel"),
     ("same folder", r"--images and --masks are the same folder"),
-    ("bad feather", r"--feather inf: expected a number of pixels >= 0"),
+    ("bad feather", r"--feather: got inf, expected a number of pixels >= 0"),
 ])
 def test_cli_bad_input(tmp_path, capsys, breakage, message):
     photos, masks = _photos_and_masks(tmp_path)

@@ -313,7 +313,7 @@ def bad_input(root, kind):
         return ["--config", str(root / "c.yaml")], r"c\.yaml: placement\.mdoe: got an unknown key, expected one of the keys"
     if kind == "bad config value":
         (root / "c.yaml").write_text("blending:\n  poisson: lots\n")
-        return ["--config", str(root / "c.yaml")], r"c\.yaml: config\.blending\.poisson: expected a number, got 'lots'"
+        return ["--config", str(root / "c.yaml")], r"c\.yaml: blending\.poisson: got 'lots', expected a number"
     if kind == "missing config":
         return ["--config", str(root / "none.yaml")], r"config file .*none\.yaml does not exist"
     raise AssertionError(kind)
@@ -388,13 +388,13 @@ def test_awkward_but_valid_inputs_give_a_working_run(tmp_path, capsys, kind, ste
 @pytest.mark.parametrize("extra, message", [
     (["--size", "64x"], r"--size '64x': expected WIDTHxHEIGHT"),
     (["--size", "0x40"], r"--size '0x40': width and height must be positive"),
-    (["--size", "8x8"], r"size \[8, 8\]: expected \[width, height\] with 16 <= each"),
+    (["--size", "8x8"], r"--size \(size\[0\]\): got 8, expected a value in \[16, 16384\]"),
     (["--split", "train=0.9,val=0.2"], r"--split 'train=0.9,val=0.2': fractions sum to 1.1"),
     (["--split", "train"], r"--split 'train': bad part 'train'"),
     (["--shard", "0/2"], r"--shard '0/2': expected I/N with 1 <= I <= N"),
     (["--shard", "3/2"], r"--shard '3/2'"),
     (["--shard", "one/two"], r"--shard 'one/two': expected I/N with integers"),
-    (["--num-images", "0"], r"num_images 0: expected an integer >= 1"),
+    (["--num-images", "0"], r"--num-images \(num_images\): got 0, expected a value >= 1"),
     (["--workers", "0"], r"--workers 0: expected an integer >= 1"),
     (["--save-masks", "--num-images", "9000"], r"exceed 65535: expected at most 8191 images per run with "
                                                 r"--max-objects 8"),

@@ -8,8 +8,10 @@ Modules (core on numpy arrays, ``io`` for files, ``cli`` for the command line):
   ``maps``, ``ground``); ``stereo.io`` gathers their readers and writers.
 - ``synthloc.stereo_geometry`` (shared with synthgen): ``StereoGeometry`` (f, cx, cy, B, doffs;
   disparity <-> depth, back-projection, sigma_Z, Q), calib.yaml's layout, the stereoRectify call.
+- ``config``: every config class (``StereoConfig`` and its sections ``rectify``, ``disparity``,
+  ``localize``, ``ground``), the presets ``PRESETS`` (fast, accurate) and ``load_stereo_config``.
 - ``rectify``: cached ``rectification(calibration, alpha)``; pairs, points, boxes, masks.
-- ``disparity``: ``PRESETS`` (fast, accurate), ``compute_disparity`` (SGBM matches, left-right
+- ``disparity``: ``compute_disparity`` (SGBM matches, left-right
   filter, completion; the only /16) and ``tuned_sgbm``, the baseline every figure is compared with.
 - ``completion``: slanted planes per superpixel fill the filtered map; the per-pixel confidence.
 - ``regions``: where a detection lies on a grid (``MaskCrop``, ``crop_mask``, ``box_extent``).

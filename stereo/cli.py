@@ -428,7 +428,7 @@ def cmd_ground(args: argparse.Namespace) -> int:
     if plane is None:
         raise ValueError(f"no level ground plane found in the lower half of {len(pairs)} pair"
                          f"{'s' if len(pairs) != 1 else ''} of --left {args.left}: expected pairs that show flat "
-                         "ground in front of the camera (within 30 degrees of level)")
+                         f"ground in front of the camera (within {fit.max_tilt_deg:g} degrees of level)")
     raw = plane.rotated(np.asarray(rotation).T)  # rectified -> raw left camera frame
     write_yaml_atomic(args.out, raw.to_dict())
     print(f"ground plane: camera {raw.height_m:.3f} m above it, pitch {raw.pitch_deg:.2f} deg down, roll "

@@ -1,7 +1,7 @@
 """Every knob of ``synthgen generate``, as frozen dataclasses (YAML keys = field names).
 
 ``configs/synthgen/default.yaml`` is these defaults, commented; a test keeps the two equal.
-Sizes are in pixels unless a name says otherwise; fractions are in 0..1. Each ``__post_init__``
+Sizes are in pixels unless a name says otherwise; fractions are in 0..1. Each class
 checks its ranges (``synthloc.config``'s constraints, declared beside the fields) and names the
 dotted key, the bad value and what is accepted.
 

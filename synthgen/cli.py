@@ -24,6 +24,9 @@ EXAMPLES = {
     "stats": "synthgen stats data/train",
     "cutouts": "synthgen cutouts --images photos/ --masks photo_masks/ --out my_foregrounds/trunk",
     "labelme2coco": "synthgen labelme2coco --labelme labelled_photos/ --out real_test.json",
+    "fit": "synthgen fit --coco photos/annotations.json --config base.yaml --out fitted.yaml",
+    "stats_compare": ("synthgen stats data/train --compare photos/annotations.json --plot layout.png "
+                      "--json layout.json"),
 }
 
 
@@ -99,6 +102,11 @@ def build_parser() -> argparse.ArgumentParser:
                         EXAMPLES["stats"])
     p.add_argument("dataset", help="generate output folder (or a COCO JSON)")
     p.add_argument("--json", help="also write the statistics as JSON")
+    p.add_argument("--compare", metavar="PHOTOS.json",
+                   help="also compare the layout (objects per image, height/width fractions, x centre, base line, "
+                        "aspect: quantiles and KS statistic) with a COCO set of labelled photos")
+    p.add_argument("--plot", metavar="FILE.png", help="with --compare: histograms of both sets side by side")
+    p.epilog += "\n  " + EXAMPLES["stats_compare"]
 
     p = cli.add_command(sub, "cutouts", "make RGBA cutouts from photos and masks or a COCO file",
                         EXAMPLES["cutouts"])
@@ -158,7 +166,50 @@ def build_parser() -> argparse.ArgumentParser:
                         "every image); pass it as --images to validate/detect eval")
     p.add_argument("--mask-format", choices=["polygon", "rle"], default="polygon",
                    help="segmentation format (default polygon; masks with holes are RLE anyway)")
+    _add_fit(sub)
     return parser
+
+
+def _add_fit(sub) -> None:
+    p = cli.add_command(sub, "fit", "write a generate config whose object layout follows labelled photos",
+                        EXAMPLES["fit"])
+    p.add_argument("--coco", required=True, help="COCO file of labelled photos (as synthgen cutouts --coco-out writes)")
+    p.add_argument("--out", required=True, help="config YAML to write (for synthgen generate --config)")
+    p.add_argument("--config", help="base config YAML whose other keys the fitted one keeps (default: the defaults)")
+    p.add_argument("--category", action="append", default=[], metavar="NAME",
+                   help="fit the objects of this category (repeatable; default all)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    p.epilog = ("writes layout.mode empirical with every photo's object count and every object's [height_frac,\n"
+                "aspect, x_center_frac, base_frac] (see docs/synthgen.md), a suggested size of the photos'\n"
+                "aspect, and objects.max_count raised to the largest count; layout.mode: off in the file\n"
+                "turns the fitted layout off again.\n\n" + p.epilog)
+
+
+def _fit(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from synthgen.config import GenerateConfig
+    from synthgen.fit import fit_config
+    from synthloc import coco, fileio
+    from synthloc.config import from_dict, load_config, read_config_file
+
+    out = Path(args.out)
+    fileio.check_outputs_apart([("--coco", args.coco), ("--config", args.config)], outputs=[("--out", out)])
+    if out.exists() and not args.overwrite:
+        raise FileExistsError(f"--out {out} exists: pass --overwrite to replace it, or choose another file")
+    if out.suffix.lower() not in (".yaml", ".yml"):
+        raise ValueError(f"--out {out}: expected a .yaml or .yml file name")
+    base = {}
+    if args.config:
+        load_config(GenerateConfig, args.config)  # the base must be valid on its own
+        base = read_config_file(args.config)
+    data = fit_config(coco.load_dataset(args.coco), base, args.category, where=args.coco)
+    config = from_dict(GenerateConfig, data, "fitted config")
+    fileio.write_yaml_atomic(out, data)
+    layout = config.layout
+    print(f"wrote {out}: {len(layout.objects)} objects of {len(layout.counts)} photos, size "
+          f"{config.width}x{config.height} (synthgen generate --config {out})")
+    return 0
 
 
 def _assets(args: argparse.Namespace) -> int:
@@ -318,13 +369,37 @@ def _stats(args: argparse.Namespace) -> int:
     from synthloc import coco, fileio
 
     path = coco.annotations_file(args.dataset)
-    fileio.check_outputs_apart([("dataset", path)], outputs=[("--json", args.json)])
-    stats = dataset_stats(coco.load_dataset(path))
+    if args.plot and not args.compare:
+        raise ValueError(f"--plot {args.plot}: needs --compare PHOTOS.json (the set to plot against)")
+    if args.plot and not str(args.plot).lower().endswith(".png"):
+        raise ValueError(f"--plot {args.plot}: expected a .png file name")
+    fileio.check_outputs_apart([("dataset", path), ("--compare", args.compare)],
+                               outputs=[("--json", args.json), ("--plot", args.plot)])
+    dataset = coco.load_dataset(path)
+    stats = dataset_stats(dataset)
     print(format_stats(stats, title=str(path)))
+    if args.compare:
+        stats["compare"] = _compare(dataset, args.compare, args.plot)
     if args.json:
         fileio.write_json_atomic(args.json, stats, indent=2)
         print(f"wrote {args.json}")
     return 0
+
+
+def _compare(dataset: dict, photos_path: str, plot: str | None) -> dict:
+    """Print (and plot) the layout of ``dataset`` beside the photos'; returns the comparison."""
+    from synthgen.compare import compare_layouts, format_comparison, plot_comparison
+    from synthgen.layout import measure_layout
+    from synthloc import coco
+
+    generated, photos = measure_layout(dataset), measure_layout(coco.load_dataset(photos_path))
+    comparison = compare_layouts(generated, photos)
+    print("")
+    print(format_comparison(comparison, title=f"layout against {photos_path} (KS: 0 = same distribution, 1 = disjoint)"))
+    if plot:
+        plot_comparison(plot, generated, photos)
+        print(f"wrote {plot}")
+    return comparison
 
 
 def _cutouts(args: argparse.Namespace) -> int:
@@ -493,6 +568,7 @@ HANDLERS = {
     "assets": _assets, "generate": _generate, "merge": _merge, "validate": _validate,
     "preview": _preview, "stats": _stats, "cutouts": _cutouts, "labelme2coco": _labelme2coco,
 }
+HANDLERS["fit"] = _fit
 
 
 def main(argv: Sequence[str] | None = None) -> int:

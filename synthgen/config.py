@@ -383,6 +383,71 @@ class SplitsConfig:
 
 
 @dataclass(frozen=True)
+class LayoutConfig:
+    """An empirical layout of the annotated objects, fitted to labelled photos (``synthgen fit``).
+
+    ``mode: empirical`` replaces the objects' count, height, aspect and position draws: the
+    count is drawn from ``counts`` (objects per photo, 0 for a photo without any; capped at
+    ``objects.max_count``; ``objects.negative_fraction`` adds negatives on top), and each object
+    draws one observed ``[height_frac, aspect, x_center_frac, base_frac]`` row of ``objects``:
+    box height over the image height, box width over box height (pixels, so any ``size``
+    keeps the shapes), box centre column over the width and bottom row over the height. The row
+    is jittered: the height by a factor log-uniform in ``[1 / (1 + size_jitter), 1 + size_jitter]``,
+    the centre and base by up to ``position_jitter`` of the image width and height. ``width:
+    cutout`` keeps the cutout's own aspect (times ``objects.aspect_jitter``); ``observed``
+    stretches the cutout to the row's aspect. Ground or uniform placement (not camera, not
+    ``--stereo``); the perspective factor and ``ground_band`` then apply to distractors only.
+    ``mode: off`` (the default) ignores the rest of the section.
+    """
+
+    mode: Literal["off", "empirical"] = "off"
+    counts: tuple[int, ...] = ()
+    objects: tuple[tuple[float, float, float, float], ...] = ()
+    size_jitter: float = 0.05
+    position_jitter: float = 0.01
+    width: Literal["cutout", "observed"] = "cutout"
+
+    def __post_init__(self) -> None:
+        _check(0 <= self.size_jitter <= 2, "layout.size_jitter", self.size_jitter, "0 <= value <= 2")
+        _check(0 <= self.position_jitter <= 1, "layout.position_jitter", self.position_jitter, "0 <= value <= 1")
+        _check(all(0 <= n <= MAX_ITEMS for n in self.counts) and (not self.counts or max(self.counts) > 0),
+               "layout.counts", self.counts, f"integers 0 <= count <= {MAX_ITEMS}, at least one above 0")
+        for i, (h, aspect, x, base) in enumerate(self.objects):
+            _check(0 < h <= 4 and 0 < aspect <= 100 and -1 <= x <= 2 and -1 <= base <= 2,
+                   f"layout.objects[{i}]", (h, aspect, x, base),
+                   "[height_frac 0..4, aspect > 0, x_center_frac -1..2, base_frac -1..2]")
+        if self.mode == "empirical":
+            _check(bool(self.counts) and bool(self.objects), "layout.mode", self.mode,
+                   "off, or empirical with non-empty layout.counts and layout.objects (synthgen fit writes them)")
+
+    @property
+    def active(self) -> bool:
+        return self.mode == "empirical"
+
+
+@dataclass(frozen=True)
+class ColourMatchConfig:
+    """Colour and brightness of pasted cutouts pulled toward the background around them.
+
+    With ``probability`` an item (object or distractor) gets a strength ``s`` drawn in
+    ``strength_range``; its colour's CIELAB mean and std per channel move the fraction ``s``
+    toward those of the rendered background in its box grown by ``context`` times its size
+    (the pixels around the object, not under it): ``v' = mu_o + s (mu_b - mu_o) + (v - mu_o)
+    ((1 - s) + s sigma_b / sigma_o)``. Colour only: alphas, masks and annotations are unchanged.
+    ``probability: 0`` (the default) turns it off and leaves every other draw as it was.
+    """
+
+    probability: float = 0.0
+    strength_range: tuple[float, float] = (0.2, 0.6)
+    context: float = 0.5
+
+    def __post_init__(self) -> None:
+        _check_fraction("colour_match.probability", self.probability)
+        _check_range("colour_match.strength_range", self.strength_range, 0.0, 1.0)
+        _check(0 < self.context <= 10, "colour_match.context", self.context, "0 < value <= 10")
+
+
+@dataclass(frozen=True)
 class GenerateConfig:
     """The whole resolved configuration of one ``synthgen generate`` run.
 
@@ -407,6 +472,8 @@ class GenerateConfig:
     jpeg: JpegConfig = field(default_factory=JpegConfig)
     annotation: AnnotationConfig = field(default_factory=AnnotationConfig)
     splits: SplitsConfig = field(default_factory=SplitsConfig)
+    layout: LayoutConfig = field(default_factory=LayoutConfig)
+    colour_match: ColourMatchConfig = field(default_factory=ColourMatchConfig)
 
     def __post_init__(self) -> None:
         _check(self.seed >= 0, "seed", self.seed, "an integer >= 0")
@@ -423,6 +490,8 @@ class GenerateConfig:
                    "true without --stereo (the raw pair is a stereo output)")
         if self.uses_camera:
             self._check_camera()
+        _check(not (self.layout.active and self.uses_camera), "layout.mode", self.layout.mode,
+               "off with placement.mode camera or --stereo (an empirical layout places in the image plane)")
 
     def _check_camera(self) -> None:
         camera, (w, h) = self.camera, self.size

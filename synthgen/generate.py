@@ -32,6 +32,7 @@ from synthloc.fileio import write_image_atomic, write_pfm
 from . import output
 from .annotate import annotate
 from .camera import Rig
+from .colour_match import match_layers
 from .compose import Layer, jpeg_round_trip, render_background, render_image
 from .config import GenerateConfig, rig_from_config
 from .draws import category_probabilities, check_category_sizes
@@ -146,12 +147,15 @@ def render(index: int, context: Context) -> RenderedImage:
     photo = context.backgrounds().get(recipe.background.source)
     if not config.stereo:
         background = render_background(photo, recipe.background, recipe.width, recipe.height)
-        image = render_image(background, layers, [(item.x_px, item.y_px) for item in recipe.items])
+        pasted = match_layers(background, layers, recipe.items, config.colour_match.context)
+        image = render_image(background, pasted, [(item.x_px, item.y_px) for item in recipe.items])
         return RenderedImage(recipe, layers, jpeg_round_trip(image, recipe.jpeg_quality))
     rig, ground = context.rig, config.scene.ground
     columns = background_columns(rig, recipe.stereo.far_depth_m, ground)
-    views = render_views(render_background(photo, recipe.background, columns, recipe.height), layers, recipe,
-                         rig, ground)
+    background = render_background(photo, recipe.background, columns, recipe.height)
+    # Colour only (the alphas, hence masks and disparities, are the sampled layers' own).
+    pasted = match_layers(background[:, :recipe.width], layers, recipe.items, config.colour_match.context)
+    views = render_views(background, pasted, recipe, rig, ground)
     left, right, disparity = views.left_bgr, views.right_bgr, views.disparity_px
     if context.raw is not None:
         left, right = context.raw.to_raw(left), context.raw.to_raw(right, right=True)

@@ -94,7 +94,8 @@ class Occupancy:
 
 
 def place(rng: np.random.Generator, footprint: np.ndarray, occupancy: Occupancy, config: PlacementConfig,
-          bottom_row: int | None = None) -> tuple[int, int] | None:
+          bottom_row: int | None = None, x_center_px: float | None = None,
+          x_spread_px: float = 0.0) -> tuple[int, int] | None:
     """Top-left ``(x, y)`` for a layer, or None when no try respects the bounds.
 
     Uniform mode draws both coordinates; ground mode (``bottom_row`` given) puts the lowest
@@ -107,6 +108,8 @@ def place(rng: np.random.Generator, footprint: np.ndarray, occupancy: Occupancy,
         occupancy: layers placed so far (not modified).
         config: placement bounds.
         bottom_row: ground mode's base row.
+        x_center_px: a drawn column for the footprint box's centre (``layout.mode: empirical``):
+            the first try puts it there, later ones up to ``x_spread_px`` away.
     """
     width, height = occupancy.width, occupancy.height
     row0, row1, col0, col1 = footprint_box(footprint)
@@ -116,8 +119,12 @@ def place(rng: np.random.Generator, footprint: np.ndarray, occupancy: Occupancy,
     x_range = (-col0 - slack_x, width - 1 - col1 + slack_x)
     y_range = (-row0 - slack_y, height - 1 - row1 + slack_y)
     min_inside = (1.0 - t) * np.count_nonzero(footprint)
-    for _ in range(config.max_tries):
-        x = int(rng.integers(x_range[0], max(x_range) + 1))
+    for attempt in range(config.max_tries):
+        if x_center_px is None:
+            x = int(rng.integers(x_range[0], max(x_range) + 1))
+        else:
+            offset = float(rng.uniform(-x_spread_px, x_spread_px)) if attempt else 0.0
+            x = int(np.clip(round(x_center_px + offset - (col0 + col1) / 2), x_range[0], max(x_range)))
         y = bottom_row - row1 if bottom_row is not None else int(rng.integers(y_range[0], max(y_range) + 1))
         if inside_count(footprint, x, y, width, height) < min_inside:
             continue

@@ -82,6 +82,7 @@ class ItemRecipe:
     y_px: int
     depth_m: float | None = None
     width_m: float | None = None
+    colour_match: float = 0.0  # strength of the colour match to the background (``colour_match``), 0 = none
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from .compose import Layer, prepare_layer
 from .config import GenerateConfig, PasteConfig
 from .draws import MAX_FITS, canvas_factor, sample_appearance, sample_blend, sample_source
 from .footprint import footprint_box
+from .layout import LayoutDraw, sample_row
 from .placement import Occupancy, perspective_factor, place, sample_bottom_row
 from .recipe import ItemRecipe, LayerRecipe
 from .sources import Cutout, Sources
@@ -34,16 +35,22 @@ class _MonoDraft:
     source: Cutout
     layer: LayerRecipe
     bottom_row: int | None  # ground mode's base row
+    layout: LayoutDraw | None = None  # an object's row of an empirical layout
 
 
 def _sample_layer(rng: np.random.Generator, source: Cutout, index: int, paste: PasteConfig,
-                  config: GenerateConfig, size_factor: float) -> LayerRecipe:
+                  config: GenerateConfig, size_factor: float, layout: LayoutDraw | None = None) -> LayerRecipe:
     h0, w0 = source.premultiplied_bgra.shape[:2]
-    value = float(rng.uniform(*paste.height_range))
-    height_px = (value * config.height if paste.height_mode == "fraction" else value) * size_factor
+    if layout is None:
+        value = float(rng.uniform(*paste.height_range))
+        height_px = (value * config.height if paste.height_mode == "fraction" else value) * size_factor
+    else:
+        height_px = layout.height_px
     jitter = math.log1p(paste.aspect_jitter)
     aspect = math.exp(rng.uniform(-jitter, jitter))
     width_px = height_px * (w0 / h0) * aspect
+    if layout is not None and layout.aspect is not None:
+        width_px = height_px * layout.aspect
     rotation = float(rng.uniform(-paste.rotation_deg, paste.rotation_deg))
     flip = bool(rng.random() < paste.flip_probability)
     appearance = sample_appearance(rng, config.appearance)
@@ -108,6 +115,11 @@ def sample_mono_items(rng: np.random.Generator, kinds: list[str], config: Genera
     drafts = []
     for kind in kinds:
         category_id, source_index, source, paste_config = sample_source(rng, kind, config, sources, pool, category_p)
+        if kind == "object" and config.layout.active:  # the fitted row carries size and position
+            drawn = sample_row(rng, config.layout, width, height)
+            layer = _sample_layer(rng, source, source_index, paste_config, config, 1.0, drawn)
+            drafts.append(_MonoDraft(kind, category_id, source, layer, drawn.bottom_row, drawn))
+            continue
         bottom_row = sample_bottom_row(rng, placement, height) if ground else None
         factor = perspective_factor(bottom_row, placement, height) if ground else 1.0
         layer = _sample_layer(rng, source, source_index, paste_config, config, factor)
@@ -122,7 +134,9 @@ def sample_mono_items(rng: np.random.Generator, kinds: list[str], config: Genera
         if fitted.layer is None:
             continue
         footprint = fitted.layer.footprint
-        position = place(rng, footprint, occupancy, placement, fitted.bottom_row)
+        drawn = draft.layout
+        position = place(rng, footprint, occupancy, placement, fitted.bottom_row,
+                         None if drawn is None else drawn.x_center_px, 0.0 if drawn is None else drawn.x_spread_px)
         if position is None:
             continue
         occupancy.add(footprint, *position)

@@ -4,7 +4,7 @@
 an image is the same whichever worker or shard makes it: the background, its zoom, crop and
 flip, the number of objects and distractors, then the items of the placement mode
 (``sample_mono`` for ground and uniform, ``sample_camera`` for camera mode and ``--stereo``),
-and last the JPEG round trip.
+then the JPEG round trip, and last the colour-match strengths (``colour_match``).
 Sampling needs the layers too (placement checks their footprints), so it returns them
 alongside the recipe instead of making the renderer prepare them again.
 """
@@ -17,6 +17,8 @@ from .camera import Rig
 from .compose import Layer
 from .config import GenerateConfig
 from .recipe import BackgroundRecipe, ImageRecipe
+from .colour_match import sample_strengths
+from .layout import sample_count
 from .sample_camera import sample_camera_items, sample_stereo
 from .sample_mono import sample_mono_items
 from .sources import Sources
@@ -53,7 +55,12 @@ def sample_recipe(index: int, config: GenerateConfig, sources: Sources, pools: d
         zoom=float(rng.uniform(*bg.zoom_range)), crop_x=float(rng.random()), crop_y=float(rng.random()),
         flip=bool(rng.random() < bg.flip_probability))
     negative = rng.random() < config.objects.negative_fraction
-    n_objects = 0 if negative else int(rng.integers(config.objects.min_count, config.objects.max_count + 1))
+    if negative:
+        n_objects = 0
+    elif config.layout.active:  # an observed count of a fitted layout
+        n_objects = sample_count(rng, config.layout, config.objects.max_count)
+    else:
+        n_objects = int(rng.integers(config.objects.min_count, config.objects.max_count + 1))
     n_distractors = 0
     if pool.distractors:
         n_distractors = int(rng.integers(config.distractors.min_count, config.distractors.max_count + 1))
@@ -63,12 +70,14 @@ def sample_recipe(index: int, config: GenerateConfig, sources: Sources, pools: d
         assert rig is not None, "camera mode samples on a rig"
         items, layers = sample_camera_items(rng, kinds, config, sources, pool, category_p, rig)
         stereo = sample_stereo(rng, config) if config.stereo else None
-        return ImageRecipe(index, width, height, split, background, tuple(items), stereo,
-                           sample_jpeg_quality(rng, config)), layers
+        quality = sample_jpeg_quality(rng, config)
+        return ImageRecipe(index, width, height, split, background, sample_strengths(rng, config.colour_match, items),
+                           stereo, quality), layers
 
     items, layers = sample_mono_items(rng, kinds, config, sources, pool, category_p, width, height)
-    recipe = ImageRecipe(index, width, height, split, background, tuple(items),
-                         jpeg_quality=sample_jpeg_quality(rng, config))
+    quality = sample_jpeg_quality(rng, config)
+    recipe = ImageRecipe(index, width, height, split, background,
+                         sample_strengths(rng, config.colour_match, items), jpeg_quality=quality)
     return recipe, layers
 
 

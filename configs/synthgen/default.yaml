@@ -110,3 +110,16 @@ annotation:                # an object is visible where its share of the pixel c
 splits:
   fractions: {}            # --split train=0.8,val=0.1,test=0.1 -> annotations_<split>.json
   disjoint_sources: false  # true: each split uses its own cutouts, backgrounds and distractors
+
+layout:                    # empirical layout fitted to labelled photos (synthgen fit writes it)
+  mode: "off"              # off | empirical: count, height, aspect, x centre, base row drawn from the rows below
+  counts: []               # objects per photo (0 = none; objects.negative_fraction adds negatives on top)
+  objects: []              # [height_frac, aspect (box w/h px), x_center_frac, base_frac] per labelled object
+  size_jitter: 0.05        # height x factor in [1/(1+j), 1+j] (log-uniform)
+  position_jitter: 0.01    # centre and base moved up to this fraction of the width / height
+  width: cutout            # cutout: the cutout's own aspect; observed: stretched to the row's aspect
+
+colour_match:              # pull each pasted item's LAB mean/std toward the background around it
+  probability: 0.0         # share of items matched (0 = off)
+  strength_range: [0.2, 0.6]  # fraction of the way to the background's statistics
+  context: 0.5             # the background ring: the item's box grown by this times its size

@@ -166,11 +166,6 @@ def build_parser() -> argparse.ArgumentParser:
                         "every image); pass it as --images to validate/detect eval")
     p.add_argument("--mask-format", choices=["polygon", "rle"], default="polygon",
                    help="segmentation format (default polygon; masks with holes are RLE anyway)")
-    _add_fit(sub)
-    return parser
-
-
-def _add_fit(sub) -> None:
     p = cli.add_command(sub, "fit", "write a generate config whose object layout follows labelled photos",
                         EXAMPLES["fit"])
     p.add_argument("--coco", required=True, help="COCO file of labelled photos (as synthgen cutouts --coco-out writes)")
@@ -183,32 +178,15 @@ def _add_fit(sub) -> None:
                 "aspect, x_center_frac, base_frac] (see docs/synthgen.md), a suggested size of the photos'\n"
                 "aspect, and objects.max_count raised to the largest count; layout.mode: off in the file\n"
                 "turns the fitted layout off again.\n\n" + p.epilog)
+    return parser
 
 
 def _fit(args: argparse.Namespace) -> int:
-    from pathlib import Path
+    from synthgen.fit import fit_file
 
-    from synthgen.config import GenerateConfig
-    from synthgen.fit import fit_config
-    from synthloc import coco, fileio
-    from synthloc.config import from_dict, load_config, read_config_file
-
-    out = Path(args.out)
-    fileio.check_outputs_apart([("--coco", args.coco), ("--config", args.config)], outputs=[("--out", out)])
-    if out.exists() and not args.overwrite:
-        raise FileExistsError(f"--out {out} exists: pass --overwrite to replace it, or choose another file")
-    if out.suffix.lower() not in (".yaml", ".yml"):
-        raise ValueError(f"--out {out}: expected a .yaml or .yml file name")
-    base = {}
-    if args.config:
-        load_config(GenerateConfig, args.config)  # the base must be valid on its own
-        base = read_config_file(args.config)
-    data = fit_config(coco.load_dataset(args.coco), base, args.category, where=args.coco)
-    config = from_dict(GenerateConfig, data, "fitted config")
-    fileio.write_yaml_atomic(out, data)
-    layout = config.layout
-    print(f"wrote {out}: {len(layout.objects)} objects of {len(layout.counts)} photos, size "
-          f"{config.width}x{config.height} (synthgen generate --config {out})")
+    config = fit_file(args.coco, args.out, args.config, args.category, overwrite=args.overwrite)
+    print(f"wrote {args.out}: {len(config.layout.objects)} objects of {len(config.layout.counts)} photos, size "
+          f"{config.width}x{config.height} (synthgen generate --config {args.out})")
     return 0
 
 
@@ -379,27 +357,14 @@ def _stats(args: argparse.Namespace) -> int:
     stats = dataset_stats(dataset)
     print(format_stats(stats, title=str(path)))
     if args.compare:
-        stats["compare"] = _compare(dataset, args.compare, args.plot)
+        from synthgen.compare import compare_with_photos
+
+        stats["compare"], text = compare_with_photos(dataset, args.compare, args.plot)
+        print("\n" + text + (f"\nwrote {args.plot}" if args.plot else ""))
     if args.json:
         fileio.write_json_atomic(args.json, stats, indent=2)
         print(f"wrote {args.json}")
     return 0
-
-
-def _compare(dataset: dict, photos_path: str, plot: str | None) -> dict:
-    """Print (and plot) the layout of ``dataset`` beside the photos'; returns the comparison."""
-    from synthgen.compare import compare_layouts, format_comparison, plot_comparison
-    from synthgen.layout import measure_layout
-    from synthloc import coco
-
-    generated, photos = measure_layout(dataset), measure_layout(coco.load_dataset(photos_path))
-    comparison = compare_layouts(generated, photos)
-    print("")
-    print(format_comparison(comparison, title=f"layout against {photos_path} (KS: 0 = same distribution, 1 = disjoint)"))
-    if plot:
-        plot_comparison(plot, generated, photos)
-        print(f"wrote {plot}")
-    return comparison
 
 
 def _cutouts(args: argparse.Namespace) -> int:

@@ -3,7 +3,8 @@
 For the objects per image and each quantity of ``synthgen.layout.QUANTITIES``: quantiles of
 both sets and the two-sample Kolmogorov-Smirnov statistic (the largest gap between their
 empirical distribution functions: 0 = the same distribution, 1 = disjoint). ``compare_layouts``
-and ``format_comparison`` are pure; ``plot_comparison`` draws the histograms side by side
+and ``format_comparison`` are pure; ``compare_with_photos`` reads the photos' file;
+``plot_comparison`` draws the histograms side by side
 (matplotlib, Agg canvas, no pyplot).
 """
 
@@ -14,9 +15,10 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from synthloc import coco
 from synthloc.fileio import atomic_path
 
-from .layout import QUANTITIES, MeasuredLayout
+from .layout import QUANTITIES, MeasuredLayout, measure_layout
 
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 TITLES = {"count": "objects per image", "height_frac": "height / image height", "width_frac": "width / image width",
@@ -100,3 +102,18 @@ def plot_comparison(path: str | os.PathLike, generated: MeasuredLayout, photos: 
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=90, format="png")
+
+
+def compare_with_photos(dataset: Mapping, photos_path: str | os.PathLike,
+                        plot: str | os.PathLike | None = None) -> tuple[dict, str]:
+    """Compare a COCO dataset's layout with a photos' COCO file (and plot it when asked).
+
+    Returns:
+        ``(comparison, text)``: ``compare_layouts``'s dict and ``format_comparison``'s table.
+    """
+    generated, photos = measure_layout(dataset), measure_layout(coco.load_dataset(photos_path))
+    comparison = compare_layouts(generated, photos)
+    if plot is not None:
+        plot_comparison(plot, generated, photos)
+    title = f"layout against {photos_path} (KS: 0 = same distribution, 1 = disjoint)"
+    return comparison, format_comparison(comparison, title=title)

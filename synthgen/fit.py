@@ -1,6 +1,7 @@
 """``synthgen fit``: a generate config whose object layout follows a set of labelled photos.
 
-``fit_config`` (pure) turns the photos' measured layout (``synthgen.layout``) into config data:
+``fit_file`` reads the photos and the base config and writes the result; ``fit_config`` (pure)
+turns the photos' measured layout (``synthgen.layout``) into config data:
 the base config's keys, plus
 
 - ``layout``: ``mode: empirical``, every photo's object count and every labelled object's
@@ -14,9 +15,14 @@ the base config's keys, plus
 from __future__ import annotations
 
 import copy
+import os
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 
 import numpy as np
+
+from synthloc import coco, fileio
+from synthloc.config import from_dict, load_config, read_config_file
 
 from .config import GenerateConfig
 from .layout import category_ids, measure_layout
@@ -67,3 +73,30 @@ def fit_config(dataset: Mapping, base: Mapping, categories: Sequence[str] = (), 
     size = data.get("size", resolved.size)
     data["size"] = list(suggested_size(float(np.median(measured.image_aspects)), max(size)))
     return data
+
+
+def fit_file(coco_path: str | os.PathLike, out: str | os.PathLike, base_path: str | os.PathLike | None = None,
+             categories: Sequence[str] = (), overwrite: bool = False) -> GenerateConfig:
+    """Read the photos' COCO file (and a base config), write the fitted config YAML atomically.
+
+    Returns:
+        the fitted config, resolved.
+
+    Raises:
+        FileNotFoundError, FileExistsError, ValueError: a missing or bad input, an existing
+            ``out`` without ``overwrite``, an output name that is no YAML file.
+    """
+    out = Path(out)
+    fileio.check_outputs_apart([("--coco", coco_path), ("--config", base_path)], outputs=[("--out", out)])
+    if out.exists() and not overwrite:
+        raise FileExistsError(f"--out {out} exists: pass --overwrite to replace it, or choose another file")
+    if out.suffix.lower() not in (".yaml", ".yml"):
+        raise ValueError(f"--out {out}: expected a .yaml or .yml file name")
+    base = {}
+    if base_path is not None:
+        load_config(GenerateConfig, base_path)  # the base must be valid on its own
+        base = read_config_file(base_path)
+    data = fit_config(coco.load_dataset(coco_path), base, categories, where=str(coco_path))
+    config = from_dict(GenerateConfig, data, "fitted config")
+    fileio.write_yaml_atomic(out, data)
+    return config

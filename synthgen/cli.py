@@ -166,6 +166,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "every image); pass it as --images to validate/detect eval")
     p.add_argument("--mask-format", choices=["polygon", "rle"], default="polygon",
                    help="segmentation format (default polygon; masks with holes are RLE anyway)")
+    _add_fit(sub)
+    return parser
+
+
+def _add_fit(sub) -> None:
     p = cli.add_command(sub, "fit", "write a generate config whose object layout follows labelled photos",
                         EXAMPLES["fit"])
     p.add_argument("--coco", required=True, help="COCO file of labelled photos (as synthgen cutouts --coco-out writes)")
@@ -178,7 +183,6 @@ def build_parser() -> argparse.ArgumentParser:
                 "aspect, x_center_frac, base_frac] (see docs/synthgen.md), a suggested size of the photos'\n"
                 "aspect, and objects.max_count raised to the largest count; layout.mode: off in the file\n"
                 "turns the fitted layout off again.\n\n" + p.epilog)
-    return parser
 
 
 def _fit(args: argparse.Namespace) -> int:

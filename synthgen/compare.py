@@ -18,7 +18,7 @@ import numpy as np
 from synthloc import coco
 from synthloc.fileio import atomic_path
 
-from .layout import QUANTITIES, MeasuredLayout, measure_layout
+from .layout import MeasuredLayout, measure_layout
 
 QUANTILES = (0.05, 0.25, 0.5, 0.75, 0.95)
 TITLES = {"count": "objects per image", "height_frac": "height / image height", "width_frac": "width / image width",

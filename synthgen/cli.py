@@ -181,8 +181,8 @@ def _add_fit(sub) -> None:
     p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
     p.epilog = ("writes layout.mode empirical with every photo's object count and every object's [height_frac,\n"
                 "aspect, x_center_frac, base_frac] (see docs/synthgen.md), a suggested size of the photos'\n"
-                "aspect, and objects.max_count raised to the largest count; layout.mode: off in the file\n"
-                "turns the fitted layout off again.\n\n" + p.epilog)
+                "aspect, and objects.max_count raised to the largest count; layout.mode: ranges in the\n"
+                "file turns the fitted layout off again.\n\n" + p.epilog)
 
 
 def _fit(args: argparse.Namespace) -> int:

@@ -397,10 +397,11 @@ class LayoutConfig:
     cutout`` keeps the cutout's own aspect (times ``objects.aspect_jitter``); ``observed``
     stretches the cutout to the row's aspect. Ground or uniform placement (not camera, not
     ``--stereo``); the perspective factor and ``ground_band`` then apply to distractors only.
-    ``mode: off`` (the default) ignores the rest of the section.
+    ``mode: ranges`` (the default) ignores the rest of the section: the ``objects`` and
+    ``placement`` ranges decide, as without a fitted layout.
     """
 
-    mode: Literal["off", "empirical"] = "off"
+    mode: Literal["ranges", "empirical"] = "ranges"
     counts: tuple[int, ...] = ()
     objects: tuple[tuple[float, float, float, float], ...] = ()
     size_jitter: float = 0.05
@@ -418,7 +419,7 @@ class LayoutConfig:
                    "[height_frac 0..4, aspect > 0, x_center_frac -1..2, base_frac -1..2]")
         if self.mode == "empirical":
             _check(bool(self.counts) and bool(self.objects), "layout.mode", self.mode,
-                   "off, or empirical with non-empty layout.counts and layout.objects (synthgen fit writes them)")
+                   "ranges, or empirical with non-empty layout.counts and layout.objects (synthgen fit writes them)")
 
     @property
     def active(self) -> bool:
@@ -491,7 +492,7 @@ class GenerateConfig:
         if self.uses_camera:
             self._check_camera()
         _check(not (self.layout.active and self.uses_camera), "layout.mode", self.layout.mode,
-               "off with placement.mode camera or --stereo (an empirical layout places in the image plane)")
+               "ranges with placement.mode camera or --stereo (an empirical layout places in the image plane)")
 
     def _check_camera(self) -> None:
         camera, (w, h) = self.camera, self.size

@@ -112,7 +112,7 @@ splits:
   disjoint_sources: false  # true: each split uses its own cutouts, backgrounds and distractors
 
 layout:                    # empirical layout fitted to labelled photos (synthgen fit writes it)
-  mode: "off"              # off | empirical: count, height, aspect, x centre, base row drawn from the rows below
+  mode: ranges             # ranges (objects/placement decide) | empirical: drawn from the rows below
   counts: []               # objects per photo (0 = none; objects.negative_fraction adds negatives on top)
   objects: []              # [height_frac, aspect (box w/h px), x_center_frac, base_frac] per labelled object
   size_jitter: 0.05        # height x factor in [1/(1+j), 1+j] (log-uniform)

@@ -108,7 +108,7 @@ def test_a_fitted_config_reproduces_the_photos_layout(photos, tmp_path, capsys):
     observed = generated(photos, tmp_path, capsys, "observed", layout={"width": "observed"})
     assert_close(measure_layout(coco.load_dataset(observed)), theirs, QUANTITIES)
     # Without the fitted layout (the same file, layout off) the positions are the base's: anywhere.
-    off = measure_layout(coco.load_dataset(generated(photos, tmp_path, capsys, "off", layout={"mode": "off"})))
+    off = measure_layout(coco.load_dataset(generated(photos, tmp_path, capsys, "off", layout={"mode": "ranges"})))
     assert max(ks_statistic(off.rows[q], theirs.rows[q]) for q in QUANTITIES) > 0.4
 
 
@@ -125,11 +125,11 @@ def test_the_empirical_layout_is_deterministic_across_workers_and_shards(photos,
 
 
 def test_layout_config_errors_name_the_key():
-    with pytest.raises(ValueError, match=r"layout.mode 'empirical': expected off, or empirical with non-empty"):
+    with pytest.raises(ValueError, match=r"layout.mode 'empirical': expected ranges, or empirical with non-empty"):
         from_dict(GenerateConfig, {"layout": {"mode": "empirical"}})
     with pytest.raises(ValueError, match=r"layout.objects\[0\]"):
         from_dict(GenerateConfig, {"layout": {"objects": [[0.5, -1, 0.5, 1.0]]}})
-    with pytest.raises(ValueError, match=r"layout.mode 'empirical': expected off with placement.mode camera"):
+    with pytest.raises(ValueError, match=r"layout.mode 'empirical': expected ranges with placement.mode camera"):
         from_dict(GenerateConfig, {"placement": {"mode": "camera"},
                                    "layout": {"mode": "empirical", "counts": [1], "objects": [[0.5, 0.1, 0.5, 1.0]]}})
 

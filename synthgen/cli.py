@@ -23,6 +23,11 @@ EXAMPLES = {
     "preview": "synthgen preview data/train --num 16 --out grid.png",
     "stats": "synthgen stats data/train",
     "cutouts": "synthgen cutouts --images photos/ --masks photo_masks/ --out my_foregrounds/trunk",
+    "cutouts-scene": ("synthgen cutouts --images photos/ --masks masks/ --mask-color 128,0,0 --keep-together "
+                      "--out fg/trunk --backgrounds-out scenes/ --backgrounds-mode inpaint --occluders-out branches/ "
+                      "--occluder-color 0,128,0 --occluder-color 0,0,128"),
+    "generate-occluders": ("synthgen generate --foregrounds fg --backgrounds scenes/ --occluders branches/ "
+                           "--out data/train --num-images 200 --size 192x432"),
     "labelme2coco": "synthgen labelme2coco --labelme labelled_photos/ --out real_test.json",
 }
 
@@ -50,6 +55,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backgrounds", required=True, help="folder of background photos (jpg/png)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--distractors", help="folder of RGBA objects pasted but never annotated")
+    p.add_argument("--occluders", help="folder of RGBA cutouts (e.g. branches) pasted across annotated objects, "
+                                       "never annotated (config section occluders:; ground and uniform placement)")
     p.add_argument("--config", help="YAML config (see configs/synthgen/default.yaml); flags override it")
     p.add_argument("--num-images", type=int, help="number of images")
     p.add_argument("--size", help="image size WxH, e.g. 640x480")
@@ -133,6 +140,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --backgrounds-out: most crops per photo, largest first (default 2)")
     p.add_argument("--background-min-size", type=int, default=128, metavar="PX",
                    help="with --backgrounds-out: smallest crop width and height (default 128)")
+    p.add_argument("--backgrounds-mode", choices=["crops", "inpaint"], default="crops",
+                   help="with --backgrounds-out: crops (default) = object-free rectangles; inpaint = each whole "
+                        "photo with every labelled pixel of its mask (all classes, grown by --inpaint-dilate) "
+                        "inpainted away, at the photo's own scale")
+    p.add_argument("--inpaint-dilate", type=int, default=4, metavar="PX",
+                   help="with --backgrounds-mode inpaint: grow the removed pixels by PX (default 4)")
+    p.add_argument("--occluders-out", metavar="DIR",
+                   help="with --masks: also write RGBA cutouts of the --occluder-color classes (one per connected "
+                        "piece of at least --min-area px) for generate --occluders")
+    p.add_argument("--occluder-color", action="append", default=[], metavar="R,G,B",
+                   help="with --occluders-out: a mask colour (RGB) of occluders, e.g. 0,128,0 (repeatable)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace what an earlier run wrote in --out, --backgrounds-out and --coco-out")
     p.epilog = (
@@ -144,7 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
         "Binary and colour masks are split into connected pieces, one cutout each (--keep-together keeps\n"
         "them whole). Photos and masks are read upright (EXIF orientation applied), so a mask must match\n"
         "the photo as a viewer shows it. Outputs: OUT/<photo>_<k>.png, k = 0 for the largest object.\n\n"
-        + p.epilog)
+        + p.epilog + "\nwhole-scene backgrounds and branch occluders from labelled photos:\n  "
+        + EXAMPLES["cutouts-scene"] + "\nthen:\n  " + EXAMPLES["generate-occluders"])
 
     p = cli.add_command(sub, "labelme2coco", "convert LabelMe JSON annotations to one COCO file",
                         EXAMPLES["labelme2coco"])
@@ -229,12 +248,12 @@ def _generate(args: argparse.Namespace) -> int:
     kept = (out / output.CONFIG_FILE, out / output.CALIB_FILE) if args.resume else ()
     fileio.check_outputs_apart(
         [("--foregrounds", args.foregrounds), ("--backgrounds", args.backgrounds),
-         ("--distractors", args.distractors), ("--config", args.config)],
+         ("--distractors", args.distractors), ("--occluders", args.occluders), ("--config", args.config)],
         output_folders=[("--out", p) for p in output.owned_outputs(out) if p not in kept])
     config = load_config(GenerateConfig, args.config, overrides)
     shard = parse_shard(args.shard) if args.shard else (1, 1)
     summary = generate(config, args.foregrounds, args.backgrounds, args.out, args.distractors,
-                       workers=args.workers, shard=shard, resume=args.resume, overwrite=args.overwrite,
+                       occluders=args.occluders, workers=args.workers, shard=shard, resume=args.resume, overwrite=args.overwrite,
                        quiet=args.quiet)
     print(f"{summary['images']} images ({summary['made']} made now), {summary['annotations']} annotations: "
           + ", ".join(summary["files"]))
@@ -332,12 +351,16 @@ def _cutouts(args: argparse.Namespace) -> int:
 
     from synthgen import output
     from synthgen.crops import CropOptions, background_crops
-    from synthgen.cutouts import CutoutOptions, cutouts_from_coco, cutouts_from_masks, parse_color
+    from synthgen.cutouts import CutoutOptions, cutouts_from_coco, cutouts_from_masks, occluder_cutouts, parse_color
+    from synthgen.inpaint import InpaintOptions, inpainted_backgrounds
     from synthloc import fileio
 
     out = Path(args.out)
     backgrounds = Path(args.backgrounds_out) if args.backgrounds_out else None
+    occluders = Path(args.occluders_out) if args.occluders_out else None
     folders = [("--out", out)] + ([("--backgrounds-out", backgrounds)] if backgrounds else [])
+    folders += [("--occluders-out", occluders)] if occluders else []
+    occluder_rgbs = _occluder_options(args, out, backgrounds, occluders)
     fileio.check_outputs_apart(
         [("--images", p) for p in fileio.input_files(args.images)]
         + [("--masks", p) for p in fileio.input_files(args.masks)] + [("--coco", args.coco)],
@@ -355,6 +378,7 @@ def _cutouts(args: argparse.Namespace) -> int:
                 raise ValueError(f"{option} {value}: expected a whole number >= 1")
         crop_options = CropOptions(min_width_px=args.background_min_size, min_height_px=args.background_min_size,
                                    max_per_photo=args.backgrounds_per_photo)
+        inpaint_options = InpaintOptions(dilate_px=args.inpaint_dilate) if args.backgrounds_mode == "inpaint" else None
     earlier = {option: _earlier_cutouts(option, folder, args.overwrite) for option, folder in folders}
     dataset = None
     if args.coco_out:
@@ -400,25 +424,63 @@ def _cutouts(args: argparse.Namespace) -> int:
                              "--mask-color/--mask-value/--min-area")
         if backgrounds is not None:
             staged_backgrounds = stack.enter_context(fileio.atomic_dir(backgrounds, into_existing=True))
-            crops = _write_images(staged_backgrounds, background_crops(args.images, args.masks, options, crop_options),
-                                  args.quiet, "backgrounds")
+            made = (background_crops(args.images, args.masks, options, crop_options) if inpaint_options is None
+                    else inpainted_backgrounds(args.images, args.masks, inpaint_options))
+            crops = _write_images(staged_backgrounds, made, args.quiet, "backgrounds")
             if not crops:
                 raise ValueError(f"no object-free part of at least --background-min-size {args.background_min_size} "
                                                  f"px ({crop_options.margin_px} px from every object) in any photo: lower "
                                  "--background-min-size")
             output.write_cutouts_record(staged_backgrounds, crops)
             output.remove_paths(earlier["--backgrounds-out"])
+        if occluders is not None:
+            staged_occluders = stack.enter_context(fileio.atomic_dir(occluders, into_existing=True))
+            pieces = _write_images(staged_occluders, occluder_cutouts(args.images, args.masks, occluder_rgbs, options),
+                                   args.quiet, "occluders")
+            if not pieces:
+                raise ValueError(f"no piece of --occluder-color {', '.join(args.occluder_color)} of at least --min-area "
+                                 f"{args.min_area} px in the masks: check the colours (R,G,B) and --min-area")
+            output.write_cutouts_record(staged_occluders, pieces)
+            output.remove_paths(earlier["--occluders-out"])
         output.write_cutouts_record(staged, written)
         output.remove_paths(earlier["--out"])
     print(f"wrote {len(written)} cutouts to {out}")
     if backgrounds is not None:
         print(f"wrote {len(crops)} backgrounds to {backgrounds} (synthgen generate --backgrounds {backgrounds})")
+    if occluders is not None:
+        print(f"wrote {len(pieces)} occluders to {occluders} (synthgen generate --occluders {occluders})")
     if dataset is not None:
         fileio.write_json_atomic(args.coco_out, dataset)
         print(f"wrote {args.coco_out}: {len(dataset['images'])} photos, {len(dataset['annotations'])} objects of "
               f"category {dataset['categories'][0]['name']!r} (detect eval --data {args.coco_out} --images "
               f"{args.images})")
     return 0
+
+
+def _occluder_options(args: argparse.Namespace, out, backgrounds, occluders) -> list[tuple[int, int, int]]:
+    """The checked occluder colours (RGB) of ``cutouts``; refuses options that do not go together."""
+    from synthgen.cutouts import parse_color
+
+    if args.backgrounds_mode != "crops" and backgrounds is None:
+        raise ValueError(f"--backgrounds-mode {args.backgrounds_mode} goes with --backgrounds-out DIR")
+    if args.inpaint_dilate < 0:
+        raise ValueError(f"--inpaint-dilate {args.inpaint_dilate}: expected a number of pixels >= 0")
+    if occluders is None:
+        if args.occluder_color:
+            raise ValueError("--occluder-color goes with --occluders-out DIR")
+        return []
+    if args.coco:
+        raise ValueError("--occluders-out goes with --masks: it cuts the --occluder-color classes out of them")
+    if not args.occluder_color:
+        raise ValueError("--occluders-out needs --occluder-color R,G,B (repeatable): the mask colours of the "
+                         "occluders, e.g. 0,128,0 for the cherry data's branches")
+    for option, other in (("--out", out), ("--backgrounds-out", backgrounds)):
+        if other is None:
+            continue
+        one, two = occluders.resolve(), other.resolve()
+        if one == two or one in two.parents or two in one.parents:
+            raise ValueError(f"--occluders-out {occluders} and {option} {other} overlap: expected separate folders")
+    return [parse_color(text, option="--occluder-color") for text in args.occluder_color]
 
 
 def _earlier_cutouts(option: str, folder: Path, overwrite: bool) -> list[Path]:

@@ -319,14 +319,52 @@ class SceneConfig:
 @dataclass(frozen=True)
 class BackgroundConfig:
     """Backgrounds are scaled to cover the image (never stretched), zoomed by a factor drawn in
-    ``zoom_range`` and cropped at a random place; ``flip_probability`` mirrors them."""
+    ``zoom_range`` and cropped at a random place; ``flip_probability`` mirrors them.
+
+    ``max_magnification`` (None = no bound) bounds how many output pixels one pixel of the
+    background file may become (each way): a background that must be magnified more than that
+    just to cover the image is left out of the run (with a warning naming it; all left out is an
+    error), and the drawn zoom of the others is capped at what the bound allows. With
+    ``--stereo`` the bound applies to the image grid; the left view's background, drawn wider
+    for the right view, is magnified a little more.
+    """
 
     zoom_range: tuple[float, float] = (1.0, 1.5)
     flip_probability: float = 0.5
+    max_magnification: float | None = None
 
     def __post_init__(self) -> None:
         _check_range("background.zoom_range", self.zoom_range, 1.0, 10.0)
         _check_fraction("background.flip_probability", self.flip_probability)
+        if self.max_magnification is not None:
+            _check(1.0 <= self.max_magnification <= 100.0, "background.max_magnification", self.max_magnification,
+                   "a factor 1 <= value <= 100, or null for no bound")
+
+
+@dataclass(frozen=True)
+class OccludersConfig:
+    """Occluders from ``--occluders`` pasted across annotated objects (``synthgen.occluders``).
+
+    Each annotated object is crossed, with ``probability``, by a number of occluders drawn in
+    ``count_range``; each occluder is drawn at the scale of its object's cutout (output pixels per
+    pixel of the cutout file) times a factor drawn in ``size_range``, turned by an angle drawn in ``[-rotation_deg, rotation_deg]`` and mirrored
+    with ``flip_probability``. Unused without ``--occluders``.
+    """
+
+    probability: float = 0.5
+    count_range: tuple[int, int] = (1, 3)
+    size_range: tuple[float, float] = (0.7, 1.3)
+    rotation_deg: float = 180.0
+    flip_probability: float = 0.5
+
+    def __post_init__(self) -> None:
+        _check_fraction("occluders.probability", self.probability)
+        low, high = self.count_range
+        _check(isinstance(low, int) and isinstance(high, int) and 1 <= low <= high <= 100, "occluders.count_range",
+               list(self.count_range), "[low, high] integers with 1 <= low <= high <= 100")
+        _check_range("occluders.size_range", self.size_range, 0.0, 3.0, strict_low=True)
+        _check(0 <= self.rotation_deg <= 180, "occluders.rotation_deg", self.rotation_deg, "degrees 0 <= value <= 180")
+        _check_fraction("occluders.flip_probability", self.flip_probability)
 
 
 @dataclass(frozen=True)
@@ -404,6 +442,7 @@ class GenerateConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     scene: SceneConfig = field(default_factory=SceneConfig)
     background: BackgroundConfig = field(default_factory=BackgroundConfig)
+    occluders: OccludersConfig = field(default_factory=OccludersConfig)
     jpeg: JpegConfig = field(default_factory=JpegConfig)
     annotation: AnnotationConfig = field(default_factory=AnnotationConfig)
     splits: SplitsConfig = field(default_factory=SplitsConfig)

@@ -35,6 +35,8 @@ from .camera import Rig
 from .compose import Layer, jpeg_round_trip, render_background, render_image
 from .config import GenerateConfig, rig_from_config
 from .draws import category_probabilities, check_category_sizes
+from .magnify import usable_backgrounds
+from .occluders import check_occluders
 from .recipe import ImageRecipe
 from .sampling import sample_recipe
 from .sources import BackgroundCache, Sources, load_sources
@@ -115,7 +117,8 @@ class RenderedImage:
 
 
 def make_context(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
-                 distractors: str | os.PathLike | None, out: Path) -> Context:
+                 distractors: str | os.PathLike | None, out: Path,
+                 occluders: str | os.PathLike | None = None) -> Context:
     """Load and check the inputs and derive what every image needs (nothing is written).
 
     Raises:
@@ -124,11 +127,10 @@ def make_context(config: GenerateConfig, foregrounds: str | os.PathLike, backgro
     side = max(config.size) * 2  # cutouts are never drawn larger than the image
     if config.objects.height_mode == "pixels":
         side = max(side, int(2 * config.objects.height_range[1]))
-    sources = load_sources(foregrounds, backgrounds, distractors, max_side_px=side)
+    sources = load_sources(foregrounds, backgrounds, distractors, max_side_px=side, occluders=occluders)
+    check_occluders(config, sources)
     category_p = category_probabilities(sources, config)
     check_category_sizes(sources, config)
-    pools = make_pools([sources.category_id(c) for c in sources.cutouts], sources.categories,
-                       len(sources.backgrounds), len(sources.distractors), config.splits, config.seed)
     rig, raw = None, None
     if config.uses_camera:
         if config.camera.rectified:
@@ -136,6 +138,10 @@ def make_context(config: GenerateConfig, foregrounds: str | os.PathLike, backgro
         else:
             raw = raw_pair(config)
             rig = raw.canvas
+    grid = config.size if rig is None else (rig.width, rig.height)
+    sources = usable_backgrounds(sources, config, *grid, folder=f"--backgrounds {backgrounds}")
+    pools = make_pools([sources.category_id(c) for c in sources.cutouts], sources.categories,
+                       len(sources.backgrounds), len(sources.distractors), config.splits, config.seed)
     return Context(config, sources, pools, category_p, out, rig, raw)
 
 
@@ -203,14 +209,15 @@ def _work(index: int) -> int:
 
 
 def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
-             out: str | os.PathLike, distractors: str | os.PathLike | None = None, *, workers: int = 1,
+             out: str | os.PathLike, distractors: str | os.PathLike | None = None, *,
+             occluders: str | os.PathLike | None = None, workers: int = 1,
              shard: tuple[int, int] = (1, 1), resume: bool = False, overwrite: bool = False,
              quiet: bool = True) -> dict:
     """Run generate; returns ``{"images", "annotations", "made", "files"}`` figures.
 
     Args:
         config: resolved config.
-        foregrounds, backgrounds, distractors: input folders (see ``sources.load_sources``).
+        foregrounds, backgrounds, distractors, occluders: input folders (see ``sources.load_sources``).
         out: output folder.
         workers: processes rendering images, at most ``available_cpus()`` (the output does not depend on it).
         shard: ``(I, N)``: only images with ``index mod N == I - 1``.
@@ -234,7 +241,7 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
             f"{UINT16_MAX // config.objects.max_count} images per run with --max-objects {config.objects.max_count} "
             "(or a lower --max-objects, or no --save-masks)")
     out = Path(out)
-    context = make_context(config, foregrounds, backgrounds, distractors, out)
+    context = make_context(config, foregrounds, backgrounds, distractors, out, occluders)
     categories = categories_from_names(list(context.sources.categories))
     manifest = output.new_manifest(config, context.sources.fingerprint, categories, [list(shard)])
 

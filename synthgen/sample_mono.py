@@ -19,6 +19,7 @@ from .compose import Layer, prepare_layer
 from .config import GenerateConfig, PasteConfig
 from .draws import MAX_FITS, canvas_factor, sample_appearance, sample_blend, sample_source
 from .footprint import footprint_box
+from .occluders import sample_occluders
 from .placement import Occupancy, perspective_factor, place, sample_bottom_row
 from .recipe import ItemRecipe, LayerRecipe
 from .sources import Cutout, Sources
@@ -126,6 +127,11 @@ def sample_mono_items(rng: np.random.Generator, kinds: list[str], config: Genera
         if position is None:
             continue
         occupancy.add(footprint, *position)
-        items.append(ItemRecipe(draft.kind, draft.category_id, fitted.recipe, *position))
+        item = ItemRecipe(draft.kind, draft.category_id, fitted.recipe, *position)
+        items.append(item)
         layers.append(fitted.layer)
+        if draft.kind == "object":  # occluders cross it, in front of it (none without --occluders)
+            for occluder, layer in sample_occluders(rng, item, fitted.layer, config, sources, width, height):
+                items.append(occluder)
+                layers.append(layer)
     return items, layers

@@ -15,6 +15,7 @@ import numpy as np
 
 from .camera import Rig
 from .compose import Layer
+from .magnify import capped_zoom
 from .config import GenerateConfig
 from .recipe import BackgroundRecipe, ImageRecipe
 from .sample_camera import sample_camera_items, sample_stereo
@@ -48,10 +49,12 @@ def sample_recipe(index: int, config: GenerateConfig, sources: Sources, pools: d
     split = split_of(index, config.splits.fractions)
     pool = pools[split]
     bg = config.background
-    background = BackgroundRecipe(
-        source=int(pool.backgrounds[rng.integers(len(pool.backgrounds))]),
-        zoom=float(rng.uniform(*bg.zoom_range)), crop_x=float(rng.random()), crop_y=float(rng.random()),
-        flip=bool(rng.random() < bg.flip_probability))
+    source = int(pool.backgrounds[rng.integers(len(pool.backgrounds))])
+    zoom = float(rng.uniform(*bg.zoom_range))
+    if bg.max_magnification is not None:
+        zoom = capped_zoom(zoom, sources.background_sizes[source], width, height, bg.max_magnification)
+    background = BackgroundRecipe(source=source, zoom=zoom, crop_x=float(rng.random()), crop_y=float(rng.random()),
+                                  flip=bool(rng.random() < bg.flip_probability))
     negative = rng.random() < config.objects.negative_fraction
     n_objects = 0 if negative else int(rng.integers(config.objects.min_count, config.objects.max_count + 1))
     n_distractors = 0

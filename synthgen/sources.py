@@ -63,6 +63,9 @@ class Sources:
         cutouts: object cutouts sorted by (category, name).
         backgrounds: background image paths, sorted by name.
         distractors: unannotated cutouts, sorted by name (may be empty).
+        occluders: unannotated cutouts pasted across objects (``--occluders``), sorted by name
+            (may be empty; ``synthgen.occluders``).
+        background_sizes: ``(width, height)`` of each background file, upright.
         fingerprint: SHA-256 over the names and bytes of every input file; resume and merge
             refuse outputs made from other inputs.
     """
@@ -72,6 +75,8 @@ class Sources:
     backgrounds: tuple[Path, ...]
     distractors: tuple[Cutout, ...]
     fingerprint: str
+    occluders: tuple[Cutout, ...] = ()
+    background_sizes: tuple[tuple[int, int], ...] = ()
 
     def category_id(self, cutout: Cutout) -> int:
         return self.categories.index(cutout.category) + 1
@@ -138,13 +143,14 @@ def premultiply(bgra: np.ndarray) -> np.ndarray:
 
 def load_sources(foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
                  distractors: str | os.PathLike | None = None,
-                 max_side_px: int | None = None) -> Sources:
+                 max_side_px: int | None = None, occluders: str | os.PathLike | None = None) -> Sources:
     """Read and check every input of a run.
 
     Args:
         foregrounds: folder of ``<category>/*.png`` RGBA cutouts.
         backgrounds: folder of background photos (any size, jpg/png/...).
         distractors: optional folder of ``*.png`` RGBA cutouts never annotated.
+        occluders: optional folder of ``*.png`` RGBA cutouts pasted across objects, never annotated.
         max_side_px: see ``load_cutout``.
 
     Raises:
@@ -173,18 +179,25 @@ def load_sources(foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
             cutouts.append(load_cutout(path, name, folder.name, max_side_px))
             _add_file(digest, "foreground", name, path)
     background_paths = tuple(list_images(backgrounds, "backgrounds folder"))
+    sizes = []
     for path in background_paths:
-        # Decoded (at a quarter of the size, which is faster for JPEG) so that a corrupt file
-        # fails now, before anything is written, not in the middle of the run.
-        read_image(path, cv2.IMREAD_REDUCED_COLOR_4)
+        # Decoded so that a corrupt file fails now, before anything is written, not in the
+        # middle of the run; the size bounds the background's magnification.
+        image = read_image(path, cv2.IMREAD_COLOR)
+        sizes.append((int(image.shape[1]), int(image.shape[0])))
         _add_file(digest, "background", path.name, path)
     distractor_cutouts = []
     if distractors is not None:
         for path in list_images(distractors, "distractors folder"):
             distractor_cutouts.append(load_cutout(path, path.name, None, max_side_px))
             _add_file(digest, "distractor", path.name, path)
+    occluder_cutouts = []
+    if occluders is not None:
+        for path in list_images(occluders, "occluders folder"):
+            occluder_cutouts.append(load_cutout(path, path.name, None, max_side_px))
+            _add_file(digest, "occluder", path.name, path)
     return Sources(tuple(p.name for p in category_dirs), tuple(cutouts), background_paths,
-                   tuple(distractor_cutouts), digest.hexdigest())
+                   tuple(distractor_cutouts), digest.hexdigest(), tuple(occluder_cutouts), tuple(sizes))
 
 
 def _add_file(digest, kind: str, name: str, path: Path) -> None:

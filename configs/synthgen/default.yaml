@@ -98,6 +98,15 @@ scene:                     # depths of the camera model
 background:                # scaled to cover the image (never stretched), then cropped at random
   zoom_range: [1.0, 1.5]   # extra zoom into the background
   flip_probability: 0.5
+  max_magnification: null  # most output px per background px (each way); smaller backgrounds are left out,
+                           # zoom capped (null: no bound)
+
+occluders:                 # with generate --occluders DIR: RGBA cutouts (branches...) pasted across objects
+  probability: 0.5         # chance that an annotated object is crossed
+  count_range: [1, 3]      # occluders crossing it
+  size_range: [0.7, 1.3]   # scale factor on the object's own (cutout file -> image) scale
+  rotation_deg: 180.0      # turned by an angle in [-rotation_deg, rotation_deg]
+  flip_probability: 0.5
 
 jpeg:                      # the finished image (both views with --stereo) through a JPEG round trip, as a
   probability: 0.0         # camera's own compression: block artefacts, soft chroma, ringing at pasted edges

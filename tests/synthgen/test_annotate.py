@@ -37,12 +37,13 @@ def drawn_cutout(rng, category, hole=False):
     return Cutout(f"{category}/{rng.integers(1 << 30)}.png", category, pyramid(premultiply(bgra)))
 
 
-def tiny_sources(seed):
+def tiny_sources(seed, occluders=False):
     rng = np.random.default_rng(seed)
     cutouts = [drawn_cutout(rng, "post", hole=True), drawn_cutout(rng, "post")]
     cutouts += [drawn_cutout(rng, "trunk") for _ in range(3)]
     distractors = [drawn_cutout(rng, None, hole=True), drawn_cutout(rng, None)]
-    return Sources(("post", "trunk"), tuple(cutouts), (), tuple(distractors), "in-memory")
+    crossing = (drawn_cutout(rng, None), drawn_cutout(rng, None, hole=True)) if occluders else ()
+    return Sources(("post", "trunk"), tuple(cutouts), (), tuple(distractors), "in-memory", crossing, ((53, 37),))
 
 
 @st.composite
@@ -67,6 +68,8 @@ def configs(draw):
                       "max_truncation": draw(st.floats(0.0, 0.8))},
         "annotation": {"min_visible_px": draw(st.integers(1, 40)),
                        "min_visible_fraction": draw(st.floats(0.0, 0.5))},
+        "occluders": {"probability": draw(st.sampled_from([0.5, 1.0])), "count_range": [1, draw(st.integers(1, 3))],
+                      "size_range": [0.5, draw(st.floats(0.5, 2.0))]},
     }
     return from_dict(GenerateConfig, data)
 
@@ -84,9 +87,9 @@ def shares(layers, positions, k, width, height):
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(config=configs(), source_seed=st.integers(0, 3))
-def test_annotations_are_exactly_the_visible_masks(config, source_seed):
-    sources = tiny_sources(source_seed)
+@given(config=configs(), source_seed=st.integers(0, 3), occluders=st.booleans())
+def test_annotations_are_exactly_the_visible_masks(config, source_seed, occluders):
+    sources = tiny_sources(source_seed, occluders)
     pools = make_pools([sources.category_id(c) for c in sources.cutouts], sources.categories, 1,
                        len(sources.distractors), config.splits, config.seed)
     category_p = category_probabilities(sources, config)
@@ -97,7 +100,7 @@ def test_annotations_are_exactly_the_visible_masks(config, source_seed):
         again, _ = sample_recipe(index, config, sources, pools, category_p)
         assert again == recipe  # a pure function of (seed, index)
         for item, layer in zip(recipe.items, layers):  # render needs only the recipe
-            pool = sources.cutouts if item.kind == "object" else sources.distractors
+            pool = {"object": sources.cutouts, "distractor": sources.distractors, "occluder": sources.occluders}[item.kind]
             fresh = prepare_layer(pool[item.layer.source].pyramid, item.layer)
             assert np.array_equal(layer.alpha, fresh.alpha)
             assert np.array_equal(layer.premultiplied_bgr, fresh.premultiplied_bgr)
@@ -110,12 +113,14 @@ def test_annotations_are_exactly_the_visible_masks(config, source_seed):
         visible = visible_masks(layers, positions, width, height)
         by_item = iter(annotations)
         ids = []
+        assert occluders or all(item.kind != "occluder" for item in recipe.items)
         for k, item in enumerate(recipe.items):
             rows = np.flatnonzero(layers[k].footprint.any(axis=1))
             cols = np.flatnonzero(layers[k].footprint.any(axis=0))
-            assert rows[-1] - rows[0] < height and cols[-1] - cols[0] < width  # too large: scaled down
-            assert inside_count(layers[k].footprint, *positions[k], width, height) >= \
-                (1 - config.placement.max_truncation - 1e-9) * layers[k].footprint.sum()
+            if item.kind != "occluder":  # occluders cross their object, however far they reach
+                assert rows[-1] - rows[0] < height and cols[-1] - cols[0] < width  # too large: scaled down
+                assert inside_count(layers[k].footprint, *positions[k], width, height) >= \
+                    (1 - config.placement.max_truncation - 1e-9) * layers[k].footprint.sum()
             full = np.zeros((height, width), bool)
             if visible[k] is not None:
                 rows, cols, mask = visible[k]

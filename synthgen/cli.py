@@ -151,6 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "piece of at least --min-area px) for generate --occluders")
     p.add_argument("--occluder-color", action="append", default=[], metavar="R,G,B",
                    help="with --occluders-out: a mask colour (RGB) of occluders, e.g. 0,128,0 (repeatable)")
+    p.add_argument("--occluder-matte", action="store_true",
+                   help="with --occluders-out: keep only the pixels of each labelled piece that differ from the "
+                        "photo's inpainted background (for labels drawn wider than the branches)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace what an earlier run wrote in --out, --backgrounds-out and --coco-out")
     p.epilog = (
@@ -351,7 +354,8 @@ def _cutouts(args: argparse.Namespace) -> int:
 
     from synthgen import output
     from synthgen.crops import CropOptions, background_crops
-    from synthgen.cutouts import CutoutOptions, cutouts_from_coco, cutouts_from_masks, occluder_cutouts, parse_color
+    from synthgen.cutouts import CutoutOptions, cutouts_from_coco, cutouts_from_masks, parse_color
+    from synthgen.occluder_cutouts import MatteOptions, occluder_cutouts
     from synthgen.inpaint import InpaintOptions, inpainted_backgrounds
     from synthloc import fileio
 
@@ -435,7 +439,8 @@ def _cutouts(args: argparse.Namespace) -> int:
             output.remove_paths(earlier["--backgrounds-out"])
         if occluders is not None:
             staged_occluders = stack.enter_context(fileio.atomic_dir(occluders, into_existing=True))
-            pieces = _write_images(staged_occluders, occluder_cutouts(args.images, args.masks, occluder_rgbs, options),
+            pieces = _write_images(staged_occluders, occluder_cutouts(args.images, args.masks, occluder_rgbs, options,
+                                                                    MatteOptions(enabled=args.occluder_matte)),
                                    args.quiet, "occluders")
             if not pieces:
                 raise ValueError(f"no piece of --occluder-color {', '.join(args.occluder_color)} of at least --min-area "
@@ -466,8 +471,8 @@ def _occluder_options(args: argparse.Namespace, out, backgrounds, occluders) -> 
     if args.inpaint_dilate < 0:
         raise ValueError(f"--inpaint-dilate {args.inpaint_dilate}: expected a number of pixels >= 0")
     if occluders is None:
-        if args.occluder_color:
-            raise ValueError("--occluder-color goes with --occluders-out DIR")
+        if args.occluder_color or args.occluder_matte:
+            raise ValueError("--occluder-color and --occluder-matte go with --occluders-out DIR")
         return []
     if args.coco:
         raise ValueError("--occluders-out goes with --masks: it cuts the --occluder-color classes out of them")

@@ -368,24 +368,3 @@ def cutouts_from_coco(coco_path: str | os.PathLike, images_dir: str | os.PathLik
             yield f"{stem}_{k}.png", make_cutout(photo, mask, options.margin_px,
                                                                           options.feather_px)
 
-
-def occluder_cutouts(images_dir: str | os.PathLike, masks_dir: str | os.PathLike,
-                     colours_rgb: Sequence[tuple[int, int, int]],
-                     options: CutoutOptions = CutoutOptions()) -> Iterator[tuple[str, np.ndarray]]:
-    """(file name, BGRA cutout) of every connected piece of the ``colours_rgb`` classes of colour
-    masks (branches, limbs): occluders for ``generate --occluders``.
-
-    ``min_area_px``, ``margin_px`` and ``feather_px`` of ``options`` apply. Names are
-    ``<photo>_<rrggbb>_<k>.png``, k = 0 for the photo's largest piece of that colour.
-
-    Raises:
-        What ``photo_mask_pairs``, ``read_photo_and_mask`` and ``object_masks`` raise.
-    """
-    for photo_path, mask_path in photo_mask_pairs(images_dir, masks_dir, warn=False):
-        photo, mask_image = read_photo_and_mask(photo_path, mask_path)
-        for rgb in colours_rgb:
-            picked = CutoutOptions(mode="color", mask_color_rgb=tuple(rgb), min_area_px=options.min_area_px,
-                                   margin_px=options.margin_px, feather_px=options.feather_px)
-            tag = "".join(f"{v:02x}" for v in rgb)
-            for k, mask in enumerate(object_masks(mask_image, picked, what=str(mask_path))):
-                yield f"{photo_path.stem}_{tag}_{k}.png", make_cutout(photo, mask, options.margin_px, options.feather_px)

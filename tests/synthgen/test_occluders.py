@@ -107,10 +107,24 @@ def test_cli_cuts_one_occluder_per_piece_of_each_colour(tmp_path, capsys):
     assert piece.shape[2] == 4 and (piece[:, :, 3] == 255).sum() > 0
 
 
+def test_the_matte_keeps_what_differs_from_the_background_behind_the_band():
+    from synthgen.cutouts import CutoutOptions
+    from synthgen.occluder_cutouts import MatteOptions, _matted_cutout, difference_matte
+
+    photo = np.full((40, 60, 3), (230, 160, 90), np.uint8)  # sky
+    band = np.zeros((40, 60), bool)
+    band[15:25, 5:55] = True          # the label: 10 px wide
+    photo[19:21, 5:55] = (30, 40, 50)  # the branch: 2 px
+    alpha = difference_matte(photo, np.full_like(photo, (230, 160, 90)), MatteOptions(enabled=True))
+    cut = _matted_cutout(photo, alpha, band, CutoutOptions(margin_px=0, feather_px=0))
+    assert cut.shape[:2] == (10, 50)
+    assert (cut[4:6, :, 3] == 255).all() and (cut[:4, :, 3] == 0).all() and (cut[6:, :, 3] == 0).all()
+
+
 @pytest.mark.parametrize("extra, message", [
     (["--occluders-out", "{tmp}/occ"], r"--occluders-out needs --occluder-color R,G,B"),
     (["--occluders-out", "{tmp}/occ", "--occluder-color", "0,300,0"], r"--occluder-color '0,300,0': expected R,G,B"),
-    (["--occluder-color", "0,128,0"], r"--occluder-color goes with --occluders-out DIR"),
+    (["--occluder-color", "0,128,0"], r"--occluder-color and --occluder-matte go with --occluders-out DIR"),
     (["--occluders-out", "{tmp}/fg/trunk/o", "--occluder-color", "0,128,0"], r"--occluders-out .* and --out .* overlap"),
     (["--occluders-out", "{tmp}/occ", "--occluder-color", "9,9,9"], r"no piece of --occluder-color 9,9,9"),
 ])

@@ -11,7 +11,10 @@ photo's size and upsampled into the removed pixels only: a trunk strip tens of p
 then a few pixels wide to the solver, which fills it from the sky and ground beside it instead
 of smearing the strip's edges across it (full-resolution Telea and NS leave streaks and dark
 blobs where labels miss a branch's edge by a pixel; ``cv2.xphoto`` FSR takes 15-20 s per 700 px
-photo). The mask is grown by ``dilate_px`` first, so that the labels' anti-aliased or missed
+photo). A smooth fill alone leaves a soft ghost of the removed tree over the ground's texture,
+so (``texture``) the fill gets grain: Gaussian noise (fixed seed) scaled by the local strength
+of the photo's fine detail around the hole, itself spread into the hole by the same inpainting.
+The mask is grown by ``dilate_px`` first, so that the labels' anti-aliased or missed
 edge pixels go too. Pixels outside the grown mask are the photo's own, unchanged.
 """
 
@@ -37,11 +40,13 @@ class InpaintOptions:
         dilate_px: the labelled pixels are grown by this radius before they are removed.
         downscale: the fill is solved at 1 / downscale of the photo's size (1 = full size).
         radius_px: Telea's neighbourhood radius, at the solver's resolution.
+        texture: add grain of the surroundings' strength to the fill.
     """
 
     dilate_px: int = 4
     downscale: int = 4
     radius_px: int = 3
+    texture: bool = True
 
     def __post_init__(self) -> None:
         for name, low in (("dilate_px", 0), ("downscale", 1), ("radius_px", 1)):
@@ -84,19 +89,44 @@ def remove_objects(photo_bgr: np.ndarray, removed: np.ndarray, options: InpaintO
     """
     if not removed.any():
         return photo_bgr.copy()
+    fill = _smooth_fill(photo_bgr, removed, options)
+    if options.texture:
+        fill = np.clip(fill + _grain(photo_bgr, removed, options), 0, 255)
+    return np.where(removed[:, :, None], np.round(fill).astype(np.uint8), photo_bgr)
+
+
+def _smooth_fill(image: np.ndarray, removed: np.ndarray, options: InpaintOptions) -> np.ndarray:
+    """Telea inpainting of ``image`` ((H, W) or (H, W, 3)) at 1 / downscale, upsampled; float32."""
     h, w = removed.shape
     s = options.downscale
-    if s > 1:
-        size = (max(1, -(-w // s)), max(1, -(-h // s)))
-        small = cv2.resize(photo_bgr, size, interpolation=cv2.INTER_AREA)
-        # A small pixel is removed when any of the pixels it averages is: no object colour
-        # leaks into the solver's boundary.
-        small_removed = cv2.resize(removed.astype(np.float32), size, interpolation=cv2.INTER_AREA) > 0
-        filled = cv2.inpaint(small, small_removed.astype(np.uint8), options.radius_px, cv2.INPAINT_TELEA)
-        fill = cv2.resize(filled, (w, h), interpolation=cv2.INTER_LINEAR)
-    else:
-        fill = cv2.inpaint(photo_bgr, removed.astype(np.uint8), options.radius_px, cv2.INPAINT_TELEA)
-    return np.where(removed[:, :, None], fill, photo_bgr)
+    if s == 1:
+        return cv2.inpaint(image, removed.astype(np.uint8), options.radius_px, cv2.INPAINT_TELEA).astype(np.float32)
+    size = (max(1, -(-w // s)), max(1, -(-h // s)))
+    small = cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+    # A small pixel is removed when any of the pixels it averages is: no object colour leaks
+    # into the solver's boundary.
+    small_removed = cv2.resize(removed.astype(np.float32), size, interpolation=cv2.INTER_AREA) > 0
+    filled = cv2.inpaint(small, small_removed.astype(np.uint8), options.radius_px, cv2.INPAINT_TELEA)
+    return cv2.resize(filled, (w, h), interpolation=cv2.INTER_LINEAR).astype(np.float32)
+
+
+_GRAIN_SEED = 0x5CE9E
+
+
+def _grain(photo_bgr: np.ndarray, removed: np.ndarray, options: InpaintOptions) -> np.ndarray:
+    """(H, W, 1) float32 noise whose local std is that of the photo's fine detail around the hole."""
+    photo = photo_bgr.astype(np.float32)
+    detail = (photo - cv2.GaussianBlur(photo, (0, 0), 2.0)) ** 2
+    keep = (~removed).astype(np.float32)
+    sigma = 8.0  # the neighbourhood whose detail strength is measured, px
+    variance = cv2.GaussianBlur(detail.mean(axis=-1) * keep, (0, 0), sigma)
+    variance /= np.maximum(cv2.GaussianBlur(keep, (0, 0), sigma), 1e-3)
+    strength = np.clip(np.sqrt(variance), 0, 255).astype(np.uint8)
+    strength = _smooth_fill(strength, removed, options)
+    noise = np.random.default_rng(_GRAIN_SEED).standard_normal(removed.shape, dtype=np.float32)
+    noise = cv2.GaussianBlur(noise, (0, 0), 0.8)
+    noise /= max(float(noise.std()), 1e-6)
+    return (noise * strength)[:, :, None]
 
 
 def inpainted_backgrounds(images_dir: str | os.PathLike, masks_dir: str | os.PathLike,

@@ -64,7 +64,8 @@ def occluder_cutouts(images_dir: str | os.PathLike, masks_dir: str | os.PathLike
         photo, mask_image = read_photo_and_mask(photo_path, mask_path)
         alpha = None
         if matte.enabled:
-            background = remove_objects(photo, removal_mask(labelled_pixels(mask_image), 2), InpaintOptions())
+            background = remove_objects(photo, removal_mask(labelled_pixels(mask_image), 2),
+                                        InpaintOptions(texture=False))
             alpha = difference_matte(photo, background, matte)
         for rgb in colours_rgb:
             picked = CutoutOptions(mode="color", mask_color_rgb=tuple(rgb), min_area_px=options.min_area_px,

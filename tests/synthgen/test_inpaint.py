@@ -28,18 +28,21 @@ def _has_object_colour(pixels):
     return (np.abs(pixels.astype(int) - VIVID_BGR).max(axis=-1) < 60).any()
 
 
-@pytest.mark.parametrize("downscale", [1, 4])
-def test_no_object_colour_survives_inside_the_grown_mask_and_the_rest_is_the_photo(downscale):
+@pytest.mark.parametrize("downscale, texture", [(1, False), (4, False), (4, True)])
+def test_no_object_colour_survives_inside_the_grown_mask_and_the_rest_is_the_photo(downscale, texture):
     photo, mask = _photo_and_mask()
-    options = InpaintOptions(dilate_px=3, downscale=downscale)
+    options = InpaintOptions(dilate_px=3, downscale=downscale, texture=texture)
     removed = removal_mask(labelled_pixels(mask), options.dilate_px)
     assert removed.sum() > labelled_pixels(mask).sum()
     out = remove_objects(photo, removed, options)
     assert out.shape == photo.shape and out.dtype == np.uint8
     assert not _has_object_colour(out)  # nowhere, inside the grown mask included
     assert np.array_equal(out[~removed], photo[~removed])
-    # The fill comes from the green around it.
+    # The fill comes from the green around it, with its grain when asked (std 6 per channel).
     assert np.abs(out[removed].mean(axis=0) - (40, 150, 60)).max() < 20
+    grain = out[removed].astype(float).std(axis=0).mean()
+    assert (2 < grain < 12) if texture else grain < 4
+    assert np.array_equal(remove_objects(photo, removed, options), out)  # deterministic
 
 
 def test_labelled_pixels_take_every_class_of_colour_and_gray_masks():

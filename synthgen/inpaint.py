@@ -111,13 +111,16 @@ def _smooth_fill(image: np.ndarray, removed: np.ndarray, options: InpaintOptions
 
 
 _GRAIN_SEED = 0x5CE9E
+_RIM_PX = 8
 
 
 def _grain(photo_bgr: np.ndarray, removed: np.ndarray, options: InpaintOptions) -> np.ndarray:
     """(H, W, 1) float32 noise whose local std is that of the photo's fine detail around the hole."""
     photo = photo_bgr.astype(np.float32)
     detail = (photo - cv2.GaussianBlur(photo, (0, 0), 2.0)) ** 2
-    keep = (~removed).astype(np.float32)
+    # Measured away from the hole's rim: labels miss twigs and edges right beside the objects,
+    # whose detail is the objects', not the ground's or the sky's.
+    keep = (~removal_mask(removed, _RIM_PX)).astype(np.float32)
     sigma = 8.0  # the neighbourhood whose detail strength is measured, px
     variance = cv2.GaussianBlur(detail.mean(axis=-1) * keep, (0, 0), sigma)
     variance /= np.maximum(cv2.GaussianBlur(keep, (0, 0), sigma), 1e-3)

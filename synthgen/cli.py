@@ -355,7 +355,6 @@ def _cutouts(args: argparse.Namespace) -> int:
     from synthgen import output
     from synthgen.crops import CropOptions, background_crops
     from synthgen.cutouts import CutoutOptions, cutouts_from_coco, cutouts_from_masks, parse_color
-    from synthgen.occluder_cutouts import MatteOptions, occluder_cutouts
     from synthgen.inpaint import InpaintOptions, inpainted_backgrounds
     from synthloc import fileio
 
@@ -438,15 +437,7 @@ def _cutouts(args: argparse.Namespace) -> int:
             output.write_cutouts_record(staged_backgrounds, crops)
             output.remove_paths(earlier["--backgrounds-out"])
         if occluders is not None:
-            staged_occluders = stack.enter_context(fileio.atomic_dir(occluders, into_existing=True))
-            pieces = _write_images(staged_occluders, occluder_cutouts(args.images, args.masks, occluder_rgbs, options,
-                                                                    MatteOptions(enabled=args.occluder_matte)),
-                                   args.quiet, "occluders")
-            if not pieces:
-                raise ValueError(f"no piece of --occluder-color {', '.join(args.occluder_color)} of at least --min-area "
-                                 f"{args.min_area} px in the masks: check the colours (R,G,B) and --min-area")
-            output.write_cutouts_record(staged_occluders, pieces)
-            output.remove_paths(earlier["--occluders-out"])
+            pieces = _write_occluders(stack, args, occluders, occluder_rgbs, options, earlier["--occluders-out"])
         output.write_cutouts_record(staged, written)
         output.remove_paths(earlier["--out"])
     print(f"wrote {len(written)} cutouts to {out}")
@@ -460,6 +451,23 @@ def _cutouts(args: argparse.Namespace) -> int:
               f"category {dataset['categories'][0]['name']!r} (detect eval --data {args.coco_out} --images "
               f"{args.images})")
     return 0
+
+
+def _write_occluders(stack, args: argparse.Namespace, folder, colours_rgb, options, earlier) -> set[str]:
+    """Stage ``cutouts --occluders-out`` (all or none, as ``--out``); returns the names written."""
+    from synthgen import output
+    from synthgen.occluder_cutouts import MatteOptions, occluder_cutouts
+    from synthloc import fileio
+
+    staged = stack.enter_context(fileio.atomic_dir(folder, into_existing=True))
+    pieces = occluder_cutouts(args.images, args.masks, colours_rgb, options, MatteOptions(enabled=args.occluder_matte))
+    written = _write_images(staged, pieces, args.quiet, "occluders")
+    if not written:
+        raise ValueError(f"no piece of --occluder-color {', '.join(args.occluder_color)} of at least --min-area "
+                         f"{args.min_area} px in the masks: check the colours (R,G,B) and --min-area")
+    output.write_cutouts_record(staged, written)
+    output.remove_paths(earlier)
+    return written
 
 
 def _occluder_options(args: argparse.Namespace, out, backgrounds, occluders) -> list[tuple[int, int, int]]:

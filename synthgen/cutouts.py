@@ -76,8 +76,8 @@ class CutoutOptions:
             raise ValueError(f"--feather {self.feather_px}: expected a number of pixels >= 0")
 
 
-def parse_color(text: str) -> tuple[int, int, int]:
-    """``R,G,B`` (0..255 each) or ``#RRGGBB`` into an RGB tuple.
+def parse_color(text: str, option: str = "--mask-color") -> tuple[int, int, int]:
+    """``R,G,B`` (0..255 each) or ``#RRGGBB`` into an RGB tuple (``option`` names it in errors).
 
     Raises:
         ValueError: any other form.
@@ -91,7 +91,7 @@ def parse_color(text: str) -> tuple[int, int, int]:
     except ValueError:
         rgb = ()
     if len(rgb) != 3 or not all(0 <= v <= 255 for v in rgb):
-        raise ValueError(f"--mask-color {text!r}: expected R,G,B with values 0..255 (e.g. 128,0,0) or #RRGGBB")
+        raise ValueError(f"{option} {text!r}: expected R,G,B with values 0..255 (e.g. 128,0,0) or #RRGGBB")
     return rgb  # type: ignore[return-value]
 
 
@@ -367,3 +367,4 @@ def cutouts_from_coco(coco_path: str | os.PathLike, images_dir: str | os.PathLik
         for k, mask in enumerate(_largest_first(masks)):
             yield f"{stem}_{k}.png", make_cutout(photo, mask, options.margin_px,
                                                                           options.feather_px)
+

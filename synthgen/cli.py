@@ -60,6 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--distractors", help="folder of RGBA objects pasted but never annotated")
     p.add_argument("--occluders", help="folder of RGBA cutouts (e.g. branches) pasted across annotated objects, "
                                        "never annotated (config section occluders:; ground and uniform placement)")
+    p.add_argument("--foreground-context", metavar="DIR",
+                   help="folder of each cutout's context, <category>/<name>.png (cutouts --context-out): pasted "
+                        "with its object's transform just in front of it, never annotated (ground and uniform placement)")
     p.add_argument("--config", help="YAML config (see configs/synthgen/default.yaml); flags override it")
     p.add_argument("--num-images", type=int, help="number of images")
     p.add_argument("--size", help="image size WxH, e.g. 640x480")
@@ -162,6 +165,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--occluder-matte", action="store_true",
                    help="with --occluders-out: keep only the pixels of each labelled piece that differ from the "
                         "photo's inpainted background (for labels drawn wider than the branches)")
+    p.add_argument("--context-out", metavar="DIR",
+                   help="with --masks: also write each cutout's context (the --context-color pixels connected to "
+                        "it), same name and canvas as its cutout, for generate --foreground-context (e.g. --out "
+                        "fg/trunk --context-out ctx/trunk, then --foreground-context ctx)")
+    p.add_argument("--context-color", action="append", default=[], metavar="R,G,B",
+                   help="with --context-out: a mask colour (RGB) of the objects' context, e.g. 0,128,0 (repeatable)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace what an earlier run wrote in --out, --backgrounds-out and --coco-out")
     p.epilog = (
@@ -284,12 +293,13 @@ def _generate(args: argparse.Namespace) -> int:
     kept = (out / output.CONFIG_FILE, out / output.CALIB_FILE) if args.resume else ()
     fileio.check_outputs_apart(
         [("--foregrounds", args.foregrounds), ("--backgrounds", args.backgrounds),
-         ("--distractors", args.distractors), ("--occluders", args.occluders), ("--config", args.config)],
+         ("--distractors", args.distractors), ("--occluders", args.occluders),
+         ("--foreground-context", args.foreground_context), ("--config", args.config)],
         output_folders=[("--out", p) for p in output.owned_outputs(out) if p not in kept])
     config = load_config(GenerateConfig, args.config, overrides)
     shard = parse_shard(args.shard) if args.shard else (1, 1)
     summary = generate(config, args.foregrounds, args.backgrounds, args.out, args.distractors,
-                       occluders=args.occluders, workers=args.workers, shard=shard, resume=args.resume, overwrite=args.overwrite,
+                       occluders=args.occluders, foreground_context=args.foreground_context, workers=args.workers, shard=shard, resume=args.resume, overwrite=args.overwrite,
                        quiet=args.quiet)
     print(f"{summary['images']} images ({summary['made']} made now), {summary['annotations']} annotations: "
           + ", ".join(summary["files"]))
@@ -408,6 +418,9 @@ def _cutouts(args: argparse.Namespace) -> int:
     folders = [("--out", out)] + ([("--backgrounds-out", backgrounds)] if backgrounds else [])
     folders += [("--occluders-out", occluders)] if occluders else []
     occluder_rgbs = _occluder_options(args, out, backgrounds, occluders)
+    contexts = Path(args.context_out) if args.context_out else None
+    context_rgbs = _context_options(args, [folder for _, folder in folders], contexts)
+    folders += [("--context-out", contexts)] if contexts else []
     fileio.check_outputs_apart(
         [("--images", p) for p in fileio.input_files(args.images)]
         + [("--masks", p) for p in fileio.input_files(args.masks)] + [("--coco", args.coco)],
@@ -461,6 +474,11 @@ def _cutouts(args: argparse.Namespace) -> int:
             raise ValueError(f"--images and --masks are the same folder {args.images}: expected the masks in a "
                              "folder of their own (named like the photos)")
         items = cutouts_from_masks(args.images, args.masks, options, dataset)
+        if contexts is not None:
+            from synthgen.context_cutouts import cutouts_with_context
+
+            found: list = []
+            items = _split_contexts(cutouts_with_context(args.images, args.masks, context_rgbs, options), found)
     # All cutouts or none: staged beside --out (and --backgrounds-out), then moved in. --overwrite
     # removes what an earlier run wrote (its record lists it) only then, and keeps anything else.
     with contextlib.ExitStack() as stack:
@@ -482,6 +500,11 @@ def _cutouts(args: argparse.Namespace) -> int:
             output.remove_paths(earlier["--backgrounds-out"])
         if occluders is not None:
             pieces = _write_occluders(stack, args, occluders, occluder_rgbs, options, earlier["--occluders-out"])
+        if contexts is not None:
+            staged_contexts = stack.enter_context(fileio.atomic_dir(contexts, into_existing=True))
+            context_names = _write_images(staged_contexts, iter(found), True, "contexts")
+            output.write_cutouts_record(staged_contexts, context_names)
+            output.remove_paths(earlier["--context-out"])
         output.write_cutouts_record(staged, written)
         output.remove_paths(earlier["--out"])
     print(f"wrote {len(written)} cutouts to {out}")
@@ -489,6 +512,9 @@ def _cutouts(args: argparse.Namespace) -> int:
         print(f"wrote {len(crops)} backgrounds to {backgrounds} (synthgen generate --backgrounds {backgrounds})")
     if occluders is not None:
         print(f"wrote {len(pieces)} occluders to {occluders} (synthgen generate --occluders {occluders})")
+    if contexts is not None:
+        print(f"wrote {len(context_names)} contexts to {contexts} (synthgen generate --foreground-context "
+              f"{contexts.parent}, the parent of --context-out as --foregrounds is of --out)")
     if dataset is not None:
         fileio.write_json_atomic(args.coco_out, dataset)
         print(f"wrote {args.coco_out}: {len(dataset['images'])} photos, {len(dataset['annotations'])} objects of "
@@ -512,6 +538,35 @@ def _write_occluders(stack, args: argparse.Namespace, folder, colours_rgb, optio
     output.write_cutouts_record(staged, written)
     output.remove_paths(earlier)
     return written
+
+
+def _split_contexts(triples, found: list):
+    """(name, cutout) of ``cutouts_with_context``'s triples; (name, context) appended to ``found``."""
+    for name, cut, context in triples:
+        if context is not None:
+            found.append((name, context))
+        yield name, cut
+
+
+def _context_options(args: argparse.Namespace, others, contexts) -> list[tuple[int, int, int]]:
+    """The checked context colours (RGB) of ``cutouts``; refuses options that do not go together."""
+    from synthgen.cutouts import parse_color
+
+    if contexts is None:
+        if args.context_color:
+            raise ValueError("--context-color goes with --context-out DIR")
+        return []
+    if args.coco or args.coco_out:
+        raise ValueError("--context-out goes with --masks and without --coco-out: it cuts the --context-color "
+                         "classes out of colour masks")
+    if not args.context_color:
+        raise ValueError("--context-out needs --context-color R,G,B (repeatable): the mask colours of the "
+                         "objects' context, e.g. 0,128,0 for the cherry data's branches")
+    for other in others:
+        one, two = contexts.resolve(), other.resolve()
+        if one == two or one in two.parents or two in one.parents:
+            raise ValueError(f"--context-out {contexts} and {other} overlap: expected a folder of its own")
+    return [parse_color(text, option="--context-color") for text in args.context_color]
 
 
 def _occluder_options(args: argparse.Namespace, out, backgrounds, occluders) -> list[tuple[int, int, int]]:

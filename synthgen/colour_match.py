@@ -35,6 +35,9 @@ def sample_strengths(rng: np.random.Generator, config: ColourMatchConfig,
         return tuple(items)
     out = []
     for item in items:
+        if item.kind == "context":  # matched as its object, just before it (``foreground_context``)
+            out.append(dataclasses.replace(item, colour_match=out[-1].colour_match))
+            continue
         matched = rng.random() < config.probability
         strength = float(rng.uniform(*config.strength_range))
         out.append(dataclasses.replace(item, colour_match=strength if matched else 0.0))

@@ -34,11 +34,14 @@ class Layer:
         premultiplied_bgr: (h, w, 3) float32, colour (0..255) times alpha.
         alpha: (h, w) float32 in [0, 1], the effective alpha after the blending mode.
         poisson: paste by Poisson cloning (alpha is then binary).
+        centre_xy: where the centre of the scaled cutout lies in this array (``prepare_layer``;
+            None for layers made otherwise): what registers a context to its object.
     """
 
     premultiplied_bgr: np.ndarray
     alpha: np.ndarray
     poisson: bool = False
+    centre_xy: tuple[float, float] | None = None
 
     @functools.cached_property
     def footprint(self) -> np.ndarray:
@@ -68,7 +71,9 @@ def prepare_layer(pyramid: Sequence[np.ndarray], recipe: LayerRecipe) -> Layer:
     premul, alpha = _geometry(pyramid, recipe, _margin(recipe))
     colour = _unpremultiply(premul, alpha)
     colour = apply_appearance(colour, alpha, recipe.appearance)
-    return _crop_layer(*_blend_alpha(colour, alpha, recipe.blend))
+    # The scaled cutout's centre (pixel edges at integers): rotation turns it about it in place.
+    centre = (alpha.shape[1] / 2.0, alpha.shape[0] / 2.0)
+    return _crop_layer(*_blend_alpha(colour, alpha, recipe.blend), centre=centre)
 
 
 def _geometry(pyramid: Sequence[np.ndarray], recipe: LayerRecipe, pad: int) -> tuple[np.ndarray, np.ndarray]:
@@ -246,7 +251,8 @@ def _blend_alpha(colour: np.ndarray, alpha: np.ndarray, blend: BlendRecipe):
     raise AssertionError(f"unknown blend mode {mode!r}")  # the config admits only BLEND_MODES
 
 
-def _crop_layer(premul: np.ndarray, alpha: np.ndarray, poisson: bool) -> Layer:
+def _crop_layer(premul: np.ndarray, alpha: np.ndarray, poisson: bool,
+                centre: tuple[float, float] | None = None) -> Layer:
     keep = (alpha >= 1e-4).view(np.uint8)  # blur tails far below one grey level are dropped
     x, y, w, h = cv2.boundingRect(keep)
     if w == 0 or h == 0:
@@ -255,7 +261,7 @@ def _crop_layer(premul: np.ndarray, alpha: np.ndarray, poisson: bool) -> Layer:
     keep = keep[ys, xs].astype(np.float32)
     alpha = np.minimum(alpha[ys, xs], np.float32(1.0)) * keep
     premul = cv2.multiply(np.ascontiguousarray(premul[ys, xs]), _three(keep))  # none where alpha is 0
-    return Layer(premul, alpha, poisson)
+    return Layer(premul, alpha, poisson, None if centre is None else (centre[0] - x, centre[1] - y))
 
 
 # --------------------------------------------------------------------------------- images

@@ -193,7 +193,8 @@ def _largest_first(masks: list[np.ndarray]) -> list[np.ndarray]:
     return sorted(masks, key=lambda m: -int(np.count_nonzero(m)))
 
 
-def make_cutout(photo_bgr: np.ndarray, mask: np.ndarray, margin_px: int = 4, feather_px: float = 1.0) -> np.ndarray:
+def make_cutout(photo_bgr: np.ndarray, mask: np.ndarray, margin_px: int = 4, feather_px: float = 1.0,
+                box: tuple[int, int, int, int] | None = None) -> np.ndarray:
     """Cut one object out of a photo.
 
     Args:
@@ -202,6 +203,9 @@ def make_cutout(photo_bgr: np.ndarray, mask: np.ndarray, margin_px: int = 4, fea
         margin_px: transparent border kept around the object's box (clipped at the photo's edge).
         feather_px: width of the alpha ramp inside the mask edge (0 = hard edge). Where the
             object touches the photo's edge it stays opaque: that is a cut, not an outline.
+        box: ``(x0, y0, x1, y1)`` canvas in the photo holding the mask's box (default: the
+            mask's box grown by ``margin_px``); an object and its context share one
+            (``synthgen.context_cutouts``).
 
     Returns:
         (h, w, 4) uint8 BGRA cutout; colour is 0 where alpha is 0.
@@ -211,6 +215,8 @@ def make_cutout(photo_bgr: np.ndarray, mask: np.ndarray, margin_px: int = 4, fea
     H, W = mask.shape
     x0, y0 = max(0, x - margin_px), max(0, y - margin_px)
     x1, y1 = min(W, x + w + margin_px), min(H, y + h + margin_px)
+    if box is not None:
+        x0, y0, x1, y1 = box
     crop = mask[y0:y1, x0:x1].astype(np.uint8)
     if feather_px > 0:
         # Distance to the nearest background pixel; the photo's edge does not count as one

@@ -37,6 +37,7 @@ from .compose import Layer, jpeg_round_trip, render_background, render_image
 from .config import GenerateConfig, rig_from_config
 from .draws import category_probabilities, check_category_sizes
 from .magnify import usable_backgrounds
+from .foreground_context import check_contexts
 from .occluders import check_occluders
 from .recipe import ImageRecipe
 from .sampling import sample_recipe
@@ -119,7 +120,8 @@ class RenderedImage:
 
 def make_context(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
                  distractors: str | os.PathLike | None, out: Path,
-                 occluders: str | os.PathLike | None = None) -> Context:
+                 occluders: str | os.PathLike | None = None,
+                 foreground_context: str | os.PathLike | None = None) -> Context:
     """Load and check the inputs and derive what every image needs (nothing is written).
 
     Raises:
@@ -128,8 +130,10 @@ def make_context(config: GenerateConfig, foregrounds: str | os.PathLike, backgro
     side = max(config.size) * 2  # cutouts are never drawn larger than the image
     if config.objects.height_mode == "pixels":
         side = max(side, int(2 * config.objects.height_range[1]))
-    sources = load_sources(foregrounds, backgrounds, distractors, max_side_px=side, occluders=occluders)
+    sources = load_sources(foregrounds, backgrounds, distractors, max_side_px=side, occluders=occluders,
+                           contexts=foreground_context)
     check_occluders(config, sources)
+    check_contexts(config, any(c is not None for c in sources.contexts))
     category_p = category_probabilities(sources, config)
     check_category_sizes(sources, config)
     rig, raw = None, None
@@ -214,7 +218,8 @@ def _work(index: int) -> int:
 
 def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
              out: str | os.PathLike, distractors: str | os.PathLike | None = None, *,
-             occluders: str | os.PathLike | None = None, workers: int = 1,
+             occluders: str | os.PathLike | None = None, foreground_context: str | os.PathLike | None = None,
+             workers: int = 1,
              shard: tuple[int, int] = (1, 1), resume: bool = False, overwrite: bool = False,
              quiet: bool = True) -> dict:
     """Run generate; returns ``{"images", "annotations", "made", "files"}`` figures.
@@ -222,6 +227,7 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
     Args:
         config: resolved config.
         foregrounds, backgrounds, distractors, occluders: input folders (see ``sources.load_sources``).
+        foreground_context: the cutouts' contexts (``synthgen.foreground_context``), or None.
         out: output folder.
         workers: processes rendering images, at most ``available_cpus()`` (the output does not depend on it).
         shard: ``(I, N)``: only images with ``index mod N == I - 1``.
@@ -245,7 +251,7 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
             f"{UINT16_MAX // config.objects.max_count} images per run with --max-objects {config.objects.max_count} "
             "(or a lower --max-objects, or no --save-masks)")
     out = Path(out)
-    context = make_context(config, foregrounds, backgrounds, distractors, out, occluders)
+    context = make_context(config, foregrounds, backgrounds, distractors, out, occluders, foreground_context)
     categories = categories_from_names(list(context.sources.categories))
     manifest = output.new_manifest(config, context.sources.fingerprint, categories, [list(shard)])
 

@@ -69,14 +69,15 @@ class LayerRecipe:
 
 @dataclass(frozen=True)
 class ItemRecipe:
-    """One pasted item: an annotated object (``category_id`` >= 1), a distractor or an occluder
-    (0; an occluder's ``layer.source`` indexes ``Sources.occluders``).
+    """One pasted item: an annotated object (``category_id`` >= 1), a distractor, an occluder
+    (0; an occluder's ``layer.source`` indexes ``Sources.occluders``) or an object's context (0;
+    ``layer.source`` is its object's, indexing ``Sources.contexts``).
 
     ``x_px, y_px`` is the top-left of the layer array in the (left) image. Placed by the camera
     model, an item also has its depth Z and true width in metres (None otherwise).
     """
 
-    kind: Literal["object", "distractor", "occluder"]
+    kind: Literal["object", "distractor", "occluder", "context"]
     category_id: int
     layer: LayerRecipe
     x_px: int

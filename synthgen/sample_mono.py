@@ -19,6 +19,7 @@ from .compose import Layer, prepare_layer
 from .config import GenerateConfig, PasteConfig
 from .draws import MAX_FITS, canvas_factor, sample_appearance, sample_blend, sample_source
 from .footprint import footprint_box
+from .foreground_context import place_context
 from .layout import LayoutDraw, sample_row
 from .occluders import sample_occluders
 from .placement import Occupancy, perspective_factor, place, sample_bottom_row
@@ -144,6 +145,12 @@ def sample_mono_items(rng: np.random.Generator, kinds: list[str], config: Genera
         item = ItemRecipe(draft.kind, draft.category_id, fitted.recipe, *position)
         items.append(item)
         layers.append(fitted.layer)
+        if draft.kind == "object" and sources.contexts and sources.contexts[item.layer.source] is not None:
+            pair = place_context(item, fitted.layer, sources.contexts[item.layer.source],
+                                 draft.source.premultiplied_bgra.shape[1::-1])
+            if pair is not None:  # just in front of its object (--foreground-context)
+                items.append(pair[0])
+                layers.append(pair[1])
         if draft.kind == "object":  # occluders cross it, in front of it (none without --occluders)
             for occluder, layer in sample_occluders(rng, item, fitted.layer, config, sources, width, height):
                 items.append(occluder)

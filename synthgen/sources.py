@@ -77,6 +77,7 @@ class Sources:
     fingerprint: str
     occluders: tuple[Cutout, ...] = ()
     background_sizes: tuple[tuple[int, int], ...] = ()
+    contexts: tuple = ()  # per cutout, its ``foreground_context.Context`` or None (--foreground-context)
 
     def category_id(self, cutout: Cutout) -> int:
         return self.categories.index(cutout.category) + 1
@@ -143,7 +144,8 @@ def premultiply(bgra: np.ndarray) -> np.ndarray:
 
 def load_sources(foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
                  distractors: str | os.PathLike | None = None,
-                 max_side_px: int | None = None, occluders: str | os.PathLike | None = None) -> Sources:
+                 max_side_px: int | None = None, occluders: str | os.PathLike | None = None,
+                 contexts: str | os.PathLike | None = None) -> Sources:
     """Read and check every input of a run.
 
     Args:
@@ -151,6 +153,7 @@ def load_sources(foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
         backgrounds: folder of background photos (any size, jpg/png/...).
         distractors: optional folder of ``*.png`` RGBA cutouts never annotated.
         occluders: optional folder of ``*.png`` RGBA cutouts pasted across objects, never annotated.
+        contexts: optional folder of the cutouts' contexts (``synthgen.foreground_context``).
         max_side_px: see ``load_cutout``.
 
     Raises:
@@ -196,8 +199,16 @@ def load_sources(foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
         for path in list_images(occluders, "occluders folder"):
             occluder_cutouts.append(load_cutout(path, path.name, None, max_side_px))
             _add_file(digest, "occluder", path.name, path)
+    context_cutouts = ()
+    if contexts is not None:
+        from .foreground_context import load_contexts
+
+        context_cutouts, files = load_contexts(contexts, foregrounds, tuple(cutouts))
+        for path in files:
+            _add_file(digest, "context", path.relative_to(contexts).as_posix(), path)
     return Sources(tuple(p.name for p in category_dirs), tuple(cutouts), background_paths,
-                   tuple(distractor_cutouts), digest.hexdigest(), tuple(occluder_cutouts), tuple(sizes))
+                   tuple(distractor_cutouts), digest.hexdigest(), tuple(occluder_cutouts), tuple(sizes),
+                   context_cutouts)
 
 
 def _add_file(digest, kind: str, name: str, path: Path) -> None:

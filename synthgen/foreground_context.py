@@ -65,7 +65,7 @@ def load_contexts(folder: str | os.PathLike, foregrounds: str | os.PathLike, cut
 
     Raises:
         FileNotFoundError: the folder does not exist.
-        ValueError: a context file with no object of its name, of another size than its
+        ValueError: no context file, a context file with no object of its name, of another size than its
             object's, without alpha or fully transparent.
     """
     from .sources import premultiply, pyramid
@@ -75,6 +75,9 @@ def load_contexts(folder: str | os.PathLike, foregrounds: str | os.PathLike, cut
         raise FileNotFoundError(f"--foreground-context folder {root} does not exist or is not a folder")
     files = sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS
                    and not any(part.startswith(".") for part in p.relative_to(root).parts))
+    if not files:
+        raise ValueError(f"--foreground-context folder {root} holds no image: expected <category>/<name>.png "
+                         "contexts of --foregrounds cutouts (cutouts --context-out)")
     index = {cutout.name: k for k, cutout in enumerate(cutouts)}
     contexts: list[Context | None] = [None] * len(cutouts)
     for path in files:

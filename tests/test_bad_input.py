@@ -344,6 +344,26 @@ class World:
         return folder
 
     @functools.cached_property
+    def tree(self) -> Path:
+        """``tree/photos``, ``tree/masks`` (a trunk, RGB 128,0,0, with a branch, 0,128,0), and
+        ``cutouts --context-out`` of them: ``tree/fg/trunk``, ``tree/ctx/trunk``."""
+        folder = self.root / "tree"
+        for sub in ("photos", "masks"):
+            (folder / sub).mkdir(parents=True)
+        mask = np.zeros((60, 80, 3), np.uint8)
+        mask[5:55, 30:40] = (0, 0, 128)
+        mask[20:24, 5:30] = (0, 128, 0)
+        cv2.imwrite(str(folder / "photos" / "t0.png"), np.full((60, 80, 3), 100, np.uint8))
+        cv2.imwrite(str(folder / "masks" / "t0.png"), mask)
+        _ok(["synthgen", "cutouts", "--images", folder / "photos", "--masks", folder / "masks", "--mask-color",
+             "128,0,0", "--out", folder / "fg" / "trunk", "--context-out", folder / "ctx" / "trunk",
+             "--context-color", "0,128,0", "--min-area", "50"])
+        for name, image in (("stray", np.full((8, 8, 4), 255, np.uint8)), ("small", np.full((8, 8, 4), 255, np.uint8))):
+            (folder / name / "trunk").mkdir(parents=True)
+            cv2.imwrite(str(folder / name / "trunk" / ("other.png" if name == "stray" else "t0_0.png")), image)
+        return folder
+
+    @functools.cached_property
     def depth_label(self) -> Path:
         return self.labels / "000000.pfm"
 
@@ -748,6 +768,31 @@ LATER_CASES = [
          "--weights {model}", words="is a checkpoint of maskrcnn/resnet18, not of maskrcnn/efficientnet_lite0"),
     case("train-unknown-backbone", f"{TRAIN} --train {{coco}} --backbone efficientnet_lite3",
          words=("unknown backbone 'efficientnet_lite3'", "efficientnet_lite2")),
+    # --- issue 18: foreground context (s2r-ctx) ---
+    case("cutouts-context-out-without-color", "synthgen cutouts --images {tree}/photos --masks {tree}/masks --mask-color 128,0,0 --min-area 50 --out {new:fg} --context-out {new:ctx}",
+         words="--context-out needs --context-color R,G,B", absent="{new:ctx}"),
+    case("cutouts-context-color-without-out", "synthgen cutouts --images {tree}/photos --masks {tree}/masks --mask-color 128,0,0 --min-area 50 --out {new:fg} --context-color 0,128,0",
+         words="--context-color goes with --context-out DIR"),
+    case("cutouts-context-color-bad", "synthgen cutouts --images {tree}/photos --masks {tree}/masks --mask-color 128,0,0 --min-area 50 --out {new:fg} --context-out {new:ctx} --context-color 0,300,0",
+         words="--context-color '0,300,0'", absent="{new:ctx}"),
+    case("cutouts-context-out-inside-out", "synthgen cutouts --images {tree}/photos --masks {tree}/masks --mask-color 128,0,0 --min-area 50 --out {new:fg} --context-out {new:fg}/ctx --context-color 0,128,0",
+         words="overlap"),
+    case("cutouts-context-out-with-coco-out", "synthgen cutouts --images {tree}/photos --masks {tree}/masks --mask-color 128,0,0 --min-area 50 --out {new:fg} --context-out {new:ctx} --context-color 0,128,0 "
+         "--coco-out {new:c.json}", words="--context-out goes with --masks and without --coco-out"),
+    case("cutouts-context-gray-masks", "synthgen cutouts --images {photos} --masks {masks} --min-area 50 "
+         "--out {new:fg} --context-out {new:ctx} --context-color 0,128,0", words="needs a colour mask",
+         absent=("{new:fg}", "{new:ctx}")),
+    case("generate-context-missing", "synthgen generate --foregrounds {tree}/fg --backgrounds {tree}/photos --out {new:gen} --num-images 2 --size 64x48 --foreground-context {nope}",
+         words="--foreground-context folder {nope} does not exist"),
+    case("generate-context-empty", "synthgen generate --foregrounds {tree}/fg --backgrounds {tree}/photos --out "
+         "{new:gen} --num-images 2 --size 64x48 --foreground-context {bad}/emptydir",
+         words="--foreground-context folder {bad}/emptydir holds no image", absent="{new:gen}"),
+    case("generate-context-without-its-cutout", "synthgen generate --foregrounds {tree}/fg --backgrounds {tree}/photos --out {new:gen} --num-images 2 --size 64x48 --foreground-context {tree}/stray",
+         words=("{tree}/stray/trunk/other.png has no foreground cutout trunk/other.png",), absent="{new:gen}"),
+    case("generate-context-of-another-size", "synthgen generate --foregrounds {tree}/fg --backgrounds {tree}/photos --out {new:gen} --num-images 2 --size 64x48 --foreground-context {tree}/small",
+         words=("is 8x8 but its cutout trunk/t0_0.png is", "expected the same size"), absent="{new:gen}"),
+    case("generate-context-with-stereo", "synthgen generate --foregrounds {tree}/fg --backgrounds {tree}/photos --out {new:gen} --num-images 2 --size 64x48 --foreground-context {tree}/ctx --stereo",
+         words="--foreground-context with placement.mode camera (or --stereo)", absent="{new:gen}"),
 ]
 
 

@@ -478,7 +478,7 @@ def _cutouts(args: argparse.Namespace) -> int:
             from synthgen.context_cutouts import cutouts_with_context
 
             found: list = []
-            items = _split_contexts(cutouts_with_context(args.images, args.masks, context_rgbs, options), found)
+            items = _split_contexts(cutouts_with_context(args.images, args.masks, context_rgbs, options, dataset), found)
     # All cutouts or none: staged beside --out (and --backgrounds-out), then moved in. --overwrite
     # removes what an earlier run wrote (its record lists it) only then, and keeps anything else.
     with contextlib.ExitStack() as stack:
@@ -556,9 +556,8 @@ def _context_options(args: argparse.Namespace, others, contexts) -> list[tuple[i
         if args.context_color:
             raise ValueError("--context-color goes with --context-out DIR")
         return []
-    if args.coco or args.coco_out:
-        raise ValueError("--context-out goes with --masks and without --coco-out: it cuts the --context-color "
-                         "classes out of colour masks")
+    if args.coco:
+        raise ValueError("--context-out goes with --masks: it cuts the --context-color classes out of colour masks")
     if not args.context_color:
         raise ValueError("--context-out needs --context-color R,G,B (repeatable): the mask colours of the "
                          "objects' context, e.g. 0,128,0 for the cherry data's branches")

@@ -20,7 +20,8 @@ from collections.abc import Iterator, Sequence
 import cv2
 import numpy as np
 
-from synthgen.cutouts import CutoutOptions, make_cutout, object_masks, photo_mask_pairs, read_photo_and_mask
+from synthgen.cutouts import (CutoutOptions, _add_to_dataset, make_cutout, object_masks, photo_mask_pairs,
+                              read_photo_and_mask)
 from synthloc import coco
 
 CONTEXT_REACH = 0.03  # of the object's box height: how near a context piece must come to the object
@@ -56,13 +57,14 @@ def shared_box(obj: np.ndarray, context: np.ndarray, margin_px: int) -> tuple[in
 
 
 def cutouts_with_context(images_dir: str | os.PathLike, masks_dir: str | os.PathLike,
-                         colours_rgb: Sequence[tuple[int, int, int]], options: CutoutOptions = CutoutOptions()
-                         ) -> Iterator[tuple[str, np.ndarray, np.ndarray | None]]:
+                         colours_rgb: Sequence[tuple[int, int, int]], options: CutoutOptions = CutoutOptions(),
+                         dataset: dict | None = None) -> Iterator[tuple[str, np.ndarray, np.ndarray | None]]:
     """(file name, object BGRA, context BGRA or None) for every object of every photo with a mask.
 
     Context pieces of fewer than ``min_area_px // 8`` pixels are dropped (twigs are small).
     Names, objects and their order are those of ``cutouts_from_masks``; an object whose photo
     shows no context piece near it has None (and its cutout is the one made without context).
+    ``dataset`` receives the photos and objects as ``cutouts_from_masks``' does (``--coco-out``).
 
     Raises:
         What ``photo_mask_pairs``, ``read_photo_and_mask`` and ``object_masks`` raise.
@@ -71,7 +73,10 @@ def cutouts_with_context(images_dir: str | os.PathLike, masks_dir: str | os.Path
         photo, mask_image = read_photo_and_mask(photo_path, mask_path)
         if mask_image.ndim != 3:
             raise ValueError(f"{mask_path}: --context-color needs a colour mask, this one has one channel")
-        for k, obj in enumerate(object_masks(mask_image, options, what=str(mask_path))):
+        objects = object_masks(mask_image, options, what=str(mask_path))
+        if dataset is not None:
+            _add_to_dataset(dataset, photo_path.relative_to(images_dir).as_posix(), photo.shape, objects)
+        for k, obj in enumerate(objects):
             name = f"{photo_path.stem}_{k}.png"
             context = context_mask(mask_image, colours_rgb, obj, options.min_area_px // 8)
             if not context.any():

@@ -777,8 +777,8 @@ LATER_CASES = [
          words="--context-color '0,300,0'", absent="{new:ctx}"),
     case("cutouts-context-out-inside-out", "synthgen cutouts --images {tree}/photos --masks {tree}/masks --mask-color 128,0,0 --min-area 50 --out {new:fg} --context-out {new:fg}/ctx --context-color 0,128,0",
          words="overlap"),
-    case("cutouts-context-out-with-coco-out", "synthgen cutouts --images {tree}/photos --masks {tree}/masks --mask-color 128,0,0 --min-area 50 --out {new:fg} --context-out {new:ctx} --context-color 0,128,0 "
-         "--coco-out {new:c.json}", words="--context-out goes with --masks and without --coco-out"),
+    case("cutouts-context-out-with-coco", "synthgen cutouts --images {mono}/images --coco {coco} --out {new:fg} "
+         "--context-out {new:ctx} --context-color 0,128,0", words="--context-out goes with --masks"),
     case("cutouts-context-gray-masks", "synthgen cutouts --images {photos} --masks {masks} --min-area 50 "
          "--out {new:fg} --context-out {new:ctx} --context-color 0,128,0", words="needs a colour mask",
          absent=("{new:fg}", "{new:ctx}")),

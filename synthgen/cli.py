@@ -171,6 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "fg/trunk --context-out ctx/trunk, then --foreground-context ctx)")
     p.add_argument("--context-color", action="append", default=[], metavar="R,G,B",
                    help="with --context-out: a mask colour (RGB) of the objects' context, e.g. 0,128,0 (repeatable)")
+    p.add_argument("--context-matte", action="store_true",
+                   help="with --context-out: keep only the context pixels that differ from the photo's inpainted "
+                        "background (as --occluder-matte: for branch labels drawn wider than the branches)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace what an earlier run wrote in --out, --backgrounds-out and --coco-out")
     p.epilog = (
@@ -478,7 +481,11 @@ def _cutouts(args: argparse.Namespace) -> int:
             from synthgen.context_cutouts import cutouts_with_context
 
             found: list = []
-            items = _split_contexts(cutouts_with_context(args.images, args.masks, context_rgbs, options, dataset), found)
+            from synthgen.occluder_cutouts import MatteOptions
+
+            made = cutouts_with_context(args.images, args.masks, context_rgbs, options, dataset,
+                                        MatteOptions(enabled=args.context_matte))
+            items = _split_contexts(made, found)
     # All cutouts or none: staged beside --out (and --backgrounds-out), then moved in. --overwrite
     # removes what an earlier run wrote (its record lists it) only then, and keeps anything else.
     with contextlib.ExitStack() as stack:
@@ -553,8 +560,8 @@ def _context_options(args: argparse.Namespace, others, contexts) -> list[tuple[i
     from synthgen.cutouts import parse_color
 
     if contexts is None:
-        if args.context_color:
-            raise ValueError("--context-color goes with --context-out DIR")
+        if args.context_color or args.context_matte:
+            raise ValueError("--context-color and --context-matte go with --context-out DIR")
         return []
     if args.coco:
         raise ValueError("--context-out goes with --masks: it cuts the --context-color classes out of colour masks")

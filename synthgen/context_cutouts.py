@@ -22,6 +22,8 @@ import numpy as np
 
 from synthgen.cutouts import (CutoutOptions, _add_to_dataset, make_cutout, object_masks, photo_mask_pairs,
                               read_photo_and_mask)
+from synthgen.inpaint import InpaintOptions, labelled_pixels, remove_objects, removal_mask
+from synthgen.occluder_cutouts import MatteOptions, difference_matte
 from synthloc import coco
 
 CONTEXT_REACH = 0.03  # of the object's box height: how near a context piece must come to the object
@@ -58,13 +60,16 @@ def shared_box(obj: np.ndarray, context: np.ndarray, margin_px: int) -> tuple[in
 
 def cutouts_with_context(images_dir: str | os.PathLike, masks_dir: str | os.PathLike,
                          colours_rgb: Sequence[tuple[int, int, int]], options: CutoutOptions = CutoutOptions(),
-                         dataset: dict | None = None) -> Iterator[tuple[str, np.ndarray, np.ndarray | None]]:
+                         dataset: dict | None = None, matte: MatteOptions = MatteOptions()) -> Iterator[tuple[str, np.ndarray, np.ndarray | None]]:
     """(file name, object BGRA, context BGRA or None) for every object of every photo with a mask.
 
     Context pieces of fewer than ``min_area_px // 8`` pixels are dropped (twigs are small).
     Names, objects and their order are those of ``cutouts_from_masks``; an object whose photo
     shows no context piece near it has None (and its cutout is the one made without context).
     ``dataset`` receives the photos and objects as ``cutouts_from_masks``' does (``--coco-out``).
+    With ``matte.enabled`` (``--context-matte``) the context's alpha is also the occluders'
+    difference matte (``occluder_cutouts.difference_matte``): branch labels drawn as bands wider
+    than the wood keep only the wood, not the sky between its edges and the band's.
 
     Raises:
         What ``photo_mask_pairs``, ``read_photo_and_mask`` and ``object_masks`` raise.
@@ -74,6 +79,10 @@ def cutouts_with_context(images_dir: str | os.PathLike, masks_dir: str | os.Path
         if mask_image.ndim != 3:
             raise ValueError(f"{mask_path}: --context-color needs a colour mask, this one has one channel")
         objects = object_masks(mask_image, options, what=str(mask_path))
+        alpha = None
+        if matte.enabled and objects:
+            background = remove_objects(photo, removal_mask(labelled_pixels(mask_image), 2), InpaintOptions(texture=False))
+            alpha = difference_matte(photo, background, matte)
         if dataset is not None:
             _add_to_dataset(dataset, photo_path.relative_to(images_dir).as_posix(), photo.shape, objects)
         for k, obj in enumerate(objects):
@@ -83,5 +92,10 @@ def cutouts_with_context(images_dir: str | os.PathLike, masks_dir: str | os.Path
                 yield name, make_cutout(photo, obj, options.margin_px, options.feather_px), None
                 continue
             box = shared_box(obj, context, options.margin_px)
-            yield (name, make_cutout(photo, obj, options.margin_px, options.feather_px, box),
-                   make_cutout(photo, context, options.margin_px, options.feather_px, box))
+            cut = make_cutout(photo, context, options.margin_px, options.feather_px, box)
+            if alpha is not None:
+                x0, y0, x1, y1 = box
+                cut[:, :, 3] = np.round(cut[:, :, 3] * alpha[y0:y1, x0:x1]).astype(np.uint8)
+                cut[cut[:, :, 3] == 0, :3] = 0
+            yield name, make_cutout(photo, obj, options.margin_px, options.feather_px, box), (
+                cut if cut[:, :, 3].any() else None)

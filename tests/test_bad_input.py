@@ -772,7 +772,7 @@ LATER_CASES = [
     case("cutouts-context-out-without-color", "synthgen cutouts --images {tree}/photos --masks {tree}/masks --mask-color 128,0,0 --min-area 50 --out {new:fg} --context-out {new:ctx}",
          words="--context-out needs --context-color R,G,B", absent="{new:ctx}"),
     case("cutouts-context-color-without-out", "synthgen cutouts --images {tree}/photos --masks {tree}/masks --mask-color 128,0,0 --min-area 50 --out {new:fg} --context-color 0,128,0",
-         words="--context-color goes with --context-out DIR"),
+         words="--context-color and --context-matte go with --context-out DIR"),
     case("cutouts-context-color-bad", "synthgen cutouts --images {tree}/photos --masks {tree}/masks --mask-color 128,0,0 --min-area 50 --out {new:fg} --context-out {new:ctx} --context-color 0,300,0",
          words="--context-color '0,300,0'", absent="{new:ctx}"),
     case("cutouts-context-out-inside-out", "synthgen cutouts --images {tree}/photos --masks {tree}/masks --mask-color 128,0,0 --min-area 50 --out {new:fg} --context-out {new:fg}/ctx --context-color 0,128,0",

@@ -171,3 +171,24 @@ def test_generate_with_contexts_is_deterministic_across_workers_and_shards(tmp_p
     assert main(common[:-2] + ["--out", str(tmp_path / "c")]) == 0  # off: other images
     name = sorted((tmp_path / "a" / "images").glob("*.png"))[0].name
     assert (tmp_path / "a" / "images" / name).read_bytes() != (tmp_path / "c" / "images" / name).read_bytes()
+
+
+def test_the_context_matte_keeps_the_wood_of_a_wide_branch_label(tmp_path):
+    from synthgen.context_cutouts import cutouts_with_context
+    from synthgen.cutouts import CutoutOptions
+    from synthgen.occluder_cutouts import MatteOptions
+
+    photo = np.full((80, 100, 3), (230, 160, 90), np.uint8)  # sky
+    mask = np.zeros((80, 100, 3), np.uint8)
+    mask[10:75, 45:60] = (0, 0, 128)
+    photo[10:75, 45:60] = (40, 60, 80)
+    mask[20:30, 5:45] = (0, 128, 0)   # the label: 10 px wide
+    photo[24:26, 5:45] = (30, 40, 50)  # the branch: 2 px
+    for kind, image in (("photos", photo), ("masks", mask)):
+        (tmp_path / kind).mkdir()
+        cv2.imwrite(str(tmp_path / kind / "p0.png"), image)
+    options = CutoutOptions(mode="color", mask_color_rgb=(128, 0, 0), min_area_px=100, margin_px=0, feather_px=0)
+    ((_, _, plain),) = cutouts_with_context(tmp_path / "photos", tmp_path / "masks", [(0, 128, 0)], options)
+    ((_, _, matted),) = cutouts_with_context(tmp_path / "photos", tmp_path / "masks", [(0, 128, 0)], options,
+                                             matte=MatteOptions(enabled=True))
+    assert (plain[:, :, 3] > 0).sum() == 400 and (matted[:, :, 3] > 127).sum() == 80

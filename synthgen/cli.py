@@ -455,6 +455,7 @@ def _cutouts(args: argparse.Namespace) -> int:
 
         dataset = coco.new_dataset(coco.categories_from_names([out.resolve().name]),
                                    info={"description": f"synthgen cutouts: the objects of {args.masks}"})
+    found: list = []  # (name, context) of --context-out, filled as the cutouts are written
     options = CutoutOptions(mode=args.mask_mode, mask_color_rgb=parse_color(args.mask_color) if args.mask_color else None,
                             mask_value=args.mask_value, keep_together=args.keep_together, min_area_px=args.min_area,
                             margin_px=args.margin, feather_px=args.feather)
@@ -476,16 +477,8 @@ def _cutouts(args: argparse.Namespace) -> int:
         if Path(args.images).resolve() == Path(args.masks).resolve():
             raise ValueError(f"--images and --masks are the same folder {args.images}: expected the masks in a "
                              "folder of their own (named like the photos)")
-        items = cutouts_from_masks(args.images, args.masks, options, dataset)
-        if contexts is not None:
-            from synthgen.context_cutouts import cutouts_with_context
-
-            found: list = []
-            from synthgen.occluder_cutouts import MatteOptions
-
-            made = cutouts_with_context(args.images, args.masks, context_rgbs, options, dataset,
-                                        MatteOptions(enabled=args.context_matte))
-            items = _split_contexts(made, found)
+        items = (cutouts_from_masks(args.images, args.masks, options, dataset) if contexts is None
+                 else _with_contexts(args, context_rgbs, options, dataset, found))
     # All cutouts or none: staged beside --out (and --backgrounds-out), then moved in. --overwrite
     # removes what an earlier run wrote (its record lists it) only then, and keeps anything else.
     with contextlib.ExitStack() as stack:
@@ -508,10 +501,7 @@ def _cutouts(args: argparse.Namespace) -> int:
         if occluders is not None:
             pieces = _write_occluders(stack, args, occluders, occluder_rgbs, options, earlier["--occluders-out"])
         if contexts is not None:
-            staged_contexts = stack.enter_context(fileio.atomic_dir(contexts, into_existing=True))
-            context_names = _write_images(staged_contexts, iter(found), True, "contexts")
-            output.write_cutouts_record(staged_contexts, context_names)
-            output.remove_paths(earlier["--context-out"])
+            context_names = _write_contexts(stack, contexts, found, earlier["--context-out"])
         output.write_cutouts_record(staged, written)
         output.remove_paths(earlier["--out"])
     print(f"wrote {len(written)} cutouts to {out}")
@@ -520,8 +510,7 @@ def _cutouts(args: argparse.Namespace) -> int:
     if occluders is not None:
         print(f"wrote {len(pieces)} occluders to {occluders} (synthgen generate --occluders {occluders})")
     if contexts is not None:
-        print(f"wrote {len(context_names)} contexts to {contexts} (synthgen generate --foreground-context "
-              f"{contexts.parent}, the parent of --context-out as --foregrounds is of --out)")
+        print(f"wrote {len(context_names)} contexts to {contexts} (generate --foreground-context {contexts.parent})")
     if dataset is not None:
         fileio.write_json_atomic(args.coco_out, dataset)
         print(f"wrote {args.coco_out}: {len(dataset['images'])} photos, {len(dataset['annotations'])} objects of "
@@ -547,12 +536,28 @@ def _write_occluders(stack, args: argparse.Namespace, folder, colours_rgb, optio
     return written
 
 
-def _split_contexts(triples, found: list):
-    """(name, cutout) of ``cutouts_with_context``'s triples; (name, context) appended to ``found``."""
-    for name, cut, context in triples:
+def _with_contexts(args: argparse.Namespace, colours_rgb, options, dataset, found: list):
+    """(name, cutout) of ``cutouts_with_context``; each (name, context) is appended to ``found``."""
+    from synthgen.context_cutouts import cutouts_with_context
+    from synthgen.occluder_cutouts import MatteOptions
+
+    matte = MatteOptions(enabled=args.context_matte)
+    for name, cut, context in cutouts_with_context(args.images, args.masks, colours_rgb, options, dataset, matte):
         if context is not None:
             found.append((name, context))
         yield name, cut
+
+
+def _write_contexts(stack, folder, found: list, earlier) -> set[str]:
+    """Stage ``cutouts --context-out`` (all or none, as ``--out``); returns the names written."""
+    from synthgen import output
+    from synthloc import fileio
+
+    staged = stack.enter_context(fileio.atomic_dir(folder, into_existing=True))
+    written = _write_images(staged, iter(found), True, "contexts")
+    output.write_cutouts_record(staged, written)
+    output.remove_paths(earlier)
+    return written
 
 
 def _context_options(args: argparse.Namespace, others, contexts) -> list[tuple[int, int, int]]:

@@ -22,6 +22,8 @@ EXAMPLES = {
     "eval": "detect eval --checkpoint runs/trunks/best.pt --data real/annotations.json --out real_metrics.json",
     "predict": ("detect predict --checkpoint runs/trunks/best.pt --images photos/ --out preds.json "
                 "--score-threshold 0.5 --overlays overlays/"),
+    "pseudo-label": ("detect pseudo-label --checkpoint runs/trunks/best.pt --images unlabelled/images "
+                     "--out unlabelled/pseudo.json --min-score 0.5"),
     "export": "detect export --checkpoint runs/trunks/best.pt --format onnx --out trunks.onnx",
 }
 
@@ -36,6 +38,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--train", required=True, nargs="+", metavar="ANN.json",
                    help="training COCO annotations JSON; several are trained on as one set (e.g. synthetic "
                         "images and real photos, with the same categories)")
+    p.add_argument("--train-share", type=float, nargs="+", metavar="S",
+                   help="one share per --train file: that fraction of every epoch's samples is drawn from it "
+                        "(e.g. --train REAL.json SYN.json --train-share 0.5 0.5); default: each image once per epoch")
+    p.add_argument("--pretrain", nargs="+", metavar="ANN.json",
+                   help="pre-train on these COCO files first (synthetic images), in RUN/pretrain, then fine-tune "
+                        "on --train from that model: RUN/best.pt and last.pt are the fine-tuned model")
+    p.add_argument("--pretrain-epochs", type=int, help="with --pretrain: epochs of pre-training (default --epochs)")
     p.add_argument("--val", help="validation COCO JSON, scored with COCOeval after every epoch")
     p.add_argument("--out", required=True, help="run folder for config.yaml, last.pt, best.pt, metrics, curves")
     p.add_argument("--config", help="YAML config (configs/detect/<model>.yaml); flags override it; "
@@ -81,6 +90,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", help="COCO JSON the images belong to: adds image_id and uses its category ids")
     p.add_argument("--depth-maps", help="models with a depth head: folder for each image's dense depth map "
                    "(<image>.pfm, metres; score them with stereo eval-depth)")
+    _add_inference_options(p, batch_size=4)
+
+    p = cli.add_command(sub, "pseudo-label", "a model's confident masks on unlabelled images as a COCO training set",
+                        EXAMPLES["pseudo-label"])
+    p.add_argument("--checkpoint", required=True, help="detect checkpoint of a mask model (the teacher)")
+    p.add_argument("--images", required=True, help="an image file or a folder of unlabelled images")
+    p.add_argument("--out", required=True, help="COCO JSON to write, beside the images folder (PHOTOS/pseudo.json "
+                                                "for PHOTOS/images/) or in it")
+    p.add_argument("--min-score", type=float, default=0.5, help="keep detections of at least this score (default 0.5)")
+    p.add_argument("--min-area", type=int, default=100, help="keep masks of at least this many pixels (default 100)")
     _add_inference_options(p, batch_size=4)
 
     p = cli.add_command(sub, "export", "export a checkpoint to TorchScript or ONNX, checked against PyTorch",
@@ -129,9 +148,18 @@ def _train(args: argparse.Namespace) -> int:
     # With --resume the run's own config.yaml is read and rewritten: not an input to protect.
     own = args.resume and args.config is not None and Path(args.config).resolve() == \
         (Path(args.out) / "config.yaml").resolve()
-    result = train(cfg, train_path=args.train, val_path=args.val, out_dir=args.out, resume=args.resume,
-                   quiet=args.quiet, depth_labels=args.depth_labels, depth_images=args.depth_images,
-                   inputs=[] if own or args.config is None else [("--config", args.config)])
+    kwargs = dict(val_path=args.val, out_dir=args.out, resume=args.resume, quiet=args.quiet,
+                  depth_labels=args.depth_labels, depth_images=args.depth_images,
+                  inputs=[] if own or args.config is None else [("--config", args.config)])
+    if args.pretrain:
+        from .recipes import train_phases
+
+        result = train_phases(cfg, pretrain_paths=args.pretrain, pretrain_epochs=args.pretrain_epochs,
+                              train_paths=args.train, **kwargs)
+    elif args.pretrain_epochs is not None:
+        raise ValueError(f"--pretrain-epochs {args.pretrain_epochs} without --pretrain: give the files to pre-train on")
+    else:
+        result = train(cfg, train_path=args.train, **kwargs)
     if result.best_epoch is not None and _is_main_process():
         print(f"{result.run_dir}: {result.epochs} epochs, best {result.monitor} "
               f"{result.best_value:.4f} at epoch {result.best_epoch} -> {result.run_dir / 'best.pt'}")
@@ -267,7 +295,20 @@ def _export(args: argparse.Namespace) -> int:
     return 0
 
 
-HANDLERS = {"train": _train, "eval": _eval, "predict": _predict, "export": _export}
+# ----------------------------------------------------------------------------- pseudo-label
+def _pseudo_label(args: argparse.Namespace) -> int:
+    from .pseudo import pseudo_label
+
+    def wrap(batches, total):
+        return cli.progress(batches, quiet=args.quiet, total=total, desc="pseudo-label", unit="batch")
+
+    dataset = pseudo_label(args.checkpoint, args.images, args.out, min_score=args.min_score, min_area=args.min_area,
+                           device=args.device, batch_size=args.batch_size, workers=args.workers, wrap=wrap)
+    print(f"wrote {len(dataset['annotations'])} pseudo-labels on {len(dataset['images'])} images to {args.out}")
+    return 0
+
+
+HANDLERS = {"train": _train, "eval": _eval, "predict": _predict, "pseudo-label": _pseudo_label, "export": _export}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

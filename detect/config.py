@@ -78,17 +78,24 @@ class DataConfig:
         batch_size: images per step and process.
         workers: DataLoader worker processes (0 = load in the training process).
         augment: see ``AugmentConfig``.
+        train_shares: one share per ``--train`` file (``--train-share``): each epoch draws
+            that fraction of its samples from that file (``detect.recipes.ShareSampler``);
+            null: every image once per epoch, so each file's share is its size's.
     """
 
     batch_size: int = 2
     workers: int = 2
     augment: AugmentConfig = field(default_factory=AugmentConfig)
+    train_shares: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.batch_size < 1:
             raise ValueError(f"data.batch_size {self.batch_size}: expected >= 1")
         if self.workers < 0:
             raise ValueError(f"data.workers {self.workers}: expected >= 0")
+        if self.train_shares is not None and (not self.train_shares or min(self.train_shares) <= 0):
+            raise ValueError(f"data.train_shares {list(self.train_shares)}: expected one positive share per "
+                             "--train file, e.g. 0.5 0.5, or null")
 
 
 @dataclass(frozen=True)
@@ -223,6 +230,7 @@ FLAG_KEYS = {
     "device": "train.device",
     "workers": "data.workers",
     "depth_head": "model.depth_head",
+    "train_share": "data.train_shares",
 }
 
 __all__ = ["AugmentConfig", "DataConfig", "DetectConfig", "FLAG_KEYS", "ModelConfig",

@@ -53,6 +53,7 @@ from .evaluate import evaluate_predictor
 from .history import flatten_metrics, write_history
 from .models import build_model, get_family
 from .predict import Predictor
+from .recipes import ShareSampler
 from .transforms import train_transforms
 from .weights import KEYWORDS, initial_model, parse_weights, resolve_weights
 
@@ -97,7 +98,7 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike | Sequence[str | o
           out_dir: str | os.PathLike,
           val_path: str | os.PathLike | None = None, resume: bool = False, quiet: bool = False,
           depth_labels: str | os.PathLike | None = None, depth_images: str | os.PathLike | None = None,
-          inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> TrainResult:
+          inputs: Sequence[tuple[str, str | os.PathLike | None]] = (), weights_in_run: bool = False) -> TrainResult:
     """Train a detector; the Python form of ``detect train``.
 
     Args:
@@ -114,6 +115,9 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike | Sequence[str | o
             ``depth_labels``: each step adds a batch of them to the depth head's loss only.
         inputs: ``(option, path)`` of further files the run is made from (its ``--config``),
             which, like the data and ``--weights``, the run folder must not hold.
+        weights_in_run: ``model.weights`` is phase 1 of this run (``RUN/pretrain/last.pt``,
+            ``detect.recipes.train_phases``), which this training never writes: the run
+            folder may hold it.
 
     Raises:
         FileNotFoundError: missing data, or ``resume`` without ``last.pt``.
@@ -128,7 +132,7 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike | Sequence[str | o
         paths = [train_path] if isinstance(train_path, (str, os.PathLike)) else list(train_path)
         return _Run(cfg, world, device, [Path(p) for p in paths], Path(out_dir),
                     Path(val_path) if val_path is not None else None, resume, quiet, depth_labels,
-                    depth_images, inputs).run()
+                    depth_images, inputs, weights_in_run).run()
     finally:
         distributed.shutdown(world)
 
@@ -138,13 +142,14 @@ class _Run:
 
     def __init__(self, cfg: DetectConfig, world: distributed.World, device: torch.device, train_paths: list[Path],
                  out_dir: Path, val_path: Path | None, resume: bool, quiet: bool, depth_labels=None,
-                 depth_images=None, inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> None:
+                 depth_images=None, inputs: Sequence[tuple[str, str | os.PathLike | None]] = (),
+                 weights_in_run: bool = False) -> None:
         self.cfg, self.world, self.device, self.out, self.quiet = cfg, world, device, out_dir, quiet
         last = out_dir / "last.pt"
         ckpt = self._checkpoint_to_resume(last, resume)  # may take settings from the resumed run's config
         family = get_family(self.cfg.model.name)
         train_path = ", ".join(str(p) for p in train_paths)  # for messages
-        self._load_data(train_paths, val_path, family.has_masks, depth_labels, depth_images, inputs)
+        self._load_data(train_paths, val_path, family.has_masks, depth_labels, depth_images, inputs, weights_in_run)
         if ckpt is not None:
             self._rebuild_model(ckpt, last, train_path)
         else:
@@ -179,7 +184,7 @@ class _Run:
         return None
 
     def _load_data(self, train_paths: list[Path], val_path: Path | None, with_masks: bool, depth_labels, depth_images,
-                   inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> None:
+                   inputs: Sequence[tuple[str, str | os.PathLike | None]] = (), weights_in_run: bool = False) -> None:
         """The training set (with depth labels when given), the depth-only images, and the
         validation set (its categories checked now rather than after the first epoch); the run
         folder, which gets config.yaml, checkpoints and metrics, must hold none of them."""
@@ -197,10 +202,14 @@ class _Run:
             log.warning("model.depth_head %s without --depth-labels: the depth head is not trained",
                         cfg.model.depth_head)
         self.categories = self.train_set.categories
+        shares = cfg.data.train_shares
+        if shares is not None and len(shares) != len(train_paths):
+            raise ValueError(f"--train-share {' '.join(map(str, shares))}: {len(shares)} shares for {len(train_paths)} "
+                             "--train files: expected one share per file, in the same order")
         self.val = load_coco_images(val_path) if val_path is not None else None
         if self.val is not None:
             category_ids_by_name(self.train_set.category_names, self.val.categories, str(val_path))
-        weights_file = None if parse_weights(cfg.model.weights) in KEYWORDS else cfg.model.weights
+        weights_file = None if parse_weights(cfg.model.weights) in KEYWORDS or weights_in_run else cfg.model.weights
         check_outputs_apart(
             [*(("--train", p) for p in train_paths), ("--val", val_path), ("--weights", weights_file), ("--depth-labels", depth_labels),
              ("--depth-images", depth_images), *inputs]
@@ -307,8 +316,12 @@ class _Run:
 
     def _train_epoch(self) -> dict:
         cfg, world, epoch = self.cfg, self.world, self.epoch
-        sampler = DistributedSampler(self.train_set, num_replicas=world.size, rank=world.rank, shuffle=True,
-                                     seed=cfg.train.seed)
+        if cfg.data.train_shares is not None:
+            sampler = ShareSampler([len(part) for part in self.train_set.sets], cfg.data.train_shares,
+                                   seed=cfg.train.seed, num_replicas=world.size, rank=world.rank)
+        else:
+            sampler = DistributedSampler(self.train_set, num_replicas=world.size, rank=world.rank, shuffle=True,
+                                         seed=cfg.train.seed)
         sampler.set_epoch(epoch)
         skip = self.step_in_epoch
         seed = epoch_seed(cfg.train.seed, epoch, world.rank)

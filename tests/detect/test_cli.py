@@ -16,7 +16,7 @@ def one_line_error(code, err, *fragments):
         assert fragment in lines[0], lines[0]
 
 
-@pytest.mark.parametrize("command", ["train", "eval", "predict", "export"])
+@pytest.mark.parametrize("command", ["train", "eval", "predict", "pseudo-label", "export"])
 def test_help_has_a_worked_example(detect_cli, command):
     code, out, _ = detect_cli(command, "--help")
     assert code == 0 and f"example:\n  detect {command} " in out

@@ -1,0 +1,140 @@
+"""Training recipes that combine synthetic images with real photos (docs/detect.md, "Recipes").
+
+* ``ShareSampler``: mixed training at stated shares. ``detect train --train REAL.json SYN.json
+  --train-share 0.5 0.5`` draws half of every epoch's samples from each file, whatever their
+  sizes, instead of every image once (where 10 photos beside 300 synthetic images would be 3 %
+  of the steps).
+* ``train_phases``: synthetic pre-training, then fine-tuning, in one run folder:
+  ``detect train --pretrain SYN.json --pretrain-epochs E1 --train REAL.json --epochs E2 --out RUN``
+  trains phase 1 into ``RUN/pretrain/`` (a run folder of its own) and phase 2 into ``RUN`` from
+  phase 1's model, so ``RUN/best.pt`` and ``RUN/last.pt`` are the fine-tuned model.
+  ``RUN/phases.yaml`` records both phases; ``--resume`` continues whichever phase was stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+from torch.utils.data import Sampler
+
+from synthloc.fileio import read_yaml, write_yaml_atomic
+
+from .config import DetectConfig
+
+PRETRAIN_DIR = "pretrain"
+PHASES_FILE = "phases.yaml"
+
+
+class ShareSampler(Sampler):
+    """One epoch of a ``ConcatDataset``'s indices, ``shares[i]`` of them from part i.
+
+    The epoch has as many samples as the parts have images together (so steps per epoch, the
+    schedule and ``--epochs`` mean what they mean without shares). Part i gets
+    ``round(share_i * total)`` of them: its images in a new random order on every pass through
+    it (a small part is repeated, a large one covered in part), then all are shuffled together.
+    The order depends only on ``(seed, epoch)``; under DistributedDataParallel each process
+    takes every ``num_replicas``-th index (padded as ``DistributedSampler`` pads).
+    """
+
+    def __init__(self, sizes: Sequence[int], shares: Sequence[float], *, seed: int = 0, num_replicas: int = 1,
+                 rank: int = 0) -> None:
+        if len(sizes) != len(shares):
+            raise ValueError(f"--train-share: {len(shares)} shares for {len(sizes)} --train files: "
+                             "expected one share per file")
+        if any(n == 0 for n in sizes):
+            raise ValueError("--train-share: a --train file without images can have no share")
+        self.sizes, self.seed, self.num_replicas, self.rank = list(sizes), seed, num_replicas, rank
+        total = sum(self.sizes)
+        weights = np.asarray(shares, dtype=np.float64) / float(np.sum(shares))
+        counts = np.floor(weights * total).astype(int)
+        for i in np.argsort(-(weights * total - counts))[: total - int(counts.sum())]:
+            counts[i] += 1  # largest remainders: the counts add up to the total
+        self.counts = counts.tolist()
+        self.total = total
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = epoch
+
+    def epoch_indices(self) -> list[int]:
+        """All processes' indices of this epoch (the same on every process)."""
+        rng = np.random.default_rng([self.seed, self.epoch, 7919])
+        indices, offset = [], 0
+        for size, count in zip(self.sizes, self.counts):
+            passes = -(-count // size)
+            order = np.concatenate([rng.permutation(size) for _ in range(passes)])[:count]
+            indices.append(order + offset)
+            offset += size
+        out = np.concatenate(indices)
+        return rng.permutation(out).tolist()
+
+    def __iter__(self) -> Iterator[int]:
+        indices = self.epoch_indices()
+        per_process = len(self)
+        indices += indices[: per_process * self.num_replicas - len(indices)]
+        return iter(indices[self.rank::self.num_replicas])
+
+    def __len__(self) -> int:
+        return -(-self.total // self.num_replicas)
+
+
+def phase_plan(pretrain_paths: Sequence[str | os.PathLike], pretrain_epochs: int,
+               train_paths: Sequence[str | os.PathLike], epochs: int) -> dict:
+    """What ``RUN/phases.yaml`` records: each phase's data, epochs and run folder."""
+    return {"pretrain": {"train": [str(p) for p in pretrain_paths], "epochs": int(pretrain_epochs),
+                         "run": PRETRAIN_DIR},
+            "finetune": {"train": [str(p) for p in train_paths], "epochs": int(epochs), "run": ".",
+                         "weights": f"{PRETRAIN_DIR}/last.pt"}}
+
+
+def train_phases(cfg: DetectConfig, *, pretrain_paths: Sequence[str | os.PathLike], pretrain_epochs: int | None,
+                 train_paths: Sequence[str | os.PathLike], out_dir: str | os.PathLike, resume: bool = False,
+                 **kwargs):
+    """Pre-train on ``pretrain_paths`` for ``pretrain_epochs``, then fine-tune on ``train_paths``.
+
+    Phase 1 uses ``cfg`` with ``train.epochs = pretrain_epochs`` (default: ``cfg.train.epochs``)
+    and no ``data.train_shares`` (its files are sampled by size); it runs in ``out/pretrain``.
+    Phase 2 is ``cfg`` itself, starting from phase 1's ``last.pt`` (the end of its schedule),
+    in ``out``. ``kwargs`` (``val_path``, ``quiet``, ``inputs``...) go to both phases.
+
+    Resume: ``out/last.pt`` present -> phase 2 continues; else phase 1 continues (or, when it has
+    all its epochs, phase 2 starts). A ``phases.yaml`` of other data or epochs is refused.
+
+    Returns:
+        Phase 2's ``TrainResult``.
+    """
+    from .train import train
+
+    out = Path(out_dir)
+    epochs1 = cfg.train.epochs if pretrain_epochs is None else int(pretrain_epochs)
+    if epochs1 < 1:
+        raise ValueError(f"--pretrain-epochs {epochs1}: expected >= 1")
+    plan = phase_plan(pretrain_paths, epochs1, train_paths, cfg.train.epochs)
+    record = out / PHASES_FILE
+    if record.is_file():
+        saved = read_yaml(record, "phases file")
+        if not resume:
+            raise ValueError(f"{out} already holds a pre-training run ({record}): pass --resume to continue it, "
+                             "or choose another --out")
+        if saved["pretrain"] != plan["pretrain"] or saved["finetune"]["train"] != plan["finetune"]["train"]:
+            raise ValueError(f"--resume: {record} records other phases ({saved}) than this call's ({plan}): "
+                             "resume with the same --pretrain, --pretrain-epochs and --train, or choose another --out")
+    elif resume and not (out / "last.pt").is_file():
+        raise FileNotFoundError(f"--resume: {out} holds no pre-training run ({record} is missing)")
+    elif (out / "last.pt").exists():
+        raise ValueError(f"{out} already holds a training run ({out / 'last.pt'}): choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    write_yaml_atomic(record, plan)
+    pre_dir = out / PRETRAIN_DIR
+    if not (out / "last.pt").is_file():
+        cfg1 = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, epochs=epochs1),
+                                   data=dataclasses.replace(cfg.data, train_shares=None))
+        train(cfg1, train_path=list(pretrain_paths), out_dir=pre_dir, resume=(pre_dir / "last.pt").is_file(),
+              **kwargs)
+    cfg2 = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, weights=str(pre_dir / "last.pt")))
+    return train(cfg2, train_path=list(train_paths), out_dir=out, resume=(out / "last.pt").is_file(),
+                 weights_in_run=True, **kwargs)

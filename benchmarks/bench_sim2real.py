@@ -1,36 +1,31 @@
-"""Sim-to-real on real photos: does a detector trained on synthgen images find real trunks?
+"""Label efficiency on real photos: how many hand-labelled photos does synthgen save?
 
-The real data is ``shared/data/trunks/cherry``: 80 photos of single cherry trees with the main
-trunk labelled (indices 0..79; neighbouring indices show the same tree, so the split is by
-blocks). Photos 0..39 are what a user would label by hand; photos 40..79 are the real test set
-and are never used for anything else. Everything is made with the commands a user would type:
+Photos: ``--train-images/--train-masks`` and ``--test-images/--test-masks`` (masks carry the
+photo's stem; the object is ``--mask-color``), by default the shared cherry blocks: photos 0..39
+train, 40..79 test (neighbouring indices show the same tree, so the split is by blocks). For N
+labelled photos (the first N training photos), everything is made with the commands a user
+would type: ``synthgen cutouts`` of the N photos (trunk cutouts, backgrounds, the N photos as a
+COCO set), ``synthgen generate`` (synthetic portrait images), ``detect train``, ``detect
+pseudo-label``, ``detect predict`` and ``detect eval`` on the test photos, which are never used
+for anything else. Recipes (every one at the same total steps of the same batch size):
 
-1. ``synthgen cutouts`` on the training block: trunk cutouts (``--keep-together``: a branch
-   crossing the trunk splits its mask), the photos as a real COCO set (``--coco-out``) and the
-   parts of the photos away from the labelled trunks as backgrounds (``--backgrounds-out``);
-   the same command on the test block gives the real test set;
-2. ``synthgen assets`` for trunk-like distractors (posts, poles, rocks);
-3. ``synthgen generate``: portrait images like the photos, for each synthetic variant;
-4. ``detect train`` (one model, one recipe and one budget for every training: the same number of
-   optimiser steps of the same batch size), ``detect eval`` and ``detect predict`` on the test block.
+* ``a`` synthetic only; ``b`` real only (the N photos);
+* ``c`` synthetic + real at once, the photos kept at half of every batch (``--train-share``);
+* ``ptft`` synthetic pre-training for half the steps, then fine-tuning on the N photos for the
+  other half (``detect train --pretrain``);
+* ``best`` ptft's pre-trained model fine-tuned on a mix: the N photos (``BEST_SHARES``), the
+  synthetic images, and the training photos beyond N as unlabelled ones, pseudo-labelled by
+  ptft's model (``detect pseudo-label``; their masks are never read).
 
-Trainings: (a) synthetic only, (b) real only (the 40 training photos), (c) synthetic + real (the
-photos listed as often as makes them half of the samples: ``detect train --train`` samples each
-listed file in turn);
-ablations on (a): from scratch instead of ImageNet-pretrained (every backbone stage trained), hard
-paste only instead of the
-blend mix, no distractors, and no JPEG round trip (synthgen's ``jpeg`` realism feature).
-Scores on the 40 test photos: bbox and segm AP50 (COCOeval), and the "main trunk found" rate:
-the top-scoring detection's mask has IoU >= 0.5 with the labelled trunk. Other trees in these
-photos are not labelled, so AP counts detections of them as false positives; the rate does not.
-
-The model and recipe are ``configs/detect/maskrcnn_lite0.yaml`` (Mask R-CNN on EfficientNet-Lite0,
-ImageNet weights from the wheel). Budget: ``--steps`` optimiser steps of ``--batch-size`` images
-for every training, one CPU thread each, ``--jobs`` trainings at a time (the CPU time each took is
-recorded). Usage: ``python benchmarks/bench_sim2real.py [--steps N] [--jobs J] [--keep DIR]
-[--only a b ...]`` (under ``make bench``: the defaults, and ``$BENCH_SIM2REAL_KEEP`` for --keep);
-``--collect DIR`` reports the trainings that finished in the --keep folder of a run that was
-stopped (each finished training leaves ``row_<name>.json`` there). Without the shared data it prints why and records nothing.
+Rows are named ``<recipe>_n<N>`` (``<recipe>`` alone for N = all the training photos, so that
+synthetic-only keys start with ``a_`` and real-only ones with ``b_``), ``_<ablation>`` for the
+synthgen variants (``ABLATIONS``), ``_s<k>`` for seed k > 0 and ``_<S>steps`` for learning-curve
+budgets. Every training writes ``rows/<row>.json`` as it ends. ``--keep DIR`` keeps everything;
+run again with the same DIR, a stopped run resumes: finished rows and inputs whose parameters
+match are reused, a training that was stopped continues from its ``last.pt``, and a DIR made
+with other parameters is refused. Without the data it prints why and records nothing.
+Scores: ``sim2real_score`` (AP50s, main trunk found, and the diagnostics). docs/benchmarks.md
+"bench_sim2real" gives the commands of the headline table, the seeds, curves and ablations.
 """
 
 from __future__ import annotations
@@ -39,246 +34,335 @@ import argparse
 import json
 import math
 import os
-import subprocess
 import sys
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
-
-import yaml
-from pycocotools import mask as mask_utils
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 
 from _common import result  # noqa: E402
+from sim2real_inputs import ABLATIONS, FEATURES, Bench, reuse, run  # noqa: E402
+from sim2real_score import diagnostics, main_trunk_rate, spread  # noqa: E402,F401 (main_trunk_rate: for tests)
 
 CHERRY = ROOT.parent / "shared" / "data" / "trunks" / "cherry"
 RECIPE = ROOT / "configs" / "detect" / "maskrcnn_lite0.yaml"
-TRAIN_BLOCK, TEST_BLOCK = range(0, 40), range(40, 80)
-TRUNK_RGB = "128,0,0"  # the trunk's colour in the masks (BGR (0, 0, 128) as OpenCV reads it)
+TRUNK_RGB = "128,0,0"  # the trunk's colour in the cherry masks (BGR (0, 0, 128) as OpenCV reads it)
 
-# The synthetic images: portrait frames like the photos, one to three trunks standing at the
-# bottom of the frame, most of the frame's height, on backgrounds from the training photos.
-SIZE = "192x432"
-SYNTHGEN = {
-    "objects": {"min_count": 1, "max_count": 3, "negative_fraction": 0.05, "height_mode": "fraction",
-                "height_range": [0.5, 1.0]},
-    "distractors": {"min_count": 0, "max_count": 2},
-    "placement": {"mode": "ground", "ground_band": [0.8, 1.05]},
-    "jpeg": {"probability": 0.8, "quality_range": [50, 95]},
-}
-VARIANTS = {  # synthetic set -> changes to SYNTHGEN
-    "base": {},
-    "hard": {"blending": {"hard": 1.0, "gaussian": 0.0, "poisson": 0.0, "motion": 0.0}},
-    "nodistract": {"distractors": {"min_count": 0, "max_count": 0}},
-    "nojpeg": {"jpeg": {"probability": 0.0}},
-}
-# training -> (synthetic variant or None, with the real photos, pretrained)
-TRAININGS = {
-    "a": ("base", False, True),
-    "b": (None, True, True),
-    "c": ("base", True, True),
-    "scratch": ("base", False, False),
-    "hard": ("hard", False, True),
-    "nodistract": ("nodistract", False, True),
-    "nojpeg": ("nojpeg", False, True),
-}
-NAMES = {
-    "a": "synthetic only", "b": "real only", "c": "synthetic + real", "scratch": "synthetic only, from scratch",
-    "hard": "synthetic only, hard paste", "nodistract": "synthetic only, no distractors",
-    "nojpeg": "synthetic only, no JPEG round trip",
-}
+RECIPES = {"a": "synthetic only", "b": "real only", "c": "synthetic + real, real share 0.5",
+           "ptft": "synthetic pre-training + real fine-tuning", "best": "ptft + mix with pseudo-labels"}
+BEST_SHARES = {"real": 0.6, "synthetic": 0.2, "pseudo": 0.2}  # normalised over the files a row has
+PSEUDO_MIN_SCORE = 0.5
+HEADLINE = ("a", "b", "ptft", "best")
+MIN_STEPS_PER_EPOCH = 10  # a small real set is listed several times, so that an epoch has this many steps
 
 
-def run(argv: list[str], log: Path) -> float:
-    """Run one synthloc command (``python -m``, one CPU thread), its output into ``log``; returns
-    its CPU seconds (of that process alone, so that parallel trainings are told apart)."""
-    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT))
-    with log.open("a") as out:
-        out.write("$ " + " ".join(argv) + "\n")
-        out.flush()
-        process = subprocess.Popen([sys.executable, "-m", *argv], stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
-                                   env=env)
-        _, status, usage = os.wait4(process.pid, 0)
-        process.returncode = os.waitstatus_to_exitcode(status)
-    if process.returncode != 0:
-        raise SystemExit(f"bench_sim2real: {' '.join(argv[:2])} failed (exit {process.returncode}); see {log}")
-    return usage.ru_utime + usage.ru_stime
+@dataclass(frozen=True)
+class Row:
+    """One training of the plan."""
+
+    recipe: str
+    n: int
+    steps: int
+    seed: int = 0
+    ablation: str = ""
+
+    def name(self, all_photos: int, default_steps: int) -> str:
+        parts = [self.recipe if self.n == all_photos else f"{self.recipe}_n{self.n}"]
+        parts += [self.ablation] if self.ablation else []
+        parts += [f"s{self.seed}"] if self.seed else []
+        parts += [f"{self.steps}steps"] if self.steps != default_steps else []
+        return "_".join(parts)
+
+    def features(self) -> dict[str, bool]:
+        """Which synthgen features this row's synthetic images use."""
+        return {name: f.available and ABLATIONS.get(self.ablation) != name for name, f in FEATURES.items()}
+
+    def teacher(self) -> Row:
+        return Row("ptft", self.n, self.steps, self.seed, self.ablation)
 
 
-def merged(base: dict, changes: dict) -> dict:
-    out = json.loads(json.dumps(base))
-    for section, values in changes.items():
-        out.setdefault(section, {}).update(values)
+def parse_ints(text: str, what: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        values = []
+    if not values or min(values) < 1:
+        raise SystemExit(f"bench_sim2real: {what} {text!r}: expected positive whole numbers, e.g. 150,600,1500")
+    return values
+
+
+def plan(args: argparse.Namespace, all_photos: int) -> dict[str, Row]:
+    """The rows the options ask for, dependencies first (``best`` needs its ``ptft`` teacher)."""
+    ns = sorted({min(n, all_photos) for n in parse_ints(args.n, "--n")})
+    recipes = args.recipes.split(",")
+    unknown = sorted(set(recipes) - set(RECIPES))
+    if unknown:
+        raise SystemExit(f"bench_sim2real: --recipes {args.recipes}: unknown {unknown}; expected some of "
+                         f"{', '.join(RECIPES)}")
+    rows = [Row(r, n, args.steps, seed) for n in ns for r in recipes for seed in range(args.seeds)]
+    for steps in parse_ints(args.curve, "--curve") if args.curve else []:
+        rows += [Row(r, all_photos, steps) for r in ("a", "b")]
+    if args.ablations:
+        for ablation, feature in ABLATIONS.items():
+            if FEATURES[feature].available:
+                rows.append(Row("best", min(args.ablation_n, all_photos), args.steps, 0, ablation))
+            else:
+                print(f"bench_sim2real: ablation {ablation} skipped: {FEATURES[feature].what} is not in synthgen yet "
+                      "(FEATURES_AVAILABLE)")
+    named = {row.name(all_photos, args.steps): row for row in rows}
+    if args.only:
+        missing = sorted(set(args.only) - set(named))
+        if missing:
+            raise SystemExit(f"bench_sim2real: --only {' '.join(missing)}: not in this plan; its rows are "
+                             f"{' '.join(named)} (--n, --recipes, --seeds, --curve, --ablations make others)")
+        named = {k: v for k, v in named.items() if k in args.only}
+    for row in list(named.values()):
+        if row.recipe == "best":
+            named.setdefault(row.teacher().name(all_photos, args.steps), row.teacher())
+    return dict(sorted(named.items(), key=lambda item: item[1].recipe == "best"))
+
+
+def sizes(files: list[Path]) -> list[int]:
+    return [len(json.loads(p.read_text())["images"]) for p in files]
+
+
+def epochs_for(images: int, steps: int, batch: int) -> tuple[int, int]:
+    """Epochs of ``images`` images that come closest to ``steps`` steps, and the steps they are."""
+    per_epoch = math.ceil(images / batch)
+    epochs = max(1, round(steps / per_epoch))
+    return epochs, epochs * per_epoch
+
+
+def repeated(real: Path, steps: int, batch: int) -> list[Path]:
+    """The real set listed often enough for ``MIN_STEPS_PER_EPOCH`` steps an epoch (fewer epochs,
+    so fewer checkpoints, for the same samples)."""
+    n = sizes([real])[0]
+    return [real] * max(1, min(math.ceil(MIN_STEPS_PER_EPOCH * batch / n), steps * batch // max(n, 1)))
+
+
+def train_row(bench: Bench, name: str, row: Row, rows: dict[str, Row]) -> dict:
+    """Train, predict and score one row (reusing its finished row file); returns the row."""
+    args = bench.args
+    batch, half = args.batch_size, row.steps // 2
+    num_images = args.num_images or row.steps * batch // 2
+    params = {"recipe": row.recipe, "n": row.n, "steps": row.steps, "seed": row.seed, "ablation": row.ablation,
+              "batch_size": batch, "num_images": num_images, "features": row.features(),
+              **({"shares": BEST_SHARES} if row.recipe == "best" else {})}
+    row_file = bench.work / "rows" / f"{name}.json"
+    if reuse(row_file, params):
+        return json.loads(row_file.read_text())
+    real, test = bench.real(row.n), bench.test_set()
+    run_dir, log = bench.work / "runs" / name, bench.work / "runs" / f"{name}.log"
+    run_dir.parent.mkdir(exist_ok=True)
+    common = ["--out", str(run_dir), "--config", str(RECIPE), "--batch-size", str(batch), "--workers", "0",
+              "--device", "cpu", "--set", f"train.seed={row.seed}", "--quiet"]
+    common += ["--resume"] if (run_dir / "last.pt").is_file() or (run_dir / "phases.yaml").is_file() else []
+    cpu_file, steps = bench.work / "runs" / f"{name}.cpu", 0
+    if row.recipe in ("a", "b", "c"):
+        files = {"a": lambda: [bench.synthetic(row, num_images)], "b": lambda: repeated(real, row.steps, batch),
+                 "c": lambda: [real, bench.synthetic(row, num_images)]}[row.recipe]()
+        epochs, steps = epochs_for(sum(sizes(files)), row.steps, batch)
+        share = ["--train-share", "0.5", "0.5"] if row.recipe == "c" else []
+        run(["detect", "train", "--train", *map(str, files), *share, "--weights", "DEFAULT", "--epochs",
+                    str(epochs), *common], log, cpu_file)
+    elif row.recipe == "ptft":
+        syn, reals = bench.synthetic(row, num_images), repeated(real, half, batch)
+        (e1, s1), (e2, s2) = epochs_for(sizes([syn])[0], half, batch), epochs_for(sum(sizes(reals)), half, batch)
+        steps = s1 + s2
+        run(["detect", "train", "--pretrain", str(syn), "--pretrain-epochs", str(e1), "--train",
+                    *map(str, reals), "--epochs", str(e2), "--weights", "DEFAULT", *common], log, cpu_file)
+    else:  # best: ptft's pre-trained model, fine-tuned on real + synthetic + pseudo-labelled photos
+        teacher_name = row.teacher().name(bench.photos["count"], args.steps)
+        teacher = train_row(bench, teacher_name, rows[teacher_name], rows)
+        teacher_dir = bench.work / "runs" / teacher_name
+        files, shares = [real, bench.synthetic(row, num_images)], [BEST_SHARES["real"], BEST_SHARES["synthetic"]]
+        unlabelled = bench.unlabelled(row.n)
+        if unlabelled is not None:
+            pseudo = unlabelled / f"pseudo_{name}.json"
+            if not pseudo.is_file():
+                try:
+                    run(["detect", "pseudo-label", "--checkpoint", str(teacher_dir / "last.pt"), "--images",
+                                str(unlabelled / "images"), "--out", str(pseudo), "--min-score",
+                                str(PSEUDO_MIN_SCORE), "--device", "cpu", "--workers", "0", "--quiet"], log, cpu_file)
+                except SystemExit:
+                    if "no pseudo-labels written" not in log.read_text().splitlines()[-1]:
+                        raise
+                    print(f"bench_sim2real: {name}: the teacher {teacher_name} labels none of the unlabelled photos "
+                          "confidently: fine-tuned without pseudo-labels", flush=True)
+            if pseudo.is_file():
+                files, shares = files + [pseudo], shares + [BEST_SHARES["pseudo"]]
+        epochs, s2 = epochs_for(sum(sizes(files)), half, batch)
+        steps = teacher["pretrain_steps"] + s2
+        run(["detect", "train", "--train", *map(str, files), "--train-share", *map(str, shares), "--weights",
+                    str(teacher_dir / "pretrain" / "last.pt"), "--epochs", str(epochs), *common], log, cpu_file)
+    predictions, metrics = run_dir.parent / f"{name}_predictions.json", run_dir.parent / f"{name}_metrics.json"
+    run(["detect", "predict", "--checkpoint", str(run_dir / "last.pt"), "--images", str(bench.photos["test_images"]),
+         "--data", str(test), "--out", str(predictions), "--score-threshold", "0.05", "--device", "cpu", "--workers",
+         "0", "--quiet"], log)
+    run(["detect", "eval", "--predictions", str(predictions), "--data", str(test), "--images",
+         str(bench.photos["test_images"]), "--out", str(metrics), "--quiet"], log)
+    cpu = sum(float(line) for line in cpu_file.read_text().split())
+    out = {"params": params, **scored(metrics, predictions, test), "cpu": cpu, "steps": steps,
+           "pretrain_steps": s1 if row.recipe == "ptft" else 0}
+    row_file.parent.mkdir(exist_ok=True)
+    tmp = row_file.with_suffix(".tmp")
+    tmp.write_text(json.dumps(out))
+    tmp.replace(row_file)
+    print(f"bench_sim2real: {name} done", flush=True)
     return out
 
 
-def block(folder: Path, indices: range) -> Path:
-    """A folder of links to the photos and masks of one block of indices."""
-    for kind in ("images", "masks"):
-        (folder / kind).mkdir(parents=True, exist_ok=True)
-    for i in indices:
+def scored(metrics_file: Path, predictions_file: Path, truth_file: Path) -> dict:
+    """AP50s and the diagnostics of one training from its files."""
+    metrics = json.loads(metrics_file.read_text())
+    # No detection at all: eval cannot tell masks were expected, and scores bbox only.
+    return {"bbox": metrics["bbox"]["AP50"], "segm": metrics.get("segm", {"AP50": 0.0})["AP50"],
+            **diagnostics(json.loads(predictions_file.read_text()), json.loads(truth_file.read_text()))}
+
+
+def photo_folders(args: argparse.Namespace) -> dict | None:
+    """The four photo folders (the cherry blocks by default, linked into ``work``), or None."""
+    given = [args.train_images, args.train_masks, args.test_images, args.test_masks]
+    if any(given) and not all(given):
+        raise SystemExit("bench_sim2real: --train-images, --train-masks, --test-images and --test-masks go together")
+    if all(given):
+        folders = dict(zip(("train_images", "train_masks", "test_images", "test_masks"), map(Path, given)))
+        for option, folder in folders.items():
+            if not folder.is_dir():
+                raise SystemExit(f"bench_sim2real: --{option.replace('_', '-')} {folder}: no such folder")
+        return folders
+    return None if not CHERRY.is_dir() else {"cherry": CHERRY}
+
+
+def cherry_blocks(work: Path) -> dict:
+    """Links to the cherry photos: 0..39 train, 40..79 test (numbered, so that the first N are 0..N-1)."""
+    folders = {}
+    for split, indices in (("train", range(0, 40)), ("test", range(40, 80))):
         for kind, ext in (("images", "jpg"), ("masks", "png")):
-            (folder / kind / f"cherry_{i}.{ext}").symlink_to(CHERRY / kind / f"cherry_{i}.{ext}")
-    return folder
+            folder = work / "photos" / f"{split}_{kind}"
+            folder.mkdir(parents=True, exist_ok=True)
+            for i in indices:
+                link = folder / f"cherry_{i:02d}.{ext}"
+                if not link.is_symlink():
+                    link.symlink_to(CHERRY / kind / f"cherry_{i}.{ext}")
+            folders[f"{split}_{kind}"] = folder
+    return folders
 
 
-def main_trunk_rate(predictions: list[dict], truth: dict) -> float:
-    """Share of test photos whose top-scoring detection's mask has IoU >= 0.5 with the trunk."""
-    by_name: dict[str, list[dict]] = {}
-    for p in predictions:
-        by_name.setdefault(Path(p["file_name"]).name, []).append(p)
-    anns = {a["image_id"]: a for a in truth["annotations"]}
-    found = 0
-    for image in truth["images"]:
-        dets = by_name.get(Path(image["file_name"]).name, [])
-        if not dets:
-            continue
-        top = max(dets, key=lambda d: d["score"])
-        gt = anns[image["id"]]["segmentation"]
-        if isinstance(gt, list):  # polygons
-            gt = mask_utils.merge(mask_utils.frPyObjects(gt, image["height"], image["width"]))
-        elif isinstance(gt["counts"], list):  # uncompressed RLE
-            gt = mask_utils.frPyObjects(gt, image["height"], image["width"])
-        iou = mask_utils.iou([top["segmentation"]], [gt], [0])[0][0]
-        found += iou >= 0.5
-    return found / len(truth["images"])
-
-
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--steps", type=int, default=150, help="optimiser steps of every training")
-    parser.add_argument("--batch-size", type=int, default=4)
-    parser.add_argument("--num-images", type=int,
-                        help="synthetic images per variant (default: steps x batch size / 2, so that every "
-                             "training takes the same number of steps)")
-    parser.add_argument("--jobs", type=int, default=2, help="trainings run at a time (one CPU thread each)")
-    parser.add_argument("--only", nargs="*", choices=sorted(TRAININGS), help="trainings to run (default all)")
-    parser.add_argument("--collect", metavar="DIR",
-                        help="only report the trainings that finished in a --keep folder of an earlier run")
-    parser.add_argument("--keep", default=os.environ.get("BENCH_SIM2REAL_KEEP"),
-                        help="new folder for everything written, to look at afterwards (default: "
-                             "$BENCH_SIM2REAL_KEEP, else a temporary one)")
-    args = parser.parse_args()
-    if args.num_images is None:
-        args.num_images = args.steps * args.batch_size // 2
-    if args.collect:
-        report(collect(Path(args.collect), args.batch_size, args.steps), args.batch_size)
-        return 0
-    if not CHERRY.is_dir():
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    folders = photo_folders(args)
+    if folders is None:
         print(f"bench_sim2real: {CHERRY} is absent: nothing measured")
         return 0
-    trainings = args.only or list(TRAININGS)
     with tempfile.TemporaryDirectory(prefix="bench_sim2real_") as tmp:
         work = Path(args.keep) if args.keep else Path(tmp)
-        if args.keep and work.exists() and any(work.iterdir()):
-            raise SystemExit(f"bench_sim2real: --keep {work} is not empty: expected a new or empty folder")
         work.mkdir(parents=True, exist_ok=True)
-        log = work / "commands.log"
-        train_photos, test_photos = block(work / "photos_train", TRAIN_BLOCK), block(work / "photos_test", TEST_BLOCK)
-        run(["synthgen", "cutouts", "--images", str(train_photos / "images"), "--masks", str(train_photos / "masks"),
-             "--mask-color", TRUNK_RGB, "--keep-together", "--out", str(work / "foregrounds" / "trunk"),
-             "--coco-out", str(train_photos / "annotations.json"), "--backgrounds-out", str(work / "backgrounds"),
-             "--quiet"], log)
-        run(["synthgen", "cutouts", "--images", str(test_photos / "images"), "--masks", str(test_photos / "masks"),
-             "--mask-color", TRUNK_RGB, "--keep-together", "--out", str(work / "test_cutouts" / "trunk"),
-             "--coco-out", str(test_photos / "annotations.json"), "--quiet"], log)
-        run(["synthgen", "assets", "--out", str(work / "assets"), "--seed", "0"], log)
-        real_train, real_test = train_photos / "annotations.json", test_photos / "annotations.json"
-        truth = json.loads(real_test.read_text())
-        for variant in sorted({TRAININGS[name][0] for name in trainings} - {None}):
-            config = work / f"synthgen_{variant}.yaml"
-            config.write_text(yaml.safe_dump(merged(SYNTHGEN, VARIANTS[variant]), sort_keys=False))
-            run(["synthgen", "generate", "--foregrounds", str(work / "foregrounds"),
-                 "--backgrounds", str(work / "backgrounds"), "--distractors", str(work / "assets" / "distractors"),
-                 "--config", str(config), "--out", str(work / f"synthetic_{variant}"),
-                 "--num-images", str(args.num_images), "--size", SIZE, "--seed", "0", "--workers", "2", "--quiet"],
-                log)
-        real_photos = len(truth["images"])  # the training block has as many as the test block
-
-        def train_and_score(name: str) -> dict:
-            variant, with_real, pretrained = TRAININGS[name]
-            train_files = [work / f"synthetic_{variant}" / "annotations.json"] if variant is not None else []
-            if with_real:  # half of the samples real when mixed
-                repeat = max(1, args.num_images // real_photos) if train_files else 1
-                train_files += [real_train] * repeat
-            images = sum(len(json.loads(p.read_text())["images"]) for p in train_files)
-            epochs = max(1, round(args.steps / math.ceil(images / args.batch_size)))
-            run_dir, own_log = work / f"run_{name}", work / f"commands_{name}.log"
-            cpu = run(["detect", "train", "--train", *map(str, train_files), "--out", str(run_dir),
-                       "--config", str(RECIPE), "--weights", "DEFAULT" if pretrained else "none",
-                       # from scratch every stage learns (frozen random filters would be a strawman)
-                       *([] if pretrained else ["--set", "model.trainable_backbone_layers=8"]),
-                       "--epochs", str(epochs), "--batch-size", str(args.batch_size), "--workers", "0",
-                       "--device", "cpu", "--quiet"], own_log)
-            preds_file, metrics_file = work / f"predictions_{name}.json", work / f"metrics_{name}.json"
-            run(["detect", "predict", "--checkpoint", str(run_dir / "last.pt"), "--images", str(test_photos / "images"),
-                 "--data", str(real_test), "--out", str(preds_file), "--score-threshold", "0.05",
-                 "--device", "cpu", "--workers", "0", "--quiet"], own_log)
-            run(["detect", "eval", "--predictions", str(preds_file), "--data", str(real_test),
-                 "--images", str(test_photos / "images"), "--out", str(metrics_file), "--quiet"], own_log)
-            row = scored(work, name, truth) | {"cpu": cpu, "steps": epochs * math.ceil(images / args.batch_size),
-                                                "images": images}
-            (work / f"row_{name}.json").write_text(json.dumps(row))
-            return row
-
+        config = {"photos": {k: str(v.resolve()) for k, v in folders.items()}, "mask_color": args.mask_color,
+                  "batch_size": args.batch_size}
+        if not reuse(work / "bench.json", config):
+            if any(work.iterdir()):
+                raise SystemExit(f"bench_sim2real: --keep {work} holds files but no bench.json: expected a new or "
+                                 "empty folder, or one of an earlier bench_sim2real run")
+            (work / "bench.json").write_text(json.dumps(config))
+        if "cherry" in folders:
+            folders = cherry_blocks(work)
+        folders["count"] = len(list(folders["train_images"].iterdir()))
+        rows = plan(args, folders["count"])
+        bench = Bench(work, args, folders)
+        if args.collect:
+            done = {name: json.loads((work / "rows" / f"{name}.json").read_text()) for name in rows
+                    if (work / "rows" / f"{name}.json").is_file()}
+            report(done, rows, args.batch_size)
+            return 0
+        waves = [[n for n, r in rows.items() if r.recipe != "best"], [n for n, r in rows.items() if r.recipe == "best"]]
+        done = {}
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-            rows = dict(zip(trainings, pool.map(train_and_score, trainings)))
-        report(rows, args.batch_size)
+            for wave in waves:
+                done.update(zip(wave, pool.map(lambda name: train_row(bench, name, rows[name], rows), wave)))
+        report(done, rows, args.batch_size)
     return 0
 
 
-def scored(work: Path, name: str, truth: dict) -> dict:
-    """AP50s and the main-trunk rate of training ``name`` from its files in ``work``."""
-    metrics = json.loads((work / f"metrics_{name}.json").read_text())
-    predictions = json.loads((work / f"predictions_{name}.json").read_text())
-    # No detection at all: eval cannot tell masks were expected, and scores bbox only.
-    return {"bbox": metrics["bbox"]["AP50"], "segm": metrics.get("segm", {"AP50": 0.0})["AP50"],
-            "rate": main_trunk_rate(predictions, truth)}
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    for option in ("--train-images", "--train-masks", "--test-images", "--test-masks"):
+        parser.add_argument(option, metavar="DIR", help="your photos and masks (default: the shared cherry blocks)")
+    parser.add_argument("--mask-color", default=TRUNK_RGB, metavar="R,G,B", help=f"the object in the masks ({TRUNK_RGB})")
+    parser.add_argument("--steps", type=int, default=150, help="optimiser steps of every training (default 150)")
+    parser.add_argument("--batch-size", type=int, default=4)
+    parser.add_argument("--num-images", type=int,
+                        help="synthetic images per set (default: steps x batch size / 2: each seen twice by a)")
+    parser.add_argument("--jobs", type=int, default=2, help="trainings run at a time (one CPU thread each)")
+    parser.add_argument("--n", default="10,40", help="labelled photo counts N (default 10,40; the issue's: 5,10,40)")
+    parser.add_argument("--recipes", default=",".join(HEADLINE),
+                        help=f"recipes at each N (default {','.join(HEADLINE)}; all: {','.join(RECIPES)})")
+    parser.add_argument("--seeds", type=int, default=1, help="seeds of every --n x --recipes row (mean and spread)")
+    parser.add_argument("--curve", metavar="S,S,...", help="also synthetic only and real only on all the training "
+                                                          "photos at these step budgets, e.g. 150,600,1500")
+    parser.add_argument("--ablations", action="store_true",
+                        help="also the best recipe with each synthgen feature off (at --ablation-n photos)")
+    parser.add_argument("--ablation-n", type=int, default=10, help="N of the ablation rows (default 10)")
+    parser.add_argument("--only", nargs="+", metavar="ROW", help="only these rows of the plan (and best's teacher)")
+    parser.add_argument("--collect", action="store_true", help="report the finished rows of --keep; train nothing")
+    parser.add_argument("--keep", default=os.environ.get("BENCH_SIM2REAL_KEEP"),
+                        help="folder for everything written; an earlier run's folder resumes it (default: "
+                             "$BENCH_SIM2REAL_KEEP, else a temporary one)")
+    args = parser.parse_args(argv)
+    if args.collect and not args.keep:
+        parser.error("--collect reports the rows of a --keep folder: give --keep")
+    if args.steps < 2 or args.seeds < 1 or args.jobs < 1:
+        parser.error("--steps >= 2, --seeds >= 1 and --jobs >= 1 expected")
+    return args
 
 
-def collect(work: Path, batch_size: int, steps: int) -> dict:
-    """The rows of the trainings that finished in a kept folder (``--collect``): for a run that was
-    stopped before the last training ended; a row without its CPU time (written by an earlier
-    version) reports the steps only."""
-    truth = json.loads((work / "photos_test" / "annotations.json").read_text())
-    rows = {}
-    for name in TRAININGS:
-        if (work / f"row_{name}.json").is_file():
-            rows[name] = json.loads((work / f"row_{name}.json").read_text())
-        elif (work / f"metrics_{name}.json").is_file() and (work / f"predictions_{name}.json").is_file():
-            rows[name] = scored(work, name, truth) | {"cpu": None, "steps": steps, "images": None}
-    return rows
-
-
-def report(rows: dict, batch_size: int) -> None:
-    """Print the figures of the trainings in ``rows`` (``result`` lines for run_all)."""
+def report(done: dict[str, dict], rows: dict[str, Row], batch_size: int) -> None:
+    """Print the figures of the finished rows (``result`` lines for run_all), then the seeds' spreads."""
+    for name, row in done.items():
+        what = f"{RECIPES[rows[name].recipe]}, N={rows[name].n}" + (f", {rows[name].ablation}" if rows[name].ablation
+                                                                      else "")
+        what += f", seed {rows[name].seed}" if rows[name].seed else ""
+        print(f"{name} ({what}): bbox AP50 {row['bbox']:.3f}, segm AP50 {row['segm']:.3f}, main trunk found "
+              f"{100 * row['rate']:.0f} %, top IoU {row['top_iou']:.2f}, {row['per_trunk']:.2f} detections per trunk, "
+              f"{row['elsewhere']:.2f} elsewhere per photo, {row['steps']} steps of {batch_size}, "
+              f"{row['cpu'] / 60:.1f} CPU-min")
+        figures = (("bbox AP50", row["bbox"], "", ".3f", "bbox_ap50"), ("segm AP50", row["segm"], "", ".3f", "segm_ap50"),
+                   ("top detection's mask IoU, median", row["top_iou"], "", ".2f", "top_iou"),
+                   ("detections (score >= 0.5) per labelled trunk", row["per_trunk"], "", ".2f", "per_trunk"),
+                   ("detections (score >= 0.5) off the labelled trunks per photo", row["elsewhere"], "", ".2f",
+                    "elsewhere"),
+                   (f"training CPU time ({row['steps']} steps of {batch_size})", row["cpu"] / 60, "min", ".3g",
+                    "train_cpu_min"),
+                   ("main trunk found (top detection's mask IoU >= 0.5)", 100 * row["rate"], "%", ".0f",
+                    "main_trunk_pct"))
+        for figure, value, unit, fmt, key in figures:
+            result(f"sim2real {what}: {figure}", value, unit, fmt=fmt, key=f"{name}_{key}")
+    for name, row in rows.items():  # each recipe over real only on the same photos, steps and seed
+        base = Row("b", row.n, row.steps, row.seed)
+        base_name = next((n for n, r in rows.items() if r == base), None)
+        if row.recipe != "b" and not row.ablation and name in done and base_name in done:
+            for kind in ("bbox", "segm"):
+                if done[base_name][kind]:
+                    result(f"sim2real {name} / {base_name}, {kind} AP50", done[name][kind] / done[base_name][kind],
+                           "x", fmt=".2f", key=f"{name}_over_{base_name}_{kind}")
+    seeded: dict[str, list[str]] = {}
     for name, row in rows.items():
-        what = NAMES[name]
-        cpu = "" if row["cpu"] is None else f", {row['cpu'] / 60:.1f} CPU-min"
-        print(f"{what}: bbox AP50 {row['bbox']:.3f}, segm AP50 {row['segm']:.3f}, main trunk found "
-              f"{100 * row['rate']:.0f} %, {row['steps']} steps of {batch_size}{cpu}")
-        result(f"sim2real {what}: bbox AP50 on the real test photos", row["bbox"], "", fmt=".3f",
-               key=f"{name}_bbox_ap50")
-        result(f"sim2real {what}: segm AP50 on the real test photos", row["segm"], "", fmt=".3f",
-               key=f"{name}_segm_ap50")
-        result(f"sim2real {what}: main trunk found (top detection's mask IoU >= 0.5)", 100 * row["rate"], "%",
-               fmt=".0f", key=f"{name}_main_trunk_pct")
-        if row["cpu"] is not None:
-            result(f"sim2real {what}: training CPU time ({row['steps']} steps of {batch_size} images)",
-                   row["cpu"] / 60.0, "min", key=f"{name}_train_cpu_min")
-    for kind in ("bbox", "segm"):
-        if "b" in rows and rows["b"][kind]:
-            for name, goal in (("a", 0.9), ("c", 1.1)):
-                if name in rows:
-                    result(f"sim2real {NAMES[name]} / real only, {kind} AP50 (goal >= {goal})",
-                           rows[name][kind] / rows["b"][kind], "x", fmt=".2f", key=f"{name}_over_b_{kind}")
-    if "a" in rows and "scratch" in rows:
-        for kind in ("bbox", "segm"):
-            result(f"sim2real synthetic only, pretrained minus from scratch, {kind} AP50",
-                   rows["a"][kind] - rows["scratch"][kind], "", fmt=".3f", key=f"pretrained_gain_{kind}_ap50")
+        if row.seed == 0 and name in done:
+            seeded[name] = [other for other, r in rows.items() if other in done and
+                            (r.recipe, r.n, r.steps, r.ablation) == (row.recipe, row.n, row.steps, row.ablation)]
+    for name, members in seeded.items():
+        if len(members) > 1:
+            for kind, key, scale in (("segm AP50", "segm", 1), ("main trunk found", "rate", 100)):
+                mean, sd = spread([scale * done[m][key] for m in members])
+                slug = "main_trunk_pct" if key == "rate" else "segm_ap50"
+                result(f"sim2real {name}: {kind}, mean of {len(members)} seeds", mean, "%" if scale > 1 else "",
+                       fmt=".3f", key=f"{name}_seeds_mean_{slug}")
+                result(f"sim2real {name}: {kind}, standard deviation of {len(members)} seeds", sd,
+                       "%" if scale > 1 else "", fmt=".3f", key=f"{name}_seeds_sd_{slug}")
 
 
 if __name__ == "__main__":

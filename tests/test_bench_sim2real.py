@@ -1,4 +1,5 @@
-"""The scoring helpers of benchmarks/bench_sim2real.py: the "main trunk found" rate and --collect (no training)."""
+"""benchmarks/bench_sim2real.py without training: scoring and diagnostics, the plan of rows and
+their names, the synthgen feature table, resume and refusal of a --keep of another configuration."""
 
 from __future__ import annotations
 
@@ -7,12 +8,14 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from pycocotools import mask as mask_utils
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import bench_sim2real as bench  # noqa: E402
+import sim2real_score as score  # noqa: E402
 
 
 def _rle(mask: np.ndarray) -> dict:
@@ -47,17 +50,103 @@ def test_the_main_trunk_is_found_only_by_the_top_scoring_detection():
     assert bench.main_trunk_rate([], truth) == 0.0
 
 
-def test_collect_reports_the_trainings_that_finished(tmp_path, capsys):
-    (tmp_path / "photos_test").mkdir()
-    (tmp_path / "photos_test" / "annotations.json").write_text(json.dumps(_truth()))
-    hit = {"file_name": "p0.jpg", "score": 0.9, "segmentation": _rle(_box_mask(10, 14))}
-    for name, ap50 in (("a", 0.2), ("b", 0.8)):
-        (tmp_path / f"metrics_{name}.json").write_text(json.dumps({"bbox": {"AP50": ap50}, "segm": {"AP50": ap50 / 2}}))
-        (tmp_path / f"predictions_{name}.json").write_text(json.dumps([hit]))
-    (tmp_path / "metrics_c.json").write_text("{}")  # predictions missing: the training did not finish
-    rows = bench.collect(tmp_path, batch_size=4, steps=150)
-    assert sorted(rows) == ["a", "b"] and rows["a"]["rate"] == 0.5 and rows["a"]["cpu"] is None
-    bench.report(rows, 4)
+def test_diagnostics_count_fragments_on_the_trunk_and_detections_elsewhere():
+    truth = _truth()
+    # Photo 0: the trunk (x 10..14) cut into two confident fragments, a tree elsewhere, and a weak
+    # detection that does not count. Photo 1: nothing.
+    predictions = [{"file_name": "p0.jpg", "score": 0.9, "segmentation": _rle(_box_mask(10, 14, 0, 10))},
+                   {"file_name": "p0.jpg", "score": 0.8, "segmentation": _rle(_box_mask(9, 14, 10, 20))},
+                   {"file_name": "p0.jpg", "score": 0.7, "segmentation": _rle(_box_mask(20, 26))},
+                   {"file_name": "p0.jpg", "score": 0.3, "segmentation": _rle(_box_mask(10, 14))}]
+    found = score.diagnostics(predictions, truth)
+    assert found["rate"] == 0.5  # photo 0's top detection is the trunk's upper half: IoU 40 / 80 px = 0.5
+    assert found["per_trunk"] == 1.0  # two fragments on the one trunk of photo 0, none on photo 1's
+    assert found["elsewhere"] == 0.5  # one confident detection off the trunks, over 2 photos
+    assert found["top_iou"] == pytest.approx(0.25)  # median of 0.5 (photo 0) and 0 (no detection)
+    assert score.spread([1.0, 3.0]) == (2.0, pytest.approx(2 ** 0.5)) and score.spread([4.0]) == (4.0, 0.0)
+
+
+def _args(*argv):
+    return bench.parse_args(list(argv))
+
+
+def test_the_plan_names_rows_as_spec_keys_and_adds_bests_teacher():
+    rows = bench.plan(_args(), 40)
+    assert list(rows) == ["a_n10", "b_n10", "ptft_n10", "a", "b", "ptft", "best_n10", "best"]  # teachers first
+    rows = bench.plan(_args("--n", "5", "--recipes", "b", "--seeds", "2", "--curve", "600"), 40)
+    assert list(rows) == ["b_n5", "b_n5_s1", "a_600steps", "b_600steps"]
+    assert rows["b_n5_s1"].seed == 1 and rows["a_600steps"].steps == 600
+    rows = bench.plan(_args("--only", "best_n10"), 40)
+    assert list(rows) == ["ptft_n10", "best_n10"]
+    assert list(bench.plan(_args("--n", "99", "--recipes", "a"), 12)) == ["a"]  # N = all the photos
+    with pytest.raises(SystemExit, match="not in this plan"):
+        bench.plan(_args("--only", "zzz"), 40)
+    with pytest.raises(SystemExit, match="unknown"):
+        bench.plan(_args("--recipes", "a,x"), 40)
+    with pytest.raises(SystemExit, match="positive whole numbers"):
+        bench.plan(_args("--curve", "150,x"), 40)
+
+
+def test_ablations_turn_one_available_feature_off(monkeypatch, capsys):
+    rows = bench.plan(_args("--ablations", "--recipes", "b"), 40)
+    ablations = sorted(r.ablation for r in rows.values() if r.ablation and r.recipe == "best")
+    assert ablations == ["noblend", "nodistractors", "nojpeg"]  # the features today's synthgen has
     out = capsys.readouterr().out
-    assert "RESULT\tsim2real synthetic only / real only, bbox AP50 (goal >= 0.9)\t0.25\tx\ta_over_b_bbox" in out
-    assert "train_cpu_min" not in out  # no CPU time was recorded for them
+    assert all(f"ablation no{k} skipped" in out for k in ("fit", "inpaint", "occluders", "color"))
+    row = rows["best_n10_nojpeg"]
+    assert row.features()["jpeg"] is False and row.features()["distractors"] is True
+    assert rows["ptft_n10_nojpeg"] == row.teacher()
+    monkeypatch.setitem(bench.FEATURES, "occluders", bench.FEATURES["occluders"].__class__(
+        "occluders", True, generate=("--occluders", "{occluders}")))
+    rows = bench.plan(_args("--ablations", "--recipes", "b"), 40)
+    assert "best_n10_nooccluders" in rows and rows["best_n10_nojpeg"].features()["occluders"] is True
+
+
+def test_a_keep_folder_of_another_configuration_is_refused(tmp_path):
+    record = tmp_path / "rows" / "b.json"
+    record.parent.mkdir()
+    assert not bench.reuse(record, {"steps": 150})
+    record.write_text(json.dumps({"params": {"steps": 150}, "bbox": 0.5}))
+    assert bench.reuse(record, {"steps": 150})
+    with pytest.raises(SystemExit, match=r"other parameters \(steps: \[150\], now \[300\]\)"):
+        bench.reuse(record, {"steps": 300})
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(SystemExit, match="holds files but no bench.json"):
+        bench.main(["--keep", str(tmp_path), "--train-images", str(tmp_path), "--train-masks", str(tmp_path),
+                    "--test-images", str(tmp_path), "--test-masks", str(tmp_path)])
+
+
+def test_stages_are_made_once_and_a_stopped_one_again(tmp_path):
+    made = []
+    args = _args()
+    folders = {"train_images": tmp_path}
+    b = bench.Bench(tmp_path / "work", args, folders)
+    (tmp_path / "work").mkdir()
+    b.stage("s", {"k": 1}, lambda f: made.append(f))
+    b.stage("s", {"k": 1}, lambda f: made.append(f))
+    assert len(made) == 1
+    (tmp_path / "work" / "s" / "params.json").unlink()  # stopped before the end: made again
+    (tmp_path / "work" / "s" / "half.txt").write_text("")
+    b.stage("s", {"k": 1}, lambda f: made.append(f))
+    assert len(made) == 2 and not (tmp_path / "work" / "s" / "half.txt").exists()
+    with pytest.raises(SystemExit, match="other parameters"):
+        b.stage("s", {"k": 2}, lambda f: None)
+
+
+def test_report_prints_every_rows_figures_and_the_seeds_spread(capsys):
+    rows = bench.plan(_args("--recipes", "a,b", "--n", "40", "--seeds", "2"), 40)
+    finished = {name: {"bbox": 0.5, "segm": 0.4 + 0.2 * r.seed, "rate": 0.5, "top_iou": 0.6, "per_trunk": 1.2,
+                       "elsewhere": 0.3, "cpu": 60.0, "steps": 150} for name, r in rows.items()}
+    bench.report(finished, rows, 4)
+    out = capsys.readouterr().out
+    keys = [line.split("\t")[4] for line in out.splitlines() if line.startswith("RESULT")]
+    assert "a_main_trunk_pct" in keys and "a_s1_main_trunk_pct" in keys and "a_segm_ap50" in keys
+    assert "a_seeds_mean_segm_ap50" in keys and "a_per_trunk" in keys and "a_train_cpu_min" in keys
+    assert "RESULT\tsim2real a: segm AP50, mean of 2 seeds\t0.500\t\ta_seeds_mean_segm_ap50" in out
+    assert "RESULT\tsim2real a_s1 / b_s1, segm AP50\t1.00\tx\ta_s1_over_b_s1_segm" in out  # 0.6 / 0.6
+    assert "a_over_b_bbox" in keys and "b_over_b_bbox" not in keys
+
+
+def test_without_the_data_nothing_is_measured(monkeypatch, capsys, tmp_path):
+    monkeypatch.setattr(bench, "CHERRY", tmp_path / "absent")
+    assert bench.main([]) == 0 and "nothing measured" in capsys.readouterr().out

@@ -1,0 +1,199 @@
+"""The inputs bench_sim2real makes in its --keep folder: synthgen's realism features (the table
+to fix when synthgen's planned interface lands), and the stages (photo links, cutouts, fitted
+layouts, synthetic sets), each made once and marked done by its ``params.json``."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+SIZE = "192x432"  # synthetic portrait frames like the photos
+
+# The synthetic images: the hand-set layout (one to three trunks standing at the bottom of the
+# frame, most of its height) where no fitted layout is used, and the other sections always.
+LAYOUT = {"objects": {"min_count": 1, "max_count": 3, "negative_fraction": 0.05, "height_mode": "fraction",
+                      "height_range": [0.5, 1.0]},
+          "placement": {"mode": "ground", "ground_band": [0.8, 1.05]}}
+SYNTHGEN = {"distractors": {"min_count": 0, "max_count": 2}, "jpeg": {"probability": 0.8, "quality_range": [50, 95]}}
+
+
+@dataclass(frozen=True)
+class Feature:
+    """One synthgen realism feature: how the benchmark turns it on (off is synthgen's default)."""
+
+    what: str
+    available: bool  # False until synthgen has it: the feature stays off and its ablation row is skipped
+    cutouts: tuple[str, ...] = ()  # extra `synthgen cutouts` arguments ({occluders} = the occluder folder)
+    generate: tuple[str, ...] = ()  # extra `synthgen generate` arguments
+    config: dict = field(default_factory=dict)  # synthgen config changes
+
+
+# The planned synthgen interface (issue 18): fix an entry here when the feature lands, and set
+# FEATURES_AVAILABLE. "fit" also runs `synthgen fit --coco PHOTOS.json --out fitted.yaml`, whose
+# config replaces LAYOUT.
+FEATURES_AVAILABLE = {"fit": False, "inpaint": False, "occluders": False, "color": False}
+FEATURES = {
+    "fit": Feature("layout fitted to the labelled photos", FEATURES_AVAILABLE["fit"]),
+    "inpaint": Feature("whole-photo backgrounds, objects inpainted", FEATURES_AVAILABLE["inpaint"],
+                       cutouts=("--backgrounds-mode", "inpaint")),
+    "occluders": Feature("branch and limb occluders", FEATURES_AVAILABLE["occluders"],
+                         cutouts=("--occluders-out", "{occluders}", "--occluder-color", "0,128,0",
+                                  "--occluder-color", "0,0,128"),
+                         generate=("--occluders", "{occluders}"), config={"occluders": {}}),
+    "color": Feature("colour matched to the background", FEATURES_AVAILABLE["color"],
+                     config={"realism": {"color_match": 1.0}}),
+    "distractors": Feature("distractors", True),
+    "jpeg": Feature("JPEG round trip", True),
+    "blend": Feature("blend mix (not hard paste only)", True),
+}
+OFF = {"distractors": {"distractors": {"min_count": 0, "max_count": 0}}, "jpeg": {"jpeg": {"probability": 0.0}},
+       "blend": {"blending": {"hard": 1.0, "gaussian": 0.0, "poisson": 0.0, "motion": 0.0}}}
+ABLATIONS = {f"no{name}": name for name in FEATURES}  # ablation -> the feature it turns off
+
+def run(argv: list[str], log: Path, cpu_file: Path | None = None) -> float:
+    """Run one synthloc command (``python -m``, one CPU thread), its output into ``log``; returns
+    its CPU seconds (of that process alone, so that parallel trainings are told apart), which are
+    also added to ``cpu_file`` whether it succeeds or not (a stopped training's part counts)."""
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT))
+    with log.open("a") as out:
+        out.write("$ " + " ".join(argv) + "\n")
+        out.flush()
+        process = subprocess.Popen([sys.executable, "-m", *argv], stdout=out, stderr=subprocess.STDOUT, cwd=ROOT,
+                                   env=env)
+        _, status, usage = os.wait4(process.pid, 0)
+        process.returncode = os.waitstatus_to_exitcode(status)
+    if cpu_file is not None:
+        with cpu_file.open("a") as out:
+            out.write(f"{usage.ru_utime + usage.ru_stime:.2f}\n")
+    if process.returncode != 0:
+        raise SystemExit(f"bench_sim2real: {' '.join(argv[:2])} failed (exit {process.returncode}); see {log}")
+    return usage.ru_utime + usage.ru_stime
+
+
+def merged(base: dict, changes: dict) -> dict:
+    out = json.loads(json.dumps(base))
+    for section, values in changes.items():
+        out.setdefault(section, {}).update(values)
+    return out
+
+
+def reuse(path: Path, params: dict) -> bool:
+    """Whether ``path`` (a stage's ``params.json`` or a row file) holds what ``params`` make.
+
+    Raises:
+        SystemExit: it was made with other parameters (a --keep folder of another configuration).
+    """
+    if not path.is_file():
+        return False
+    saved = json.loads(path.read_text())
+    saved = saved.get("params", saved)
+    if saved != json.loads(json.dumps(params)):
+        changed = sorted(k for k in set(saved) | set(params) if saved.get(k) != params.get(k))
+        raise SystemExit(f"bench_sim2real: {path} was made with other parameters ({', '.join(changed)}: "
+                         f"{[saved.get(k) for k in changed]}, now {[params.get(k) for k in changed]}): this --keep "
+                         "folder holds another configuration; give a new --keep folder")
+    return True
+
+
+class Bench:
+    """The --keep folder: stages made once (each marked done by its ``params.json``) and rows."""
+
+    def __init__(self, work: Path, args: argparse.Namespace, photos: dict[str, Path]) -> None:
+        self.work, self.args, self.photos = work, args, photos
+        self.log = work / "commands.log"
+        self.locks: dict[str, threading.Lock] = {}
+        self.guard = threading.Lock()
+        self.train_stems = sorted(p.stem for p in photos["train_images"].iterdir())
+
+    def stage(self, name: str, params: dict, make) -> Path:
+        """``work/name`` made by ``make(folder)`` once; a stopped make is started again."""
+        with self.guard:
+            lock = self.locks.setdefault(name, threading.Lock())
+        with lock:
+            folder = self.work / name
+            if reuse(folder / "params.json", params):
+                return folder
+            if folder.exists():
+                shutil.rmtree(folder)  # what a stopped run left of this stage (only this benchmark writes here)
+            folder.mkdir(parents=True)
+            make(folder)
+            (folder / "params.json").write_text(json.dumps(params))
+            return folder
+
+    def links(self, folder: Path, stems: list[str], kinds=("images", "masks")) -> None:
+        for kind in kinds:
+            (folder / kind).mkdir()
+            source = self.photos[f"train_{kind}"]
+            by_stem = {p.stem: p for p in source.iterdir()}
+            for stem in stems:
+                (folder / kind / by_stem[stem].name).symlink_to(by_stem[stem].resolve())
+
+    def cutouts(self, images: Path, masks: Path, out: Path, *extra: str) -> None:
+        run(["synthgen", "cutouts", "--images", str(images), "--masks", str(masks), "--mask-color",
+             self.args.mask_color, "--keep-together", "--out", str(out), "--quiet", *extra], self.log)
+
+    def test_set(self) -> Path:
+        """The test photos as a COCO set (``test/annotations.json``)."""
+        def make(folder):
+            self.cutouts(self.photos["test_images"], self.photos["test_masks"], folder / "cutouts" / "trunk",
+                         "--coco-out", str(folder / "annotations.json"))
+        return self.stage("test", {"images": str(self.photos["test_images"])}, make) / "annotations.json"
+
+    def real(self, n: int) -> Path:
+        """The first N training photos as a COCO set."""
+        def make(folder):
+            self.links(folder, self.train_stems[:n])
+            self.cutouts(folder / "images", folder / "masks", folder / "cutouts" / "trunk", "--coco-out",
+                         str(folder / "annotations.json"))
+        return self.stage(f"real_n{n}", {"stems": self.train_stems[:n]}, make) / "annotations.json"
+
+    def unlabelled(self, n: int) -> Path | None:
+        """The training photos beyond N, images only (None when there are none)."""
+        stems = self.train_stems[n:]
+        if not stems:
+            return None
+        return self.stage(f"unlabelled_n{n}", {"stems": stems}, lambda f: self.links(f, stems, ("images",)))
+
+    def synthetic(self, row: Row, num_images: int) -> Path:
+        """The synthetic set of a row's N photos, features and seed."""
+        features = row.features()
+        real = self.real(row.n)
+        cut_key = f"cut_n{row.n}" + "".join(f"_{k}" for k in ("inpaint", "occluders") if features[k])
+
+        def make_cutouts(folder):
+            extra = [a.replace("{occluders}", str(folder / "occluders")) for k in ("inpaint", "occluders")
+                     if features[k] for a in FEATURES[k].cutouts]
+            self.cutouts(real.parent / "images", real.parent / "masks", folder / "foregrounds" / "trunk",
+                         "--backgrounds-out", str(folder / "backgrounds"), *extra)
+        cut = self.stage(cut_key, {"n": row.n, **{k: features[k] for k in ("inpaint", "occluders")}}, make_cutouts)
+        assets = self.stage("assets", {"seed": 0}, lambda f: run(["synthgen", "assets", "--out", str(f), "--seed", "0"],
+                                                                 self.log))
+        layout = LAYOUT
+        if features["fit"]:
+            fit = self.stage(f"fit_n{row.n}", {"n": row.n}, lambda f: run(
+                ["synthgen", "fit", "--coco", str(real), "--out", str(f / "fitted.yaml")], self.log))
+            layout = yaml.safe_load((fit / "fitted.yaml").read_text())
+        config = merged(layout, SYNTHGEN)
+        for name, on in features.items():
+            config = merged(config, FEATURES[name].config if on else OFF.get(name, {}))
+        off = "".join(f"_no{k}" for k, on in features.items() if not on and FEATURES[k].available)
+        extra = [a.replace("{occluders}", str(cut / "occluders")) for k, on in features.items() if on
+                 for a in FEATURES[k].generate]
+
+        def make(folder):
+            (folder / "synthgen.yaml").write_text(yaml.safe_dump(config, sort_keys=False))
+            run(["synthgen", "generate", "--foregrounds", str(cut / "foregrounds"), "--backgrounds",
+                 str(cut / "backgrounds"), "--distractors", str(assets / "distractors"), "--config",
+                 str(folder / "synthgen.yaml"), "--out", str(folder / "data"), "--num-images", str(num_images),
+                 "--size", SIZE, "--seed", str(row.seed), "--workers", "2", "--quiet", *extra], self.log)
+        params = {"n": row.n, "seed": row.seed, "num_images": num_images, "config": config, "extra": extra}
+        return self.stage(f"syn_n{row.n}{off}_s{row.seed}_{num_images}", params, make) / "data" / "annotations.json"

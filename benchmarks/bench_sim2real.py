@@ -24,8 +24,9 @@ budgets. Every training writes ``rows/<row>.json`` as it ends. ``--keep DIR`` ke
 run again with the same DIR, a stopped run resumes: finished rows and inputs whose parameters
 match are reused, a training that was stopped continues from its ``last.pt``, and a DIR made
 with other parameters is refused. Without the data it prints why and records nothing.
-Scores: ``sim2real_score`` (AP50s, main trunk found, and the diagnostics). docs/benchmarks.md
-"bench_sim2real" gives the commands of the headline table, the seeds, curves and ablations.
+Scores: ``sim2real_score`` (AP50s, main trunk found, and the diagnostics); inputs:
+``sim2real_inputs``. docs/benchmarks.md, "Sim-to-real on real photos", gives the commands of the
+headline table, the seeds, curves and ablations.
 """
 
 from __future__ import annotations

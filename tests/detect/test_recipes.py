@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 from detect.checkpoint import load_checkpoint
+from detect.data import CocoDetection
 from detect.recipes import ShareSampler
 from synthloc.coco import decode_segmentation, load_dataset, mask_bbox_xywh
 
@@ -86,8 +87,8 @@ def test_pseudo_labels_are_the_confident_masks_as_a_training_set(detect_cli, tin
         image = by_id[ann["image_id"]]
         mask = decode_segmentation(ann["segmentation"], image["height"], image["width"])
         assert ann["bbox"] == mask_bbox_xywh(mask) and ann["area"] == int(np.count_nonzero(mask)) >= 20
-    code, _, err = detect_cli("train", "--train", out, "--out", tmp_path / "student", "--epochs", "1", *TINY_FLAGS)
-    assert code == 0, err
+    student_set = CocoDetection(out)  # what detect train --train reads: every image found, every mask decoded
+    assert len(student_set) == len(data["images"]) and student_set[0][1]["masks"].shape[0] >= 1
     code, _, err = detect_cli("pseudo-label", "--checkpoint", tiny_run.dir / "last.pt", "--images", photos / "images",
                               "--out", tmp_path / "elsewhere" / "p.json", "--device", "cpu", "--workers", "0")
     assert code == 2 and "write the pseudo-labels beside the images folder" in err

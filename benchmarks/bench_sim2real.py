@@ -113,7 +113,7 @@ def plan(args: argparse.Namespace, all_photos: int) -> dict[str, Row]:
                 rows.append(Row("best", min(args.ablation_n, all_photos), args.steps, 0, ablation))
             else:
                 print(f"bench_sim2real: ablation {ablation} skipped: {FEATURES[feature].what} is not in synthgen yet "
-                      "(FEATURES_AVAILABLE)")
+                      "(its Feature is not available)")
     named = {row.name(all_photos, args.steps): row for row in rows}
     if args.only:
         missing = sorted(set(args.only) - set(named))

@@ -16,13 +16,14 @@ from pathlib import Path
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-SIZE = "192x432"  # synthetic portrait frames like the photos
+SIZE = "240x432"  # synthetic portrait frames of the photos' aspect (0.56)
 
 # The synthetic images: the hand-set layout (one to three trunks standing at the bottom of the
 # frame, most of its height) where no fitted layout is used, and the other sections always.
 LAYOUT = {"objects": {"min_count": 1, "max_count": 3, "negative_fraction": 0.05, "height_mode": "fraction",
                       "height_range": [0.5, 1.0]},
           "placement": {"mode": "ground", "ground_band": [0.8, 1.05]}}
+FIT_JITTER = {"layout": {"size_jitter": 0.15, "position_jitter": 0.05}}
 SYNTHGEN = {"distractors": {"min_count": 0, "max_count": 2}, "jpeg": {"probability": 0.8, "quality_range": [50, 95]}}
 
 
@@ -37,24 +38,30 @@ class Feature:
     config: dict = field(default_factory=dict)  # synthgen config changes
 
 
-# The planned synthgen interface (issue 18): fix an entry here when the feature lands, and set
-# FEATURES_AVAILABLE. "fit" also runs `synthgen fit --coco PHOTOS.json --out fitted.yaml`, whose
-# config replaces LAYOUT.
-FEATURES_AVAILABLE = {"fit": False, "inpaint": False, "occluders": False, "color": False}
+# synthgen's realism features (issue 18), each with how the benchmark turns it on; off is
+# synthgen's default, so an ablation row leaves the feature's flags out. "fit" also runs
+# `synthgen fit --coco PHOTOS.json --config base.yaml --out fitted.yaml`, whose empirical layout
+# replaces LAYOUT's hand-set ranges. {occluders} and {context} are folders of the cutouts stage.
+BRANCHES = ("--{kind}-color", "0,128,0", "--{kind}-color", "0,0,128")  # branches and limbs (RGB)
 FEATURES = {
-    "fit": Feature("layout fitted to the labelled photos", FEATURES_AVAILABLE["fit"]),
-    "inpaint": Feature("whole-photo backgrounds, objects inpainted", FEATURES_AVAILABLE["inpaint"],
-                       cutouts=("--backgrounds-mode", "inpaint")),
-    "occluders": Feature("branch and limb occluders", FEATURES_AVAILABLE["occluders"],
-                         cutouts=("--occluders-out", "{occluders}", "--occluder-color", "0,128,0",
-                                  "--occluder-color", "0,0,128"),
-                         generate=("--occluders", "{occluders}"), config={"occluders": {}}),
-    "color": Feature("colour matched to the background", FEATURES_AVAILABLE["color"],
-                     config={"realism": {"color_match": 1.0}}),
+    "fit": Feature("layout fitted to the labelled photos", True),
+    "inpaint": Feature("whole-photo backgrounds, objects inpainted", True, cutouts=("--backgrounds-mode", "inpaint")),
+    "context": Feature("whole-tree cutouts (branches attached to each trunk)", True,
+                       cutouts=("--context-out", "{context}/trunk", *(a.format(kind="context") for a in BRANCHES),
+                                "--context-matte"),
+                       generate=("--foreground-context", "{context}")),
+    "occluders": Feature("branch and limb occluders", True,
+                         cutouts=("--occluders-out", "{occluders}", *(a.format(kind="occluder") for a in BRANCHES)),
+                         generate=("--occluders", "{occluders}"),
+                         config={"occluders": {"probability": 0.7, "count_range": [1, 3], "size_range": [0.7, 1.3],
+                                               "rotation_deg": 180.0, "flip_probability": 0.5}}),
+    "color": Feature("colour matched to the background", True,
+                     config={"colour_match": {"probability": 0.5, "strength_range": [0.2, 0.5]}}),
     "distractors": Feature("distractors", True),
     "jpeg": Feature("JPEG round trip", True),
     "blend": Feature("blend mix (not hard paste only)", True),
 }
+CUTOUT_FEATURES = tuple(k for k, f in FEATURES.items() if f.cutouts)  # features that change the cutouts stage
 OFF = {"distractors": {"distractors": {"min_count": 0, "max_count": 0}}, "jpeg": {"jpeg": {"probability": 0.0}},
        "blend": {"blending": {"hard": 1.0, "gaussian": 0.0, "poisson": 0.0, "motion": 0.0}}}
 ABLATIONS = {f"no{name}": name for name in FEATURES}  # ablation -> the feature it turns off
@@ -167,27 +174,33 @@ class Bench:
         """The synthetic set of a row's N photos, features and seed."""
         features = row.features()
         real = self.real(row.n)
-        cut_key = f"cut_n{row.n}" + "".join(f"_{k}" for k in ("inpaint", "occluders") if features[k])
+        cut_key = f"cut_n{row.n}" + "".join(f"_{k}" for k in CUTOUT_FEATURES if features[k])
+
+        def folders(arg: str, folder: Path) -> str:
+            return arg.replace("{occluders}", str(folder / "occluders")).replace("{context}", str(folder / "context"))
 
         def make_cutouts(folder):
-            extra = [a.replace("{occluders}", str(folder / "occluders")) for k in ("inpaint", "occluders")
-                     if features[k] for a in FEATURES[k].cutouts]
+            extra = [folders(a, folder) for k in CUTOUT_FEATURES if features[k] for a in FEATURES[k].cutouts]
             self.cutouts(real.parent / "images", real.parent / "masks", folder / "foregrounds" / "trunk",
                          "--backgrounds-out", str(folder / "backgrounds"), *extra)
-        cut = self.stage(cut_key, {"n": row.n, **{k: features[k] for k in ("inpaint", "occluders")}}, make_cutouts)
+        cut = self.stage(cut_key, {"n": row.n, **{k: features[k] for k in CUTOUT_FEATURES}}, make_cutouts)
         assets = self.stage("assets", {"seed": 0}, lambda f: run(["synthgen", "assets", "--out", str(f), "--seed", "0"],
                                                                  self.log))
         layout = LAYOUT
         if features["fit"]:
-            fit = self.stage(f"fit_n{row.n}", {"n": row.n}, lambda f: run(
-                ["synthgen", "fit", "--coco", str(real), "--out", str(f / "fitted.yaml")], self.log))
-            layout = yaml.safe_load((fit / "fitted.yaml").read_text())
+            def make_fit(folder):
+                (folder / "base.yaml").write_text(yaml.safe_dump(LAYOUT, sort_keys=False))
+                run(["synthgen", "fit", "--coco", str(real), "--config", str(folder / "base.yaml"), "--out",
+                     str(folder / "fitted.yaml"), "--quiet"], self.log)
+            fit = self.stage(f"fit_n{row.n}", {"n": row.n, "base": LAYOUT}, make_fit)
+            # A few photos give a few rows: jitter them more than synthgen's default so that N = 10
+            # photos do not fix ten exact frames.
+            layout = merged(yaml.safe_load((fit / "fitted.yaml").read_text()), FIT_JITTER)
         config = merged(layout, SYNTHGEN)
         for name, on in features.items():
             config = merged(config, FEATURES[name].config if on else OFF.get(name, {}))
         off = "".join(f"_no{k}" for k, on in features.items() if not on and FEATURES[k].available)
-        extra = [a.replace("{occluders}", str(cut / "occluders")) for k, on in features.items() if on
-                 for a in FEATURES[k].generate]
+        extra = [folders(a, cut) for k, on in features.items() if on for a in FEATURES[k].generate]
 
         def make(folder):
             (folder / "synthgen.yaml").write_text(yaml.safe_dump(config, sort_keys=False))

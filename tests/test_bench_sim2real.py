@@ -90,16 +90,15 @@ def test_the_plan_names_rows_as_spec_keys_and_adds_bests_teacher():
 def test_ablations_turn_one_available_feature_off(monkeypatch, capsys):
     rows = bench.plan(_args("--ablations", "--recipes", "b"), 40)
     ablations = sorted(r.ablation for r in rows.values() if r.ablation and r.recipe == "best")
-    assert ablations == ["noblend", "nodistractors", "nojpeg"]  # the features today's synthgen has
-    out = capsys.readouterr().out
-    assert all(f"ablation no{k} skipped" in out for k in ("fit", "inpaint", "occluders", "color"))
+    assert ablations == sorted(f"no{k}" for k in bench.FEATURES)  # every realism feature synthgen has
     row = rows["best_n10_nojpeg"]
-    assert row.features()["jpeg"] is False and row.features()["distractors"] is True
+    assert row.features()["jpeg"] is False and all(on for k, on in row.features().items() if k != "jpeg")
     assert rows["ptft_n10_nojpeg"] == row.teacher()
-    monkeypatch.setitem(bench.FEATURES, "occluders", bench.FEATURES["occluders"].__class__(
-        "occluders", True, generate=("--occluders", "{occluders}")))
+    # A feature synthgen lacks stays off and its ablation row is skipped, saying why.
+    monkeypatch.setitem(bench.FEATURES, "occluders", bench.FEATURES["occluders"].__class__("occluders", False))
     rows = bench.plan(_args("--ablations", "--recipes", "b"), 40)
-    assert "best_n10_nooccluders" in rows and rows["best_n10_nojpeg"].features()["occluders"] is True
+    assert "best_n10_nooccluders" not in rows and rows["best_n10_nojpeg"].features()["occluders"] is False
+    assert "ablation nooccluders skipped" in capsys.readouterr().out
 
 
 def test_a_keep_folder_of_another_configuration_is_refused(tmp_path):

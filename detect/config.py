@@ -77,11 +77,16 @@ class DataConfig(Config):
         batch_size: images per step and process.
         workers: DataLoader worker processes (0 = load in the training process).
         augment: see ``AugmentConfig``.
+        train_shares: one share per ``--train`` file (``--train-share``): each epoch draws
+            that fraction of its samples from that file (``detect.recipes.ShareSampler``);
+            null: every image once per epoch, so each file's share is its size's.
     """
 
     batch_size: int = setting(2, Range(1))
     workers: int = setting(2, NonNegative())
     augment: AugmentConfig = setting_from(AugmentConfig)
+    train_shares: tuple[float, ...] | None = setting(None, Satisfies(
+        lambda shares: len(shares) > 0 and min(shares) > 0, "one positive share per --train file, e.g. 0.5 0.5, or null"))
 
 
 def _milestones_ok(milestones: tuple[float, ...]) -> bool:
@@ -201,6 +206,7 @@ FLAG_KEYS = {
     "device": "train.device",
     "workers": "data.workers",
     "depth_head": "model.depth_head",
+    "train_share": "data.train_shares",
 }
 
 __all__ = ["AugmentConfig", "DataConfig", "DetectConfig", "FLAG_KEYS", "ModelConfig",

@@ -24,7 +24,15 @@ EXAMPLES = {
     "preview": "synthgen preview data/train --num 16 --out grid.png",
     "stats": "synthgen stats data/train",
     "cutouts": "synthgen cutouts --images photos/ --masks photo_masks/ --out my_foregrounds/trunk",
+    "cutouts-scene": ("synthgen cutouts --images photos/ --masks masks/ --mask-color 128,0,0 --keep-together "
+                      "--out fg/trunk --backgrounds-out scenes/ --backgrounds-mode inpaint --occluders-out branches/ "
+                      "--occluder-color 0,128,0 --occluder-color 0,0,128"),
+    "generate-occluders": ("synthgen generate --foregrounds fg --backgrounds scenes/ --occluders branches/ "
+                           "--out data/train --num-images 200 --size 192x432"),
     "labelme2coco": "synthgen labelme2coco --labelme labelled_photos/ --out real_test.json",
+    "fit": "synthgen fit --coco photos/annotations.json --config base.yaml --out fitted.yaml",
+    "stats_compare": ("synthgen stats data/train --compare photos/annotations.json --plot layout.png "
+                      "--json layout.json"),
 }
 
 
@@ -51,6 +59,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--backgrounds", required=True, help="folder of background photos (jpg/png)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--distractors", help="folder of RGBA objects pasted but never annotated")
+    p.add_argument("--occluders", help="folder of RGBA cutouts (e.g. branches) pasted across annotated objects, "
+                                       "never annotated (config section occluders:; ground and uniform placement)")
+    p.add_argument("--foreground-context", metavar="DIR",
+                   help="folder of each cutout's context, <category>/<name>.png (cutouts --context-out): pasted "
+                        "with its object's transform just in front of it, never annotated (ground and uniform placement)")
     p.add_argument("--config", help="YAML config (see configs/synthgen/default.yaml); flags override it")
     add_set_option(p, "placement.max_occlusion=0.3")
     p.add_argument("--num-images", type=int, help="number of images")
@@ -101,6 +114,11 @@ def build_parser() -> argparse.ArgumentParser:
                         EXAMPLES["stats"])
     p.add_argument("dataset", help="generate output folder (or a COCO JSON)")
     p.add_argument("--json", help="also write the statistics as JSON")
+    p.add_argument("--compare", metavar="PHOTOS.json",
+                   help="also compare the layout (objects per image, height/width fractions, x centre, base line, "
+                        "aspect: quantiles and KS statistic) with a COCO set of labelled photos")
+    p.add_argument("--plot", metavar="FILE.png", help="with --compare: histograms of both sets side by side")
+    p.epilog += "\n  " + EXAMPLES["stats_compare"]
 
     p = cli.add_command(sub, "cutouts", "make RGBA cutouts from photos and masks or a COCO file",
                         EXAMPLES["cutouts"])
@@ -135,6 +153,29 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --backgrounds-out: most crops per photo, largest first (default 2)")
     p.add_argument("--background-min-size", type=int, default=128, metavar="PX",
                    help="with --backgrounds-out: smallest crop width and height (default 128)")
+    p.add_argument("--backgrounds-mode", choices=["crops", "inpaint"], default="crops",
+                   help="with --backgrounds-out: crops (default) = object-free rectangles; inpaint = each whole "
+                        "photo with every labelled pixel of its mask (all classes, grown by --inpaint-dilate) "
+                        "inpainted away, at the photo's own scale")
+    p.add_argument("--inpaint-dilate", type=int, default=4, metavar="PX",
+                   help="with --backgrounds-mode inpaint: grow the removed pixels by PX (default 4)")
+    p.add_argument("--occluders-out", metavar="DIR",
+                   help="with --masks: also write RGBA cutouts of the --occluder-color classes (one per connected "
+                        "piece of at least --min-area px) for generate --occluders")
+    p.add_argument("--occluder-color", action="append", default=[], metavar="R,G,B",
+                   help="with --occluders-out: a mask colour (RGB) of occluders, e.g. 0,128,0 (repeatable)")
+    p.add_argument("--occluder-matte", action="store_true",
+                   help="with --occluders-out: keep only the pixels of each labelled piece that differ from the "
+                        "photo's inpainted background (for labels drawn wider than the branches)")
+    p.add_argument("--context-out", metavar="DIR",
+                   help="with --masks: also write each cutout's context (the --context-color pixels connected to "
+                        "it), same name and canvas as its cutout, for generate --foreground-context (e.g. --out "
+                        "fg/trunk --context-out ctx/trunk, then --foreground-context ctx)")
+    p.add_argument("--context-color", action="append", default=[], metavar="R,G,B",
+                   help="with --context-out: a mask colour (RGB) of the objects' context, e.g. 0,128,0 (repeatable)")
+    p.add_argument("--context-matte", action="store_true",
+                   help="with --context-out: keep only the context pixels that differ from the photo's inpainted "
+                        "background (as --occluder-matte: for branch labels drawn wider than the branches)")
     p.add_argument("--overwrite", action="store_true",
                    help="replace what an earlier run wrote in --out, --backgrounds-out and --coco-out")
     p.epilog = (
@@ -146,7 +187,8 @@ def build_parser() -> argparse.ArgumentParser:
         "Binary and colour masks are split into connected pieces, one cutout each (--keep-together keeps\n"
         "them whole). Photos and masks are read upright (EXIF orientation applied), so a mask must match\n"
         "the photo as a viewer shows it. Outputs: OUT/<photo>_<k>.png, k = 0 for the largest object.\n\n"
-        + p.epilog)
+        + p.epilog + "\nwhole-scene backgrounds and branch occluders from labelled photos:\n  "
+        + EXAMPLES["cutouts-scene"] + "\nthen:\n  " + EXAMPLES["generate-occluders"])
 
     p = cli.add_command(sub, "labelme2coco", "convert LabelMe JSON annotations to one COCO file",
                         EXAMPLES["labelme2coco"])
@@ -160,7 +202,32 @@ def build_parser() -> argparse.ArgumentParser:
                         "every image); pass it as --images to validate/detect eval")
     p.add_argument("--mask-format", choices=["polygon", "rle"], default="polygon",
                    help="segmentation format (default polygon; masks with holes are RLE anyway)")
+    _add_fit(sub)
     return parser
+
+
+def _add_fit(sub) -> None:
+    p = cli.add_command(sub, "fit", "write a generate config whose object layout follows labelled photos",
+                        EXAMPLES["fit"])
+    p.add_argument("--coco", required=True, help="COCO file of labelled photos (as synthgen cutouts --coco-out writes)")
+    p.add_argument("--out", required=True, help="config YAML to write (for synthgen generate --config)")
+    p.add_argument("--config", help="base config YAML whose other keys the fitted one keeps (default: the defaults)")
+    p.add_argument("--category", action="append", default=[], metavar="NAME",
+                   help="fit the objects of this category (repeatable; default all)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    p.epilog = ("writes layout.mode empirical with every photo's object count and every object's [height_frac,\n"
+                "aspect, x_center_frac, base_frac] (see docs/synthgen.md), a suggested size of the photos'\n"
+                "aspect, and objects.max_count raised to the largest count; layout.mode: ranges in the\n"
+                "file turns the fitted layout off again.\n\n" + p.epilog)
+
+
+def _fit(args: argparse.Namespace) -> int:
+    from synthgen.fit import fit_file
+
+    config = fit_file(args.coco, args.out, args.config, args.category, overwrite=args.overwrite)
+    print(f"wrote {args.out}: {len(config.layout.objects)} objects of {len(config.layout.counts)} photos, size "
+          f"{config.width}x{config.height} (synthgen generate --config {args.out})")
+    return 0
 
 
 def _assets(args: argparse.Namespace) -> int:
@@ -238,12 +305,13 @@ def _generate(args: argparse.Namespace) -> int:
     kept = (out / output.CONFIG_FILE, out / output.CALIB_FILE) if args.resume else ()
     fileio.check_outputs_apart(
         [("--foregrounds", args.foregrounds), ("--backgrounds", args.backgrounds),
-         ("--distractors", args.distractors), ("--config", args.config)],
+         ("--distractors", args.distractors), ("--occluders", args.occluders),
+         ("--foreground-context", args.foreground_context), ("--config", args.config)],
         output_folders=[("--out", p) for p in output.owned_outputs(out) if p not in kept])
     config = generate_config(args)
     shard = parse_shard(args.shard) if args.shard else (1, 1)
     summary = generate(config, args.foregrounds, args.backgrounds, args.out, args.distractors,
-                       workers=args.workers, shard=shard, resume=args.resume, overwrite=args.overwrite,
+                       occluders=args.occluders, foreground_context=args.foreground_context, workers=args.workers, shard=shard, resume=args.resume, overwrite=args.overwrite,
                        quiet=args.quiet)
     print(f"{summary['images']} images ({summary['made']} made now), {summary['annotations']} annotations: "
           + ", ".join(summary["files"]))
@@ -327,9 +395,20 @@ def _stats(args: argparse.Namespace) -> int:
     from synthloc import coco, fileio
 
     path = coco.annotations_file(args.dataset)
-    fileio.check_outputs_apart([("dataset", path)], outputs=[("--json", args.json)])
-    stats = dataset_stats(coco.load_dataset(path))
+    if args.plot and not args.compare:
+        raise ValueError(f"--plot {args.plot}: needs --compare PHOTOS.json (the set to plot against)")
+    if args.plot and not str(args.plot).lower().endswith(".png"):
+        raise ValueError(f"--plot {args.plot}: expected a .png file name")
+    fileio.check_outputs_apart([("dataset", path), ("--compare", args.compare)],
+                               outputs=[("--json", args.json), ("--plot", args.plot)])
+    dataset = coco.load_dataset(path)
+    stats = dataset_stats(dataset)
     print(format_stats(stats, title=str(path)))
+    if args.compare:
+        from synthgen.compare import compare_with_photos
+
+        stats["compare"], text = compare_with_photos(dataset, args.compare, args.plot)
+        print("\n" + text + (f"\nwrote {args.plot}" if args.plot else ""))
     if args.json:
         fileio.write_json_atomic(args.json, stats, indent=2)
         print(f"wrote {args.json}")
@@ -342,11 +421,18 @@ def _cutouts(args: argparse.Namespace) -> int:
     from synthgen import output
     from synthgen.crops import CropOptions, background_crops
     from synthgen.cutouts import CutoutOptions, cutouts_from_coco, cutouts_from_masks, parse_color
+    from synthgen.inpaint import InpaintOptions, inpainted_backgrounds
     from synthloc import fileio
 
     out = Path(args.out)
     backgrounds = Path(args.backgrounds_out) if args.backgrounds_out else None
+    occluders = Path(args.occluders_out) if args.occluders_out else None
     folders = [("--out", out)] + ([("--backgrounds-out", backgrounds)] if backgrounds else [])
+    folders += [("--occluders-out", occluders)] if occluders else []
+    occluder_rgbs = _occluder_options(args, out, backgrounds, occluders)
+    contexts = Path(args.context_out) if args.context_out else None
+    context_rgbs = _context_options(args, [folder for _, folder in folders], contexts)
+    folders += [("--context-out", contexts)] if contexts else []
     fileio.check_outputs_apart(
         [("--images", p) for p in fileio.input_files(args.images)]
         + [("--masks", p) for p in fileio.input_files(args.masks)] + [("--coco", args.coco)],
@@ -364,6 +450,7 @@ def _cutouts(args: argparse.Namespace) -> int:
                 raise ValueError(f"{option} {value}: expected a whole number >= 1")
         crop_options = CropOptions(min_width_px=args.background_min_size, min_height_px=args.background_min_size,
                                    max_per_photo=args.backgrounds_per_photo)
+        inpaint_options = InpaintOptions(dilate_px=args.inpaint_dilate) if args.backgrounds_mode == "inpaint" else None
     earlier = {option: _earlier_cutouts(option, folder, args.overwrite) for option, folder in folders}
     dataset = None
     if args.coco_out:
@@ -377,6 +464,7 @@ def _cutouts(args: argparse.Namespace) -> int:
 
         dataset = coco.new_dataset(coco.categories_from_names([out.resolve().name]),
                                    info={"description": f"synthgen cutouts: the objects of {args.masks}"})
+    found: list = []  # (name, context) of --context-out, filled as the cutouts are written
     options = CutoutOptions(mode=args.mask_mode, mask_color_rgb=parse_color(args.mask_color) if args.mask_color else None,
                             mask_value=args.mask_value, keep_together=args.keep_together, min_area_px=args.min_area,
                             margin_px=args.margin, feather_px=args.feather)
@@ -398,7 +486,8 @@ def _cutouts(args: argparse.Namespace) -> int:
         if Path(args.images).resolve() == Path(args.masks).resolve():
             raise ValueError(f"--images and --masks are the same folder {args.images}: expected the masks in a "
                              "folder of their own (named like the photos)")
-        items = cutouts_from_masks(args.images, args.masks, options, dataset)
+        items = (cutouts_from_masks(args.images, args.masks, options, dataset) if contexts is None
+                 else _with_contexts(args, context_rgbs, options, dataset, found))
     # All cutouts or none: staged beside --out (and --backgrounds-out), then moved in. --overwrite
     # removes what an earlier run wrote (its record lists it) only then, and keeps anything else.
     with contextlib.ExitStack() as stack:
@@ -409,25 +498,121 @@ def _cutouts(args: argparse.Namespace) -> int:
                              "--mask-color/--mask-value/--min-area")
         if backgrounds is not None:
             staged_backgrounds = stack.enter_context(fileio.atomic_dir(backgrounds, into_existing=True))
-            crops = _write_images(staged_backgrounds, background_crops(args.images, args.masks, options, crop_options),
-                                  args.quiet, "backgrounds")
+            made = (background_crops(args.images, args.masks, options, crop_options) if inpaint_options is None
+                    else inpainted_backgrounds(args.images, args.masks, inpaint_options))
+            crops = _write_images(staged_backgrounds, made, args.quiet, "backgrounds")
             if not crops:
                 raise ValueError(f"no object-free part of at least --background-min-size {args.background_min_size} "
                                                  f"px ({crop_options.margin_px} px from every object) in any photo: lower "
                                  "--background-min-size")
             output.write_cutouts_record(staged_backgrounds, crops)
             output.remove_paths(earlier["--backgrounds-out"])
+        if occluders is not None:
+            pieces = _write_occluders(stack, args, occluders, occluder_rgbs, options, earlier["--occluders-out"])
+        if contexts is not None:
+            context_names = _write_contexts(stack, contexts, found, earlier["--context-out"])
         output.write_cutouts_record(staged, written)
         output.remove_paths(earlier["--out"])
     print(f"wrote {len(written)} cutouts to {out}")
     if backgrounds is not None:
         print(f"wrote {len(crops)} backgrounds to {backgrounds} (synthgen generate --backgrounds {backgrounds})")
+    if occluders is not None:
+        print(f"wrote {len(pieces)} occluders to {occluders} (synthgen generate --occluders {occluders})")
+    if contexts is not None:
+        print(f"wrote {len(context_names)} contexts to {contexts} (generate --foreground-context {contexts.parent})")
     if dataset is not None:
         fileio.write_json_atomic(args.coco_out, dataset)
         print(f"wrote {args.coco_out}: {len(dataset['images'])} photos, {len(dataset['annotations'])} objects of "
               f"category {dataset['categories'][0]['name']!r} (detect eval --data {args.coco_out} --images "
               f"{args.images})")
     return 0
+
+
+def _write_occluders(stack, args: argparse.Namespace, folder, colours_rgb, options, earlier) -> set[str]:
+    """Stage ``cutouts --occluders-out`` (all or none, as ``--out``); returns the names written."""
+    from synthgen import output
+    from synthgen.occluder_cutouts import MatteOptions, occluder_cutouts
+    from synthloc import fileio
+
+    staged = stack.enter_context(fileio.atomic_dir(folder, into_existing=True))
+    pieces = occluder_cutouts(args.images, args.masks, colours_rgb, options, MatteOptions(enabled=args.occluder_matte))
+    written = _write_images(staged, pieces, args.quiet, "occluders")
+    if not written:
+        raise ValueError(f"no piece of --occluder-color {', '.join(args.occluder_color)} of at least --min-area "
+                         f"{args.min_area} px in the masks: check the colours (R,G,B) and --min-area")
+    output.write_cutouts_record(staged, written)
+    output.remove_paths(earlier)
+    return written
+
+
+def _with_contexts(args: argparse.Namespace, colours_rgb, options, dataset, found: list):
+    """(name, cutout) of ``cutouts_with_context``; each (name, context) is appended to ``found``."""
+    from synthgen.context_cutouts import cutouts_with_context
+    from synthgen.occluder_cutouts import MatteOptions
+
+    matte = MatteOptions(enabled=args.context_matte)
+    for name, cut, context in cutouts_with_context(args.images, args.masks, colours_rgb, options, dataset, matte):
+        if context is not None:
+            found.append((name, context))
+        yield name, cut
+
+
+def _write_contexts(stack, folder, found: list, earlier) -> set[str]:
+    """Stage ``cutouts --context-out`` (all or none, as ``--out``); returns the names written."""
+    from synthgen import output
+    from synthloc import fileio
+
+    staged = stack.enter_context(fileio.atomic_dir(folder, into_existing=True))
+    written = _write_images(staged, iter(found), True, "contexts")
+    output.write_cutouts_record(staged, written)
+    output.remove_paths(earlier)
+    return written
+
+
+def _context_options(args: argparse.Namespace, others, contexts) -> list[tuple[int, int, int]]:
+    """The checked context colours (RGB) of ``cutouts``; refuses options that do not go together."""
+    from synthgen.cutouts import parse_color
+
+    if contexts is None:
+        if args.context_color or args.context_matte:
+            raise ValueError("--context-color and --context-matte go with --context-out DIR")
+        return []
+    if args.coco:
+        raise ValueError("--context-out goes with --masks: it cuts the --context-color classes out of colour masks")
+    if not args.context_color:
+        raise ValueError("--context-out needs --context-color R,G,B (repeatable): the mask colours of the "
+                         "objects' context, e.g. 0,128,0 for the cherry data's branches")
+    for other in others:
+        one, two = contexts.resolve(), other.resolve()
+        if one == two or one in two.parents or two in one.parents:
+            raise ValueError(f"--context-out {contexts} and {other} overlap: expected a folder of its own")
+    return [parse_color(text, option="--context-color") for text in args.context_color]
+
+
+def _occluder_options(args: argparse.Namespace, out, backgrounds, occluders) -> list[tuple[int, int, int]]:
+    """The checked occluder colours (RGB) of ``cutouts``; refuses options that do not go together."""
+    from synthgen.cutouts import parse_color
+
+    if args.backgrounds_mode != "crops" and backgrounds is None:
+        raise ValueError(f"--backgrounds-mode {args.backgrounds_mode} goes with --backgrounds-out DIR")
+    if args.inpaint_dilate < 0:
+        raise ValueError(f"--inpaint-dilate {args.inpaint_dilate}: expected a number of pixels >= 0")
+    if occluders is None:
+        if args.occluder_color or args.occluder_matte:
+            raise ValueError("--occluder-color and --occluder-matte go with --occluders-out DIR")
+        return []
+    if args.coco:
+        raise ValueError("--occluders-out goes with --masks: it cuts the --occluder-color classes out of them")
+    if not args.occluder_color:
+        raise ValueError("--occluders-out needs --occluder-color R,G,B (repeatable): the mask colours of the "
+                         "occluders, e.g. 0,128,0 for the cherry data's branches")
+    for option, other in (("--out", out), ("--backgrounds-out", backgrounds)):
+        if other is None:
+            continue
+        one, two = occluders.resolve(), other.resolve()
+        if one == two or one in two.parents or two in one.parents:
+            raise ValueError(f"--occluders-out {occluders} and {option} {other} overlap: expected separate folders")
+    return [parse_color(text, option="--occluder-color") for text in args.occluder_color]
 
 
 def _earlier_cutouts(option: str, folder: Path, overwrite: bool) -> list[Path]:
@@ -502,6 +687,7 @@ HANDLERS = {
     "assets": _assets, "generate": _generate, "merge": _merge, "validate": _validate,
     "preview": _preview, "stats": _stats, "cutouts": _cutouts, "labelme2coco": _labelme2coco,
 }
+HANDLERS["fit"] = _fit
 
 
 def main(argv: Sequence[str] | None = None) -> int:

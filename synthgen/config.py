@@ -20,8 +20,8 @@ import re
 from dataclasses import dataclass
 from typing import Literal
 
-from synthloc.config import (Config, Each, Fraction, Interval, Keys, Matches, NonNegative, Positive, Range, require,
-                             setting, setting_from)
+from synthloc.config import (Config, Each, Fraction, Interval, Keys, Matches, NonNegative, Positive, Range, Satisfies,
+                             require, setting, setting_from)
 
 from .camera import Rig
 
@@ -250,9 +250,36 @@ class SceneConfig(Config):
 @dataclass(frozen=True)
 class BackgroundConfig(Config):
     """Backgrounds are scaled to cover the image (never stretched), zoomed by a factor drawn in
-    ``zoom_range`` and cropped at a random place; ``flip_probability`` mirrors them."""
+    ``zoom_range`` and cropped at a random place; ``flip_probability`` mirrors them.
+
+    ``max_magnification`` (None = no bound) bounds how many output pixels one pixel of the
+    background file may become (each way): a background that must be magnified more than that
+    just to cover the image is left out of the run (with a warning naming it; all left out is an
+    error), and the drawn zoom of the others is capped at what the bound allows. With
+    ``--stereo`` the bound applies to the image grid; the left view's background, drawn wider
+    for the right view, is magnified a little more.
+    """
 
     zoom_range: tuple[float, float] = setting((1.0, 1.5), Interval(1.0, 10.0))
+    flip_probability: float = setting(0.5, Fraction())
+    max_magnification: float | None = setting(None, Satisfies(lambda m: 1.0 <= m <= 100.0,
+                                                               "a factor 1 <= value <= 100, or null for no bound"))
+
+
+@dataclass(frozen=True)
+class OccludersConfig(Config):
+    """Occluders from ``--occluders`` pasted across annotated objects (``synthgen.occluders``).
+
+    Each annotated object is crossed, with ``probability``, by a number of occluders drawn in
+    ``count_range``; each occluder is drawn at the scale of its object's cutout (output pixels per
+    pixel of the cutout file) times a factor drawn in ``size_range``, turned by an angle drawn in ``[-rotation_deg, rotation_deg]`` and mirrored
+    with ``flip_probability``. Unused without ``--occluders``.
+    """
+
+    probability: float = setting(0.5, Fraction())
+    count_range: tuple[int, int] = setting((1, 3), Interval(1, 100))
+    size_range: tuple[float, float] = setting((0.7, 1.3), Interval(0.0, 3.0, low_open=True))
+    rotation_deg: float = setting(180.0, Range(0, 180, unit="degrees"))
     flip_probability: float = setting(0.5, Fraction())
 
 
@@ -298,6 +325,63 @@ class SplitsConfig(Config):
 
 
 @dataclass(frozen=True)
+class LayoutConfig(Config):
+    """An empirical layout of the annotated objects, fitted to labelled photos (``synthgen fit``).
+
+    ``mode: empirical`` replaces the objects' count, height, aspect and position draws: the
+    count is drawn from ``counts`` (objects per photo, 0 for a photo without any; capped at
+    ``objects.max_count``; ``objects.negative_fraction`` adds negatives on top), and each object
+    draws one observed ``[height_frac, aspect, x_center_frac, base_frac]`` row of ``objects``:
+    box height over the image height, box width over box height (pixels, so any ``size``
+    keeps the shapes), box centre column over the width and bottom row over the height. The row
+    is jittered: the height by a factor log-uniform in ``[1 / (1 + size_jitter), 1 + size_jitter]``,
+    the centre and base by up to ``position_jitter`` of the image width and height. ``width:
+    cutout`` keeps the cutout's own aspect (times ``objects.aspect_jitter``); ``observed``
+    stretches the cutout to the row's aspect. Ground or uniform placement (not camera, not
+    ``--stereo``); the perspective factor and ``ground_band`` then apply to distractors only.
+    ``mode: ranges`` (the default) ignores the rest of the section: the ``objects`` and
+    ``placement`` ranges decide, as without a fitted layout.
+    """
+
+    mode: Literal["ranges", "empirical"] = "ranges"
+    counts: tuple[int, ...] = setting((), Satisfies(
+        lambda counts: all(0 <= n <= MAX_ITEMS for n in counts) and (not counts or max(counts) > 0),
+        f"integers 0 <= count <= {MAX_ITEMS}, at least one above 0"))
+    objects: tuple[tuple[float, float, float, float], ...] = setting((), Each(Satisfies(
+        lambda row: 0 < row[0] <= 4 and 0 < row[1] <= 100 and -1 <= row[2] <= 2 and -1 <= row[3] <= 2,
+        "[height_frac 0..4, aspect > 0, x_center_frac -1..2, base_frac -1..2]")))
+    size_jitter: float = setting(0.05, Range(0, 2))
+    position_jitter: float = setting(0.01, Range(0, 1))
+    width: Literal["cutout", "observed"] = "cutout"
+
+    def rules(self) -> None:
+        if self.mode == "empirical":
+            require(bool(self.counts) and bool(self.objects), "mode", self.mode,
+                    "ranges, or empirical with non-empty layout.counts and layout.objects (synthgen fit writes them)")
+
+    @property
+    def active(self) -> bool:
+        return self.mode == "empirical"
+
+
+@dataclass(frozen=True)
+class ColourMatchConfig(Config):
+    """Colour and brightness of pasted cutouts pulled toward the background around them.
+
+    With ``probability`` an item (object or distractor) gets a strength ``s`` drawn in
+    ``strength_range``; its colour's CIELAB mean and std per channel move the fraction ``s``
+    toward those of the rendered background in its box grown by ``context`` times its size
+    (the pixels around the object, not under it): ``v' = mu_o + s (mu_b - mu_o) + (v - mu_o)
+    ((1 - s) + s sigma_b / sigma_o)``. Colour only: alphas, masks and annotations are unchanged.
+    ``probability: 0`` (the default) turns it off and leaves every other draw as it was.
+    """
+
+    probability: float = setting(0.0, Fraction())
+    strength_range: tuple[float, float] = setting((0.2, 0.6), Interval(0.0, 1.0))
+    context: float = setting(0.5, Range(0, 10, low_open=True))
+
+
+@dataclass(frozen=True)
 class GenerateConfig(Config):
     """The whole resolved configuration of one ``synthgen generate`` run.
 
@@ -319,9 +403,12 @@ class GenerateConfig(Config):
     camera: CameraConfig = setting_from(CameraConfig)
     scene: SceneConfig = setting_from(SceneConfig)
     background: BackgroundConfig = setting_from(BackgroundConfig)
+    occluders: OccludersConfig = setting_from(OccludersConfig)
     jpeg: JpegConfig = setting_from(JpegConfig)
     annotation: AnnotationConfig = setting_from(AnnotationConfig)
     splits: SplitsConfig = setting_from(SplitsConfig)
+    layout: LayoutConfig = setting_from(LayoutConfig)
+    colour_match: ColourMatchConfig = setting_from(ColourMatchConfig)
 
     def rules(self) -> None:
         if self.stereo:
@@ -334,6 +421,8 @@ class GenerateConfig(Config):
                     "true without --stereo (the raw pair is a stereo output)")
         if self.uses_camera:
             self._check_camera()
+        require(not (self.layout.active and self.uses_camera), "layout.mode", self.layout.mode,
+                "ranges with placement.mode camera or --stereo (an empirical layout places in the image plane)")
 
     def _check_camera(self) -> None:
         camera, (w, h) = self.camera, self.size

@@ -32,9 +32,13 @@ from synthloc.fileio import write_image_atomic, write_pfm
 from . import output
 from .annotate import annotate
 from .camera import Rig
+from .colour_match import match_layers
 from .compose import Layer, jpeg_round_trip, render_background, render_image
 from .config import GenerateConfig, rig_from_config
 from .draws import category_probabilities, check_category_sizes
+from .magnify import usable_backgrounds
+from .foreground_context import check_contexts
+from .occluders import check_occluders
 from .recipe import ImageRecipe
 from .sampling import sample_recipe
 from .sources import BackgroundCache, Sources, load_sources
@@ -115,7 +119,9 @@ class RenderedImage:
 
 
 def make_context(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
-                 distractors: str | os.PathLike | None, out: Path) -> Context:
+                 distractors: str | os.PathLike | None, out: Path,
+                 occluders: str | os.PathLike | None = None,
+                 foreground_context: str | os.PathLike | None = None) -> Context:
     """Load and check the inputs and derive what every image needs (nothing is written).
 
     Raises:
@@ -124,11 +130,12 @@ def make_context(config: GenerateConfig, foregrounds: str | os.PathLike, backgro
     side = max(config.size) * 2  # cutouts are never drawn larger than the image
     if config.objects.height_mode == "pixels":
         side = max(side, int(2 * config.objects.height_range[1]))
-    sources = load_sources(foregrounds, backgrounds, distractors, max_side_px=side)
+    sources = load_sources(foregrounds, backgrounds, distractors, max_side_px=side, occluders=occluders,
+                           contexts=foreground_context)
+    check_occluders(config, sources)
+    check_contexts(config, any(c is not None for c in sources.contexts))
     category_p = category_probabilities(sources, config)
     check_category_sizes(sources, config)
-    pools = make_pools([sources.category_id(c) for c in sources.cutouts], sources.categories,
-                       len(sources.backgrounds), len(sources.distractors), config.splits, config.seed)
     rig, raw = None, None
     if config.uses_camera:
         if config.camera.rectified:
@@ -136,6 +143,10 @@ def make_context(config: GenerateConfig, foregrounds: str | os.PathLike, backgro
         else:
             raw = raw_pair(config)
             rig = raw.canvas
+    grid = config.size if rig is None else (rig.width, rig.height)
+    sources = usable_backgrounds(sources, config, *grid, folder=f"--backgrounds {backgrounds}")
+    pools = make_pools([sources.category_id(c) for c in sources.cutouts], sources.categories,
+                       len(sources.backgrounds), len(sources.distractors), config.splits, config.seed)
     return Context(config, sources, pools, category_p, out, rig, raw)
 
 
@@ -146,12 +157,15 @@ def render(index: int, context: Context) -> RenderedImage:
     photo = context.backgrounds().get(recipe.background.source)
     if not config.stereo:
         background = render_background(photo, recipe.background, recipe.width, recipe.height)
-        image = render_image(background, layers, [(item.x_px, item.y_px) for item in recipe.items])
+        pasted = match_layers(background, layers, recipe.items, config.colour_match.context)
+        image = render_image(background, pasted, [(item.x_px, item.y_px) for item in recipe.items])
         return RenderedImage(recipe, layers, jpeg_round_trip(image, recipe.jpeg_quality))
     rig, ground = context.rig, config.scene.ground
     columns = background_columns(rig, recipe.stereo.far_depth_m, ground)
-    views = render_views(render_background(photo, recipe.background, columns, recipe.height), layers, recipe,
-                         rig, ground)
+    background = render_background(photo, recipe.background, columns, recipe.height)
+    # Colour only (the alphas, hence masks and disparities, are the sampled layers' own).
+    pasted = match_layers(background[:, :recipe.width], layers, recipe.items, config.colour_match.context)
+    views = render_views(background, pasted, recipe, rig, ground)
     left, right, disparity = views.left_bgr, views.right_bgr, views.disparity_px
     if context.raw is not None:
         left, right = context.raw.to_raw(left), context.raw.to_raw(right, right=True)
@@ -203,14 +217,17 @@ def _work(index: int) -> int:
 
 
 def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
-             out: str | os.PathLike, distractors: str | os.PathLike | None = None, *, workers: int = 1,
+             out: str | os.PathLike, distractors: str | os.PathLike | None = None, *,
+             occluders: str | os.PathLike | None = None, foreground_context: str | os.PathLike | None = None,
+             workers: int = 1,
              shard: tuple[int, int] = (1, 1), resume: bool = False, overwrite: bool = False,
              quiet: bool = True) -> dict:
     """Run generate; returns ``{"images", "annotations", "made", "files"}`` figures.
 
     Args:
         config: resolved config.
-        foregrounds, backgrounds, distractors: input folders (see ``sources.load_sources``).
+        foregrounds, backgrounds, distractors, occluders: input folders (see ``sources.load_sources``).
+        foreground_context: the cutouts' contexts (``synthgen.foreground_context``), or None.
         out: output folder.
         workers: processes rendering images, at most ``available_cpus()`` (the output does not depend on it).
         shard: ``(I, N)``: only images with ``index mod N == I - 1``.
@@ -234,7 +251,7 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
             f"{UINT16_MAX // config.objects.max_count} images per run with --max-objects {config.objects.max_count} "
             "(or a lower --max-objects, or no --save-masks)")
     out = Path(out)
-    context = make_context(config, foregrounds, backgrounds, distractors, out)
+    context = make_context(config, foregrounds, backgrounds, distractors, out, occluders, foreground_context)
     categories = categories_from_names(list(context.sources.categories))
     manifest = output.new_manifest(config, context.sources.fingerprint, categories, [list(shard)])
 

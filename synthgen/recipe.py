@@ -69,19 +69,22 @@ class LayerRecipe:
 
 @dataclass(frozen=True)
 class ItemRecipe:
-    """One pasted item: an annotated object (``category_id`` >= 1) or a distractor (0).
+    """One pasted item: an annotated object (``category_id`` >= 1), a distractor, an occluder
+    (0; an occluder's ``layer.source`` indexes ``Sources.occluders``) or an object's context (0;
+    ``layer.source`` is its object's, indexing ``Sources.contexts``).
 
     ``x_px, y_px`` is the top-left of the layer array in the (left) image. Placed by the camera
     model, an item also has its depth Z and true width in metres (None otherwise).
     """
 
-    kind: Literal["object", "distractor"]
+    kind: Literal["object", "distractor", "occluder", "context"]
     category_id: int
     layer: LayerRecipe
     x_px: int
     y_px: int
     depth_m: float | None = None
     width_m: float | None = None
+    colour_match: float = 0.0  # strength of the colour match to the background (``colour_match``), 0 = none
 
 
 @dataclass(frozen=True)

@@ -98,6 +98,15 @@ scene:                     # depths of the camera model
 background:                # scaled to cover the image (never stretched), then cropped at random
   zoom_range: [1.0, 1.5]   # extra zoom into the background
   flip_probability: 0.5
+  max_magnification: null  # most output px per background px (each way); smaller backgrounds are left out,
+                           # zoom capped (null: no bound)
+
+occluders:                 # with generate --occluders DIR: RGBA cutouts (branches...) pasted across objects
+  probability: 0.5         # chance that an annotated object is crossed
+  count_range: [1, 3]      # occluders crossing it
+  size_range: [0.7, 1.3]   # scale factor on the object's own (cutout file -> image) scale
+  rotation_deg: 180.0      # turned by an angle in [-rotation_deg, rotation_deg]
+  flip_probability: 0.5
 
 jpeg:                      # the finished image (both views with --stereo) through a JPEG round trip, as a
   probability: 0.0         # camera's own compression: block artefacts, soft chroma, ringing at pasted edges
@@ -110,3 +119,16 @@ annotation:                # an object is visible where its share of the pixel c
 splits:
   fractions: {}            # --split train=0.8,val=0.1,test=0.1 -> annotations_<split>.json
   disjoint_sources: false  # true: each split uses its own cutouts, backgrounds and distractors
+
+layout:                    # empirical layout fitted to labelled photos (synthgen fit writes it)
+  mode: ranges             # ranges (objects/placement decide) | empirical: drawn from the rows below
+  counts: []               # objects per photo (0 = none; objects.negative_fraction adds negatives on top)
+  objects: []              # [height_frac, aspect (box w/h px), x_center_frac, base_frac] per labelled object
+  size_jitter: 0.05        # height x factor in [1/(1+j), 1+j] (log-uniform)
+  position_jitter: 0.01    # centre and base moved up to this fraction of the width / height
+  width: cutout            # cutout: the cutout's own aspect; observed: stretched to the row's aspect
+
+colour_match:              # pull each pasted item's LAB mean/std toward the background around it
+  probability: 0.0         # share of items matched (0 = off)
+  strength_range: [0.2, 0.6]  # fraction of the way to the background's statistics
+  context: 0.5             # the background ring: the item's box grown by this times its size

@@ -28,12 +28,13 @@ import cv2
 import numpy as np
 
 from synthgen.cutouts import photo_mask_pairs, read_photo_and_mask
+from synthloc.config import Config, NonNegative, Range, setting
 
 BACKGROUND_MODES = ("crops", "inpaint")
 
 
 @dataclass(frozen=True)
-class InpaintOptions:
+class InpaintOptions(Config):
     """How labelled objects are removed (pixels of the photo).
 
     Attributes:
@@ -43,16 +44,10 @@ class InpaintOptions:
         texture: add grain of the surroundings' strength to the fill.
     """
 
-    dilate_px: int = 4
-    downscale: int = 4
-    radius_px: int = 3
+    dilate_px: int = setting(4, NonNegative("pixels"))
+    downscale: int = setting(4, Range(1))
+    radius_px: int = setting(3, Range(1, unit="pixels"))
     texture: bool = True
-
-    def __post_init__(self) -> None:
-        for name, low in (("dilate_px", 0), ("downscale", 1), ("radius_px", 1)):
-            value = getattr(self, name)
-            if not isinstance(value, int) or value < low:
-                raise ValueError(f"inpainting: {name} {value!r}: expected an integer >= {low}")
 
 
 def labelled_pixels(mask_image: np.ndarray) -> np.ndarray:

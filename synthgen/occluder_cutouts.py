@@ -22,20 +22,20 @@ import numpy as np
 from synthgen.cutouts import CutoutOptions, make_cutout, object_masks, photo_mask_pairs, read_photo_and_mask
 from synthgen.inpaint import InpaintOptions, labelled_pixels, remove_objects, removal_mask
 from synthloc import coco
+from synthloc.config import Config, require
 
 
 @dataclass(frozen=True)
-class MatteOptions:
+class MatteOptions(Config):
     """Difference-matte thresholds in 8-bit levels; ``enabled`` False: the band as labelled."""
 
     enabled: bool = False
     matte_low: float = 12.0
     matte_high: float = 40.0
 
-    def __post_init__(self) -> None:
-        if not 0 <= self.matte_low < self.matte_high <= 255:
-            raise ValueError(f"occluder matte: low {self.matte_low}, high {self.matte_high}: expected "
-                             "0 <= low < high <= 255")
+    def rules(self) -> None:
+        require(0 <= self.matte_low < self.matte_high <= 255, "matte_low, matte_high", (self.matte_low, self.matte_high),
+                "0 <= low < high <= 255 (8-bit levels)")
 
 
 def difference_matte(photo_bgr: np.ndarray, background_bgr: np.ndarray, options: MatteOptions = MatteOptions()

@@ -51,7 +51,7 @@ def test_labelled_pixels_take_every_class_of_colour_and_gray_masks():
     gray = np.zeros((4, 4), np.uint16)
     gray[1, 2] = 300
     assert labelled_pixels(gray).sum() == 1
-    with pytest.raises(ValueError, match=r"inpainting: downscale 0: expected an integer >= 1"):
+    with pytest.raises(ValueError, match=r"^downscale: got 0, expected a value >= 1$"):
         InpaintOptions(downscale=0)
 
 

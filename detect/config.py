@@ -78,7 +78,7 @@ class DataConfig(Config):
         workers: DataLoader worker processes (0 = load in the training process).
         augment: see ``AugmentConfig``.
         train_shares: one share per ``--train`` file (``--train-share``): each epoch draws
-            that fraction of its samples from that file (``detect.recipes.ShareSampler``);
+            that fraction of its samples from that file (``detect.sampling.ShareSampler``);
             null: every image once per epoch, so each file's share is its size's.
     """
 

@@ -53,7 +53,7 @@ from .evaluate import evaluate_predictor
 from .history import flatten_metrics, write_history
 from .models import build_model, get_family
 from .predict import Predictor
-from .recipes import ShareSampler
+from .sampling import ShareSampler
 from .transforms import train_transforms
 from .weights import KEYWORDS, initial_model, parse_weights, resolve_weights
 

@@ -3,7 +3,7 @@
 ``generate --foreground-context DIR`` reads, for an object cutout ``<category>/<name>.png`` of
 ``--foregrounds``, the context ``DIR/<category>/<name>.png`` when there is one (objects without
 one are pasted alone): an RGBA image of the same size as the object's PNG, registered to it pixel
-for pixel (``cutouts --context-out``, ``synthgen.context_cutouts``). The context is never a
+for pixel (``cutouts --context-out``, ``synthgen.context_cutouts``; read by ``sources.load_contexts``). The context is never a
 foreground or a background: it lives in its own folder and is read only through its object.
 
 Each pasted object with a context gets a ``context`` item right after it (just in front of it,
@@ -21,89 +21,13 @@ images are those of a run without it. The camera model (``placement.mode: camera
 from __future__ import annotations
 
 import math
-import os
-from dataclasses import dataclass
-from pathlib import Path
 
-import cv2
 import numpy as np
-
-from synthloc.fileio import IMAGE_EXTENSIONS, read_image
 
 from .compose import Layer, prepare_layer
 from .config import GenerateConfig
 from .recipe import ItemRecipe, LayerRecipe
-
-
-@dataclass(frozen=True)
-class Context:
-    """One object's context, cropped to its alpha > 0 box.
-
-    Attributes:
-        pyramid: as ``sources.Cutout.pyramid``, at the scale of the object's cutout.
-        offset_xy: the context's top-left relative to its object's (both cropped to alpha > 0),
-            in pixels of the object cutout's full-resolution level.
-    """
-
-    pyramid: tuple[np.ndarray, ...]
-    offset_xy: tuple[float, float]
-
-
-def _alpha_box(alpha: np.ndarray) -> tuple[int, int, int, int]:
-    x, y, w, h = cv2.boundingRect((alpha > 0).view(np.uint8))
-    return x, y, w, h
-
-
-def load_contexts(folder: str | os.PathLike, foregrounds: str | os.PathLike, cutouts: tuple
-                  ) -> tuple[tuple[Context | None, ...], list[Path]]:
-    """The context of each object cutout (None where it has none), and the files read.
-
-    Args:
-        folder: ``--foreground-context``, ``<category>/<name>.png`` like the foregrounds.
-        foregrounds: the ``--foregrounds`` folder the cutouts were read from.
-        cutouts: ``Sources.cutouts`` (their names and loaded sizes).
-
-    Raises:
-        FileNotFoundError: the folder does not exist.
-        ValueError: no context file, a context file with no object of its name, of another size than its
-            object's, without alpha or fully transparent.
-    """
-    from .sources import premultiply, pyramid
-
-    root = Path(folder)
-    if not root.is_dir():
-        raise FileNotFoundError(f"--foreground-context folder {root} does not exist or is not a folder")
-    files = sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS
-                   and not any(part.startswith(".") for part in p.relative_to(root).parts))
-    if not files:
-        raise ValueError(f"--foreground-context folder {root} holds no image: expected <category>/<name>.png "
-                         "contexts of --foregrounds cutouts (cutouts --context-out)")
-    index = {cutout.name: k for k, cutout in enumerate(cutouts)}
-    contexts: list[Context | None] = [None] * len(cutouts)
-    for path in files:
-        name = path.relative_to(root).as_posix()
-        if name not in index:
-            raise ValueError(f"context {path} has no foreground cutout {name}: expected "
-                             f"--foreground-context to hold <category>/<name>.png of --foregrounds cutouts")
-        k = index[name]
-        raw = read_image(Path(foregrounds) / name, cv2.IMREAD_UNCHANGED)
-        image = read_image(path, cv2.IMREAD_UNCHANGED)
-        if image.ndim != 3 or image.shape[2] != 4 or image.dtype != np.uint8:
-            raise ValueError(f"context {path} is not an 8-bit RGBA image: expected the RGBA PNG of cutouts --context-out")
-        if image.shape[:2] != raw.shape[:2]:
-            raise ValueError(f"context {path} is {image.shape[1]}x{image.shape[0]} but its cutout {name} is "
-                             f"{raw.shape[1]}x{raw.shape[0]}: expected the same size "
-                             "(registered pixel for pixel)")
-        if not image[:, :, 3].any():
-            raise ValueError(f"context {path} is fully transparent: expected context pixels with alpha > 0")
-        ox, oy, ow, _ = _alpha_box(raw[:, :, 3])
-        cx, cy, cw, ch = _alpha_box(image[:, :, 3])
-        crop = premultiply(image[cy:cy + ch, cx:cx + cw])
-        s = cutouts[k].premultiplied_bgra.shape[1] / ow  # load_cutout's shrink of large cutouts
-        if s != 1.0:
-            crop = cv2.resize(crop, (max(1, round(cw * s)), max(1, round(ch * s))), interpolation=cv2.INTER_AREA)
-        contexts[k] = Context(pyramid(crop), ((cx - ox) * s, (cy - oy) * s))
-    return tuple(contexts), files
+from .sources import Context
 
 
 def check_contexts(config: GenerateConfig, has_contexts: bool) -> None:

@@ -77,7 +77,7 @@ class Sources:
     fingerprint: str
     occluders: tuple[Cutout, ...] = ()
     background_sizes: tuple[tuple[int, int], ...] = ()
-    contexts: tuple = ()  # per cutout, its ``foreground_context.Context`` or None (--foreground-context)
+    contexts: tuple = ()  # per cutout, its ``Context`` or None (--foreground-context)
 
     def category_id(self, cutout: Cutout) -> int:
         return self.categories.index(cutout.category) + 1
@@ -201,8 +201,6 @@ def load_sources(foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
             _add_file(digest, "occluder", path.name, path)
     context_cutouts = ()
     if contexts is not None:
-        from .foreground_context import load_contexts
-
         context_cutouts, files = load_contexts(contexts, foregrounds, tuple(cutouts))
         for path in files:
             _add_file(digest, "context", path.relative_to(contexts).as_posix(), path)
@@ -254,3 +252,73 @@ class BackgroundCache:
             _, old = self._cache.popitem(last=False)
             self._bytes -= old.nbytes
         return image
+
+
+# --------------------------------------------------------------- foreground contexts
+@dataclass(frozen=True)
+class Context:
+    """One object's context, cropped to its alpha > 0 box.
+
+    Attributes:
+        pyramid: as ``sources.Cutout.pyramid``, at the scale of the object's cutout.
+        offset_xy: the context's top-left relative to its object's (both cropped to alpha > 0),
+            in pixels of the object cutout's full-resolution level.
+    """
+
+    pyramid: tuple[np.ndarray, ...]
+    offset_xy: tuple[float, float]
+
+
+def _alpha_box(alpha: np.ndarray) -> tuple[int, int, int, int]:
+    x, y, w, h = cv2.boundingRect((alpha > 0).view(np.uint8))
+    return x, y, w, h
+
+
+def load_contexts(folder: str | os.PathLike, foregrounds: str | os.PathLike, cutouts: tuple
+                  ) -> tuple[tuple[Context | None, ...], list[Path]]:
+    """The context of each object cutout (None where it has none), and the files read.
+
+    Args:
+        folder: ``--foreground-context``, ``<category>/<name>.png`` like the foregrounds.
+        foregrounds: the ``--foregrounds`` folder the cutouts were read from.
+        cutouts: ``Sources.cutouts`` (their names and loaded sizes).
+
+    Raises:
+        FileNotFoundError: the folder does not exist.
+        ValueError: no context file, a context file with no object of its name, of another size than its
+            object's, without alpha or fully transparent.
+    """
+    root = Path(folder)
+    if not root.is_dir():
+        raise FileNotFoundError(f"--foreground-context folder {root} does not exist or is not a folder")
+    files = sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS
+                   and not any(part.startswith(".") for part in p.relative_to(root).parts))
+    if not files:
+        raise ValueError(f"--foreground-context folder {root} holds no image: expected <category>/<name>.png "
+                         "contexts of --foregrounds cutouts (cutouts --context-out)")
+    index = {cutout.name: k for k, cutout in enumerate(cutouts)}
+    contexts: list[Context | None] = [None] * len(cutouts)
+    for path in files:
+        name = path.relative_to(root).as_posix()
+        if name not in index:
+            raise ValueError(f"context {path} has no foreground cutout {name}: expected "
+                             f"--foreground-context to hold <category>/<name>.png of --foregrounds cutouts")
+        k = index[name]
+        raw = read_image(Path(foregrounds) / name, cv2.IMREAD_UNCHANGED)
+        image = read_image(path, cv2.IMREAD_UNCHANGED)
+        if image.ndim != 3 or image.shape[2] != 4 or image.dtype != np.uint8:
+            raise ValueError(f"context {path} is not an 8-bit RGBA image: expected the RGBA PNG of cutouts --context-out")
+        if image.shape[:2] != raw.shape[:2]:
+            raise ValueError(f"context {path} is {image.shape[1]}x{image.shape[0]} but its cutout {name} is "
+                             f"{raw.shape[1]}x{raw.shape[0]}: expected the same size "
+                             "(registered pixel for pixel)")
+        if not image[:, :, 3].any():
+            raise ValueError(f"context {path} is fully transparent: expected context pixels with alpha > 0")
+        ox, oy, ow, _ = _alpha_box(raw[:, :, 3])
+        cx, cy, cw, ch = _alpha_box(image[:, :, 3])
+        crop = premultiply(image[cy:cy + ch, cx:cx + cw])
+        s = cutouts[k].premultiplied_bgra.shape[1] / ow  # load_cutout's shrink of large cutouts
+        if s != 1.0:
+            crop = cv2.resize(crop, (max(1, round(cw * s)), max(1, round(ch * s))), interpolation=cv2.INTER_AREA)
+        contexts[k] = Context(pyramid(crop), ((cx - ox) * s, (cy - oy) * s))
+    return tuple(contexts), files

@@ -10,7 +10,7 @@ import yaml
 
 from detect.checkpoint import load_checkpoint
 from detect.data import CocoDetection
-from detect.recipes import ShareSampler
+from detect.sampling import ShareSampler
 from synthloc.coco import decode_segmentation, load_dataset, mask_bbox_xywh
 
 # A fast model for the runs below: RetinaNet would have no masks to pseudo-label, so resnet18 Mask R-CNN.

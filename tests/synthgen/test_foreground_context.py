@@ -11,7 +11,8 @@ from synthgen.cli import main
 from synthgen.compose import prepare_layer
 from synthgen.config import GenerateConfig
 from synthgen.draws import category_probabilities
-from synthgen.foreground_context import Context, place_context
+from synthgen.foreground_context import place_context
+from synthgen.sources import Context
 from synthgen.recipe import AppearanceRecipe, BlendRecipe, ItemRecipe, LayerRecipe
 from synthgen.sampling import sample_recipe
 from synthgen.sources import Cutout, Sources, load_cutout, premultiply, pyramid

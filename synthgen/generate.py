@@ -25,6 +25,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from synthloc import outputs
 from synthloc.progress import progress
 from synthloc.coco import categories_from_names
 from synthloc.fileio import write_image_atomic, write_pfm
@@ -238,7 +239,19 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
     categories = categories_from_names(list(context.sources.categories))
     manifest = output.new_manifest(config, context.sources.fingerprint, categories, [list(shard)])
 
-    resuming = output.prepare_output(out, overwrite=overwrite, resume=resume)
+    with output.open_output(out, overwrite=overwrite, resume=resume) as folder:
+        todo, counts = _write_output(folder, context, manifest, categories, resume, workers, quiet)
+    images, annotations = counts[None]
+    return {"images": images, "annotations": annotations, "made": todo,
+            "files": [str(out / output.annotations_name(s)) for s in counts]}
+
+
+def _write_output(folder: outputs.OutputFolder, context: Context, manifest: dict, categories: list[dict],
+                  resume: bool, workers: int, quiet: bool) -> tuple[int, dict]:
+    """Check a resumed run against its manifest (or start one), make the missing images and
+    stream the COCO files; returns (images made now, counts per COCO file)."""
+    out, config = folder.path, context.config
+    resuming = output.prepare_output(folder, resume, config.splits.fractions)
     if resuming:
         earlier = output.read_manifest(out)
         extra, lacking = output.unshared_settings(earlier, manifest)
@@ -263,17 +276,15 @@ def generate(config: GenerateConfig, foregrounds: str | os.PathLike, backgrounds
     pending = (i for i in output.shard_indices(shards, config.num_images)
                if not output.record_path(out, i, config.num_images).is_file())
     if todo:
-        for folder in output.image_folders(config.save_masks, config.stereo):
-            (out / folder).mkdir(exist_ok=True)
+        for name in output.image_folders(config.save_masks, config.stereo):
+            (out / name).mkdir(exist_ok=True)
         (out / output.RECORDS_DIR).mkdir(parents=True, exist_ok=True)
         for _ in progress(_run(pending, context, min(workers, todo)), quiet=quiet, total=todo,
                               desc="generate", unit="img"):
             pass
     records = output.read_records(out, output.shard_indices(shards, config.num_images), config.num_images)
     counts = output.write_coco_files(out, records, manifest["info"], categories, config.splits.fractions)
-    images, annotations = counts[None]
-    return {"images": images, "annotations": annotations, "made": todo,
-            "files": [str(out / output.annotations_name(s)) for s in counts]}
+    return todo, counts
 
 
 def write_ahead(config: GenerateConfig) -> int:

@@ -66,12 +66,17 @@ def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *, overwr
     owners = _owners(folders, manifests, num_images)  # every check before anything is written
     shards = [shard for manifest in manifests for shard in manifest["shards"]]
     _check_coverage(owners, shards, num_images, partial)
-    _start_output(out, folders[0], reference, shards, overwrite)
-    _copy_images(out, folders, owners, reference, quiet)
-    merged = (index for index, owner in enumerate(owners) if owner is not None)
-    records = output.read_records(out, merged, num_images)
     splits = reference["config"]["splits"]["fractions"]
-    counts = output.write_coco_files(out, records, reference["info"], reference["categories"], splits)
+    calibration = None
+    if reference["config"]["stereo"]:  # the same config gives the same calib.yaml in every shard
+        calibration = read_yaml(folders[0] / output.CALIB_FILE, "calibration of the shard")
+    with output.open_output(out, overwrite=overwrite) as folder:  # merge writes a generate output
+        output.prepare_output(folder, splits=splits)
+        _start_output(out, calibration, reference, shards)
+        _copy_images(out, folders, owners, reference, quiet)
+        merged = (index for index, owner in enumerate(owners) if owner is not None)
+        records = output.read_records(out, merged, num_images)
+        counts = output.write_coco_files(out, records, reference["info"], reference["categories"], splits)
     images, annotations = counts[None]
     return {"images": images, "annotations": annotations,
             "files": [str(out / output.annotations_name(s)) for s in counts]}
@@ -127,13 +132,9 @@ def _check_coverage(owners: list[int | None], shards: list[list[int]], num_image
     logger.warning("merge --partial: %s", what)
 
 
-def _start_output(out: Path, first: Path, reference: dict, shards: list[list[int]], overwrite: bool) -> None:
-    """The merged output folder with its run files (manifest, config, calib.yaml) and subfolders."""
+def _start_output(out: Path, calibration: dict | None, reference: dict, shards: list[list[int]]) -> None:
+    """The merged output folder's run files (manifest, config, calib.yaml) and subfolders."""
     num_images = int(reference["config"]["num_images"])
-    calibration = None
-    if reference["config"]["stereo"]:  # the same config gives the same calib.yaml in every shard
-        calibration = read_yaml(first / output.CALIB_FILE, "calibration of the shard")
-    output.prepare_output(out, overwrite=overwrite, resume=False)
     output.write_run_files(out, dict(reference, shards=output.normalise_shards(shards, num_images)), calibration)
     for sub in (*_image_folders(reference), output.RECORDS_DIR):
         (out / sub).mkdir(parents=True, exist_ok=True)

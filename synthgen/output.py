@@ -7,7 +7,8 @@ and ``.synthgen/``: ``manifest.json`` (config, input fingerprint, shards) and
 ``records/<name>.json``, one per finished image (its COCO image entry and annotations),
 written after the image itself. Records are what ``--resume`` skips and what the COCO files
 are assembled from, streaming, in index order, so memory stays flat in the number of images.
-Every file is written atomically.
+Every file is written atomically. OUT is locked for the run and its record lists these paths
+(``synthloc.outputs``): ``--overwrite`` removes only them.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ import typing
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
+from synthloc import outputs
 from synthloc.config import to_dict
 from synthloc.fileio import atomic_path, read_json, remove_temporaries, write_json_atomic, write_yaml_atomic
 
@@ -65,36 +67,55 @@ def shard_indices(shards: list[list[int]], num_images: int) -> Iterator[int]:
 
 
 # --------------------------------------------------------------------------- output folder
-def prepare_output(out: Path, overwrite: bool = False, resume: bool = False) -> bool:
-    """Make ``out`` ready; True when an earlier run in it is to be continued.
+# The folder rule, its lock and its record are synthloc.outputs'; here is what generate (and
+# merge, which writes a generate output) owns in OUT. Anything else in OUT is left alone.
+COMMAND = "synthgen generate"
 
-    An existing non-empty folder is left untouched unless ``resume`` (continue the run in
-    it) or ``overwrite`` (remove what generate writes, keep anything else).
+
+def open_output(out: Path, overwrite: bool = False, resume: bool = False, lock: bool = True):
+    """``synthloc.outputs.output_folder`` for a generate (or merge) OUT: locked for the run.
+
+    An existing non-empty folder is refused unless ``resume`` (continue the run in it) or
+    ``overwrite`` (remove what an earlier generate wrote, refuse its paths if no generate run
+    is recorded there, keep anything else).
 
     Raises:
-        FileExistsError: ``out`` is non-empty and neither flag is given.
+        FileExistsError: ``out`` is non-empty and neither flag is given, or holds generate's
+            paths that no generate run wrote.
         NotADirectoryError: ``out`` is a file.
+        FolderInUseError: another run writes ``out``.
+    """
+    return outputs.output_folder(out, COMMAND, overwrite=overwrite, resume=resume, scope=_owned_names,
+                                 legacy=_legacy_record, hint=" (or --resume to continue the run in it)", lock=lock)
+
+
+def prepare_output(folder: outputs.OutputFolder, resume: bool = False, splits: Iterable[str] = ()) -> bool:
+    """Make an opened OUT ready and record what this run writes; True when an earlier run in it
+    is to be continued.
+
+    Raises:
         ValueError: ``resume`` on a folder that holds no synthgen run.
     """
-    if out.exists() and not out.is_dir():
-        raise NotADirectoryError(f"output {out} is a file: expected a folder (new or empty)")
-    if out.is_dir() and any(out.iterdir()):
-        if resume:
-            if not (out / MANIFEST).is_file():
-                raise ValueError(f"--resume: {out} holds no synthgen run to continue (no {MANIFEST}); "
-                                 "expected the OUT of an interrupted generate")
-            return True
-        if not overwrite:
-            raise FileExistsError(f"output folder {out} is not empty: pass --overwrite to replace it "
-                                  "(or --resume to continue the run in it)")
-        remove_paths(earlier_output(out, _owned_paths(out), MANIFEST, "synthgen"))
-    out.mkdir(parents=True, exist_ok=True)
-    return False
+    out = folder.path
+    resuming = resume and bool(outputs.visible_entries(out))
+    if resuming and not (out / MANIFEST).is_file():
+        raise ValueError(f"--resume: {out} holds no synthgen run to continue (no {MANIFEST}); "
+                         "expected the OUT of an interrupted generate")
+    if not resuming:
+        folder.remove_earlier()
+    folder.record([*OWNED, *(annotations_name(s) for s in (None, *splits))])
+    return resuming
 
 
-def _owned_paths(out: Path) -> list[Path]:
-    paths = [out / name for name in OWNED if (out / name).exists() or (out / name).is_symlink()]
-    return paths + sorted(out.glob("annotations*.json"))
+def _owned_names(out: Path) -> list[str]:
+    """Generate's paths that exist in ``out`` (its folders as wholes)."""
+    names = [name for name in OWNED if (out / name).exists() or (out / name).is_symlink()]
+    return names + [p.name for p in sorted(out.glob("annotations*.json"))]
+
+
+def _legacy_record(out: Path) -> list[str] | None:
+    """An output of a synthgen from before the record: its manifest marks it."""
+    return _owned_names(out) if (out / MANIFEST).is_file() else None
 
 
 def owned_outputs(out: Path, splits: Iterable[str] = ()) -> list[Path]:
@@ -103,71 +124,28 @@ def owned_outputs(out: Path, splits: Iterable[str] = ()) -> list[Path]:
         + [p for p in sorted(out.glob("annotations*.json"))]
 
 
-def earlier_output(out: Path, owned: list[Path], marker: str, what: str) -> list[Path]:
-    """What ``--overwrite`` may remove in ``out``: ``owned``, the paths an earlier run wrote there.
-
-    The one rule of every synthgen command that writes into a folder: it removes only what it
-    wrote, and knows that it wrote it from ``marker``, the file such a run leaves in ``out``
-    (generate's manifest, the list of cutouts). Without the marker the paths are someone else's
-    (their own ``images/`` folder, their photos): refused, never deleted.
-
-    Raises:
-        FileExistsError: ``owned`` paths exist but ``out`` holds no ``marker``.
-    """
-    if owned and not (out / marker).is_file():
-        names = sorted(p.name for p in owned)
-        shown = ", ".join(names[:4]) + (f" and {len(names) - 4} more" if len(names) > 4 else "")
-        raise FileExistsError(f"--overwrite: {out} holds {shown} but is no {what} output (no {marker}), so they "
-                              f"are not removed: expected a {what} output folder or a new one")
-    return owned
-
-
-def remove_paths(paths: Iterable[Path]) -> None:
-    """Remove files and folders (a symlink itself, never what it points to)."""
-    for path in paths:
-        if path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path)
-        else:
-            with contextlib.suppress(FileNotFoundError):
-                path.unlink()
-
-
-def remove_owned(out: Path) -> None:
-    """Remove what generate writes in ``out`` (and nothing else)."""
-    remove_paths(_owned_paths(out))
-
-
 # ------------------------------------------------------------------------ cutouts folder
-# ``synthgen cutouts`` lists the files it wrote in this hidden file of its --out (generate's
-# input listing skips hidden files), so that --overwrite removes exactly those.
+# Before the shared record, ``synthgen cutouts`` listed the files it wrote in this hidden file of
+# its --out; such a folder still counts as a cutouts output.
 CUTOUTS_RECORD = ".synthgen-cutouts.json"
 
 
-def earlier_cutouts(out: Path) -> list[Path]:
-    """The files an earlier ``cutouts`` run wrote in ``out`` (``earlier_output``'s rule).
+def legacy_cutouts(out: Path) -> list[str] | None:
+    """The files an earlier ``cutouts`` run listed in its own record (and the record), or None.
 
     Raises:
-        FileExistsError: ``out`` holds PNG files but no cutouts record.
         ValueError: the record is malformed.
     """
     record = out / CUTOUTS_RECORD
     if not record.is_file():
-        pngs = sorted(p for p in out.iterdir() if p.suffix.lower() == ".png" and not p.name.startswith(".")) \
-            if out.is_dir() else []
-        return earlier_output(out, pngs, CUTOUTS_RECORD, "synthgen cutouts")
+        return None
     data = read_json(record, "cutouts record")
     names = data.get("files") if isinstance(data, dict) else None
     if not (isinstance(names, list) and all(isinstance(n, str) for n in names)):
         raise ValueError(f"cutouts record {record} is malformed (expected {{\"files\": [names]}}): remove the "
                          "earlier cutouts yourself or choose another --out")
     # Only plain names of this folder: a record that lists "../x" removes nothing outside it.
-    files = [out / n for n in names if n and Path(n).name == n and n not in (".", "..") and (out / n).is_file()]
-    return files + [record]
-
-
-def write_cutouts_record(folder: Path, names: Iterable[str]) -> None:
-    """List the cutouts written into ``folder`` (see ``earlier_cutouts``)."""
-    write_json_atomic(folder / CUTOUTS_RECORD, {"files": sorted(names)}, indent=1)
+    return [n for n in names if n and Path(n).name == n and n not in (".", "..")] + [CUTOUTS_RECORD]
 
 
 def remove_partial_files(out: Path) -> None:

@@ -4,7 +4,10 @@
 Exit codes (SPEC): 0 success; 2 bad input or usage, reported as one line on stderr naming the
 offending file or value (a traceback only with ``--debug``); 1 an internal error; 130 Ctrl-C.
 Bad input is any ``ValueError``/``OSError`` of the file-not-found family raised by the io and
-config layers, which name the file or value in their messages.
+config layers, which name the file or value in their messages. Two conditions the user must
+clear before running again also exit 2 with one line: a full disk (``errors.DiskFullError``,
+naming the file that could not be written) and an output folder that another run is writing
+(``errors.FolderInUseError``, naming the folder and that run).
 """
 
 from __future__ import annotations
@@ -17,10 +20,11 @@ import traceback
 from collections.abc import Callable, Sequence
 from typing import Any, NoReturn
 
+from synthloc.errors import DiskFullError, FolderInUseError
 from synthloc.progress import progress  # noqa: F401 - the CLIs call cli.progress
 
 INPUT_ERRORS = (ValueError, FileNotFoundError, FileExistsError, NotADirectoryError,
-                IsADirectoryError, PermissionError)
+                IsADirectoryError, PermissionError, DiskFullError, FolderInUseError)
 
 
 class ArgumentParser(argparse.ArgumentParser):

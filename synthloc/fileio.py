@@ -9,6 +9,7 @@ naming the path and what was expected.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import os
 import re
@@ -21,6 +22,9 @@ from typing import Any
 import cv2
 import numpy as np
 import yaml
+
+from synthloc.errors import DiskFullError
+
 
 def _current_umask() -> int:
     mask = os.umask(0)
@@ -56,6 +60,9 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     except BaseException as e:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
+        if isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT) and not isinstance(e, DiskFullError):
+            raise DiskFullError(e.errno, f"cannot write {path}: the disk is full ({os.strerror(e.errno)}); "
+                                "the previous file, if any, is unchanged: free some space and run again") from None
         if isinstance(e, OSError) and e.filename in (str(tmp_path), tmp_path):
             raise _cannot_write(e, path) from None  # disk full while writing, say
         raise
@@ -143,6 +150,8 @@ def remove_temporaries(folder: str | os.PathLike) -> list[Path]:
 
 def _cannot_write(error: OSError, path: Path) -> OSError:
     """The error of a temporary file, told about the file the user asked for."""
+    if error.errno in (errno.ENOSPC, errno.EDQUOT):
+        return DiskFullError(error.errno, f"cannot write {path}: the disk is full ({os.strerror(error.errno)})")
     return type(error)(error.errno, f"cannot write {path}: {error.strerror or error}")
 
 

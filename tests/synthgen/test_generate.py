@@ -259,7 +259,7 @@ def test_an_existing_output_is_left_alone_unless_overwrite(inputs, tmp_path, cap
     out.mkdir()
     (out / "notes.txt").write_text("mine")
     code, _, err = cli(generate_args(inputs, out), capsys)
-    assert code == 2 and "is not empty: pass --overwrite" in err and str(out) in err
+    assert code == 2 and "already holds files: pass --overwrite" in err and str(out) in err
     assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
     assert cli(generate_args(inputs, out, "--overwrite"), capsys)[0] == 0
     assert (out / "notes.txt").read_text() == "mine" and len(list((out / "images").iterdir())) == 3
@@ -272,7 +272,7 @@ def test_an_existing_output_is_left_alone_unless_overwrite(inputs, tmp_path, cap
     (theirs / "images").mkdir(parents=True)
     (theirs / "images" / "holiday.jpg").write_bytes(b"jpeg")
     code, _, err = cli(generate_args(inputs, theirs, "--overwrite"), capsys)
-    assert code == 2 and "holds images but is no synthgen output" in err
+    assert code == 2 and "holds images but is no synthgen generate output" in err
     assert (theirs / "images" / "holiday.jpg").read_bytes() == b"jpeg"
 
 

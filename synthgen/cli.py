@@ -43,7 +43,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-backgrounds", type=int, help="backgrounds to draw (default 12; 0: leave the folder as it is)")
     p.add_argument("--num-distractors", type=int, help="distractors to draw (default 10; 0: leave the folder as it is)")
     p.add_argument("--overwrite", action="store_true",
-                   help="replace DIR/foregrounds/trunk, DIR/backgrounds and DIR/distractors if they hold files")
+                   help="replace what an earlier assets run wrote in DIR/foregrounds/trunk, DIR/backgrounds and "
+                        "DIR/distractors; images it did not write there (your own photos) are refused, never removed")
 
     p = cli.add_command(sub, "generate", "composite a COCO dataset (optionally stereo)", EXAMPLES["generate"])
     p.add_argument("--foregrounds", required=True, help="folder of <category>/*.png RGBA cutouts")
@@ -65,7 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="render a stereo pair: right/, disparity/*.pfm, calib.yaml, 3D fields")
     p.add_argument("--split", help="train=0.8,val=0.1,test=0.1: also write annotations_<split>.json")
     p.add_argument("--resume", action="store_true", help="continue a killed run in OUT")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing non-empty OUT")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace what an earlier generate (or merge) wrote in OUT; other files there are kept, and "
+                        "OUT's images/, annotations*.json etc. that no generate run wrote are refused")
     p.add_argument("--shard", help="I/N: generate only images whose index i has i mod N = I - 1")
 
     p = cli.add_command(sub, "merge", "merge generate outputs (shards) into one dataset", EXAMPLES["merge"])
@@ -134,7 +137,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--background-min-size", type=int, default=128, metavar="PX",
                    help="with --backgrounds-out: smallest crop width and height (default 128)")
     p.add_argument("--overwrite", action="store_true",
-                   help="replace what an earlier run wrote in --out, --backgrounds-out and --coco-out")
+                   help="replace what an earlier cutouts run wrote in --out, --backgrounds-out and --coco-out; images "
+                        "it did not write there and a --coco-out file it did not write are refused, never removed")
     p.epilog = (
         "masks: images named like the photos (cherry_1.jpg <-> cherry_1.png). Binary masks (0/255 or 0/1):\n"
         "every non-zero pixel is object. Colour-coded masks: --mask-color picks the object's colour; a mask\n"
@@ -168,7 +172,7 @@ def _assets(args: argparse.Namespace) -> int:
     import cv2
 
     from synthgen.assets import DEFAULT_COUNTS, FOLDERS, asset_set
-    from synthloc import fileio
+    from synthloc import fileio, outputs
 
     out = Path(args.out)
     if args.seed < 0:
@@ -186,19 +190,26 @@ def _assets(args: argparse.Namespace) -> int:
                          "asset to write")
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"--out {out} is a file: expected a folder to write the assets into")
-    taken = [out / f for f in folders if (out / f).is_dir() and any((out / f).iterdir())]
-    if taken and not args.overwrite:
-        raise FileExistsError(f"{taken[0]} already holds files: pass --overwrite to replace the asset "
-                              "folders, or choose another --out")
     items = asset_set(args.seed, **counts)
-    # Each folder is staged and put in place at the end: an interrupted or failed run leaves the
-    # previous assets (or nothing, not even the folders it created), never a partial set.
+    # Each folder is locked, staged and put in place at the end (synthloc.outputs): an interrupted
+    # or failed run leaves the previous assets (or nothing, not even the folders it created),
+    # never a partial set; --overwrite removes only what an earlier assets run wrote there.
     with contextlib.ExitStack() as stack:
-        staged = {folder: stack.enter_context(fileio.atomic_dir(out / folder)) for folder in folders}
+        opened = {folder: stack.enter_context(outputs.output_folder(
+            out / folder, "synthgen assets", overwrite=args.overwrite, scope=outputs.files_with(fileio.IMAGE_EXTENSIONS)))
+            for folder in folders}
+        staged = {folder: stack.enter_context(outputs.staged_files(out / folder)) for folder in folders}
+        written: dict[str, set[str]] = {folder: set() for folder in folders}
         for rel, image in cli.progress(items, quiet=args.quiet, total=sum(counts.values()), desc="assets"):
             folder, name = rel.rsplit("/", 1)
             params = [cv2.IMWRITE_JPEG_QUALITY, 92] if name.endswith(".jpg") else None
             fileio.write_image_atomic(staged[folder] / name, image, params)
+            written[folder].add(name)
+        for folder in folders:
+            opened[folder].refuse_foreign(written[folder])
+        for folder in folders:
+            opened[folder].remove_earlier()
+            opened[folder].record(written[folder])
     print("wrote " + ", ".join(f"{counts[kind]} {kind} to {out / FOLDERS[kind]}" for kind in counts
                                if counts[kind] > 0))
     return 0
@@ -333,7 +344,7 @@ def _cutouts(args: argparse.Namespace) -> int:
     from synthgen import output
     from synthgen.crops import CropOptions, background_crops
     from synthgen.cutouts import CutoutOptions, cutouts_from_coco, cutouts_from_masks, parse_color
-    from synthloc import fileio
+    from synthloc import fileio, outputs
 
     out = Path(args.out)
     backgrounds = Path(args.backgrounds_out) if args.backgrounds_out else None
@@ -355,13 +366,16 @@ def _cutouts(args: argparse.Namespace) -> int:
                 raise ValueError(f"{option} {value}: expected a whole number >= 1")
         crop_options = CropOptions(min_width_px=args.background_min_size, min_height_px=args.background_min_size,
                                    max_per_photo=args.backgrounds_per_photo)
-    earlier = {option: _earlier_cutouts(option, folder, args.overwrite) for option, folder in folders}
     dataset = None
     if args.coco_out:
         if args.coco:
             raise ValueError("--coco-out goes with --masks: with --coco the photos already have a COCO file")
         if Path(args.coco_out).exists() and not args.overwrite:
             raise FileExistsError(f"--coco-out {args.coco_out} exists: pass --overwrite to replace it")
+        if Path(args.coco_out).exists() and not _written_by_cutouts(args.coco_out):
+            raise FileExistsError(f"--overwrite: --coco-out {args.coco_out} was not written by synthgen cutouts (its "
+                                  "info.description does not say so), so it is not replaced: expected a cutouts "
+                                  "COCO file or a new name")
         if out.resolve() in Path(args.coco_out).resolve().parents:
             raise ValueError(f"--coco-out {args.coco_out} lies inside --out {out}: expected it outside the cutouts")
         from synthloc import coco
@@ -390,26 +404,33 @@ def _cutouts(args: argparse.Namespace) -> int:
             raise ValueError(f"--images and --masks are the same folder {args.images}: expected the masks in a "
                              "folder of their own (named like the photos)")
         items = cutouts_from_masks(args.images, args.masks, options, dataset)
-    # All cutouts or none: staged beside --out (and --backgrounds-out), then moved in. --overwrite
-    # removes what an earlier run wrote (its record lists it) only then, and keeps anything else.
+    # Both folders are locked for the run (synthloc.outputs). All cutouts or none: staged inside
+    # --out (and --backgrounds-out), then moved in. --overwrite removes what an earlier run wrote
+    # (its record lists it) only then, and keeps anything else.
     with contextlib.ExitStack() as stack:
-        staged = stack.enter_context(fileio.atomic_dir(out, into_existing=True))
+        opened = {option: stack.enter_context(outputs.output_folder(
+            folder, "synthgen cutouts", option=option, overwrite=args.overwrite, legacy=output.legacy_cutouts,
+            scope=outputs.files_with(fileio.IMAGE_EXTENSIONS)))
+            for option, folder in folders}
+        staged = stack.enter_context(outputs.staged_files(out))
         written = _write_images(staged, items, args.quiet, "cutouts")
         if not written:
             raise ValueError(f"no object of at least --min-area {args.min_area} px found in the masks: check "
                              "--mask-color/--mask-value/--min-area")
         if backgrounds is not None:
-            staged_backgrounds = stack.enter_context(fileio.atomic_dir(backgrounds, into_existing=True))
+            staged_backgrounds = stack.enter_context(outputs.staged_files(backgrounds))
             crops = _write_images(staged_backgrounds, background_crops(args.images, args.masks, options, crop_options),
                                   args.quiet, "backgrounds")
             if not crops:
                 raise ValueError(f"no object-free part of at least --background-min-size {args.background_min_size} "
-                                                 f"px ({crop_options.margin_px} px from every object) in any photo: lower "
+                                 f"px ({crop_options.margin_px} px from every object) in any photo: lower "
                                  "--background-min-size")
-            output.write_cutouts_record(staged_backgrounds, crops)
-            output.remove_paths(earlier["--backgrounds-out"])
-        output.write_cutouts_record(staged, written)
-        output.remove_paths(earlier["--out"])
+        new = {"--out": written, **({"--backgrounds-out": crops} if backgrounds is not None else {})}
+        for option, names in new.items():
+            opened[option].refuse_foreign(names)
+        for option, names in new.items():
+            opened[option].remove_earlier()
+            opened[option].record(names)
     print(f"wrote {len(written)} cutouts to {out}")
     if backgrounds is not None:
         print(f"wrote {len(crops)} backgrounds to {backgrounds} (synthgen generate --backgrounds {backgrounds})")
@@ -421,19 +442,16 @@ def _cutouts(args: argparse.Namespace) -> int:
     return 0
 
 
-def _earlier_cutouts(option: str, folder: Path, overwrite: bool) -> list[Path]:
-    """What an earlier ``cutouts`` run wrote in ``folder`` (removed once the new set is in place);
-    refuses a folder that holds files unless ``overwrite``, and files that run did not write."""
-    from synthgen import output
+def _written_by_cutouts(path) -> bool:
+    """Whether a COCO file is one that ``cutouts --coco-out`` wrote (its info block says so)."""
+    from synthloc import fileio
 
-    if folder.exists() and not folder.is_dir():
-        raise NotADirectoryError(f"{option} {folder} is a file: expected a folder")
-    if not folder.is_dir():
-        return []
-    if any(folder.iterdir()) and not overwrite:
-        raise FileExistsError(f"{option} {folder} already holds files: pass --overwrite to replace what an "
-                              "earlier cutouts run wrote there, or choose another folder")
-    return output.earlier_cutouts(folder)  # refused now if they are not ours
+    try:
+        data = fileio.read_json(path)
+    except (ValueError, OSError):
+        return False
+    info = data.get("info") if isinstance(data, dict) else None
+    return isinstance(info, dict) and str(info.get("description", "")).startswith("synthgen cutouts:")
 
 
 def _write_images(folder: Path, items, quiet: bool, what: str) -> set[str]:

@@ -232,11 +232,14 @@ def _check(folder: OutputFolder, overwrite: bool, scope, require_empty: bool, hi
         return
     earlier = set(folder.earlier)
     foreign = sorted(n for n in outputs if not _covered(n, earlier))
+    if foreign and folder.recorded:
+        raise FileExistsError(f"--overwrite: {folder.option} {folder.path} holds {_shown(foreign)}, which no earlier "
+                              f"{folder.command} run wrote there: nothing was removed; move them away, or choose "
+                              "another folder")
     if foreign:
-        why = (f"which the earlier {folder.command} run there did not write" if folder.recorded else
-               f"but is no {folder.command} output (no record of such a run lists them)")
-        raise FileExistsError(f"--overwrite: {folder.option} {folder.path} holds {_shown(foreign)} {why}, so they "
-                              f"are not removed: expected a {folder.command} output folder or a new one")
+        raise FileExistsError(f"--overwrite: {folder.option} {folder.path} holds {_shown(foreign)} but is no "
+                              f"{folder.command} output (no record of such a run), so they are not removed: expected "
+                              f"a {folder.command} output folder or a new one")
 
 
 def _remove_if_unused(created: list[Path]) -> None:
@@ -266,6 +269,13 @@ def visible_files(folder: Path) -> list[str]:
         if (p.is_file() or p.is_symlink()) and not any(part.startswith(".") for part in rel.parts):
             files.append(rel.as_posix())
     return files
+
+
+def files_with(extensions: Iterable[str]) -> Callable[[Path], list[str]]:
+    """A ``scope``: the visible files with one of ``extensions`` (an image set's images; a
+    user's notes beside them are no output)."""
+    suffixes = tuple(e.lower() for e in extensions)
+    return lambda folder: [n for n in visible_files(folder) if n.lower().endswith(suffixes)]
 
 
 def _covered(name: str, earlier: set[str]) -> bool:

@@ -89,12 +89,17 @@ def test_cli_writes_byte_identical_sets_for_a_seed(tmp_path):
     assert _run_assets(tmp_path / "b", "--seed", "7") == 0
     files_a = sorted(p.relative_to(tmp_path / "a") for p in (tmp_path / "a").rglob("*") if p.is_file())
     files_b = sorted(p.relative_to(tmp_path / "b") for p in (tmp_path / "b").rglob("*") if p.is_file())
-    assert files_a == files_b and len(files_a) == 9
+    assert files_a == files_b and len(files_a) == 9 + 3  # and each folder's record of what assets wrote
     for rel in files_a:
         assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
     trunk = fileio.read_image(tmp_path / "a/foregrounds/trunk/trunk_000.png", -1)
     assert trunk.shape[2] == 4
-    assert {p.name.split("_")[0] for p in (tmp_path / "a/distractors").iterdir()} == set(assets.DISTRACTOR_KINDS)
+    assert {p.name.split("_")[0] for p in _visible(tmp_path / "a/distractors")} == set(assets.DISTRACTOR_KINDS)
+
+
+def _visible(folder):
+    """A folder's files without the hidden record of what assets wrote there."""
+    return [p for p in folder.iterdir() if not p.name.startswith(".")]
 
 
 def test_cli_refuses_to_replace_assets_without_overwrite(tmp_path, capsys):
@@ -106,10 +111,19 @@ def test_cli_refuses_to_replace_assets_without_overwrite(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "already holds files: pass --overwrite" in err and len(err.strip().splitlines()) == 1
     assert (out / "foregrounds/trunk/trunk_000.png").read_bytes() == before
-    (out / "foregrounds/trunk/old.png").write_bytes(b"stale")
-    assert main(["assets", "--out", str(out), "--seed", "1", "--num-trunks", "1", "--num-backgrounds", "0",
-                 "--num-distractors", "0", "--overwrite", "--quiet"]) == 0
-    assert sorted(p.name for p in (out / "foregrounds/trunk").iterdir()) == ["trunk_000.png"]
+    # An image assets did not write (the user's own cutout) is refused by --overwrite, never removed.
+    (out / "foregrounds/trunk/mine.png").write_bytes(b"my own cutout")
+    again = ["assets", "--out", str(out), "--seed", "1", "--num-trunks", "1", "--num-backgrounds", "0",
+             "--num-distractors", "0", "--overwrite", "--quiet"]
+    assert main(again) == 2
+    err = capsys.readouterr().err
+    assert "holds mine.png, which no earlier synthgen assets run wrote there" in err
+    assert (out / "foregrounds/trunk/mine.png").read_bytes() == b"my own cutout"
+    assert (out / "foregrounds/trunk/trunk_000.png").read_bytes() == before
+    (out / "foregrounds/trunk/mine.png").unlink()
+    assert main(again) == 0
+    assert sorted(p.name for p in (out / "foregrounds/trunk").iterdir() if not p.name.startswith(".")) == \
+        ["trunk_000.png"]
     assert (out / "foregrounds/trunk/trunk_000.png").read_bytes() != before
 
 
@@ -148,7 +162,7 @@ def test_a_kind_asked_zero_times_is_neither_written_nor_touched(tmp_path, capsys
     assert main(["assets", "--out", str(out), "--num-trunks", "0", "--num-backgrounds", "1",
                  "--num-distractors", "0", "--seed", "4", "--quiet"]) == 0
     assert (out / "foregrounds/trunk/trunk_000.png").read_bytes() == trunk
-    assert [p.name for p in (out / "backgrounds").iterdir()] == ["forest_000.jpg"]
+    assert [p.name for p in _visible(out / "backgrounds")] == ["forest_000.jpg"]
 
 
 def test_a_failing_asset_leaves_no_folder_behind(tmp_path, monkeypatch, capsys):

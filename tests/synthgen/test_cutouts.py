@@ -382,12 +382,18 @@ def test_backgrounds_out_crops_the_photos_away_from_every_object_pixel(tmp_path,
         assert min(crop.shape[:2]) >= 48
         assert (crop == (0, 160, 0)).all()  # the photo's own pixels, none of a trunk or the speck
     assert "wrote 4 backgrounds to" in capsys.readouterr().out
-    # A rerun needs --overwrite, removes only what it wrote, and keeps the user's files.
+    # A rerun needs --overwrite and removes only what it wrote; a photo the user added among the
+    # crops (generate would take it as a background) is refused and kept, never removed.
     assert main(args) == 2
     assert f"--out {out} already holds files" in capsys.readouterr().err
     (backgrounds / "mine.jpg").write_bytes(b"x")
+    assert main(args + ["--backgrounds-per-photo", "1", "--overwrite"]) == 2
+    assert f"--backgrounds-out {backgrounds} holds mine.jpg, which no earlier synthgen cutouts run wrote there" \
+        in capsys.readouterr().err
+    assert _cutouts_in(backgrounds) == ["mine.jpg"] + crops and _cutouts_in(out) == ["p0_0.png", "p1_0.png"]
+    (backgrounds / "mine.jpg").unlink()
     assert main(args + ["--backgrounds-per-photo", "1", "--overwrite"]) == 0
-    assert _cutouts_in(backgrounds) == ["mine.jpg", "p0_bg0.png", "p1_bg0.png"]
+    assert _cutouts_in(backgrounds) == ["p0_bg0.png", "p1_bg0.png"]
 
 
 @pytest.mark.parametrize("extra, message", [

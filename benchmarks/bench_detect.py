@@ -27,12 +27,14 @@ Every figure is printed, and on CUDA machines the per-model figures are measured
 Usage: ``python benchmarks/bench_detect.py [--models maskrcnn retinanet ...] [--backbones resnet50 ...]
 [--image-sizes 512 ...] [--pretrained-layout] [--steps 2] [--images 2] [--overhead-model maskrcnn
 --overhead-backbone mobilenet_v3_large] [--overhead-epochs 2] [--overhead-images 8]
-[--overhead-repeats 2 (0: skip)] [--keep DIR]``.
+[--overhead-repeats 2 (0: skip)] [--keep DIR [--overwrite]]``: --keep must be new or empty (or,
+with --overwrite, hold an earlier bench_detect's outputs, which alone are replaced).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import shutil
 import sys
@@ -55,7 +57,9 @@ from detect.models import MODELS, ModelSpec, build_model, get_backbone  # noqa: 
 from detect.train import train  # noqa: E402
 from detect.transforms import AugmentConfig, train_transforms  # noqa: E402
 from synthgen.cli import main as synthgen  # noqa: E402
+from synthloc import outputs  # noqa: E402
 from synthloc.config import from_dict  # noqa: E402
+from synthloc.errors import FolderInUseError  # noqa: E402
 
 SIZE = (512, 384)
 
@@ -70,7 +74,7 @@ def make_data(root: Path, num_images: int, seed: int, negatives: float) -> Path:
     assert synthgen(["generate", "--foregrounds", str(root / "assets" / "foregrounds"), "--backgrounds",
                      str(root / "assets" / "backgrounds"), "--distractors", str(root / "assets" / "distractors"),
                      "--out", str(out), "--num-images", str(num_images), "--size", f"{SIZE[0]}x{SIZE[1]}",
-                     "--seed", str(seed), "--config", str(config), "--quiet", "--overwrite"]) == 0
+                     "--seed", str(seed), "--config", str(config), "--quiet"]) == 0
     return out / "annotations.json"
 
 
@@ -136,8 +140,7 @@ def overhead(annotations: Path, work: Path, name: str, backbone: str, epochs: in
     bare_times, detect_times, epoch_times = [], [], []
     for repeat in range(repeats):
         bare_times.append(bare_loop(annotations, cfg))
-        out = work / f"overhead_run_{repeat}"
-        shutil.rmtree(out, ignore_errors=True)
+        out = work / f"overhead_run_{repeat}"  # new: --keep's folder was empty (or emptied of our runs)
         start = time.perf_counter()
         run = train(cfg, train_path=annotations, out_dir=out, quiet=True)
         detect_times.append(time.perf_counter() - start)
@@ -208,37 +211,54 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--overhead-epochs", type=int, default=2)
     parser.add_argument("--overhead-images", type=int, default=8)
     parser.add_argument("--overhead-repeats", type=int, default=2, help="0 skips the overhead figures")
-    parser.add_argument("--keep", help="keep the data and runs in this folder")
+    parser.add_argument("--keep", help="keep the data and runs in this folder (new or empty)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="with --keep: replace what an earlier bench_detect wrote there (nothing else)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     work = Path(args.keep) if args.keep else Path(tempfile.mkdtemp(prefix="bench_detect_"))
-    work.mkdir(parents=True, exist_ok=True)
-    try:
-        speed_data = make_data(work, 8, seed=0, negatives=0.1)
-        devices = [torch.device("cpu")] + ([torch.device("cuda")] if torch.cuda.is_available() else [])
-        print(f"torch {torch.__version__}, {torch.get_num_threads()} CPU threads", flush=True)
-        for device in devices:
-            where = "CUDA" if device.type == "cuda" else "CPU"
-            for name in args.models:
-                for backbone in args.backbones:
-                    for size in args.image_sizes:
-                        ips, ms, parameters, trainable = step_speeds(
-                            name, backbone, speed_data, device, args.batch_size, args.steps, args.images, size,
-                            args.pretrained_layout)
-                        what = f"{name}/{backbone}{' (pretrained layout)' if args.pretrained_layout else ''}"
-                        print(f"  {what}: {parameters / 1e6:.2f} M parameters, {trainable / 1e6:.2f} M trainable",
-                              flush=True)
-                        result(f"{what} training at {size} px, {where}", ips, "images/s")
-                        result(f"{what} inference at {size} px, {where}", ms, "ms/image")
-        if args.overhead_repeats > 0:
-            overhead_data = make_data(work, args.overhead_images, seed=1, negatives=0.0)
-            overhead(overhead_data, work, args.overhead_model, args.overhead_backbone, args.overhead_epochs,
-                     args.overhead_repeats)
-        result("bench_detect peak memory", peak_rss_mib(), "MiB")
-    finally:
-        if not args.keep:
-            shutil.rmtree(work, ignore_errors=True)
+    # --keep is an output folder like any command's (synthloc.outputs): locked, refused when it
+    # holds files, and with --overwrite emptied of what an earlier bench_detect wrote, only that.
+    with contextlib.ExitStack() as stack:
+        try:
+            folder = stack.enter_context(outputs.output_folder(work, "benchmarks/bench_detect.py", option="--keep",
+                                                               overwrite=args.overwrite))
+        except (FileExistsError, NotADirectoryError, FolderInUseError, ValueError) as e:
+            raise SystemExit(f"bench_detect: {e}") from None
+        folder.remove_earlier()
+        folder.record(["assets", "synthgen_0.yaml", "data_0", "synthgen_1.yaml", "data_1"]
+                      + [f"overhead_run_{k}" for k in range(max(0, args.overhead_repeats))])
+        try:
+            _measure(args, work)
+        finally:
+            if not args.keep:
+                shutil.rmtree(work, ignore_errors=True)
     return 0
+
+
+def _measure(args: argparse.Namespace, work: Path) -> None:
+    """Every figure: step speeds per model and device, then detect train's overhead."""
+    speed_data = make_data(work, 8, seed=0, negatives=0.1)
+    devices = [torch.device("cpu")] + ([torch.device("cuda")] if torch.cuda.is_available() else [])
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} CPU threads", flush=True)
+    for device in devices:
+        where = "CUDA" if device.type == "cuda" else "CPU"
+        for name in args.models:
+            for backbone in args.backbones:
+                for size in args.image_sizes:
+                    ips, ms, parameters, trainable = step_speeds(
+                        name, backbone, speed_data, device, args.batch_size, args.steps, args.images, size,
+                        args.pretrained_layout)
+                    what = f"{name}/{backbone}{' (pretrained layout)' if args.pretrained_layout else ''}"
+                    print(f"  {what}: {parameters / 1e6:.2f} M parameters, {trainable / 1e6:.2f} M trainable",
+                          flush=True)
+                    result(f"{what} training at {size} px, {where}", ips, "images/s")
+                    result(f"{what} inference at {size} px, {where}", ms, "ms/image")
+    if args.overhead_repeats > 0:
+        overhead_data = make_data(work, args.overhead_images, seed=1, negatives=0.0)
+        overhead(overhead_data, work, args.overhead_model, args.overhead_backbone, args.overhead_epochs,
+                 args.overhead_repeats)
+    result("bench_detect peak memory", peak_rss_mib(), "MiB")
 
 
 if __name__ == "__main__":

@@ -63,8 +63,12 @@ def is_checkpoint(obj: Any) -> bool:
 def save_checkpoint(path: str | os.PathLike, payload: dict) -> None:
     """Write a checkpoint dict atomically (the previous file stays whole until the rename)."""
     payload = {"format": FORMAT, "version": VERSION, **payload}
-    with atomic_path(path) as tmp:
-        torch.save(payload, tmp)
+    with atomic_path(path) as tmp, open(tmp, "wb") as f:
+        # Through a Python file, a full disk is an OSError (ENOSPC) that atomic_path reports with
+        # the checkpoint's name; torch's own file writer turns it into an opaque RuntimeError.
+        torch.save(payload, f)
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict:

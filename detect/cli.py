@@ -80,7 +80,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overlays", help="folder for copies of the images with masks, boxes, labels and scores")
     p.add_argument("--data", help="COCO JSON the images belong to: adds image_id and uses its category ids")
     p.add_argument("--depth-maps", help="models with a depth head: folder for each image's dense depth map "
-                   "(<image>.pfm, metres; score them with stereo eval-depth)")
+                   "(<image>.pfm, metres; score them with stereo eval-depth); images whose names differ only in "
+                   "the extension (a.png, a.jpg) are refused")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace what an earlier predict wrote in --overlays and --depth-maps (a folder that holds "
+                        "files is refused without it; files predict did not write are refused, never removed)")
     _add_inference_options(p, batch_size=4)
 
     p = cli.add_command(sub, "export", "export a checkpoint to TorchScript or ONNX, checked against PyTorch",
@@ -191,6 +195,7 @@ def _predict(args: argparse.Namespace) -> int:
     from synthloc.draw import draw_instances, palette_bgr
     from synthloc.fileio import (check_outputs_apart, images_from, write_image_atomic, write_json_atomic,
                                  write_pfm)
+    from synthloc.outputs import check_unique_names, files_into
 
     from .data import load_categories
     from .evaluate import image_ids_by_file_name, lookup_image_id
@@ -212,28 +217,35 @@ def _predict(args: argparse.Namespace) -> int:
         id_index = image_ids_by_file_name(dataset)
         category_map = predictor.category_map(load_categories(dataset, args.data), args.data)
     root = Path(args.images) if Path(args.images).is_dir() else None
-    overlays = Path(args.overlays) if args.overlays else None
+    file_names = [path.relative_to(root).as_posix() if root is not None else path.name for path in paths]
+    # Per image: <file name> in --overlays, <file name less its extension>.pfm in --depth-maps.
+    names = {"--overlays": file_names, "--depth-maps": [str(Path(n).with_suffix(".pfm")) for n in file_names]}
+    if args.depth_maps:
+        check_unique_names(zip(paths, names["--depth-maps"]), "--depth-maps")
     results: list[dict] = []
 
     def wrap(batches, total):
         return cli.progress(batches, quiet=args.quiet, total=total, desc="predict", unit="batch")
 
-    for index, image_rgb, dets in predict_files(predictor, paths, workers=args.workers, wrap=wrap):
-        path = paths[index]
-        file_name = path.relative_to(root).as_posix() if root is not None else path.name
-        image_id = lookup_image_id(id_index, file_name) if id_index is not None else None
-        results += coco_results(dets, file_name=file_name, image_id=image_id, category_map=category_map)
-        if overlays is not None:
-            image_bgr = np.ascontiguousarray(image_rgb.permute(1, 2, 0).numpy()[:, :, ::-1])
-            drawn = draw_instances(image_bgr, masks=dets.masks, boxes_xyxy=dets.boxes_xyxy,
-                                   labels=[f"{n} {s:.2f}" for n, s in zip(dets.categories, dets.scores)],
-                                   colors=palette_bgr(dets.category_ids))
-            write_image_atomic(overlays / file_name, drawn)
-        if args.depth_maps and dets.depth_map_m is not None:
-            write_pfm(Path(args.depth_maps) / Path(file_name).with_suffix(".pfm"), dets.depth_map_m)
+    folders = {option: Path(value) for option, value in (("--overlays", args.overlays),
+                                                          ("--depth-maps", args.depth_maps)) if value}
+    with files_into("detect predict", [(option, path, names[option]) for option, path in folders.items()],
+                    args.overwrite):
+        for index, image_rgb, dets in predict_files(predictor, paths, workers=args.workers, wrap=wrap):
+            file_name = file_names[index]
+            image_id = lookup_image_id(id_index, file_name) if id_index is not None else None
+            results += coco_results(dets, file_name=file_name, image_id=image_id, category_map=category_map)
+            if "--overlays" in folders:
+                image_bgr = np.ascontiguousarray(image_rgb.permute(1, 2, 0).numpy()[:, :, ::-1])
+                drawn = draw_instances(image_bgr, masks=dets.masks, boxes_xyxy=dets.boxes_xyxy,
+                                       labels=[f"{n} {s:.2f}" for n, s in zip(dets.categories, dets.scores)],
+                                       colors=palette_bgr(dets.category_ids))
+                write_image_atomic(folders["--overlays"] / file_name, drawn)
+            if "--depth-maps" in folders and dets.depth_map_m is not None:
+                write_pfm(folders["--depth-maps"] / names["--depth-maps"][index], dets.depth_map_m)
     write_json_atomic(args.out, results)
     print(f"wrote {len(results)} detections on {len(paths)} images to {args.out}"
-          + (f", overlays in {overlays}" if overlays is not None else ""))
+          + (f", overlays in {args.overlays}" if args.overlays else ""))
     return 0
 
 

@@ -14,8 +14,13 @@ continues with the next batch of the same order, so parameters, BatchNorm statis
 optimizer state and the epoch's row of metrics.csv (but its time) equal an uninterrupted run's
 exactly with ``data.workers: 0``; worker processes restart their augmentation streams, so with
 workers > 0 the same images follow in the same order, augmented with other random draws. A
-second Ctrl-C stops at once and saves nothing (``last.pt`` stays as saved before). Temporary
-files a killed save leaves (``.last.pt.*.tmp.pt``) are removed when the run starts again.
+second Ctrl-C stops at once and saves nothing (``last.pt`` stays as saved before; a run that
+saved none yet starts again from epoch 1 with ``--resume``). The run folder is locked while a
+run writes it, and its record (``synthloc.outputs``) lists the files above: a folder holds a run
+when the record says so (or, from before the record, when it has ``last.pt``), and its files
+are never replaced by a new run. Temporary files a killed save leaves (``.last.pt.*.tmp.pt``)
+are removed when the run starts again. A full disk stops the run with a line naming the file
+and the epoch that ``--resume`` continues from.
 
 Under ``torchrun --nproc_per_node N`` the same call trains with DistributedDataParallel: each
 process trains on its share of every epoch, validation is split across processes, and only rank
@@ -40,9 +45,11 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, DistributedSampler, Sampler
 
-from synthloc.progress import progress
+from synthloc import outputs
 from synthloc.config import to_dict
-from synthloc.fileio import atomic_path, check_outputs_apart, remove_temporaries, write_yaml_atomic
+from synthloc.errors import DiskFullError
+from synthloc.fileio import atomic_path, check_outputs_apart, write_yaml_atomic
+from synthloc.progress import progress
 
 from . import distributed
 from .checkpoint import category_names, load_checkpoint, save_checkpoint, spec_of
@@ -57,6 +64,10 @@ from .transforms import train_transforms
 from .weights import KEYWORDS, initial_model, parse_weights, resolve_weights
 
 log = logging.getLogger(__name__)
+
+COMMAND = "detect train"
+# What a run writes in its folder (and its record lists): a folder holding any of them holds a run.
+RUN_FILES = ("config.yaml", "last.pt", "best.pt", "metrics.csv", "metrics.json", "curves.png")
 
 
 @dataclass(frozen=True)
@@ -126,11 +137,24 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike | Sequence[str | o
     distributed.init(world, device)
     try:
         paths = [train_path] if isinstance(train_path, (str, os.PathLike)) else list(train_path)
-        return _Run(cfg, world, device, [Path(p) for p in paths], Path(out_dir),
-                    Path(val_path) if val_path is not None else None, resume, quiet, depth_labels,
-                    depth_images, inputs).run()
+        # The run folder is locked for the run (rank 0 writes it); its record says a run is here.
+        with outputs.output_folder(out_dir, COMMAND, resume=resume, scope=run_files, legacy=_legacy_run,
+                                   require_empty=False, lock=world.is_main) as folder:
+            return _Run(cfg, world, device, [Path(p) for p in paths], Path(out_dir),
+                        Path(val_path) if val_path is not None else None, resume, quiet, depth_labels,
+                        depth_images, inputs, folder).run()
     finally:
         distributed.shutdown(world)
+
+
+def run_files(folder: Path) -> list[str]:
+    """The run files that exist in ``folder``."""
+    return [name for name in RUN_FILES if (folder / name).exists()]
+
+
+def _legacy_run(folder: Path) -> list[str] | None:
+    """A run folder of a detect from before the record: its last.pt marks it."""
+    return run_files(folder) if (folder / "last.pt").is_file() else None
 
 
 class _Run:
@@ -138,13 +162,17 @@ class _Run:
 
     def __init__(self, cfg: DetectConfig, world: distributed.World, device: torch.device, train_paths: list[Path],
                  out_dir: Path, val_path: Path | None, resume: bool, quiet: bool, depth_labels=None,
-                 depth_images=None, inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> None:
+                 depth_images=None, inputs: Sequence[tuple[str, str | os.PathLike | None]] = (),
+                 folder: outputs.OutputFolder | None = None) -> None:
         self.cfg, self.world, self.device, self.out, self.quiet = cfg, world, device, out_dir, quiet
+        self.folder = folder  # the opened run folder (None: the caller vouches for it)
         last = out_dir / "last.pt"
         ckpt = self._checkpoint_to_resume(last, resume)  # may take settings from the resumed run's config
         family = get_family(self.cfg.model.name)
         train_path = ", ".join(str(p) for p in train_paths)  # for messages
         self._load_data(train_paths, val_path, family.has_masks, depth_labels, depth_images, inputs)
+        if not resume:
+            self._refuse_an_earlier_run()
         if ckpt is not None:
             self._rebuild_model(ckpt, last, train_path)
         else:
@@ -165,18 +193,36 @@ class _Run:
                  f" x {world.size} processes" if world.distributed else "")
 
     def _checkpoint_to_resume(self, last: Path, resume: bool) -> dict | None:
-        """``last.pt`` when resuming; refuses to start over an existing run without ``resume``."""
+        """``last.pt`` when resuming (None: a new run, or one to start again).
+
+        A run folder is one whose record says a detect train run wrote it (or, from before the
+        record, one with ``last.pt``); ``--resume`` of a run that saved no checkpoint yet (stopped
+        by a second Ctrl-C in its first epoch) starts it again from epoch 1.
+        """
+        recorded = self.folder is not None and self.folder.recorded
         if resume:
-            if not last.is_file():
-                raise FileNotFoundError(f"--resume: no checkpoint {last} to resume from "
-                                        f"(train without --resume to start a run in {self.out})")
-            ckpt = load_checkpoint(last)
-            self.cfg = resumed_config(self.cfg, ckpt.get("config", {}))
-            return ckpt
-        if last.exists():
-            raise ValueError(f"{self.out} already holds a training run ({last}): pass --resume to continue it, "
-                             "or choose another --out")
+            if last.is_file():
+                ckpt = load_checkpoint(last)
+                self.cfg = resumed_config(self.cfg, ckpt.get("config", {}))
+                return ckpt
+            if recorded:
+                log.warning("--resume: the run in %s saved no checkpoint yet: starting it again from epoch 1", self.out)
+                return None
+            raise FileNotFoundError(f"--resume: no checkpoint {last} to resume from "
+                                    f"(train without --resume to start a run in {self.out})")
         return None
+
+    def _refuse_an_earlier_run(self) -> None:
+        """Without ``--resume``: refuse a folder that holds a run's files (once the inputs are
+        known to lie elsewhere)."""
+        recorded = self.folder is not None and self.folder.recorded
+        held = run_files(self.out)
+        if held and recorded:
+            raise ValueError(f"{self.out} already holds a training run ({', '.join(held)}): pass --resume to continue "
+                             "it, or choose another --out")
+        if held:
+            raise FileExistsError(f"--out {self.out} holds {', '.join(held)} but no record of a detect train run, so "
+                                  "they are not replaced: choose another --out")
 
     def _load_data(self, train_paths: list[Path], val_path: Path | None, with_masks: bool, depth_labels, depth_images,
                    inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> None:
@@ -271,9 +317,10 @@ class _Run:
     def run(self) -> TrainResult:
         cfg, world = self.cfg, self.world
         if world.is_main:
+            # Temporaries a kill -9 in a save left (.last.pt.*.tmp.pt) went when the folder was locked.
             self.out.mkdir(parents=True, exist_ok=True)
-            for path in remove_temporaries(self.out):  # what a kill -9 in a save left, e.g. .last.pt.*.tmp.pt
-                log.info("removed %s, left by an earlier start of this run", path)
+            if self.folder is not None:
+                self.folder.record(RUN_FILES)
             write_yaml_atomic(self.out / "config.yaml", to_dict(cfg))
         if self.epoch >= cfg.train.epochs:
             log.info("%s already has %d of %d epochs: raise --epochs to train on", self.out, self.epoch,
@@ -290,10 +337,7 @@ class _Run:
             improved = self._update_best(row)
             self.epoch, self.step_in_epoch = self.epoch + 1, 0
             if world.is_main:
-                self._save(self.out / "last.pt")
-                if improved or not (self.out / "best.pt").exists():
-                    _copy_atomic(self.out / "last.pt", self.out / "best.pt")
-                write_history(self.out, self.history)
+                self._save_epoch(improved)
             log.info("epoch %d/%d: %s", self.epoch, cfg.train.epochs, _summary(row, self.monitor, improved))
             patience = cfg.train.early_stopping_patience
             if patience is not None and self.best["stale"] >= patience and self.epoch < cfg.train.epochs:
@@ -354,6 +398,25 @@ class _Run:
                 "images_per_s": round(images / elapsed, 3) if elapsed > 0 else None,
                 **{k: round(v, 5) for k, v in losses.items()}}
 
+    def _save_epoch(self, improved: bool) -> None:
+        """last.pt, best.pt (when improved) and the metrics after an epoch; a full disk is
+        reported with what ``--resume`` will continue from (every file is written atomically,
+        so the earlier last.pt stays whole when the new one cannot be written)."""
+        last = self.out / "last.pt"
+        try:
+            self._save(last)
+        except DiskFullError as e:
+            kept = f"{last} is unchanged" if last.exists() else "no checkpoint is saved yet"
+            raise DiskFullError(e.errno, f"{e}: epoch {self.epoch} is not saved and {kept}; free some space and "
+                                "continue with --resume") from None
+        try:
+            if improved or not (self.out / "best.pt").exists():
+                _copy_atomic(last, self.out / "best.pt")
+            write_history(self.out, self.history)
+        except DiskFullError as e:
+            raise DiskFullError(e.errno, f"{e}: epoch {self.epoch} is saved in {last}; free some space and continue "
+                                "with --resume") from None
+
     def _interrupted(self, running: RunningMean, elapsed_s: float, forced: bool) -> None:
         """Ctrl-C inside an epoch: save the state at the end of the last completed batch."""
         if not self.world.is_main:
@@ -361,8 +424,9 @@ class _Run:
         last = self.out / "last.pt"
         if forced:
             log.warning("stopped at once in epoch %d, in the middle of batch %d: nothing saved (that batch was half "
-                        "done); --resume continues from %s", self.epoch + 1, self.step_in_epoch + 1,
-                        f"{last} as saved before" if last.exists() else "the start")
+                        "done); --resume %s", self.epoch + 1, self.step_in_epoch + 1,
+                        f"continues from {last} as saved before" if last.exists() else
+                        "starts the run again from epoch 1 (no checkpoint was saved yet)")
         elif self.step_in_epoch > 0:
             self._save(last, running={"sums": dict(running.sums), "count": running.count, "time_s": elapsed_s})
             log.warning("interrupted in epoch %d after %d of %d batches: saved %s; continue with --resume",

@@ -23,6 +23,7 @@ from synthloc.config import to_dict
 from synthloc.detections import Detections
 from synthloc.fileio import (check_outputs_apart, images_from, write_image_atomic, write_json_atomic,
                              write_yaml_atomic)
+from synthloc.outputs import check_unique_names, files_into
 
 from . import io as stereo_io
 
@@ -66,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
     _pair_options(p)
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--alpha", type=float, help="stereoRectify free scaling 0 (crop, default) .. 1 (keep all)")
+    _overwrite_option(p, "--out")
 
     p = cli.add_command(sub, "disparity", "compute disparity maps (PFM), optionally colour-mapped",
                         EXAMPLES["disparity"])
@@ -77,6 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--confidence", help="per-pixel confidence 0..1 (PFM: 1 a match its surface confirms, 0.75 another "
                    "match, 0.5 filled from its own surface, 0.25 from a neighbouring one); a folder when --left is a "
                    "folder")
+    _overwrite_option(p, "--out, --colormap and --confidence folders")
 
     p = cli.add_command(sub, "localize", "attach a 3D position and diameter to every detection", EXAMPLES["localize"])
     _pair_options(p)
@@ -99,7 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
     _matching_options(p)
     p.add_argument("--overlay", help="overlay PNG; a folder (one <image>.png per pair) when --left is a folder")
     p.add_argument("--ply", help="coloured point cloud of the scene (PLY); a folder when --left is a folder")
-    p.add_argument("--ply-objects", action="store_true", help="with --ply: also <cloud>_object<k>.ply per detection")
+    p.add_argument("--ply-objects", action="store_true",
+                   help="with --ply: also one cloud per detection, <cloud>_objects/object<k>.ply (a folder per image, "
+                        "so that no image's name can collide with another's objects)")
+    _overwrite_option(p, "--overlay and --ply folders")
 
     p = cli.add_command(sub, "depth-labels", "depth maps (metres, PFM) to train a depth head on (detect train "
                         "--depth-labels): from synthgen --stereo disparity, or from your own stereo pairs' confident "
@@ -112,6 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--right", help="with --left: right image or folder (pairs matched by name)")
     p.add_argument("--out", required=True, help="folder: <image stem>.pfm per image, NaN = unknown (and images/ with "
                    "the rectified left views, the labels' grid, when the pairs are not rectified)")
+    _overwrite_option(p, "--out folder")
     p.add_argument("--min-confidence", type=float, default=1.0,
                    help="pseudo-labels: smallest disparity confidence of a kept pixel, 0..1 (default 1: matches "
                    "their surface's plane confirms; 0.75: every match the left-right check kept)")
@@ -184,6 +191,32 @@ def _matching_options(p: argparse.ArgumentParser) -> None:
 
 
 # ------------------------------------------------------------------------------------ helpers
+def _overwrite_option(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--overwrite", action="store_true",
+                   help=f"replace what an earlier run of this command wrote in the {what} (a folder that holds files "
+                        "is refused without it; files this command did not write are refused, never removed)")
+
+
+def _folder_of(path: str | Path | None) -> Path | None:
+    """The folder a per-pair option writes into (``_output_path``'s rule), or None for a file name."""
+    if path is None:
+        return None
+    path = Path(path)
+    return path if path.is_dir() or not path.suffix else None
+
+
+def _named_outputs(option: str, value, targets: Sequence[Path | None], sources: Sequence[Path]):
+    """``(option, folder, names)`` for ``outputs.files_into`` (nothing for a file name), after
+    refusing two inputs that would give one output name."""
+    folder = _folder_of(value)
+    if folder is None:
+        return []
+    named = [(source, target.relative_to(folder).as_posix()) for source, target in zip(sources, targets)
+             if target is not None]
+    check_unique_names(named, option)
+    return [(option, folder, [name for _, name in named])]
+
+
 def _output_path(path: str | Path, stem: str, folder_mode: bool, suffix: str, option: str) -> Path:
     """Where a per-pair output goes; one rule for ``--out`` (disparity), ``--colormap``,
     ``--overlay`` and ``--ply``: an existing folder or a path without a suffix is a folder and
@@ -302,6 +335,8 @@ def cmd_rectify(args: argparse.Namespace) -> int:
     out = Path(args.out)
     # Lossless PNG whatever the input format: re-encoding a JPEG would add a second loss.
     targets = [(out / "left" / f"{left.stem}.png", out / "right" / f"{right.stem}.png") for left, right in pairs]
+    written = [(pair[side], target) for pair, both in zip(pairs, targets) for side, target in enumerate(both)]
+    check_unique_names([(source, target.relative_to(out).as_posix()) for source, target in written], "--out")
     _check_apart(args, [("--out", p) for pair in targets for p in pair] + [("--out", out / "calib.yaml")], pairs,
                  folders=[("--out", out)])
     sizes = _pair_sizes(pairs, calibration, args.quiet)
@@ -310,12 +345,14 @@ def cmd_rectify(args: argparse.Namespace) -> int:
             raise ValueError(f"left image {left_path} is {size[0]}x{size[1]} but {pairs[0][0]} is {sizes[0][0]}x"
                              f"{sizes[0][1]}: expected one image size (one rectified calib.yaml is written)")
     rect = rectification(calibration.for_image_size(sizes[0]), alpha)
-    for (left_path, right_path), (left_out, right_out) in cli.progress(list(zip(pairs, targets)), quiet=args.quiet,
-                                                                       desc="rectify", unit="pair"):
-        left_r, right_r = rectify_pair(rect, *stereo_io.read_pair(left_path, right_path))
-        write_image_atomic(left_out, left_r)
-        write_image_atomic(right_out, right_r)
-    stereo_io.write_calibration(out / "calib.yaml", rectified_calibration(rect))
+    names = [target.relative_to(out).as_posix() for _, target in written] + ["calib.yaml"]
+    with files_into("stereo rectify", [("--out", out, names)], args.overwrite):
+        for (left_path, right_path), (left_out, right_out) in cli.progress(
+                list(zip(pairs, targets)), quiet=args.quiet, desc="rectify", unit="pair"):
+            left_r, right_r = rectify_pair(rect, *stereo_io.read_pair(left_path, right_path))
+            write_image_atomic(left_out, left_r)
+            write_image_atomic(right_out, right_r)
+        stereo_io.write_calibration(out / "calib.yaml", rectified_calibration(rect))
     print(f"wrote {len(pairs)} rectified pair{'s' if len(pairs) != 1 else ''} (PNG) to {out}/left and {out}/right, "
           f"and {out}/calib.yaml (rectified: true)")
     return 0
@@ -333,29 +370,36 @@ def cmd_disparity(args: argparse.Namespace) -> int:
                 _output_path(args.colormap, left.stem, folder, ".png", "--colormap") if args.colormap else None,
                 _output_path(args.confidence, left.stem, folder, ".pfm", "--confidence") if args.confidence else None)
                for left, _ in pairs]
+    lefts = [left for left, _ in pairs]
+    named = [entry for k, option in enumerate(("--out", "--colormap", "--confidence"))
+             for entry in _named_outputs(option, getattr(args, option[2:]), [t[k] for t in targets], lefts)]
+    if folder:  # the resolved config goes beside the maps
+        named[0] = ("--out", named[0][1], named[0][2] + ["config.yaml"])
     _check_apart(args, [(option, p) for pair in targets
                         for option, p in zip(("--out", "--colormap", "--confidence"), pair) if p]
                  + ([("--out", targets[0][0].parent / "config.yaml")] if folder else []), pairs)
     _pair_sizes(pairs, calibration, args.quiet)
-    for (left_path, right_path), (pfm, colormap, confidence) in cli.progress(
-            list(zip(pairs, targets)), quiet=args.quiet, desc="disparity", unit="pair"):
-        result = process_pair(*stereo_io.read_pair(left_path, right_path), calibration, config)
-        disparity = result.disparity.disparity_px
-        stereo_io.write_disparity(pfm, disparity)
-        if colormap is not None:
-            write_image_atomic(colormap, colorize_disparity(disparity, result.disparity.max_disparity_px))
-        if confidence is not None:
-            values = result.disparity.confidence
-            stereo_io.write_disparity(confidence, np.isfinite(disparity).astype(np.float32) if values is None else values)
     out = targets[0][0].parent
-    if folder:
-        write_yaml_atomic(out / "config.yaml", to_dict(config))
+    with files_into("stereo disparity", named, args.overwrite):
+        for (left_path, right_path), (pfm, colormap, confidence) in cli.progress(
+                list(zip(pairs, targets)), quiet=args.quiet, desc="disparity", unit="pair"):
+            result = process_pair(*stereo_io.read_pair(left_path, right_path), calibration, config)
+            disparity = result.disparity.disparity_px
+            stereo_io.write_disparity(pfm, disparity)
+            if colormap is not None:
+                write_image_atomic(colormap, colorize_disparity(disparity, result.disparity.max_disparity_px))
+            if confidence is not None:
+                values = result.disparity.confidence
+                stereo_io.write_disparity(confidence,
+                                          np.isfinite(disparity).astype(np.float32) if values is None else values)
+        if folder:
+            write_yaml_atomic(out / "config.yaml", to_dict(config))
     print(f"wrote {len(pairs)} disparity map{'s' if len(pairs) != 1 else ''} to {out if folder else targets[0][0]}")
     return 0
 
 
 def cmd_depth_labels(args: argparse.Namespace) -> int:
-    from .depth_labels import depth_from_disparity_labels, pseudo_depth_labels
+    from .depth_labels import depth_from_disparity_labels
     from .rectify import rectification
 
     if not 0.0 <= args.min_confidence <= 1.0:
@@ -371,23 +415,41 @@ def cmd_depth_labels(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if args.disparity:
         maps = _map_files(args.disparity, "--disparity")
-        _check_apart(args, [("--out", out / f"{m.stem}.pfm") for m in maps], inputs=[("--disparity", m) for m in maps],
+        names = [f"{m.stem}.pfm" for m in maps]
+        check_unique_names(zip(maps, names), "--out")
+        _check_apart(args, [("--out", out / n) for n in names], inputs=[("--disparity", m) for m in maps],
                      folders=[("--out", out)])
-        for path in cli.progress(maps, quiet=args.quiet, desc="depth labels", unit="map"):
-            disparity = stereo_io.read_disparity(path, what="--disparity")
-            calib = calibration.for_image_size((disparity.shape[1], disparity.shape[0]), what=f"--disparity {path}")
-            stereo_io.write_disparity(out / f"{path.stem}.pfm", depth_from_disparity_labels(
-                disparity, rectification(calib).geometry, args.max_depth))
+        with files_into("stereo depth-labels", [("--out", out, names)], args.overwrite):
+            for path in cli.progress(maps, quiet=args.quiet, desc="depth labels", unit="map"):
+                disparity = stereo_io.read_disparity(path, what="--disparity")
+                calib = calibration.for_image_size((disparity.shape[1], disparity.shape[0]), what=f"--disparity {path}")
+                stereo_io.write_disparity(out / f"{path.stem}.pfm", depth_from_disparity_labels(
+                    disparity, rectification(calib).geometry, args.max_depth))
         print(f"wrote {len(maps)} depth map{'s' if len(maps) != 1 else ''} (metres) to {out}")
         return 0
-    from .pipeline import process_pair
-
     config = _config(args)
     pairs = stereo_io.stereo_pairs(args.left, args.right)
-    _check_apart(args, [("--out", out / f"{left.stem}.pfm") for left, _ in pairs]
-                 + [("--out", out / "images" / f"{left.stem}.png") for left, _ in pairs], pairs,
+    lefts = [left for left, _ in pairs]
+    check_unique_names([(left, f"{left.stem}.pfm") for left in lefts], "--out")
+    _check_apart(args, [("--out", out / f"{left.stem}.pfm") for left in lefts]
+                 + [("--out", out / "images" / f"{left.stem}.png") for left in lefts], pairs,
                  folders=[("--out", out)])
     _pair_sizes(pairs, calibration, args.quiet)
+    names = [f"{left.stem}.pfm" for left in lefts] + ([f"images/{left.stem}.png" for left in lefts]
+                                                      if not calibration.rectified else [])
+    with files_into("stereo depth-labels", [("--out", out, names)], args.overwrite):
+        coverage = _pseudo_labels(args, pairs, calibration, config, out)
+    where = "" if calibration.rectified else f" (on the rectified grid: the left views are in {out / 'images'})"
+    print(f"wrote {len(pairs)} pseudo-label map{'s' if len(pairs) != 1 else ''} (metres) to {out}{where}; "
+          f"{100 * float(np.mean(coverage)):.1f} % of the pixels labelled on average")
+    return 0
+
+
+def _pseudo_labels(args: argparse.Namespace, pairs, calibration, config, out: Path) -> list[float]:
+    """Write each pair's pseudo-label map (and rectified left view); returns their labelled shares."""
+    from .depth_labels import pseudo_depth_labels
+    from .pipeline import process_pair
+
     coverage = []
     for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="depth labels", unit="pair"):
         result = process_pair(*stereo_io.read_pair(left_path, right_path), calibration, config)
@@ -399,10 +461,7 @@ def cmd_depth_labels(args: argparse.Namespace) -> int:
         if not result.rectification.identity:
             write_image_atomic(out / "images" / f"{left_path.stem}.png", result.left)
         coverage.append(float(np.mean(np.isfinite(depth))))
-    where = "" if calibration.rectified else f" (on the rectified grid: the left views are in {out / 'images'})"
-    print(f"wrote {len(pairs)} pseudo-label map{'s' if len(pairs) != 1 else ''} (metres) to {out}{where}; "
-          f"{100 * float(np.mean(coverage)):.1f} % of the pixels labelled on average")
-    return 0
+    return coverage
 
 
 def cmd_ground(args: argparse.Namespace) -> int:
@@ -519,27 +578,39 @@ def cmd_localize(args: argparse.Namespace) -> int:
     overlays = [_output_path(args.overlay, left.stem, folder, ".png", "--overlay") if args.overlay else None
                 for left, _ in pairs]
     clouds = [_output_path(args.ply, left.stem, folder, ".ply", "--ply") if args.ply else None for left, _ in pairs]
+    lefts = [left for left, _ in pairs]
+    named = _named_outputs("--overlay", args.overlay, overlays, lefts) + _named_outputs("--ply", args.ply, clouds, lefts)
+    single_objects = None  # a single --ply file's object clouds: a folder of its own, recorded as written
+    if args.ply_objects and args.ply and _folder_of(args.ply) is None:
+        single_objects = _objects_folder(clouds[0])
+        named.append(("--ply", single_objects, []))
+    elif args.ply_objects and args.ply:  # each image's object clouds go in a folder of their own, recorded whole
+        named[-1] = ("--ply", named[-1][1], named[-1][2] + [_objects_folder(Path(n)).as_posix() for n in named[-1][2]])
     _check_apart(args, [("--out", Path(args.out))] + [(option, p) for option, paths in (("--overlay", overlays),
-                 ("--ply", clouds)) for p in paths if p], pairs)
+                 ("--ply", clouds)) for p in paths if p], pairs,
+                 folders=[("--ply", _objects_folder(c)) for c in clouds if c is not None and args.ply_objects])
     ground = stereo_io.read_ground(args.ground) if args.ground else None
     source = detection_source(args, [left for left, _ in pairs], _pair_sizes(pairs, calibration, args.quiet),
                               mono_depth=config.localize.depth == "mono")
     images, statuses = [], []
-    for (left_path, right_path), overlay, cloud in cli.progress(list(zip(pairs, overlays, clouds)), quiet=args.quiet,
-                                                                desc="localize", unit="pair"):
-        left, right = stereo_io.read_pair(left_path, right_path)
-        detections = source(left_path, left)
-        result = process_pair(left, right, calibration, config, detections, ground)
-        loc = result.localization
-        images.append(stereo_io.image_results(left_path.name, left.shape[1], left.shape[0], detections, loc))
-        statuses += list(loc.status)
-        if overlay is not None:
-            picture = draw_localization(left, detections.boxes_xyxy, _drawable_masks(detections), loc,
-                                        detections.categories)
-            write_image_atomic(overlay, picture)
-        if cloud is not None:
-            _write_point_clouds(cloud, result, _drawable_masks(detections) if args.ply_objects else None,
-                                config.localize.max_depth_m)
+    with files_into("stereo localize", named, args.overwrite) as folders:
+        for (left_path, right_path), overlay, cloud in cli.progress(list(zip(pairs, overlays, clouds)),
+                                                                    quiet=args.quiet, desc="localize", unit="pair"):
+            left, right = stereo_io.read_pair(left_path, right_path)
+            detections = source(left_path, left)
+            result = process_pair(left, right, calibration, config, detections, ground)
+            loc = result.localization
+            images.append(stereo_io.image_results(left_path.name, left.shape[1], left.shape[0], detections, loc))
+            statuses += list(loc.status)
+            if overlay is not None:
+                picture = draw_localization(left, detections.boxes_xyxy, _drawable_masks(detections), loc,
+                                            detections.categories)
+                write_image_atomic(overlay, picture)
+            if cloud is not None:
+                objects = _write_point_clouds(cloud, result, _drawable_masks(detections) if args.ply_objects else None,
+                                              config.localize.max_depth_m)
+                if single_objects is not None:
+                    folders[single_objects].record(objects)
     extra = {"calibration": str(args.calib), **({"ground": str(args.ground)} if args.ground else {})}
     stereo_io.write_results(args.out, images, {**to_dict(config), **extra})
     ok = statuses.count("ok")
@@ -549,8 +620,15 @@ def cmd_localize(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_point_clouds(target: Path, result, object_masks: np.ndarray | None, max_depth_m: float) -> None:
-    """The scene's coloured cloud (raw left camera frame), and one per object mask if given."""
+def _objects_folder(cloud: Path) -> Path:
+    """Where ``--ply-objects`` puts a cloud's object clouds: ``<cloud>_objects/``, a folder, which no
+    other image's cloud (a ``.ply`` file) or objects folder (``<other stem>_objects``) can be."""
+    return cloud.with_name(f"{cloud.stem}_objects")
+
+
+def _write_point_clouds(target: Path, result, object_masks: np.ndarray | None, max_depth_m: float) -> list[str]:
+    """The scene's coloured cloud (raw left camera frame), and one per object mask if given
+    (``<cloud>_objects/object<k>.ply``); returns the object clouds' names."""
     from .ply import scene_points
     from .rectify import rectify_masks, to_raw_frame
 
@@ -558,10 +636,13 @@ def _write_point_clouds(target: Path, result, object_masks: np.ndarray | None, m
     points, colors = scene_points(disparity, rect.geometry, result.left, max_depth_m=max_depth_m)
     stereo_io.write_ply(target, to_raw_frame(rect, points), colors)
     if object_masks is None:
-        return
+        return []
+    names = []
     for k, mask in enumerate(rectify_masks(rect, object_masks)):
         points, colors = scene_points(disparity, rect.geometry, result.left, mask=mask, max_depth_m=max_depth_m)
-        stereo_io.write_ply(target.with_name(f"{target.stem}_object{k + 1}.ply"), to_raw_frame(rect, points), colors)
+        names.append(f"object{k + 1}.ply")
+        stereo_io.write_ply(_objects_folder(target) / names[-1], to_raw_frame(rect, points), colors)
+    return names
 
 
 def _drawable_masks(detections: Detections) -> np.ndarray | None:

@@ -78,8 +78,10 @@ def folder_lock(folder: str | os.PathLike, command: str, option: str = "--out") 
         raise FolderInUseError(f"{option} {folder} is being written by another run (its lock keeps changing): "
                                "wait for it to finish, or choose another folder")
     try:
-        write_json_atomic(folder / HOLDER, {"pid": os.getpid(), "command": command,
-                                            "started": time.strftime("%Y-%m-%d %H:%M:%S")})
+        # Only what a refused writer's message tells (best effort: the lock itself is what counts).
+        with contextlib.suppress(OSError):
+            (folder / HOLDER).write_text(json.dumps({"pid": os.getpid(), "command": command,
+                                                     "started": time.strftime("%Y-%m-%d %H:%M:%S")}), encoding="utf-8")
         yield
     finally:
         for name in (HOLDER, LOCK):
@@ -204,6 +206,40 @@ def output_folder(path: str | os.PathLike, command: str, *, option: str = "--out
             _remove_if_unused(created)
 
 
+@contextlib.contextmanager
+def files_into(command: str, folders: Iterable[tuple[str, Path | None, Iterable[str]]],
+               overwrite: bool = False) -> Iterator[dict[Path, OutputFolder]]:
+    """Open the output folders of a command that writes files named in advance (per input).
+
+    Each folder is locked for the block, refused when it holds files (unless ``overwrite``) or
+    holds one of ``names`` that no earlier run of ``command`` wrote; the earlier run's files are
+    removed and this run's names recorded. Options naming one folder share it.
+
+    Args:
+        command: e.g. ``"stereo disparity"``.
+        folders: ``(option, folder or None, names relative to it)``; None entries are skipped.
+        overwrite: ``--overwrite`` was given.
+
+    Yields:
+        ``{folder as given: OutputFolder}`` (to record files only known as they are written).
+    """
+    grouped: dict[Path, tuple[list[str], Path, set[str]]] = {}
+    for option, path, names in folders:
+        if path is not None:
+            options, _, all_names = grouped.setdefault(Path(path).resolve(), ([], Path(path), set()))
+            options.append(option)
+            all_names.update(names)
+    opened = {}
+    with contextlib.ExitStack() as stack:
+        for options, path, names in grouped.values():
+            folder = stack.enter_context(output_folder(path, command, option="/".join(options), overwrite=overwrite))
+            folder.refuse_foreign(names)
+            folder.remove_earlier()
+            folder.record(names)
+            opened[path] = folder
+        yield opened
+
+
 def _open(folder: Path, command: str, option: str, legacy) -> OutputFolder:
     names = None
     if (folder / RECORD).is_file():
@@ -252,6 +288,29 @@ def _remove_if_unused(created: list[Path]) -> None:
 
 
 # ----------------------------------------------------------------------------- helpers
+def check_unique_names(named: Iterable[tuple[Path, str]], option: str) -> None:
+    """Refuse outputs named after their inputs when two inputs give one name.
+
+    The one naming rule of per-input outputs (``<stem>.pfm``, ``<stem>.png``): an output is named
+    for its input's path relative to the input folder, and inputs whose names differ only in
+    their extension (``a.png``, ``a.jpg``) are refused before anything is written, never one
+    output written over the other.
+
+    Args:
+        named: ``(input path, output name)`` pairs.
+        option: the output option, for the message.
+
+    Raises:
+        ValueError: naming both inputs and the name they share.
+    """
+    seen: dict[str, Path] = {}
+    for source, name in named:
+        if name in seen and seen[name] != source:
+            raise ValueError(f"{option}: {seen[name]} and {source} would both be written as {name}: expected inputs "
+                             "whose names differ beyond the extension (rename one; nothing was written)")
+        seen.setdefault(name, source)
+
+
 def visible_entries(folder: Path) -> list[str]:
     """Names directly in ``folder`` except the bookkeeping files."""
     if not folder.is_dir():

@@ -65,7 +65,7 @@ def test_localize_writes_results_overlay_and_point_clouds(tmp_path, forest_files
     assert "format binary_little_endian 1.0" in header
     n_points = int(header.split("element vertex ")[1].split()[0])
     assert n_points > 0.9 * 480 * 360 and ply.stat().st_size > n_points * 15
-    assert len(list(clouds.glob("pair_object*.ply"))) == len(forest_trunks)
+    assert len(list((clouds / "pair_objects").glob("object*.ply"))) == len(forest_trunks)
 
     loc_json = tmp_path / "loc.json"
     assert run("eval-localization", "--results", out, "--gt", files["gt"], "--json", loc_json) == 0
@@ -330,6 +330,56 @@ def test_folder_outputs_are_folders(forest_files, tmp_path, capsys):
     single = ["--calib", files["calib"], "--left", files["left"] / "pair.png", "--right", files["right"] / "pair.png"]
     assert run("disparity", *single, "--out", tmp_path / "one", "--preset", "fast") == 0
     assert (tmp_path / "one" / "pair.pfm").is_file()
+
+
+def test_object_clouds_cannot_collide_with_another_images_cloud(forest_files, tmp_path):
+    """Issue 20 item 14: image a_object1's scene cloud and object 1 of image a are two files."""
+    files = forest_files()
+    folder_of_pairs(files, ("a", "a_object1"))
+    preds = json.loads(files["preds"].read_text())
+    files["preds"].write_text(json.dumps([{**p, "file_name": n} for p in preds for n in ("a.png", "a_object1.png")]))
+    clouds = tmp_path / "clouds"
+    assert run(*localize_args(files, **{"--ply": clouds, "--preset": "fast", "--max-disparity": 60}),
+               "--ply-objects") == 0
+    scene = [clouds / "a.ply", clouds / "a_object1.ply"]
+    objects = [clouds / "a_objects" / "object1.ply", clouds / "a_object1_objects" / "object1.ply"]
+    assert all(p.is_file() for p in scene + objects)
+    assert scene[1].read_bytes() == scene[0].read_bytes() != objects[0].read_bytes()  # one pair, copied
+
+
+def test_output_folders_are_refused_unless_overwrite(forest_files, tmp_path, capsys):
+    """Issue 20 item 7: folder outputs are never replaced silently; --overwrite replaces what the
+    command wrote and refuses files it did not write."""
+    files = forest_files()
+    disparity = ["disparity", "--calib", files["calib"], "--left", files["left"], "--right", files["right"],
+                 "--out", tmp_path / "maps", "--preset", "fast", "--max-disparity", 60]
+    assert run(*disparity) == 0
+    before = (tmp_path / "maps" / "pair.pfm").read_bytes()
+    expect_error(capsys, disparity, f"--out {tmp_path / 'maps'} already holds files: pass --overwrite")
+    assert run(*disparity, "--overwrite") == 0 and (tmp_path / "maps" / "pair.pfm").read_bytes() == before
+    (tmp_path / "maps" / "mine.pfm").write_bytes(b"the user's own map")
+    expect_error(capsys, [*disparity, "--overwrite"], "holds mine.pfm, which no earlier stereo disparity run wrote")
+    assert (tmp_path / "maps" / "mine.pfm").read_bytes() == b"the user's own map"
+    labels = ["depth-labels", "--calib", files["calib"], "--disparity", tmp_path / "maps", "--out", tmp_path / "depth"]
+    (tmp_path / "maps" / "mine.pfm").unlink()
+    assert run(*labels) == 0
+    expect_error(capsys, labels, f"--out {tmp_path / 'depth'} already holds files: pass --overwrite")
+    assert run(*labels, "--overwrite") == 0
+    # Another command's folder is no output of this one: refused, never emptied.
+    expect_error(capsys, [*disparity[:-4], "--out", tmp_path / "depth", "--overwrite"],
+                 "but is no stereo disparity output")
+
+
+def test_two_left_images_of_one_stem_are_refused(forest_files, tmp_path, capsys):
+    """Issue 20 item 8 (stereo side): a.png and a.jpg would both give a.pfm: refused up front, as pairing
+    by name already refuses them."""
+    files = forest_files()
+    for side in ("left", "right"):
+        cv2.imwrite(str(files[side] / "pair.jpg"), cv2.imread(str(files[side] / "pair.png")))
+    expect_error(capsys, ["disparity", "--calib", files["calib"], "--left", files["left"], "--right", files["right"],
+                          "--out", tmp_path / "maps"],
+                 f"--left {files['left']} holds pair.jpg and pair.png: expected one image per name")
+    assert not (tmp_path / "maps").exists()
 
 
 def test_folders_are_paired_by_name(forest_files, tmp_path, capsys):

@@ -61,10 +61,9 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         with contextlib.suppress(FileNotFoundError):
             tmp_path.unlink()
         if isinstance(e, OSError) and e.errno in (errno.ENOSPC, errno.EDQUOT) and not isinstance(e, DiskFullError):
-            raise DiskFullError(e.errno, f"cannot write {path}: the disk is full ({os.strerror(e.errno)}); "
-                                "the previous file, if any, is unchanged: free some space and run again") from None
+            raise _cannot_write(e, path) from None  # the previous file, if any, is unchanged
         if isinstance(e, OSError) and e.filename in (str(tmp_path), tmp_path):
-            raise _cannot_write(e, path) from None  # disk full while writing, say
+            raise _cannot_write(e, path) from None  # a read-only file system, say
         raise
 
 

@@ -751,6 +751,192 @@ LATER_CASES = [
 ]
 
 
+# --- issue 20 round 3: output folders (rel-out) ---
+# A folder another run writes (its lock held by this test process, as a second run would find it),
+# run folders that hold a run's files, photos of one's own among assets, a COCO file cutouts did not
+# write, staging folders a killed run left, folder outputs written again without --overwrite, and two
+# images that would give one depth-map name. The inputs are made here, beside their rows.
+def _world_input(make):
+    """Add ``make`` to ``World`` as one more cached input (named as the function, less its "_")."""
+    prop = functools.cached_property(make)
+    prop.__set_name__(World, make.__name__.lstrip("_"))
+    setattr(World, make.__name__.lstrip("_"), prop)
+    return make
+
+
+_HELD: list = []  # the locks this suite holds for the whole session
+
+
+def _held(folder: Path) -> Path:
+    import contextlib
+
+    from synthloc import outputs
+
+    stack = contextlib.ExitStack()
+    stack.enter_context(outputs.folder_lock(folder, "the bad-input suite"))
+    _HELD.append(stack)
+    return folder
+
+
+@_world_input
+def _busy(world: World) -> Path:
+    """An empty folder that another run (this suite) writes."""
+    (world.root / "busy").mkdir()
+    return _held(world.root / "busy")
+
+
+@_world_input
+def _busy_gen(world: World) -> Path:
+    """A generate output that another run writes."""
+    shutil.copytree(world.mono, world.root / "busy_gen")
+    return _held(world.root / "busy_gen")
+
+
+def _run_copy(world: World, name: str, drop: tuple[str, ...]) -> Path:
+    folder = world.root / name
+    shutil.copytree(world.model.parent, folder)
+    for dropped in drop:
+        (folder / dropped).unlink()
+    return folder
+
+
+@_world_input
+def _run_without_last(world: World) -> Path:
+    """A finished run whose last.pt is gone (best.pt, config.yaml, metrics and the record stay)."""
+    return _run_copy(world, "run_without_last", ("last.pt",))
+
+
+@_world_input
+def _run_without_record(world: World) -> Path:
+    """best.pt, config.yaml and metrics without last.pt or any record of a detect train run."""
+    return _run_copy(world, "run_without_record", ("last.pt", ".synthloc-outputs.json"))
+
+
+@_world_input
+def _stopped_run(world: World) -> Path:
+    """What a double Ctrl-C in the first epoch leaves: the record and config.yaml, no checkpoint."""
+    return _run_copy(world, "stopped_run", ("last.pt", "best.pt", "metrics.csv", "metrics.json"))
+
+
+@_world_input
+def _own_assets(world: World) -> Path:
+    """An assets set whose backgrounds/ also holds a photo of the user's own."""
+    folder = world.root / "own_assets"
+    _ok(["synthgen", "assets", "--out", folder, "--num-trunks", "0", "--num-backgrounds", "1", "--num-distractors",
+         "0"])
+    shutil.copy(world.photos / "p0.jpg", folder / "backgrounds" / "mine.jpg")
+    return folder
+
+
+@_world_input
+def _foreign_coco(world: World) -> Path:
+    """A COCO file that no cutouts run wrote."""
+    shutil.copy(world.coco, world.root / "foreign_coco.json")
+    return world.root / "foreign_coco.json"
+
+
+STAGING = ".staging.k3j9x0_q.tmp"
+
+
+@_world_input
+def _stale_assets(world: World) -> Path:
+    """An assets set with the staging folder a kill -9 of a later assets run left in backgrounds/."""
+    folder = world.root / "stale_assets"
+    _ok(["synthgen", "assets", "--out", folder, "--num-trunks", "0", "--num-backgrounds", "1", "--num-distractors",
+         "0"])
+    (folder / "backgrounds" / STAGING).mkdir()
+    shutil.copy(folder / "backgrounds" / "forest_000.jpg", folder / "backgrounds" / STAGING / "forest_000.jpg")
+    return folder
+
+
+@_world_input
+def _stale_cut(world: World) -> Path:
+    """A cutouts folder with the staging folder a kill -9 of a later cutouts run left."""
+    folder = world.root / "stale_cut"
+    _ok(["synthgen", "cutouts", "--images", world.photos, "--masks", world.masks, "--out", folder, "--min-area",
+         "50"])
+    (folder / STAGING).mkdir()
+    (folder / STAGING / "p0_0.png").write_bytes(b"half a cutout")
+    return folder
+
+
+@_world_input
+def _disp_maps(world: World) -> Path:
+    """``stereo disparity`` of the stereo set's pairs into a folder."""
+    folder = world.root / "disp_maps"
+    _ok(["stereo", "disparity", "--calib", world.calib, "--left", world.stereo / "images", "--right",
+         world.stereo / "right", "--out", folder, "--preset", "fast"])
+    return folder
+
+
+@_world_input
+def _twin_images(world: World) -> Path:
+    """a.png and a.jpg: one depth-map name, a.pfm."""
+    folder = world.root / "twin_images"
+    folder.mkdir()
+    shutil.copy(world.left, folder / "a.png")
+    cv2.imwrite(str(folder / "a.jpg"), cv2.imread(str(world.left)))
+    return folder
+
+
+GEN = "synthgen generate --foregrounds {fg} --backgrounds {bg} --config {mono_config} --num-images 1"
+IN_USE = "is being written by another run (the bad-input suite, pid"
+LATER_CASES += [
+    # Items 1-3: a second writer of one folder is refused at once, naming the folder and the holder
+    # (real two-process races: tests/synthgen/test_generate.py, tests/detect/test_train.py).
+    case("generate-out-in-use", f"{GEN} --out {{busy}}", words=f"--out {{busy}} {IN_USE}"),
+    case("generate-overwrite-out-in-use", f"{GEN} --out {{busy_gen}} --overwrite",
+         words=f"--out {{busy_gen}} {IN_USE}", unchanged="{busy_gen}"),
+    case("train-out-in-use", "detect train --train {coco} --out {busy} --config {model_config}",
+         words=f"--out {{busy}} {IN_USE}"),
+    # Item 4: a run folder is a run by its record, not by last.pt alone; files no run recorded stay too.
+    case("train-run-without-last-pt", "detect train --train {coco} --out {run_without_last} --config "
+         "{model_config}", words=("{run_without_last} already holds a training run (config.yaml, best.pt", "--resume"),
+         unchanged="{run_without_last}"),
+    case("train-run-files-without-record", "detect train --train {coco} --out {run_without_record} --config "
+         "{model_config}", words=("--out {run_without_record} holds config.yaml, best.pt",
+                                  "but no record of a detect train run"), unchanged="{run_without_record}"),
+    # Item 17: --resume of a run that saved nothing yet (a double Ctrl-C in epoch 1) starts it again.
+    case("train-resume-after-a-double-ctrl-c", "detect train --train {coco} --out {stopped_run} --resume", code=0,
+         absent="{stopped_run}/.last.pt.k3j9x0_q.tmp.pt"),
+    # Item 15: the user's photo among the assets is refused by --overwrite, never removed.
+    case("assets-overwrite-keeps-the-users-photo", "synthgen assets --out {own_assets} --num-trunks 0 "
+         "--num-backgrounds 1 --num-distractors 0 --overwrite",
+         words="holds mine.jpg, which no earlier synthgen assets run wrote there", unchanged="{own_assets}"),
+    # Item 16: --coco-out replaces only a COCO file a cutouts run wrote.
+    case("cutouts-coco-out-written-by-no-cutouts-run", "synthgen cutouts --images {photos} --masks {masks} --out "
+         "{new:cut} --coco-out {foreign_coco} --overwrite --min-area 50",
+         words="--coco-out {foreign_coco} was not written by synthgen cutouts"),
+    # Item 21: the staging folders of a killed assets or cutouts run go at the next run.
+    case("assets-removes-a-killed-runs-staging", "synthgen assets --out {stale_assets} --num-trunks 0 "
+         "--num-backgrounds 1 --num-distractors 0 --overwrite", code=0,
+         absent=f"{{stale_assets}}/backgrounds/{STAGING}"),
+    case("cutouts-removes-a-killed-runs-staging", "synthgen cutouts --images {photos} --masks {masks} --out "
+         "{stale_cut} --overwrite --min-area 50", code=0, absent=f"{{stale_cut}}/{STAGING}"),
+    # Item 7: a folder output written again without --overwrite is refused, whatever the command.
+    case("depth-labels-out-holds-labels", "stereo depth-labels --calib {calib} --disparity {stereo}/disparity "
+         "--out {labels}", words="--out {labels} already holds files: pass --overwrite", unchanged="{labels}"),
+    case("disparity-folder-out-holds-maps", f"stereo disparity {PAIRS} --out {{disp_maps}} --preset fast",
+         words="--out {disp_maps} already holds files: pass --overwrite", unchanged="{disp_maps}"),
+    case("disparity-overwrite-of-another-commands-folder", f"stereo disparity {PAIRS} --out {{labels}} --preset fast "
+         "--overwrite", words="--overwrite: --out {labels} holds 000000.pfm, 000001.pfm but is no stereo disparity "
+         "output", unchanged="{labels}"),
+    case("localize-ply-folder-holds-files", f"stereo localize {PAIRS} --detections {{dets}} --out {{new:r.json}} "
+         "--ply {labels} --preset fast", words="--ply {labels} already holds files: pass --overwrite",
+         unchanged="{labels}"),
+    case("predict-depth-maps-folder-holds-files", "detect predict --checkpoint {depth_model} --images "
+         "{stereo_images} --out {new:p.json} --depth-maps {labels} --workers 0",
+         words="--depth-maps {labels} already holds files: pass --overwrite", unchanged="{labels}"),
+    case("predict-overlays-folder-holds-files", "detect predict --checkpoint {model} --images {stereo_images} --out "
+         "{new:p.json} --overlays {labels} --workers 0", words="--overlays {labels} already holds files",
+         unchanged="{labels}"),
+    # Item 8: two images whose depth maps would share one name are refused before anything is written.
+    case("predict-depth-maps-two-images-one-name", "detect predict --checkpoint {depth_model} --images "
+         "{twin_images} --out {new:p.json} --depth-maps {new:maps} --workers 0",
+         words="--depth-maps: {twin_images}/a.jpg and {twin_images}/a.png would both be written as a.pfm"),
+]
+
+
 # -------------------------------------------------------------------- generated from the commands
 # Each command (a "/name" tells two calls of one apart): a valid call (option -> value; "" keys
 # are positional), the kind of every file-typed input, and its output options. Every input gets

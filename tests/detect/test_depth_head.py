@@ -2,6 +2,7 @@
 prediction (depth_mono_m, dense maps), and stereo localize --checkpoint passing it on."""
 
 import json
+import shutil
 
 import cv2
 import numpy as np
@@ -161,9 +162,31 @@ def test_predict_gives_depth_mono_m_and_dense_maps(depth_run, tiny_coco, tmp_pat
                               "--quiet")
     assert code == 0, err
     assert all("depth_mono_m" in e for e in json.loads(out.read_text()))
-    maps = sorted(p.stem for p in (tmp_path / "maps").iterdir())
+    maps = sorted(p.stem for p in (tmp_path / "maps").iterdir() if not p.name.startswith("."))  # less the record
     assert maps == sorted(n.rsplit(".", 1)[0] for n in tiny_coco.file_names("train") + tiny_coco.file_names("val"))
     assert read_pfm(tmp_path / "maps" / f"{maps[0]}.pfm").shape == (96, 128)
+
+
+def test_depth_maps_are_never_replaced_silently_nor_written_twice(depth_run, tiny_coco, tmp_path, detect_cli):
+    """Issue 20 items 7 and 8: --depth-maps follows the output-folder rule, and a.png with a.jpg
+    (one map name, a.pfm) is refused before anything is written."""
+    run, _, _ = depth_run
+    name = tiny_coco.file_names("val")[0]
+    images = tmp_path / "photos"
+    images.mkdir()
+    shutil.copy(tiny_coco.images / name, images / "a.png")
+    predict = ["predict", "--checkpoint", run / "last.pt", "--images", images, "--out", tmp_path / "p.json",
+               "--score-threshold", "0.0", "--depth-maps", tmp_path / "maps", "--workers", "0", "--quiet"]
+    assert detect_cli(*predict)[0] == 0
+    first = (tmp_path / "maps" / "a.pfm").read_bytes()
+    code, _, err = detect_cli(*predict)
+    assert code == 2 and f"--depth-maps {tmp_path / 'maps'} already holds files: pass --overwrite" in err
+    assert detect_cli(*predict, "--overwrite")[0] == 0 and (tmp_path / "maps" / "a.pfm").read_bytes() == first
+    cv2.imwrite(str(images / "a.jpg"), cv2.imread(str(images / "a.png")))
+    code, _, err = detect_cli(*predict, "--overwrite")
+    assert code == 2 and err.count("\n") == 1
+    assert f"--depth-maps: {images / 'a.jpg'} and {images / 'a.png'} would both be written as a.pfm" in err
+    assert (tmp_path / "maps" / "a.pfm").read_bytes() == first
 
 
 def test_stereo_localize_checkpoint_passes_depth_mono_m_on(depth_run, tiny_coco, tmp_path):

@@ -87,7 +87,12 @@ def test_cli_with_nothing_above_the_threshold(tiny_run, tmp_path, detect_cli):
                               "--workers", "0", "--quiet")
     assert code == 0, err
     assert json.loads(out.read_text()) == []
-    assert len(list((tmp_path / "overlays").iterdir())) == len(list(tiny_run.data.images.iterdir()))
+    overlays = [p for p in (tmp_path / "overlays").iterdir() if not p.name.startswith(".")]  # less the record
+    assert len(overlays) == len(list(tiny_run.data.images.iterdir()))
+    code, _, err = detect_cli("predict", "--checkpoint", tiny_run.dir / "best.pt", "--images", tiny_run.data.images,
+                              "--out", out, "--score-threshold", "1.0", "--overlays", tmp_path / "overlays",
+                              "--workers", "0", "--quiet")
+    assert code == 2 and f"--overlays {tmp_path / 'overlays'} already holds files: pass --overwrite" in err
     code, _, err = detect_cli("predict", "--checkpoint", tiny_run.dir / "best.pt", "--images", tiny_run.data.images,
                               "--out", out, "--overlays", tiny_run.data.images)
     assert code == 2 and f"--overlays {tiny_run.data.images} holds the input --images" in err

@@ -230,3 +230,92 @@ def test_torchrun_ddp_with_gloo_on_two_processes(tiny_coco, tmp_path, make_confi
     assert last["scheduler"]["last_epoch"] == 2
     assert 0.0 <= last["history"][0]["bbox_AP"] <= 1.0
     assert not any(k.startswith("module.") for k in last["model"])
+
+
+# --------------------------------------------------------------- issue 20: the run folder
+def test_a_full_disk_keeps_last_pt_and_says_what_resume_continues_from(tiny_coco, tmp_path, make_config, monkeypatch):
+    """Item 12: ENOSPC while saving epoch 2 is one error naming last.pt and that the disk is full;
+    last.pt stays epoch 1's whole checkpoint (no temporary left), and --resume continues from it."""
+    import errno
+
+    import detect.checkpoint as checkpoint_module
+    from synthloc.errors import DiskFullError
+
+    cfg = make_config(model=FAST, train={"epochs": 2})
+    real, saves = torch.save, []
+
+    def save(obj, f, *args, **kwargs):
+        saves.append(1)
+        if len(saves) == 2:  # epoch 2's last.pt
+            f.write(b"part of a checkpoint")
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(obj, f, *args, **kwargs)
+
+    monkeypatch.setattr(checkpoint_module.torch, "save", save)
+    run = tmp_path / "run"
+    with pytest.raises(DiskFullError, match=rf"cannot write {run / 'last.pt'}: the disk is full .*epoch 2 is not "
+                                            rf"saved and {run / 'last.pt'} is unchanged; .*--resume"):
+        train(cfg, train_path=tiny_coco.train, out_dir=run, quiet=True)
+    monkeypatch.undo()
+    assert load_checkpoint(run / "last.pt")["epoch"] == 1
+    assert sorted(p.name for p in run.iterdir() if p.name.startswith(".")) == [".synthloc-outputs.json"]
+    assert train(cfg, train_path=tiny_coco.train, out_dir=run, resume=True, quiet=True).epochs == 2
+
+
+def test_a_double_ctrl_c_before_any_save_resumes_from_the_start(tiny_coco, tmp_path, make_config, monkeypatch,
+                                                                 caplog):
+    """Item 17: the message after a double Ctrl-C and what --resume then does agree."""
+    import signal
+
+    from torchvision.models.detection.retinanet import RetinaNetHead
+
+    cfg = make_config(model=FAST, data={"batch_size": 1}, train={"epochs": 1})
+    real = RetinaNetHead.forward
+
+    def forward(self, *args, **kwargs):  # two Ctrl-C in the first batch: stop at once, nothing saved
+        os.kill(os.getpid(), signal.SIGINT)
+        os.kill(os.getpid(), signal.SIGINT)
+        return real(self, *args, **kwargs)
+
+    run = tmp_path / "run"
+    with monkeypatch.context() as patch:
+        patch.setattr(RetinaNetHead, "forward", forward)
+        with pytest.raises(KeyboardInterrupt):
+            train(cfg, train_path=tiny_coco.train, out_dir=run, quiet=True)
+    assert not (run / "last.pt").exists()
+    assert "--resume starts the run again from epoch 1" in caplog.text
+    result = train(cfg, train_path=tiny_coco.train, out_dir=run, resume=True, quiet=True)
+    assert result.epochs == 1 and load_checkpoint(run / "last.pt")["epoch"] == 1
+
+
+def test_a_run_folder_is_a_run_by_its_record(tiny_coco, tmp_path, make_config):
+    """Item 4: without last.pt, best.pt, config.yaml and the metrics are still a run's: never replaced."""
+    cfg = make_config(model=FAST)
+    run = tmp_path / "run"
+    train(cfg, train_path=tiny_coco.train, out_dir=run, quiet=True)
+    (run / "last.pt").unlink()
+    before = {p.name: p.read_bytes() for p in run.iterdir()}
+    with pytest.raises(ValueError, match=rf"{run} already holds a training run \(config.yaml, best.pt, metrics.csv"):
+        train(cfg, train_path=tiny_coco.train, out_dir=run, quiet=True)
+    (run / ".synthloc-outputs.json").unlink()  # nor are they when no record says whose they are
+    with pytest.raises(FileExistsError, match=r"holds config.yaml, best.pt, .* but no record of a detect train run"):
+        train(cfg, train_path=tiny_coco.train, out_dir=run, quiet=True)
+    before.pop(".synthloc-outputs.json")
+    assert {p.name: p.read_bytes() for p in run.iterdir()} == before
+
+
+@pytest.mark.slow
+def test_two_trainings_started_on_one_run_folder(tiny_coco, tmp_path, make_config):
+    """Item 3, two real processes: one trains, the other is refused (exit 2) naming the folder; the
+    run folder holds one whole run."""
+    (tmp_path / "cfg.yaml").write_text(yaml.safe_dump(to_dict(make_config(model=FAST))))
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=str(ROOT))
+    command = [sys.executable, "-m", "detect", "train", "--train", str(tiny_coco.train), "--out", str(tmp_path / "run"),
+               "--config", str(tmp_path / "cfg.yaml"), "--quiet"]
+    runs = [subprocess.Popen(command, env=env, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    results = [(p.wait(timeout=600), p.stderr.read()) for p in runs]
+    assert sorted(code for code, _ in results) == [0, 2], results
+    (err,) = [err for code, err in results if code == 2]
+    assert len(err.strip().splitlines()) == 1 and f"{tmp_path / 'run'}" in err
+    assert "is being written by another run (detect train, pid" in err or "already holds a training run" in err
+    assert load_checkpoint(tmp_path / "run" / "last.pt")["epoch"] == 1

@@ -170,6 +170,49 @@ def test_resume_after_a_real_kill(inputs, tmp_path):
     assert_same_tree(tmp_path / "reference", tmp_path / "killed")
 
 
+def _generate_command(inputs, out, *extra):
+    return [sys.executable, "-m", "synthgen", "generate", "--foregrounds", str(inputs / "fg"), "--backgrounds",
+            str(inputs / "bg"), "--out", str(out), "--size", "64x48", "--quiet", *extra]
+
+
+def test_two_runs_started_on_one_new_out(inputs, tmp_path):
+    """Issue 20 item 1, two real processes with different seeds: one writes OUT, the other is refused
+    (exit 2, one line); OUT is exactly the winner's run, not a mix of both."""
+    out = tmp_path / "out"
+    runs = {seed: subprocess.Popen(_generate_command(inputs, out, "--num-images", "20", "--seed", str(seed)),
+                                   cwd=ROOT, stderr=subprocess.PIPE, text=True) for seed in (1, 2)}
+    results = {seed: (p.wait(timeout=300), p.stderr.read()) for seed, p in runs.items()}
+    assert sorted(code for code, _ in results.values()) == [0, 2], results
+    (winner,) = [seed for seed, (code, _) in results.items() if code == 0]
+    (err,) = [err for code, err in results.values() if code == 2]
+    assert len(err.strip().splitlines()) == 1
+    assert f"--out {out} is being written by another run (synthgen generate, pid" in err or \
+        f"--out {out} already holds files" in err
+    reference = subprocess.run(_generate_command(inputs, tmp_path / "reference", "--num-images", "20", "--seed",
+                                                 str(winner)), cwd=ROOT, capture_output=True, text=True)
+    assert reference.returncode == 0, reference.stderr
+    assert_same_tree(tmp_path / "reference", out)
+
+
+def test_overwrite_while_another_run_writes_out(inputs, tmp_path, capsys):
+    """Issue 20 item 2: --overwrite of a folder another generate is writing is refused at once,
+    naming the folder and that run; the first run finishes whole."""
+    out = tmp_path / "out"
+    first = subprocess.Popen(_generate_command(inputs, out, "--num-images", "80"), cwd=ROOT, stderr=subprocess.PIPE,
+                             text=True)
+    records = out / ".synthgen" / "records"
+    deadline = time.monotonic() + 120
+    while first.poll() is None and time.monotonic() < deadline and not (records.is_dir() and os.listdir(records)):
+        time.sleep(0.01)
+    code, _, err = cli(generate_args(inputs, out, "--overwrite"), capsys)
+    assert first.wait(timeout=300) == 0, first.stderr.read()
+    assert code == 2 and err.count("\n") == 1, err
+    assert f"--out {out} is being written by another run (synthgen generate, pid {first.pid}" in err
+    assert main(["validate", str(out / "annotations.json"), "--quiet"]) == 0
+    assert len(json.loads((out / "annotations.json").read_text())["images"]) == 80
+    assert sorted(p.name for p in out.iterdir() if p.name.startswith(".synthloc")) == [".synthloc-outputs.json"]
+
+
 # ---------------------------------------------------------------------------- output format
 def test_output_follows_the_spec_and_round_trips_through_pycocotools(inputs, tmp_path):
     out = tmp_path / "out"

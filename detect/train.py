@@ -51,7 +51,7 @@ from synthloc.errors import DiskFullError
 from synthloc.fileio import atomic_path, check_outputs_apart, write_yaml_atomic
 from synthloc.progress import progress
 
-from . import distributed
+from . import distributed, run_folder
 from .checkpoint import category_names, load_checkpoint, save_checkpoint, spec_of
 from .config import DetectConfig, resumed_config
 from .data import CocoDetectionSets, DepthOnlyImages, category_ids_by_name, collate, load_coco_images, worker_errors
@@ -64,10 +64,6 @@ from .transforms import train_transforms
 from .weights import KEYWORDS, initial_model, parse_weights, resolve_weights
 
 log = logging.getLogger(__name__)
-
-COMMAND = "detect train"
-# What a run writes in its folder (and its record lists): a folder holding any of them holds a run.
-RUN_FILES = ("config.yaml", "last.pt", "best.pt", "metrics.csv", "metrics.json", "curves.png")
 
 
 @dataclass(frozen=True)
@@ -138,23 +134,12 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike | Sequence[str | o
     try:
         paths = [train_path] if isinstance(train_path, (str, os.PathLike)) else list(train_path)
         # The run folder is locked for the run (rank 0 writes it); its record says a run is here.
-        with outputs.output_folder(out_dir, COMMAND, resume=resume, scope=run_files, legacy=_legacy_run,
-                                   require_empty=False, lock=world.is_main) as folder:
+        with run_folder.open_run_folder(out_dir, resume, lock=world.is_main) as folder:
             return _Run(cfg, world, device, [Path(p) for p in paths], Path(out_dir),
                         Path(val_path) if val_path is not None else None, resume, quiet, depth_labels,
                         depth_images, inputs, folder).run()
     finally:
         distributed.shutdown(world)
-
-
-def run_files(folder: Path) -> list[str]:
-    """The run files that exist in ``folder``."""
-    return [name for name in RUN_FILES if (folder / name).exists()]
-
-
-def _legacy_run(folder: Path) -> list[str] | None:
-    """A run folder of a detect from before the record: its last.pt marks it."""
-    return run_files(folder) if (folder / "last.pt").is_file() else None
 
 
 class _Run:
@@ -171,8 +156,8 @@ class _Run:
         family = get_family(self.cfg.model.name)
         train_path = ", ".join(str(p) for p in train_paths)  # for messages
         self._load_data(train_paths, val_path, family.has_masks, depth_labels, depth_images, inputs)
-        if not resume:
-            self._refuse_an_earlier_run()
+        if not resume and world.is_main:  # (other ranks could see what rank 0 has begun to write)
+            run_folder.refuse_an_earlier_run(self.out, self.folder)
         if ckpt is not None:
             self._rebuild_model(ckpt, last, train_path)
         else:
@@ -211,18 +196,6 @@ class _Run:
             raise FileNotFoundError(f"--resume: no checkpoint {last} to resume from "
                                     f"(train without --resume to start a run in {self.out})")
         return None
-
-    def _refuse_an_earlier_run(self) -> None:
-        """Without ``--resume``: refuse a folder that holds a run's files (once the inputs are
-        known to lie elsewhere)."""
-        recorded = self.folder is not None and self.folder.recorded
-        held = run_files(self.out)
-        if held and recorded:
-            raise ValueError(f"{self.out} already holds a training run ({', '.join(held)}): pass --resume to continue "
-                             "it, or choose another --out")
-        if held:
-            raise FileExistsError(f"--out {self.out} holds {', '.join(held)} but no record of a detect train run, so "
-                                  "they are not replaced: choose another --out")
 
     def _load_data(self, train_paths: list[Path], val_path: Path | None, with_masks: bool, depth_labels, depth_images,
                    inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> None:
@@ -320,7 +293,7 @@ class _Run:
             # Temporaries a kill -9 in a save left (.last.pt.*.tmp.pt) went when the folder was locked.
             self.out.mkdir(parents=True, exist_ok=True)
             if self.folder is not None:
-                self.folder.record(RUN_FILES)
+                self.folder.record(run_folder.RUN_FILES)
             write_yaml_atomic(self.out / "config.yaml", to_dict(cfg))
         if self.epoch >= cfg.train.epochs:
             log.info("%s already has %d of %d epochs: raise --epochs to train on", self.out, self.epoch,

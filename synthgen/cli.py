@@ -372,7 +372,7 @@ def _cutouts(args: argparse.Namespace) -> int:
             raise ValueError("--coco-out goes with --masks: with --coco the photos already have a COCO file")
         if Path(args.coco_out).exists() and not args.overwrite:
             raise FileExistsError(f"--coco-out {args.coco_out} exists: pass --overwrite to replace it")
-        if Path(args.coco_out).exists() and not _written_by_cutouts(args.coco_out):
+        if Path(args.coco_out).exists() and not output.written_by_cutouts(args.coco_out):
             raise FileExistsError(f"--overwrite: --coco-out {args.coco_out} was not written by synthgen cutouts (its "
                                   "info.description does not say so), so it is not replaced: expected a cutouts "
                                   "COCO file or a new name")
@@ -381,7 +381,7 @@ def _cutouts(args: argparse.Namespace) -> int:
         from synthloc import coco
 
         dataset = coco.new_dataset(coco.categories_from_names([out.resolve().name]),
-                                   info={"description": f"synthgen cutouts: the objects of {args.masks}"})
+                                   info={"description": f"{output.CUTOUTS_COCO} the objects of {args.masks}"})
     options = CutoutOptions(mode=args.mask_mode, mask_color_rgb=parse_color(args.mask_color) if args.mask_color else None,
                             mask_value=args.mask_value, keep_together=args.keep_together, min_area_px=args.min_area,
                             margin_px=args.margin, feather_px=args.feather)
@@ -440,18 +440,6 @@ def _cutouts(args: argparse.Namespace) -> int:
               f"category {dataset['categories'][0]['name']!r} (detect eval --data {args.coco_out} --images "
               f"{args.images})")
     return 0
-
-
-def _written_by_cutouts(path) -> bool:
-    """Whether a COCO file is one that ``cutouts --coco-out`` wrote (its info block says so)."""
-    from synthloc import fileio
-
-    try:
-        data = fileio.read_json(path)
-    except (ValueError, OSError):
-        return False
-    info = data.get("info") if isinstance(data, dict) else None
-    return isinstance(info, dict) and str(info.get("description", "")).startswith("synthgen cutouts:")
 
 
 def _write_images(folder: Path, items, quiet: bool, what: str) -> set[str]:

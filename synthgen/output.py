@@ -148,6 +148,20 @@ def legacy_cutouts(out: Path) -> list[str] | None:
     return [n for n in names if n and Path(n).name == n and n not in (".", "..")] + [CUTOUTS_RECORD]
 
 
+CUTOUTS_COCO = "synthgen cutouts:"  # how the info.description of a --coco-out file starts
+
+
+def written_by_cutouts(path: Path) -> bool:
+    """Whether a COCO file is one that ``cutouts --coco-out`` wrote (its info block says so): the
+    only file ``--coco-out --overwrite`` replaces."""
+    try:
+        data = read_json(path)
+    except (ValueError, OSError):
+        return False
+    info = data.get("info") if isinstance(data, dict) else None
+    return isinstance(info, dict) and str(info.get("description", "")).startswith(CUTOUTS_COCO)
+
+
 def remove_partial_files(out: Path) -> None:
     """Delete temporary files a killed run left behind (``synthloc.fileio.remove_temporaries``)."""
     for folder in (*image_folders(True, True), RECORDS_DIR, STATE_DIR, "."):

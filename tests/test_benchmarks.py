@@ -157,3 +157,20 @@ def test_check_command_agrees_and_writes_nothing():
 def test_readme_is_a_short_guide():
     lines = (ROOT / "README.md").read_text(encoding="utf-8").splitlines()
     assert len(lines) <= 300, f"README.md has {len(lines)} lines; reference material belongs in docs/"
+
+
+def test_bench_detect_keep_never_replaces_what_it_did_not_write(tmp_path):
+    """Issue 20 item 26: --keep DIR is an output folder: one holding files is refused (and with
+    --overwrite only an earlier bench_detect's files would go), before any measurement."""
+    bench_detect = load("bench_detect")
+    keep = tmp_path / "keep"
+    (keep / "overhead_run_0").mkdir(parents=True)
+    (keep / "overhead_run_0" / "best.pt").write_bytes(b"someone's run")
+    (keep / "synthgen_1.yaml").write_text("mine: 1\n")
+    before = {p: p.read_bytes() for p in keep.rglob("*") if p.is_file()}
+    with pytest.raises(SystemExit, match=rf"bench_detect: --keep {keep} already holds files: pass --overwrite"):
+        bench_detect.main(["--keep", str(keep)])
+    with pytest.raises(SystemExit, match=r"holds overhead_run_0/best.pt, synthgen_1.yaml but is no "
+                                         r"benchmarks/bench_detect.py output"):
+        bench_detect.main(["--keep", str(keep), "--overwrite"])
+    assert {p: p.read_bytes() for p in keep.rglob("*") if p.is_file()} == before

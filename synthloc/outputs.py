@@ -31,7 +31,7 @@ import shutil
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
 import filelock
@@ -126,7 +126,6 @@ class OutputFolder:
     option: str
     recorded: bool
     earlier: list[str]
-    _kept: set[str] = field(default_factory=set)
 
     def remove_earlier(self, names: Iterable[str] | None = None) -> None:
         """Remove what the earlier run wrote (all of it, or those of ``names`` it wrote)."""
@@ -252,8 +251,9 @@ def _open(folder: Path, command: str, option: str, legacy) -> OutputFolder:
             names = files
     elif legacy is not None and folder.is_dir():
         names = legacy(folder)
-    # Only paths inside the folder: a record that lists "../x" or "/x" removes nothing outside it.
-    earlier = [n for n in (names or []) if _inside(n) and ((folder / n).exists() or (folder / n).is_symlink())]
+    # Only paths inside the folder: a record that lists "../x", "/x" or a path through a symlinked
+    # subfolder removes nothing outside it.
+    earlier = [n for n in (names or []) if _present_inside(folder, n)]
     return OutputFolder(folder, command, option, names is not None, earlier)
 
 
@@ -342,9 +342,16 @@ def _covered(name: str, earlier: set[str]) -> bool:
     return any("/".join(parts[:k]) in earlier for k in range(1, len(parts) + 1))
 
 
-def _inside(name: str) -> bool:
-    path = PurePosixPath(name)
-    return bool(name) and not path.is_absolute() and ".." not in path.parts and path.parts != (".",)
+def _present_inside(folder: Path, name: str) -> bool:
+    """Whether ``name`` (from a record) exists and lies inside ``folder``, symlinked folders resolved."""
+    parts = PurePosixPath(name)
+    if not name or parts.is_absolute() or ".." in parts.parts or parts.parts in ((), (".",)):
+        return False
+    path = folder / name
+    if not (path.exists() or path.is_symlink()):
+        return False
+    root, parent = folder.resolve(), path.parent.resolve()
+    return parent == root or root in parent.parents
 
 
 def _shown(names: list[str]) -> str:

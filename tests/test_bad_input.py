@@ -419,7 +419,7 @@ def _broken_files(world: World, folder: Path) -> None:
                  lambda d: d.update(categories=[{"id": 1, "name": "post", "supercategory": "post"}]))
     for name, damage in (("cut_labels", lambda b: b[: len(b) // 2]), ("text_labels", lambda b: b"not a PFM\n")):
         (folder / name).mkdir()  # depth labels of the stereo set, the second one broken
-        first, second = sorted(world.labels.iterdir())
+        first, second = sorted(world.labels.glob("*.pfm"))
         shutil.copy(first, folder / name / first.name)
         (folder / name / second.name).write_bytes(damage(second.read_bytes()))
 

@@ -22,7 +22,8 @@ def test_demo_runs_every_step_and_summarises_its_own_outputs(tmp_path):
     for path in ("train/preview.png", "train/annotations_val.json", "test/calib.yaml", "run/best.pt",
                  "run/val_metrics.json", "results.json", "localization.json", "synthgen_demo.yaml", "summary.json"):
         assert (out / path).is_file(), path
-    assert sorted(p.name for p in (out / "overlays").iterdir()) == ["000000.png", "000001.png"]
+    overlays = sorted(p.name for p in (out / "overlays").iterdir() if not p.name.startswith("."))  # less the record
+    assert overlays == ["000000.png", "000001.png"]
 
     ap = json.loads((out / "run" / "val_metrics.json").read_text())
     loc = json.loads((out / "localization.json").read_text())

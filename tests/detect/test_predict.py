@@ -64,7 +64,7 @@ def test_cli_writes_coco_results_with_valid_rle_and_overlays(any_run, tmp_path, 
             ys, xs = np.nonzero(mask)
             px, py = 1 + w / 14, 1 + h / 14
             assert x - px <= xs.min() and xs.max() < x + w + px and y - py <= ys.min() and ys.max() < y + h + py
-    overlays = sorted(p.name for p in (tmp_path / "overlays").iterdir())
+    overlays = sorted(p.name for p in (tmp_path / "overlays").iterdir() if not p.name.startswith("."))  # less the record
     assert overlays == sorted(p.name for p in tiny_run.data.images.iterdir())
     assert cv2.imread(str(tmp_path / "overlays" / overlays[0])).shape == (96, 128, 3)
 

@@ -178,3 +178,17 @@ def test_the_cli_reports_a_full_disk_and_a_busy_folder_in_one_line(tmp_path, cap
         assert main(["assets", "--out", str(busy), "--num-trunks", "0", "--num-distractors", "0", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and f"--out {busy / 'backgrounds'} is being written by another run" in err
+
+
+def test_a_record_never_reaches_through_a_symlinked_folder(tmp_path):
+    folder, elsewhere = tmp_path / "out", tmp_path / "elsewhere"
+    folder.mkdir()
+    elsewhere.mkdir()
+    (elsewhere / "precious.png").write_bytes(b"keep")
+    (folder / "link").symlink_to(elsewhere, target_is_directory=True)
+    (folder / outputs.RECORD).write_text(json.dumps({"format": 1, "command": "x", "files": ["link/precious.png",
+                                                                                           "link"]}))
+    with outputs.output_folder(folder, "x", overwrite=True) as opened:
+        assert opened.earlier == ["link"]  # the link itself may go, never what it points to
+        opened.remove_earlier()
+    assert (elsewhere / "precious.png").read_bytes() == b"keep" and not (folder / "link").exists()

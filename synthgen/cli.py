@@ -344,7 +344,7 @@ def _cutouts(args: argparse.Namespace) -> int:
     from synthgen import output
     from synthgen.crops import CropOptions, background_crops
     from synthgen.cutouts import CutoutOptions, cutouts_from_coco, cutouts_from_masks, parse_color
-    from synthloc import fileio, outputs
+    from synthloc import fileio
 
     out = Path(args.out)
     backgrounds = Path(args.backgrounds_out) if args.backgrounds_out else None
@@ -404,33 +404,9 @@ def _cutouts(args: argparse.Namespace) -> int:
             raise ValueError(f"--images and --masks are the same folder {args.images}: expected the masks in a "
                              "folder of their own (named like the photos)")
         items = cutouts_from_masks(args.images, args.masks, options, dataset)
-    # Both folders are locked for the run (synthloc.outputs). All cutouts or none: staged inside
-    # --out (and --backgrounds-out), then moved in. --overwrite removes what an earlier run wrote
-    # (its record lists it) only then, and keeps anything else.
-    with contextlib.ExitStack() as stack:
-        opened = {option: stack.enter_context(outputs.output_folder(
-            folder, "synthgen cutouts", option=option, overwrite=args.overwrite, legacy=output.legacy_cutouts,
-            scope=outputs.files_with(fileio.IMAGE_EXTENSIONS)))
-            for option, folder in folders}
-        staged = stack.enter_context(outputs.staged_files(out))
-        written = _write_images(staged, items, args.quiet, "cutouts")
-        if not written:
-            raise ValueError(f"no object of at least --min-area {args.min_area} px found in the masks: check "
-                             "--mask-color/--mask-value/--min-area")
-        if backgrounds is not None:
-            staged_backgrounds = stack.enter_context(outputs.staged_files(backgrounds))
-            crops = _write_images(staged_backgrounds, background_crops(args.images, args.masks, options, crop_options),
-                                  args.quiet, "backgrounds")
-            if not crops:
-                raise ValueError(f"no object-free part of at least --background-min-size {args.background_min_size} "
-                                 f"px ({crop_options.margin_px} px from every object) in any photo: lower "
-                                 "--background-min-size")
-        new = {"--out": written, **({"--backgrounds-out": crops} if backgrounds is not None else {})}
-        for option, names in new.items():
-            opened[option].refuse_foreign(names)
-        for option, names in new.items():
-            opened[option].remove_earlier()
-            opened[option].record(names)
+    crops_of = (lambda: background_crops(args.images, args.masks, options, crop_options)) if backgrounds else None
+    written, crops = _write_cutout_sets(args, folders, items, crops_of,
+                                        crop_options.margin_px if backgrounds else None)
     print(f"wrote {len(written)} cutouts to {out}")
     if backgrounds is not None:
         print(f"wrote {len(crops)} backgrounds to {backgrounds} (synthgen generate --backgrounds {backgrounds})")
@@ -440,6 +416,43 @@ def _cutouts(args: argparse.Namespace) -> int:
               f"category {dataset['categories'][0]['name']!r} (detect eval --data {args.coco_out} --images "
               f"{args.images})")
     return 0
+
+
+def _write_cutout_sets(args: argparse.Namespace, folders, items, crops_of,
+                       margin_px: int | None) -> tuple[set[str], set[str] | None]:
+    """Write the cutouts into ``--out`` (and the crops ``crops_of()`` draws into
+    ``--backgrounds-out``); returns the names of both sets.
+
+    Both folders are locked for the run (synthloc.outputs). All cutouts or none: staged inside
+    each folder, then moved in. --overwrite removes what an earlier run wrote (its record lists
+    it) only then, refuses images it did not write, and keeps anything else.
+    """
+    from synthgen import output
+    from synthloc import fileio, outputs
+
+    with contextlib.ExitStack() as stack:
+        opened = {option: stack.enter_context(outputs.output_folder(
+            folder, "synthgen cutouts", option=option, overwrite=args.overwrite, legacy=output.legacy_cutouts,
+            scope=outputs.files_with(fileio.IMAGE_EXTENSIONS)))
+            for option, folder in folders}
+        written = _write_images(stack.enter_context(outputs.staged_files(opened["--out"].path)), items, args.quiet,
+                                "cutouts")
+        if not written:
+            raise ValueError(f"no object of at least --min-area {args.min_area} px found in the masks: check "
+                             "--mask-color/--mask-value/--min-area")
+        new = {"--out": written}
+        if crops_of is not None:
+            staged = stack.enter_context(outputs.staged_files(opened["--backgrounds-out"].path))
+            new["--backgrounds-out"] = _write_images(staged, crops_of(), args.quiet, "backgrounds")
+            if not new["--backgrounds-out"]:
+                raise ValueError(f"no object-free part of at least --background-min-size {args.background_min_size} "
+                                 f"px ({margin_px} px from every object) in any photo: lower --background-min-size")
+        for option, names in new.items():
+            opened[option].refuse_foreign(names)
+        for option, names in new.items():
+            opened[option].remove_earlier()
+            opened[option].record(names)
+    return written, new.get("--backgrounds-out")
 
 
 def _write_images(folder: Path, items, quiet: bool, what: str) -> set[str]:

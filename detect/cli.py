@@ -37,7 +37,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="training COCO annotations JSON; several are trained on as one set (e.g. synthetic "
                         "images and real photos, with the same categories)")
     p.add_argument("--val", help="validation COCO JSON, scored with COCOeval after every epoch")
-    p.add_argument("--out", required=True, help="run folder for config.yaml, last.pt, best.pt, metrics, curves")
+    p.add_argument("--out", required=True, help="run folder for config.yaml, last.pt, best.pt, metrics, curves; "
+                   "locked while a run trains, and refused when it holds a run's files (even without last.pt) "
+                   "unless --resume")
     p.add_argument("--config", help="YAML config (configs/detect/<model>.yaml); flags override it; "
                                     "with --resume the run's config.yaml by default")
     p.add_argument("--model", help="maskrcnn, maskrcnn_v2, retinanet or retinanet_v2")
@@ -58,7 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "(stereo depth-labels: from synthgen --stereo disparity or your own stereo pairs)")
     p.add_argument("--depth-images", help="with --depth-labels: folder of images without annotations (your own "
                    "rectified left views) whose labels train the depth head only")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the run in --out from its last.pt (a run stopped before it saved one starts "
+                        "again from epoch 1)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="any config key, e.g. --set optim.name=adamw --set data.augment.scale_range=[1,1]")
 

@@ -74,7 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = cli.add_command(sub, "merge", "merge generate outputs (shards) into one dataset", EXAMPLES["merge"])
     p.add_argument("inputs", nargs="+", help="generate output folders (every shard of one run)")
     p.add_argument("--out", required=True, help="merged output folder")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing non-empty OUT")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace what an earlier generate or merge wrote in OUT (other files there are kept)")
     p.add_argument("--partial", action="store_true",
                    help="merge although some shards of the run are missing (a warning names them); the result "
                         "can later be merged with the rest")

@@ -199,7 +199,16 @@ def output_folder(path: str | os.PathLike, command: str, *, option: str = "--out
             opened = _open(folder, command, option, legacy)
             if not resume:
                 _check(opened, overwrite, scope, require_empty, hint)
-            yield opened
+            had_record = (folder / RECORD).exists()
+            try:
+                yield opened
+            except BaseException:
+                # A run that fails before writing any of its files leaves no record of them (and
+                # so, in a folder it made, nothing at all).
+                if lock and not had_record and not any((folder / n).exists() for n in opened.earlier):
+                    with contextlib.suppress(FileNotFoundError):
+                        (folder / RECORD).unlink()
+                raise
     finally:
         if lock:
             _remove_if_unused(created)

@@ -192,3 +192,11 @@ def test_a_record_never_reaches_through_a_symlinked_folder(tmp_path):
         assert opened.earlier == ["link"]  # the link itself may go, never what it points to
         opened.remove_earlier()
     assert (elsewhere / "precious.png").read_bytes() == b"keep" and not (folder / "link").exists()
+
+
+def test_a_run_that_fails_before_writing_leaves_nothing(tmp_path):
+    folder = tmp_path / "labels"
+    with pytest.raises(ValueError):
+        with outputs.files_into("stereo depth-labels", [("--out", folder, ["a.pfm"])]):
+            raise ValueError("the first input is unreadable")
+    assert not folder.exists()

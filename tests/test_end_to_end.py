@@ -74,8 +74,9 @@ def test_synthgen_detect_stereo_chain(tmp_path):
             assert det["location_3d"][2] > 0 and det["distance_m"] > 0
         else:
             assert det["location_3d"] is None and det["distance_m"] is None
-    assert sorted(p.name for p in (tmp_path / "loc" / "overlays").iterdir()) == \
-        sorted(im["file_name"] for im in gt["images"])
+    overlays = (tmp_path / "loc" / "overlays").iterdir()
+    assert sorted(p.name for p in overlays if not p.name.startswith(".")) == \
+        sorted(im["file_name"] for im in gt["images"])  # (less the record of what localize wrote there)
 
     figures_path = tmp_path / "loc" / "localization.json"
     run(stereo, "eval-localization", "--results", results, "--gt", tmp_path / "test" / "annotations.json",

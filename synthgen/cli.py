@@ -52,7 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-backgrounds", type=int, help="backgrounds to draw (default 12; 0: leave the folder as it is)")
     p.add_argument("--num-distractors", type=int, help="distractors to draw (default 10; 0: leave the folder as it is)")
     p.add_argument("--overwrite", action="store_true",
-                   help="replace DIR/foregrounds/trunk, DIR/backgrounds and DIR/distractors if they hold files")
+                   help="replace what an earlier assets run wrote in DIR/foregrounds/trunk, DIR/backgrounds and "
+                        "DIR/distractors; images it did not write there (your own photos) are refused, never removed")
 
     p = cli.add_command(sub, "generate", "composite a COCO dataset (optionally stereo)", EXAMPLES["generate"])
     p.add_argument("--foregrounds", required=True, help="folder of <category>/*.png RGBA cutouts")
@@ -80,13 +81,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="render a stereo pair: right/, disparity/*.pfm, calib.yaml, 3D fields")
     p.add_argument("--split", help="train=0.8,val=0.1,test=0.1: also write annotations_<split>.json")
     p.add_argument("--resume", action="store_true", help="continue a killed run in OUT")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing non-empty OUT")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace what an earlier generate (or merge) wrote in OUT; other files there are kept, and "
+                        "OUT's images/, annotations*.json etc. that no generate run wrote are refused")
     p.add_argument("--shard", help="I/N: generate only images whose index i has i mod N = I - 1")
 
     p = cli.add_command(sub, "merge", "merge generate outputs (shards) into one dataset", EXAMPLES["merge"])
     p.add_argument("inputs", nargs="+", help="generate output folders (every shard of one run)")
     p.add_argument("--out", required=True, help="merged output folder")
-    p.add_argument("--overwrite", action="store_true", help="replace an existing non-empty OUT")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace what an earlier generate or merge wrote in OUT (other files there are kept)")
     p.add_argument("--partial", action="store_true",
                    help="merge although some shards of the run are missing (a warning names them); the result "
                         "can later be merged with the rest")
@@ -177,7 +181,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --context-out: keep only the context pixels that differ from the photo's inpainted "
                         "background (as --occluder-matte: for branch labels drawn wider than the branches)")
     p.add_argument("--overwrite", action="store_true",
-                   help="replace what an earlier run wrote in --out, --backgrounds-out and --coco-out")
+                   help="replace what an earlier cutouts run wrote in --out, --backgrounds-out and --coco-out; images "
+                        "it did not write there and a --coco-out file it did not write are refused, never removed")
     p.epilog = (
         "masks: images named like the photos (cherry_1.jpg <-> cherry_1.png). Binary masks (0/255 or 0/1):\n"
         "every non-zero pixel is object. Colour-coded masks: --mask-color picks the object's colour; a mask\n"
@@ -237,7 +242,7 @@ def _assets(args: argparse.Namespace) -> int:
     import cv2
 
     from synthgen.assets import DEFAULT_COUNTS, FOLDERS, asset_set
-    from synthloc import fileio
+    from synthloc import fileio, outputs
 
     out = Path(args.out)
     if args.seed < 0:
@@ -255,19 +260,26 @@ def _assets(args: argparse.Namespace) -> int:
                          "asset to write")
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"--out {out} is a file: expected a folder to write the assets into")
-    taken = [out / f for f in folders if (out / f).is_dir() and any((out / f).iterdir())]
-    if taken and not args.overwrite:
-        raise FileExistsError(f"{taken[0]} already holds files: pass --overwrite to replace the asset "
-                              "folders, or choose another --out")
     items = asset_set(args.seed, **counts)
-    # Each folder is staged and put in place at the end: an interrupted or failed run leaves the
-    # previous assets (or nothing, not even the folders it created), never a partial set.
+    # Each folder is locked, staged and put in place at the end (synthloc.outputs): an interrupted
+    # or failed run leaves the previous assets (or nothing, not even the folders it created),
+    # never a partial set; --overwrite removes only what an earlier assets run wrote there.
     with contextlib.ExitStack() as stack:
-        staged = {folder: stack.enter_context(fileio.atomic_dir(out / folder)) for folder in folders}
+        opened = {folder: stack.enter_context(outputs.output_folder(
+            out / folder, "synthgen assets", overwrite=args.overwrite, scope=outputs.files_with(fileio.IMAGE_EXTENSIONS)))
+            for folder in folders}
+        staged = {folder: stack.enter_context(outputs.staged_files(out / folder)) for folder in folders}
+        written: dict[str, set[str]] = {folder: set() for folder in folders}
         for rel, image in cli.progress(items, quiet=args.quiet, total=sum(counts.values()), desc="assets"):
             folder, name = rel.rsplit("/", 1)
             params = [cv2.IMWRITE_JPEG_QUALITY, 92] if name.endswith(".jpg") else None
             fileio.write_image_atomic(staged[folder] / name, image, params)
+            written[folder].add(name)
+        for folder in folders:
+            opened[folder].refuse_foreign(written[folder])
+        for folder in folders:
+            opened[folder].remove_earlier()
+            opened[folder].record(written[folder])
     print("wrote " + ", ".join(f"{counts[kind]} {kind} to {out / FOLDERS[kind]}" for kind in counts
                                if counts[kind] > 0))
     return 0
@@ -451,19 +463,22 @@ def _cutouts(args: argparse.Namespace) -> int:
         crop_options = CropOptions(min_width_px=args.background_min_size, min_height_px=args.background_min_size,
                                    max_per_photo=args.backgrounds_per_photo)
         inpaint_options = InpaintOptions(dilate_px=args.inpaint_dilate) if args.backgrounds_mode == "inpaint" else None
-    earlier = {option: _earlier_cutouts(option, folder, args.overwrite) for option, folder in folders}
     dataset = None
     if args.coco_out:
         if args.coco:
             raise ValueError("--coco-out goes with --masks: with --coco the photos already have a COCO file")
         if Path(args.coco_out).exists() and not args.overwrite:
             raise FileExistsError(f"--coco-out {args.coco_out} exists: pass --overwrite to replace it")
+        if Path(args.coco_out).exists() and not output.written_by_cutouts(args.coco_out):
+            raise FileExistsError(f"--overwrite: --coco-out {args.coco_out} was not written by synthgen cutouts (its "
+                                  "info.description does not say so), so it is not replaced: expected a cutouts "
+                                  "COCO file or a new name")
         if out.resolve() in Path(args.coco_out).resolve().parents:
             raise ValueError(f"--coco-out {args.coco_out} lies inside --out {out}: expected it outside the cutouts")
         from synthloc import coco
 
         dataset = coco.new_dataset(coco.categories_from_names([out.resolve().name]),
-                                   info={"description": f"synthgen cutouts: the objects of {args.masks}"})
+                                   info={"description": f"{output.CUTOUTS_COCO} the objects of {args.masks}"})
     found: list = []  # (name, context) of --context-out, filled as the cutouts are written
     options = CutoutOptions(mode=args.mask_mode, mask_color_rgb=parse_color(args.mask_color) if args.mask_color else None,
                             mask_value=args.mask_value, keep_together=args.keep_together, min_area_px=args.min_area,
@@ -488,38 +503,30 @@ def _cutouts(args: argparse.Namespace) -> int:
                              "folder of their own (named like the photos)")
         items = (cutouts_from_masks(args.images, args.masks, options, dataset) if contexts is None
                  else _with_contexts(args, context_rgbs, options, dataset, found))
-    # All cutouts or none: staged beside --out (and --backgrounds-out), then moved in. --overwrite
-    # removes what an earlier run wrote (its record lists it) only then, and keeps anything else.
-    with contextlib.ExitStack() as stack:
-        staged = stack.enter_context(fileio.atomic_dir(out, into_existing=True))
-        written = _write_images(staged, items, args.quiet, "cutouts")
-        if not written:
-            raise ValueError(f"no object of at least --min-area {args.min_area} px found in the masks: check "
-                             "--mask-color/--mask-value/--min-area")
-        if backgrounds is not None:
-            staged_backgrounds = stack.enter_context(fileio.atomic_dir(backgrounds, into_existing=True))
-            made = (background_crops(args.images, args.masks, options, crop_options) if inpaint_options is None
-                    else inpainted_backgrounds(args.images, args.masks, inpaint_options))
-            crops = _write_images(staged_backgrounds, made, args.quiet, "backgrounds")
-            if not crops:
-                raise ValueError(f"no object-free part of at least --background-min-size {args.background_min_size} "
-                                                 f"px ({crop_options.margin_px} px from every object) in any photo: lower "
-                                 "--background-min-size")
-            output.write_cutouts_record(staged_backgrounds, crops)
-            output.remove_paths(earlier["--backgrounds-out"])
-        if occluders is not None:
-            pieces = _write_occluders(stack, args, occluders, occluder_rgbs, options, earlier["--occluders-out"])
-        if contexts is not None:
-            context_names = _write_contexts(stack, contexts, found, earlier["--context-out"])
-        output.write_cutouts_record(staged, written)
-        output.remove_paths(earlier["--out"])
-    print(f"wrote {len(written)} cutouts to {out}")
+    sets = [("--out", lambda: items, f"no object of at least --min-area {args.min_area} px found in the masks: "
+                                     "check --mask-color/--mask-value/--min-area")]
     if backgrounds is not None:
-        print(f"wrote {len(crops)} backgrounds to {backgrounds} (synthgen generate --backgrounds {backgrounds})")
+        sets.append(("--backgrounds-out", lambda: (
+            background_crops(args.images, args.masks, options, crop_options) if inpaint_options is None
+            else inpainted_backgrounds(args.images, args.masks, inpaint_options)),
+            f"no object-free part of at least --background-min-size {args.background_min_size} px "
+            f"({crop_options.margin_px} px from every object) in any photo: lower --background-min-size"))
     if occluders is not None:
-        print(f"wrote {len(pieces)} occluders to {occluders} (synthgen generate --occluders {occluders})")
-    if contexts is not None:
-        print(f"wrote {len(context_names)} contexts to {contexts} (generate --foreground-context {contexts.parent})")
+        from synthgen.occluder_cutouts import MatteOptions, occluder_cutouts
+
+        sets.append(("--occluders-out", lambda: occluder_cutouts(
+            args.images, args.masks, occluder_rgbs, options, MatteOptions(enabled=args.occluder_matte)),
+            f"no piece of --occluder-color {', '.join(args.occluder_color)} of at least --min-area "
+            f"{args.min_area} px in the masks: check the colours (R,G,B) and --min-area"))
+    if contexts is not None:  # after --out: its cutouts fill ``found``
+        sets.append(("--context-out", lambda: iter(found), None))
+    new = _write_cutout_sets(args, folders, sets)
+    uses = {"--out": ("cutouts", ""), "--backgrounds-out": ("backgrounds", "--backgrounds {}"),
+            "--occluders-out": ("occluders", "--occluders {}"), "--context-out": ("contexts", "--foreground-context {}")}
+    for option, folder in folders:
+        noun, use = uses[option]
+        hint = f" (synthgen generate {use.format(folder.parent if option == '--context-out' else folder)})" if use else ""
+        print(f"wrote {len(new[option])} {noun} to {folder}{hint}")
     if dataset is not None:
         fileio.write_json_atomic(args.coco_out, dataset)
         print(f"wrote {args.coco_out}: {len(dataset['images'])} photos, {len(dataset['annotations'])} objects of "
@@ -528,21 +535,35 @@ def _cutouts(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write_occluders(stack, args: argparse.Namespace, folder, colours_rgb, options, earlier) -> set[str]:
-    """Stage ``cutouts --occluders-out`` (all or none, as ``--out``); returns the names written."""
-    from synthgen import output
-    from synthgen.occluder_cutouts import MatteOptions, occluder_cutouts
-    from synthloc import fileio
+def _write_cutout_sets(args: argparse.Namespace, folders, sets) -> dict[str, set[str]]:
+    """Write each set of ``sets`` into its folder; returns the names written, by option.
 
-    staged = stack.enter_context(fileio.atomic_dir(folder, into_existing=True))
-    pieces = occluder_cutouts(args.images, args.masks, colours_rgb, options, MatteOptions(enabled=args.occluder_matte))
-    written = _write_images(staged, pieces, args.quiet, "occluders")
-    if not written:
-        raise ValueError(f"no piece of --occluder-color {', '.join(args.occluder_color)} of at least --min-area "
-                         f"{args.min_area} px in the masks: check the colours (R,G,B) and --min-area")
-    output.write_cutouts_record(staged, written)
-    output.remove_paths(earlier)
-    return written
+    ``sets``: ``(option, make, empty)`` in the order they are made: ``make()`` gives the set's
+    ``(name, image)`` items, ``empty`` is the error when it gives none (None: none is fine).
+    Every folder is locked for the run (synthloc.outputs). All sets or none: staged inside each
+    folder, then moved in. --overwrite removes what an earlier run wrote (its record lists it)
+    only then, refuses images it did not write, and keeps anything else.
+    """
+    from synthgen import output
+    from synthloc import fileio, outputs
+
+    with contextlib.ExitStack() as stack:
+        opened = {option: stack.enter_context(outputs.output_folder(
+            folder, "synthgen cutouts", option=option, overwrite=args.overwrite, legacy=output.legacy_cutouts,
+            scope=outputs.files_with(fileio.IMAGE_EXTENSIONS)))
+            for option, folder in folders}
+        new = {}
+        for option, make, empty in sets:
+            staged = stack.enter_context(outputs.staged_files(opened[option].path))
+            new[option] = _write_images(staged, make(), args.quiet or option == "--context-out", option[2:])
+            if not new[option] and empty is not None:
+                raise ValueError(empty)
+        for option, names in new.items():
+            opened[option].refuse_foreign(names)
+        for option, names in new.items():
+            opened[option].remove_earlier()
+            opened[option].record(names)
+    return new
 
 
 def _with_contexts(args: argparse.Namespace, colours_rgb, options, dataset, found: list):
@@ -555,18 +576,6 @@ def _with_contexts(args: argparse.Namespace, colours_rgb, options, dataset, foun
         if context is not None:
             found.append((name, context))
         yield name, cut
-
-
-def _write_contexts(stack, folder, found: list, earlier) -> set[str]:
-    """Stage ``cutouts --context-out`` (all or none, as ``--out``); returns the names written."""
-    from synthgen import output
-    from synthloc import fileio
-
-    staged = stack.enter_context(fileio.atomic_dir(folder, into_existing=True))
-    written = _write_images(staged, iter(found), True, "contexts")
-    output.write_cutouts_record(staged, written)
-    output.remove_paths(earlier)
-    return written
 
 
 def _context_options(args: argparse.Namespace, others, contexts) -> list[tuple[int, int, int]]:
@@ -613,21 +622,6 @@ def _occluder_options(args: argparse.Namespace, out, backgrounds, occluders) -> 
         if one == two or one in two.parents or two in one.parents:
             raise ValueError(f"--occluders-out {occluders} and {option} {other} overlap: expected separate folders")
     return [parse_color(text, option="--occluder-color") for text in args.occluder_color]
-
-
-def _earlier_cutouts(option: str, folder: Path, overwrite: bool) -> list[Path]:
-    """What an earlier ``cutouts`` run wrote in ``folder`` (removed once the new set is in place);
-    refuses a folder that holds files unless ``overwrite``, and files that run did not write."""
-    from synthgen import output
-
-    if folder.exists() and not folder.is_dir():
-        raise NotADirectoryError(f"{option} {folder} is a file: expected a folder")
-    if not folder.is_dir():
-        return []
-    if any(folder.iterdir()) and not overwrite:
-        raise FileExistsError(f"{option} {folder} already holds files: pass --overwrite to replace what an "
-                              "earlier cutouts run wrote there, or choose another folder")
-    return output.earlier_cutouts(folder)  # refused now if they are not ours
 
 
 def _write_images(folder: Path, items, quiet: bool, what: str) -> set[str]:

@@ -64,7 +64,7 @@ def test_cli_writes_coco_results_with_valid_rle_and_overlays(any_run, tmp_path, 
             ys, xs = np.nonzero(mask)
             px, py = 1 + w / 14, 1 + h / 14
             assert x - px <= xs.min() and xs.max() < x + w + px and y - py <= ys.min() and ys.max() < y + h + py
-    overlays = sorted(p.name for p in (tmp_path / "overlays").iterdir())
+    overlays = sorted(p.name for p in (tmp_path / "overlays").iterdir() if not p.name.startswith("."))  # less the record
     assert overlays == sorted(p.name for p in tiny_run.data.images.iterdir())
     assert cv2.imread(str(tmp_path / "overlays" / overlays[0])).shape == (96, 128, 3)
 
@@ -87,7 +87,12 @@ def test_cli_with_nothing_above_the_threshold(tiny_run, tmp_path, detect_cli):
                               "--workers", "0", "--quiet")
     assert code == 0, err
     assert json.loads(out.read_text()) == []
-    assert len(list((tmp_path / "overlays").iterdir())) == len(list(tiny_run.data.images.iterdir()))
+    overlays = [p for p in (tmp_path / "overlays").iterdir() if not p.name.startswith(".")]  # less the record
+    assert len(overlays) == len(list(tiny_run.data.images.iterdir()))
+    code, _, err = detect_cli("predict", "--checkpoint", tiny_run.dir / "best.pt", "--images", tiny_run.data.images,
+                              "--out", out, "--score-threshold", "1.0", "--overlays", tmp_path / "overlays",
+                              "--workers", "0", "--quiet")
+    assert code == 2 and f"--overlays {tmp_path / 'overlays'} already holds files: pass --overwrite" in err
     code, _, err = detect_cli("predict", "--checkpoint", tiny_run.dir / "best.pt", "--images", tiny_run.data.images,
                               "--out", out, "--overlays", tiny_run.data.images)
     assert code == 2 and f"--overlays {tiny_run.data.images} holds the input --images" in err

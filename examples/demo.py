@@ -49,7 +49,7 @@ SYNTHGEN_CONFIG = {
 # EfficientNet-Lite0, FPN 128, tall anchors, AdamW with a cosine decay) at the training images'
 # size; the images hold at most 4 trunks.
 RECIPE = Path(__file__).resolve().parents[1] / "configs" / "detect" / "maskrcnn_lite0.yaml"
-TRAIN_SIZE = (320, 200)  # mono training images; the stereo pairs are twice as large
+TRAIN_SIZE = "320x200"  # mono training images (the model works at their longer side); the pairs are twice as large
 TRAIN_SETTINGS = ["model.detections_per_image=20"]
 
 
@@ -114,6 +114,14 @@ def print_summary(figures: dict) -> None:
     print(f"  overlays            {paths['overlays']}/")
 
 
+def _size(text: str) -> tuple[int, int]:
+    """``WxH`` as two positive whole numbers (argparse reports anything else as bad input)."""
+    width, _, height = text.partition("x")
+    if not (width.isdigit() and height.isdigit() and int(width) > 0 and int(height) > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected WIDTHxHEIGHT in pixels, e.g. {TRAIN_SIZE}")
+    return int(width), int(height)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="demo_out", help="folder for everything the demo writes")
@@ -121,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--num-pairs", type=int, default=12, help="synthetic stereo test pairs")
     parser.add_argument("--epochs", type=int, default=4, help="training epochs over the training split")
     parser.add_argument("--score-threshold", type=float, default=0.5, help="detections kept for 3D")
+    parser.add_argument("--size", type=_size, default=_size(TRAIN_SIZE), metavar="WxH",
+                        help=f"mono training images' size (default {TRAIN_SIZE}); the stereo pairs are twice as large")
     args = parser.parse_args(argv)
     out = Path(args.out)
     assets, train, test, run = out / "assets", out / "train", out / "test", out / "run"
@@ -136,16 +146,16 @@ def main(argv: list[str] | None = None) -> int:
     step("write the embedded default assets", ["synthgen", "assets", "--out", str(assets), "--seed", "0", "--overwrite"])
     step("generate a mono training set with a validation split", [
         "synthgen", "generate", *sources, "--out", str(train), "--num-images", str(args.num_images),
-        "--size", "x".join(map(str, TRAIN_SIZE)), "--split", "train=0.85,val=0.15", "--workers", "2", "--seed", "0",
+        "--size", "x".join(map(str, args.size)), "--split", "train=0.85,val=0.15", "--workers", "2", "--seed", "0",
         "--overwrite"])
     step("check it against the COCO conventions", ["synthgen", "validate", str(train / "annotations.json")])
     step("draw a preview grid", ["synthgen", "preview", str(train), "--num", "16", "--out", str(train / "preview.png")])
     step("render stereo test pairs with ground-truth disparity and 3D", [
         "synthgen", "generate", *sources, "--stereo", "--out", str(test), "--num-images", str(args.num_pairs),
-        "--size", "x".join(str(2 * v) for v in TRAIN_SIZE), "--workers", "2", "--seed", "1", "--overwrite"])
+        "--size", "x".join(str(2 * v) for v in args.size), "--workers", "2", "--seed", "1", "--overwrite"])
     train_s = step("fine-tune Mask R-CNN on the pretrained EfficientNet-Lite0 (CPU, fixed short budget)", [
         "detect", "train", "--train", str(train / "annotations_train.json"), "--out", str(run),
-        "--config", str(RECIPE), "--weights", "DEFAULT", "--image-size", str(max(TRAIN_SIZE)),
+        "--config", str(RECIPE), "--weights", "DEFAULT", "--image-size", str(max(args.size)),
         "--epochs", str(args.epochs), "--batch-size", "4", "--workers", "0", "--device", "cpu",
         *[a for s in TRAIN_SETTINGS for a in ("--set", s)]])
     step("score it on the validation split (COCO AP)", [

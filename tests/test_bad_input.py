@@ -919,6 +919,19 @@ def fill(text: str, world: World, case_id: str) -> str:
     return re.sub(r"\{([a-z_]+(?::[^{}]+)?)\}", path, text)
 
 
+_DIGESTS: dict[tuple, bytes] = {}
+
+
+def _file_digest(path: Path) -> bytes:
+    """sha256 of a file's bytes, hashed again only when its inode, size or mtime (ns) changed: the
+    world's checkpoints are 110 MB and dozens of rows watch them; a write changes the mtime."""
+    st = path.stat()
+    key = (str(path), st.st_ino, st.st_size, st.st_mtime_ns)
+    if key not in _DIGESTS:
+        _DIGESTS[key] = hashlib.sha256(path.read_bytes()).digest()
+    return _DIGESTS[key]
+
+
 def _digest(path: Path) -> str:
     """sha256 of a file, or of every file (by relative name) of a folder."""
     h = hashlib.sha256()
@@ -926,9 +939,9 @@ def _digest(path: Path) -> str:
         for p in sorted(path.rglob("*")):
             if p.is_file():
                 h.update(p.relative_to(path).as_posix().encode() + b"\0")
-                h.update(hashlib.sha256(p.read_bytes()).digest())
+                h.update(_file_digest(p))
     else:
-        h.update(path.read_bytes())
+        h.update(_file_digest(path))
     return h.hexdigest()
 
 

@@ -50,8 +50,9 @@ def test_synthgen_detect_stereo_chain(tmp_path):
     run(detect, "train", "--train", tmp_path / "train" / "annotations_train.json",
         "--val", tmp_path / "train" / "annotations_val.json", "--out", tmp_path / "run",
         "--model", "maskrcnn", "--backbone", "resnet18", "--weights", "none", "--epochs", "1",
-        "--batch-size", "3", "--image-size", "128", "--device", "cpu", "--workers", "0",
-        "--set", "model.proposals_train=100", "--set", "model.proposals_test=50")
+        "--batch-size", "3", "--image-size", "64", "--device", "cpu", "--workers", "0",
+        "--set", "model.proposals_train=100", "--set", "model.proposals_test=50",
+        "--set", "model.roi_samples_per_image=32", "--set", "model.fpn_channels=64")
     for name in ("config.yaml", "last.pt", "best.pt", "metrics.csv", "metrics.json"):
         assert (tmp_path / "run" / name).is_file(), name
 

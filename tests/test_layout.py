@@ -3,6 +3,7 @@ package has an import cycle inside it, library code does not import the CLI, and
 torch-free."""
 
 import ast
+import functools
 import subprocess
 import sys
 from pathlib import Path
@@ -11,11 +12,18 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("synthloc", "synthgen", "detect", "stereo")
 
 
+@functools.cache
+def parsed(path: Path) -> tuple[ast.Module, tuple[ast.AST, ...]]:
+    """A source file's tree and all of its nodes, parsed once for every test of this file."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    return tree, tuple(ast.walk(tree))
+
+
 def imports(path: Path):
     """(module, is_top_level) for every import statement of a source file (top-level package name)."""
-    tree = ast.parse(path.read_text(encoding="utf-8"))
+    tree, nodes = parsed(path)
     top = {id(node) for node in tree.body}
-    for node in ast.walk(tree):
+    for node in nodes:
         if isinstance(node, ast.Import):
             for alias in node.names:
                 yield alias.name.split(".")[0], id(node) in top
@@ -42,7 +50,7 @@ def internal_imports(path: Path) -> set[str]:
     name = module_name(path)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found = set()
-    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+    for node in parsed(path)[1]:
         if isinstance(node, ast.Import):
             found |= {alias.name for alias in node.names}
         elif isinstance(node, ast.ImportFrom):
@@ -175,7 +183,7 @@ def where(predicate) -> list[str]:
     """The package files (relative paths) with an AST node for which ``predicate(node)`` holds."""
     found = []
     for path in package_files():
-        if any(predicate(node) for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))):
+        if any(predicate(node) for node in parsed(path)[1]):
             found.append(str(path.relative_to(ROOT)))
     return found
 

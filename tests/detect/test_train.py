@@ -20,7 +20,8 @@ from detect.train import train
 from synthloc.config import from_dict, to_dict
 
 ROOT = Path(__file__).resolve().parents[2]
-FAST = {"name": "retinanet", "backbone": "mobilenet_v3_large"}
+# The runs below check the training loop, not what it learns: they work at 64 px (tiny_coco is 128 x 96).
+FAST = {"name": "retinanet", "backbone": "mobilenet_v3_large", "image_size": 64}
 
 
 def test_run_folder_holds_everything(tiny_run, make_config):
@@ -49,7 +50,7 @@ def test_run_folder_holds_everything(tiny_run, make_config):
     ("retinanet_v2", "efficientnet_lite0", "none")])
 def test_one_epoch_runs_for_every_model(tiny_coco, tmp_path, make_config, name, backbone, weights):
     # maskrcnn itself is the tiny_run (resnet18) and tiny_lite_run (efficientnet_lite0) fixtures' model.
-    cfg = make_config(model={"name": name, "backbone": backbone, "weights": weights})
+    cfg = make_config(model={"name": name, "backbone": backbone, "weights": weights, "image_size": 64})
     result = train(cfg, train_path=tiny_coco.train, val_path=tiny_coco.val, out_dir=tmp_path / name, quiet=True)
     row = result.history[0]
     assert result.epochs == 1 and row["epoch"] == 1 and row["loss"] > 0

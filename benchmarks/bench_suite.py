@@ -5,7 +5,8 @@ subprocess; the figures are the wall time, the CPU time of the suite and of ever
 started (user + sys, from ``getrusage(RUSAGE_CHILDREN)``), and the counts pytest reports. Issue 19
 asks for a suite of at most 3 minutes on a quiet 2-core machine. On a shared machine the wall time
 grows with the other jobs (the load averages beside it say how busy it was); the CPU time grows
-far less, and CPU time / cores is the least wall time this machine's cores need for the suite.
+less, but grows too (torch's threads spin while they wait for a core), so compare runs at similar
+loads. CPU time / cores is the least wall time this machine's cores need for the suite.
 
 Usage: ``python benchmarks/bench_suite.py`` (``make bench`` runs it with the others).
 """

@@ -112,7 +112,9 @@ def generate(assets: Path, out: Path, n: int, seed: int, size: str, config: Path
 
 
 def train_run(out: Path, args, data: Path, depth_head: str, labels: Path | None = None,
-              user: Path | None = None) -> tuple[Path, float]:
+              user: tuple[Path, Path] | None = None) -> tuple[Path, float]:
+    """One training; ``labels``: the training scenes' depth labels, ``user``: (stereo set, its
+    pseudo-labels), whose left views are trained on as ``--depth-images``."""
     from detect.config import DetectConfig
 
     model = {"name": args.model, "backbone": args.backbone, "weights": args.weights, "image_size": args.image_size,
@@ -126,9 +128,21 @@ def train_run(out: Path, args, data: Path, depth_head: str, labels: Path | None 
         "train": {"epochs": args.epochs, "device": "cpu", "seed": 0},
     })
     started = cpu_seconds()
-    train(cfg, train_path=data / "annotations.json", out_dir=out, quiet=True, depth_labels=labels,
-          depth_images=None if user is None else user / "images")
+    train(cfg, train_path=data / "annotations.json", out_dir=out, quiet=True,
+          depth_labels=labels if user is None else [labels, user[1]],
+          depth_images=None if user is None else user[0] / "images")
     return out / "last.pt", cpu_seconds() - started
+
+
+def make_labels(train_set: Path, user_set: Path, work: Path) -> tuple[Path, Path]:
+    """The training scenes' exact depth labels and the user's pairs' pseudo-labels, each in its own
+    folder (``stereo depth-labels``); (labels, pseudo-labels)."""
+    labels, pseudo = work / "labels", work / "pseudo_labels"
+    assert stereo(["depth-labels", "--calib", str(train_set / "calib.yaml"), "--disparity",
+                   str(train_set / "disparity"), "--out", str(labels), "--quiet"]) == 0
+    assert stereo(["depth-labels", "--calib", str(user_set / "calib.yaml"), "--left", str(user_set / "images"),
+                   "--right", str(user_set / "right"), "--out", str(pseudo), "--quiet"]) == 0
+    return labels, pseudo
 
 
 def true_depth(folder: Path, image: dict, geometry) -> np.ndarray:
@@ -337,13 +351,12 @@ def run(args, work: Path) -> None:
           f"{args.train_images} scenes {args.size}; {args.user_pairs} user pairs, {args.test_images} test scenes",
           flush=True)
 
-    labels = work / "labels"
-    assert stereo(["depth-labels", "--calib", str(train_set / "calib.yaml"), "--disparity",
-                   str(train_set / "disparity"), "--out", str(labels), "--quiet"]) == 0
-    assert stereo(["depth-labels", "--calib", str(user_set / "calib.yaml"), "--left", str(user_set / "images"),
-                   "--right", str(user_set / "right"), "--out", str(labels), "--quiet"]) == 0
+    # One folder per source: both sets name their images 000000.png, ... (detect train refuses a
+    # label folder that two images would share).
+    labels, pseudo_labels = make_labels(train_set, user_set, work)
     geometry = rectification(read_calibration(user_set / "calib.yaml")).geometry
-    pseudo = [depth_map_metrics(read_pfm(labels / f"{Path(im['file_name']).stem}.pfm"), true_depth(user_set, im, geometry),
+    pseudo = [depth_map_metrics(read_pfm(pseudo_labels / f"{Path(im['file_name']).stem}.pfm"),
+                                true_depth(user_set, im, geometry),
                                 min_depth_m=DEPTH_RANGE[0], max_depth_m=DEPTH_RANGE[1])
               for im in coco.load_dataset(user_set / "annotations.json")["images"]]
     pseudo = mean_depth_metrics(pseudo)
@@ -353,7 +366,8 @@ def run(args, work: Path) -> None:
            key="pseudo_abs_rel")
 
     runs, cpu = {}, {}
-    for name, head, user in (("joint", "inverse", user_set), ("synthetic", "inverse", None), ("detector", "none", None)):
+    for name, head, user in (("joint", "inverse", (user_set, pseudo_labels)), ("synthetic", "inverse", None),
+                             ("detector", "none", None)):
         runs[name], cpu[name] = train_run(work / f"run_{name}", args, train_set, head,
                                           labels if head != "none" else None, user)
         print(f"  trained {name} in {cpu[name]:.0f} CPU s", flush=True)

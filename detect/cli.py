@@ -54,8 +54,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, help="DataLoader worker processes")
     p.add_argument("--depth-head", choices=["none", "inverse", "metres"],
                    help="add a monocular depth head on the FPN predicting inverse depth or metres (model.depth_head)")
-    p.add_argument("--depth-labels", help="with --depth-head: folder of depth labels <image stem>.pfm in metres "
-                   "(stereo depth-labels: from synthgen --stereo disparity or your own stereo pairs)")
+    p.add_argument("--depth-labels", nargs="+", metavar="DIR",
+                   help="with --depth-head: folder of depth labels in metres (stereo depth-labels: from synthgen "
+                   "--stereo disparity or your own stereo pairs), each named by its image's path relative to its "
+                   "source with the suffix .pfm (file_name a.png -> a.pfm); one folder for all sources, or one per "
+                   "source: each --train file, then --depth-images ('none': no labels). A label two images would "
+                   "share (the same name in two sources) is refused")
     p.add_argument("--depth-images", help="with --depth-labels: folder of images without annotations (your own "
                    "rectified left views) whose labels train the depth head only")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt")

@@ -113,8 +113,9 @@ class CocoDetection(torch.utils.data.Dataset):
         with_masks: decode masks into ``target["masks"]`` (mask models only).
         transforms: v2 transform called as ``transforms(image, target)``; None returns the
             uint8 image.
-        depth_dir: a folder of depth labels (``<image stem>.pfm``, metres, as ``stereo
-            depth-labels`` writes them): images that have one get ``target["depth"]``.
+        depth_dir: a folder of depth labels (metres, as ``stereo depth-labels`` writes them),
+            named by the image's ``file_name`` with the suffix ``.pfm`` (``sub/a.png`` ->
+            ``sub/a.pfm``): images that have one get ``target["depth"]``.
 
     Items are ``(image, target)``: ``tv_tensors.Image`` (3, H, W) RGB (uint8, or what the
     transforms make of it) and a dict with ``boxes`` (N, 4) XYXY ``BoundingBoxes`` in pixels,
@@ -125,7 +126,7 @@ class CocoDetection(torch.utils.data.Dataset):
         FileNotFoundError: the COCO file or one of its images is missing.
         ValueError: malformed COCO file, no categories, an annotation without a usable box, or
             (with masks) without a segmentation; a depth folder without a label of these images,
-            or with one of another size.
+            with one of another size, or with one that two images would share.
     """
 
     def __init__(self, annotations_path: str | os.PathLike, images_dir: str | os.PathLike | None = None,
@@ -171,8 +172,9 @@ class CocoDetection(torch.utils.data.Dataset):
             log.warning("%s: %d annotation(s) with a box under 1 px wide or high are left out of training (first: "
                         "annotation %s, bbox %s)", self.annotations_path, len(tiny), tiny[0].get("id"),
                         tiny[0].get("bbox"))
-        self.depth_files = None if depth_dir is None else depth_label_files(depth_dir, self.records,
-                                                                              str(self.annotations_path))
+        self.depth_files = None if depth_dir is None else depth_label_files(
+            depth_dir, self.records, [images[i]["file_name"] for i in self.source.image_ids],
+            f"--train {self.annotations_path}")
 
     def _box_xywh(self, ann: dict, image: dict) -> list[float]:
         box = ann.get("bbox")
@@ -226,17 +228,20 @@ class CocoDetectionSets(torch.utils.data.ConcatDataset):
 
     Args:
         annotations_paths: the COCO files (at least one).
+        depth_dirs: each file's depth label folder (None: none), or None.
         **kwargs: passed to every ``CocoDetection`` (``with_masks``, ``transforms``, ...).
 
     Raises:
         ValueError: files whose categories differ (both named), and what ``CocoDetection`` raises.
     """
 
-    def __init__(self, annotations_paths: Sequence[str | os.PathLike], **kwargs) -> None:
+    def __init__(self, annotations_paths: Sequence[str | os.PathLike],
+                 depth_dirs: Sequence[str | os.PathLike | None] | None = None, **kwargs) -> None:
         paths = list(annotations_paths)
         if not paths:
             raise ValueError("--train: expected at least one COCO file")
-        self.sets = [CocoDetection(path, **kwargs) for path in paths]
+        dirs = list(depth_dirs) if depth_dirs is not None else [None] * len(paths)
+        self.sets = [CocoDetection(path, depth_dir=folder, **kwargs) for path, folder in zip(paths, dirs)]
         first = self.sets[0]
         for other in self.sets[1:]:
             if other.category_names != first.category_names:
@@ -394,7 +399,8 @@ class DepthOnlyImages(torch.utils.data.Dataset):
 
     Args:
         images_dir: a folder of images.
-        depth_dir: their labels, ``<image stem>.pfm``; images without one are left out.
+        depth_dir: their labels, ``<image name>`` with the suffix ``.pfm``; images without one are
+            left out.
         transforms: the training transforms (as ``CocoDetection``'s).
         with_masks: give targets an empty ``masks`` (mask models' transforms expect one).
 
@@ -409,7 +415,7 @@ class DepthOnlyImages(torch.utils.data.Dataset):
         for path in paths:
             width, height = read_image_size(path)
             records.append(_Image(path, width, height))
-        files = depth_label_files(depth_dir, records, f"--depth-images {images_dir}")
+        files = depth_label_files(depth_dir, records, [p.name for p in paths], f"--depth-images {images_dir}")
         self.items = [(r, f) for r, f in zip(records, files) if f is not None]
         self.transforms, self.with_masks = transforms, with_masks
 

@@ -110,27 +110,85 @@ def load_depth_label(path: str | os.PathLike, height: int, width: int) -> DepthM
     return DepthMap(torch.from_numpy(depth)[None])
 
 
-def depth_label_files(depth_dir: str | os.PathLike, records: Sequence, where: str) -> list[Path | None]:
-    """The label file of each image record (``<image stem>.pfm`` in ``depth_dir``; None: none),
-    each checked against its image's size.
+def label_name(relative: str | os.PathLike) -> Path:
+    """The label file name of an image, from its path relative to its source (the COCO
+    ``file_name``, or the name inside a ``--depth-images`` folder): ``sub/a.png`` -> ``sub/a.pfm``."""
+    return Path(str(relative).replace("\\", "/")).with_suffix(".pfm")
+
+
+def depth_label_files(depth_dir: str | os.PathLike, records: Sequence, relative: Sequence[str | os.PathLike],
+                      where: str) -> list[Path | None]:
+    """The label file of each image record (``label_name`` of its path relative to its source,
+    in ``depth_dir``; None: none), each checked against its image's size.
+
+    Args:
+        depth_dir: the folder of labels.
+        records: the images (``path``, ``width``, ``height``).
+        relative: each image's path relative to its source's image root.
+        where: the source, for messages (``--train D1.json``).
 
     Raises:
         FileNotFoundError: no such folder.
-        ValueError: it holds no label of these images, or one of another size.
+        ValueError: it holds no label of these images, one of another size, or one that two
+            images would share (``a.png`` and ``a.jpg``).
     """
     folder = Path(depth_dir)
     if not folder.is_dir():
-        raise FileNotFoundError(f"--depth-labels {folder} is not a folder (expected <image stem>.pfm depth maps from "
-                                "stereo depth-labels)")
-    files = [folder / f"{Path(r.path).stem}.pfm" for r in records]
+        raise FileNotFoundError(f"--depth-labels {folder} is not a folder (expected depth maps <image path relative "
+                                "to its source, suffix .pfm> from stereo depth-labels)")
+    files = [folder / label_name(name) for name in relative]
     files = [f if f.is_file() else None for f in files]
     if not any(files):
         raise ValueError(f"--depth-labels {folder} holds no depth map named like an image of {where} (expected "
-                         f"<image stem>.pfm, e.g. {Path(records[0].path).stem}.pfm)")
+                         f"<image path relative to its source, suffix .pfm>, e.g. {label_name(relative[0])})")
+    check_label_owners([(where, records, files)])
     for record, file in zip(records, files):
         if file is not None:
             load_depth_label(file, record.height, record.width)
     return files
+
+
+def check_label_owners(sources: Sequence[tuple[str, Sequence, Sequence[Path | None]]]) -> None:
+    """Refuse a depth label that would be paired with two images (of one source or of two).
+
+    Args:
+        sources: ``(what, records, label files)`` of each source, as ``depth_label_files`` pairs them.
+
+    Raises:
+        ValueError: naming the label file and both images.
+    """
+    owner: dict[Path, tuple[str, Path]] = {}
+    for what, records, files in sources:
+        for record, file in zip(records, files):
+            if file is None:
+                continue
+            key = file.resolve()
+            if key in owner:
+                other_what, other = owner[key]
+                raise ValueError(f"--depth-labels: {file} would label both {other} ({other_what}) and {record.path} "
+                                 f"({what}): labels are paired by the image's path relative to its source, so give "
+                                 "each source its own folder (--depth-labels DIR ..., one per --train file, then "
+                                 "--depth-images; 'none' for a source without labels) or images distinct names")
+            owner[key] = (what, record.path)
+
+
+def label_folders(depth_labels, sources: Sequence[str]) -> list[Path | None]:
+    """The label folder of each source: one folder for all of them, or one per source in order
+    (the ``--train`` files, then ``--depth-images``); ``none`` for a source without labels.
+
+    Raises:
+        ValueError: another number of folders than 1 or ``len(sources)``.
+    """
+    if depth_labels is None:
+        return [None] * len(sources)
+    folders = [depth_labels] if isinstance(depth_labels, (str, os.PathLike)) else list(depth_labels)
+    if len(folders) == 1:
+        folders = folders * len(sources)
+    if len(folders) != len(sources):
+        raise ValueError(f"--depth-labels: {len(folders)} folders for {len(sources)} sources ({', '.join(sources)}): "
+                         "expected one folder for all, or one per source in that order ('none' for a source "
+                         "without labels)")
+    return [None if str(f).lower() == "none" else Path(f) for f in folders]
 
 
 # -------------------------------------------------------------------------------------- head

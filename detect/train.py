@@ -48,6 +48,7 @@ from . import distributed
 from .checkpoint import category_names, load_checkpoint, save_checkpoint, spec_of
 from .config import DetectConfig, resumed_config
 from .data import CocoDetectionSets, DepthOnlyImages, category_ids_by_name, collate, load_coco_images, worker_errors
+from .depth_head import check_label_owners, label_folders
 from .engine import RunningMean, make_optimizer, make_scheduler, resolve_device, train_steps
 from .evaluate import evaluate_predictor
 from .history import flatten_metrics, write_history
@@ -96,7 +97,8 @@ def epoch_seed(seed: int, epoch: int, rank: int) -> int:
 def train(cfg: DetectConfig, *, train_path: str | os.PathLike | Sequence[str | os.PathLike],
           out_dir: str | os.PathLike,
           val_path: str | os.PathLike | None = None, resume: bool = False, quiet: bool = False,
-          depth_labels: str | os.PathLike | None = None, depth_images: str | os.PathLike | None = None,
+          depth_labels: str | os.PathLike | Sequence[str | os.PathLike] | None = None,
+          depth_images: str | os.PathLike | None = None,
           inputs: Sequence[tuple[str, str | os.PathLike | None]] = ()) -> TrainResult:
     """Train a detector; the Python form of ``detect train``.
 
@@ -108,10 +110,13 @@ def train(cfg: DetectConfig, *, train_path: str | os.PathLike | Sequence[str | o
         val_path: validation COCO file (validated with COCOeval after every epoch).
         resume: continue from ``out_dir/last.pt``.
         quiet: no progress bar.
-        depth_labels: a folder of depth labels (``<image stem>.pfm``) of the training images
-            and of ``depth_images``, for a model with a depth head (``model.depth_head``).
-        depth_images: a folder of images without annotations whose labels are in
-            ``depth_labels``: each step adds a batch of them to the depth head's loss only.
+        depth_labels: for a model with a depth head (``model.depth_head``), the folder of depth
+            labels of the training images and of ``depth_images``, or one folder per source
+            (each ``train_path``, then ``depth_images``; ``"none"``: a source without labels).
+            A label is named by its image's path relative to its source with the suffix
+            ``.pfm``; one label file that two images would share is refused.
+        depth_images: a folder of images without annotations, with labels: each step adds a
+            batch of them to the depth head's loss only.
         inputs: ``(option, path)`` of further files the run is made from (its ``--config``),
             which, like the data and ``--weights``, the run folder must not hold.
 
@@ -189,10 +194,7 @@ class _Run:
         if depth_images is not None and depth_labels is None:
             raise ValueError(f"--depth-images {depth_images} needs --depth-labels (the folder of their depth maps)")
         transforms = train_transforms(cfg.data.augment, cfg.model.image_size)
-        self.train_set = CocoDetectionSets(train_paths, with_masks=with_masks, transforms=transforms,
-                                           depth_dir=depth_labels)
-        self.depth_set = None if depth_images is None else DepthOnlyImages(depth_images, depth_labels, transforms,
-                                                                            with_masks=with_masks)
+        folders = self._load_training_sets(train_paths, with_masks, transforms, depth_labels, depth_images)
         if cfg.model.depth_head != "none" and depth_labels is None:
             log.warning("model.depth_head %s without --depth-labels: the depth head is not trained",
                         cfg.model.depth_head)
@@ -202,11 +204,33 @@ class _Run:
             category_ids_by_name(self.train_set.category_names, self.val.categories, str(val_path))
         weights_file = None if parse_weights(cfg.model.weights) in KEYWORDS else cfg.model.weights
         check_outputs_apart(
-            [*(("--train", p) for p in train_paths), ("--val", val_path), ("--weights", weights_file), ("--depth-labels", depth_labels),
-             ("--depth-images", depth_images), *inputs]
+            [*(("--train", p) for p in train_paths), ("--val", val_path), ("--weights", weights_file),
+             *(("--depth-labels", f) for f in folders), ("--depth-images", depth_images), *inputs]
             + [("image", p) for part in self.train_set.sets for p in part.source.image_paths]
             + [("image", p) for p in (self.val.image_paths if self.val is not None else ())],
             folders=[("--out", self.out)])
+
+    def _load_training_sets(self, train_paths: list[Path], with_masks: bool, transforms, depth_labels,
+                            depth_images) -> list[Path | None]:
+        """``train_set`` and ``depth_set``, each source with its depth label folder (one for all,
+        or one per source: the ``--train`` files, then ``--depth-images``); a label file that two
+        images would share, across sources too, is refused. Returns the folders."""
+        sources = [f"--train {p}" for p in train_paths]
+        sources += [] if depth_images is None else [f"--depth-images {depth_images}"]
+        folders = label_folders(depth_labels, sources)
+        self.train_set = CocoDetectionSets(train_paths, with_masks=with_masks, transforms=transforms,
+                                           depth_dirs=folders[:len(train_paths)])
+        self.depth_set = None
+        labelled = [(what, part.records, part.depth_files) for what, part in zip(sources, self.train_set.sets)
+                    if part.depth_files is not None]
+        if depth_images is not None:
+            if folders[-1] is None:
+                raise ValueError(f"--depth-images {depth_images}: its --depth-labels folder is 'none': expected the "
+                                 "folder of their depth maps")
+            self.depth_set = DepthOnlyImages(depth_images, folders[-1], transforms, with_masks=with_masks)
+            labelled.append((sources[-1], [r for r, _ in self.depth_set.items], [f for _, f in self.depth_set.items]))
+        check_label_owners(labelled)
+        return folders
 
     def _rebuild_model(self, ckpt: dict, last: Path, train_path: Path) -> None:
         """The resumed run's model, after checking that the config and data are the run's own."""

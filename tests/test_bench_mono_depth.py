@@ -82,3 +82,21 @@ def test_fog_blurs_every_other_right_view_and_keeps_the_inputs(scenes, tmp_path)
             assert np.array_equal(original, fogged)
         else:
             assert fogged.std() < 0.2 * original.std()
+
+
+def test_each_sources_labels_stay_its_own(scenes, tmp_path):
+    """Issue 20 (6): the training scenes' exact labels and the user's pseudo-labels share names
+    (both sets number their images from 000000.png); in one folder the second replaced the first."""
+    folder, _ = scenes
+    user = bench.generate(folder.parent / "assets", tmp_path / "user", 2, 3, "160x120", folder.parent / "scene.yaml")
+    labels, pseudo = bench.make_labels(folder, user, tmp_path)
+    train_names = {p.name for p in labels.glob("*.pfm")}
+    assert train_names & {p.name for p in pseudo.glob("*.pfm")}  # the names collide: one folder would mix them
+    truth = true_maps(folder)
+    images = coco.load_dataset(folder / "annotations.json")["images"]
+    assert train_names == {f"{Path(im['file_name']).stem}.pfm" for im in images}
+    for image in images:  # every training label is its own scene's exact depth
+        label = read_pfm(labels / f"{Path(image['file_name']).stem}.pfm")
+        known = np.isfinite(label)
+        assert known.mean() > 0.5
+        np.testing.assert_allclose(label[known], truth[image["id"]][known], rtol=1e-4)

@@ -140,7 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "AbsRel, SqRel, RMSE, RMSE log, log10, delta1-3", EXAMPLES["eval-depth"])
     pred = p.add_mutually_exclusive_group(required=True)
     pred.add_argument("--pred", help="predicted depth in metres (PFM, NPY/NPZ, PNG with --pred-scale), or a folder "
-                      "of them paired with the ground truth by file stem (e.g. detect predict --depth-maps)")
+                      "of them paired with the ground truth by file stem (e.g. detect predict --depth-maps); a "
+                      "ground-truth map without a prediction counts as one without a predicted pixel (coverage 0) "
+                      "and is named")
     pred.add_argument("--pred-disparity", help="predicted disparity (stereo disparity's PFM, or a folder), made "
                       "depth with --calib")
     truth = p.add_mutually_exclusive_group(required=True)
@@ -521,7 +523,7 @@ def cmd_localize(args: argparse.Namespace) -> int:
     clouds = [_output_path(args.ply, left.stem, folder, ".ply", "--ply") if args.ply else None for left, _ in pairs]
     _check_apart(args, [("--out", Path(args.out))] + [(option, p) for option, paths in (("--overlay", overlays),
                  ("--ply", clouds)) for p in paths if p], pairs)
-    ground = stereo_io.read_ground(args.ground) if args.ground else None
+    ground = stereo_io.read_ground(args.ground, calibration) if args.ground else None
     source = detection_source(args, [left for left, _ in pairs], _pair_sizes(pairs, calibration, args.quiet),
                               mono_depth=config.localize.depth == "mono")
     images, statuses = [], []
@@ -657,16 +659,18 @@ def cmd_eval_depth(args: argparse.Namespace) -> int:
     preds, gts = _map_files(pred_path, pred_option), _map_files(gt_path, gt_option)
     _check_apart(args, [("--json", args.json)], inputs=[(pred_option, p) for p in preds]
                  + [(gt_option, p) for p in gts] + [("--mask", args.mask)])
-    gt_by_stem = {p.stem: p for p in gts}
+    unpredicted: list[Path] = []  # ground truth without a prediction: counted as maps without a predicted pixel
     if len(preds) == 1 and len(gts) == 1 and not Path(pred_path).is_dir():
         pairs = [(preds[0], gts[0])]
     else:
+        gt_by_stem, pred_by_stem = _by_stem(gts, gt_option), _by_stem(preds, pred_option)
         missing = [p.name for p in preds if p.stem not in gt_by_stem]
         if missing:
             raise ValueError(f"{pred_option} {pred_path}: {', '.join(missing[:3])} {'has' if len(missing) == 1 else 'have'}"
                              f" no ground truth of the same name in {gt_option} {gt_path}: expected maps named like "
                              "the ground truth's")
         pairs = [(p, gt_by_stem[p.stem]) for p in preds]
+        unpredicted = [g for g in gts if g.stem not in pred_by_stem]
         if args.mask:
             raise ValueError(f"--mask {args.mask} applies to one pair of maps, not to folders")
     calibration = stereo_io.read_calibration(args.calib) if disparity_inputs else None
@@ -690,8 +694,13 @@ def cmd_eval_depth(args: argparse.Namespace) -> int:
         mask = stereo_io.read_eval_mask(args.mask, gt.shape) if args.mask else None
         per_image[pred_file.stem] = depth_map_metrics(pred, gt, mask, min_depth_m=args.min_depth,
                                                       max_depth_m=args.max_depth)
+    for gt_file in unpredicted:
+        gt = depth_of(gt_file, gt_option, args.gt_scale)
+        per_image[gt_file.stem] = depth_map_metrics(np.full_like(gt, np.nan), gt, min_depth_m=args.min_depth,
+                                                    max_depth_m=args.max_depth)
     figures = {**mean_depth_metrics(list(per_image.values())), "min_depth_m": args.min_depth,
-               "max_depth_m": args.max_depth, "per_image": per_image}
+               "max_depth_m": args.max_depth, "missing_predictions": sorted(g.name for g in unpredicted),
+               "per_image": per_image}
     print(_depth_table(figures))
     if args.json:
         write_json_atomic(args.json, figures, indent=2)
@@ -706,7 +715,23 @@ def _depth_table(figures: dict) -> str:
              f"{figures['images']} map{'s' if figures['images'] != 1 else ''}, {figures['pixels']} pixels with a "
              f"true depth in {figures['min_depth_m']:g}..{figures['max_depth_m']:g} m and a prediction "
              f"(coverage {_fmt(figures['coverage'], True)}); figures are means over the maps"]
+    missing = figures.get("missing_predictions")
+    if missing:
+        lines.append(f"{len(missing)} of the {figures['images']} ground-truth maps have no prediction "
+                     f"({', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''}): counted as maps without a "
+                     "predicted pixel (coverage 0)")
     return "\n".join(lines)
+
+
+def _by_stem(files: list[Path], option: str) -> dict[str, Path]:
+    """Maps of a folder by file stem; two maps of one stem (``a.pfm`` and ``a.npy``) are refused."""
+    found: dict[str, Path] = {}
+    for path in files:
+        if path.stem in found:
+            raise ValueError(f"{option}: {found[path.stem]} and {path} have one name: maps are paired by file stem, "
+                             "expected one map per name")
+        found[path.stem] = path
+    return found
 
 
 def cmd_eval_localization(args: argparse.Namespace) -> int:

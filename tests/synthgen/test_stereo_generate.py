@@ -275,6 +275,29 @@ def test_an_unrectified_pair_rectifies_back_onto_the_ground_truth(inputs, tmp_pa
     assert checked >= 3
 
 
+def test_the_ground_of_an_unrectified_sets_config_gives_its_objects_depths(inputs, tmp_path):
+    """Issue 20 (25): synthgen's camera height and pitch are the rectified camera's; read as the raw
+    camera's, the plane was turned by R1 once too often (median ground-depth error 1.6 %)."""
+    from stereo.cli import main as stereo
+
+    out = tmp_path / "raw"
+    run(inputs, out, config(num_images=3, **{"camera.rectified": False, "camera.pitch_deg": 4.0}))
+    data = json.loads((out / "annotations.json").read_text())
+    names = {im["id"]: im["file_name"] for im in data["images"]}
+    dets = [{"file_name": names[a["image_id"]], "category_id": a["category_id"], "bbox": a["bbox"], "score": 1.0,
+             "segmentation": a["segmentation"]} for a in data["annotations"]]
+    (tmp_path / "dets.json").write_text(json.dumps(dets))
+    results, figures = tmp_path / "results.json", tmp_path / "figures.json"
+    assert stereo(["localize", "--calib", str(out / "calib.yaml"), "--left", str(out / "images"), "--right",
+                   str(out / "right"), "--detections", str(tmp_path / "dets.json"), "--depth", "ground", "--ground",
+                   str(out / "config.yaml"), "--out", str(results), "--quiet"]) == 0
+    assert stereo(["eval-localization", "--results", str(results), "--gt", str(out / "annotations.json"), "--json",
+                   str(figures), "--quiet"]) == 0
+    ground = json.loads(figures.read_text())["by_estimate"]["depth_ground_m"]
+    assert ground["matched"] >= 3
+    assert ground["median_rel_depth_error"] < 0.005
+
+
 # ------------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize("yaml_text, message", [
     ("placement:\n  mode: uniform\n", r"placement.mode 'uniform': expected camera or ground with --stereo"),

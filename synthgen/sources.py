@@ -20,7 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from synthloc.fileio import IMAGE_EXTENSIONS, list_images, read_image
+from synthloc.fileio import IMAGE_EXTENSIONS, check_utf8_name, list_images, read_image
 
 from .config import ALPHA_THRESHOLD
 
@@ -163,6 +163,8 @@ def load_sources(foregrounds: str | os.PathLike, backgrounds: str | os.PathLike,
         raise ValueError(f"foregrounds folder {foregrounds} holds images directly ({loose[0]}, ...): "
                          "expected one sub-folder per category, foregrounds/<category>/*.png")
     category_dirs = sorted(p for p in foregrounds.iterdir() if p.is_dir() and not p.name.startswith("."))
+    for folder in category_dirs:
+        check_utf8_name(folder, "foregrounds folder")
     if not category_dirs:
         raise ValueError(f"foregrounds folder {foregrounds} has no category sub-folders: "
                          "expected foregrounds/<category>/*.png")

@@ -22,6 +22,9 @@ import cv2
 import numpy as np
 import yaml
 
+from . import image_header
+
+
 def _current_umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -303,6 +306,11 @@ def read_yaml(path: str | os.PathLike, what: str = "YAML file") -> Any:
 def read_image(path: str | os.PathLike, flags: int = cv2.IMREAD_COLOR) -> np.ndarray:
     """Read an image with OpenCV, raising instead of returning None.
 
+    The header is read first (``synthloc.image_header``): an image that declares more pixels
+    than ``image_header.max_pixels()`` (200 million, or ``SYNTHLOC_MAX_IMAGE_PIXELS``) is refused
+    before anything is decoded, and a PNG cut short or a TIFF of float or 32-bit samples (unless
+    ``flags`` keep the depth) is refused with that reason; OpenCV's own log lines are silenced.
+
     Args:
         path: image file.
         flags: a ``cv2.IMREAD_*`` flag; ``IMREAD_COLOR`` gives (H, W, 3) uint8 BGR,
@@ -310,27 +318,38 @@ def read_image(path: str | os.PathLike, flags: int = cv2.IMREAD_COLOR) -> np.nda
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: the file exists but is not a decodable image.
+        ValueError: the file exists but is not a decodable image, or is too large.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"image {path} does not exist")
     # imdecode from bytes: works for non-ASCII paths and never prints libpng warnings as errors.
     data = np.fromfile(str(path), dtype=np.uint8)
+    header = image_header.read_header(data.tobytes())
+    if header is not None:
+        image_header.check_header(path, header, flags)
     image = _decode(data, flags) if data.size else None
     if image is None and flags in _REDUCED_FLAGS:
         # Reduced decodes fail on images smaller than the reduction: decode them whole.
         image = _decode(data, _REDUCED_FLAGS[flags])
     if image is None:
-        raise ValueError(f"image {path} cannot be decoded: expected a PNG, JPEG, BMP, TIFF or WebP file")
+        damaged = "" if header is None else f": its {header.format} data ({header.width}x{header.height}) is damaged"
+        if header is not None and header.format == "JPEG" and not data[-2:].tobytes() == b"\xff\xd9":
+            damaged = ": it is truncated (its JPEG data has no end-of-image marker)"
+        raise ValueError(f"image {path} cannot be decoded{damaged}: expected a whole PNG, JPEG, BMP, TIFF or WebP "
+                         "file")
     return image
 
 
 def _decode(data: np.ndarray, flags: int) -> np.ndarray | None:
+    level = cv2.utils.logging.getLogLevel()
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)  # what fails is said by read_image
     try:
         return cv2.imdecode(data, flags)
     except cv2.error:
         return None
+    finally:
+        cv2.utils.logging.setLogLevel(level)
 
 
 _REDUCED_FLAGS = {
@@ -384,7 +403,7 @@ def list_images(folder: str | os.PathLike, what: str = "image folder",
 
     Raises:
         FileNotFoundError: the folder does not exist.
-        ValueError: it holds no image with one of ``extensions``.
+        ValueError: it holds no image with one of ``extensions``, or one whose name is not UTF-8.
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -394,7 +413,18 @@ def list_images(folder: str | os.PathLike, what: str = "image folder",
                    if p.is_file() and p.suffix.lower() in extensions and not p.name.startswith("."))
     if not files:
         raise ValueError(f"{what} {folder} holds no images (expected {', '.join(extensions)} files)")
+    for path in files:
+        check_utf8_name(path, what)
     return files
+
+
+def check_utf8_name(path: Path, what: str) -> None:
+    """Refuse (ValueError, naming it by its bytes) a name that is not UTF-8: JSON and YAML cannot hold it."""
+    try:
+        path.name.encode("utf-8")
+    except UnicodeEncodeError:
+        raise ValueError(f"{what} {path.parent}: the name {os.fsencode(path.name)!r} is not valid UTF-8: expected "
+                         "UTF-8 file and folder names (names are written into the outputs); rename it") from None
 
 
 def images_from(path: str | os.PathLike, what: str = "images") -> list[Path]:

@@ -51,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--distractors", help="folder of RGBA objects pasted but never annotated")
     p.add_argument("--config", help="YAML config (see configs/synthgen/default.yaml); flags override it")
-    p.add_argument("--num-images", type=int, help="number of images")
+    p.add_argument("--num-images", type=int, help="number of images (at most 1000000 per run)")
     p.add_argument("--size", help="image size WxH, e.g. 640x480")
     p.add_argument("--max-objects", type=int, help="most annotated objects per image")
     p.add_argument("--seed", type=int, help="random seed; same seed and config give identical output")

@@ -382,6 +382,9 @@ class SplitsConfig:
             _check(abs(total - 1.0) < 1e-6, "splits.fractions", self.fractions, f"fractions summing to 1 (not {total:g})")
 
 
+MAX_IMAGES = 1_000_000  # images of one run (num_images): its annotations are held in memory to write the COCO files
+
+
 @dataclass(frozen=True)
 class GenerateConfig:
     """The whole resolved configuration of one ``synthgen generate`` run.
@@ -410,7 +413,9 @@ class GenerateConfig:
 
     def __post_init__(self) -> None:
         _check(self.seed >= 0, "seed", self.seed, "an integer >= 0")
-        _check(self.num_images >= 1, "num_images", self.num_images, "an integer >= 1")
+        _check(1 <= self.num_images <= MAX_IMAGES, "num_images", self.num_images,
+               f"an integer 1..{MAX_IMAGES} (one run's annotations are held in memory; more images: runs with "
+               "other seeds, each under the limit)")
         _check(min(self.size) >= 16 and max(self.size) <= 16384, "size", self.size,
                "[width, height] with 16 <= each <= 16384")
         if self.stereo:

@@ -94,6 +94,14 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
                          "settings as a mapping, as detect train writes them")
     if not (isinstance(ckpt["model"], dict) and all(isinstance(v, torch.Tensor) for v in ckpt["model"].values())):
         raise ValueError(f"checkpoint {path}: 'model' is not a state dict of tensors, as detect train writes it")
+    ids, names = [c["id"] for c in categories], [c["name"] for c in categories]
+    if len(set(ids)) != len(ids) or len(set(names)) != len(names):
+        raise ValueError(f"checkpoint {path}: categories {str(categories)[:80]} repeat an id or a name: expected "
+                         "one record per category, as detect train writes them")
+    spec = spec_of(ckpt, path)  # the fields' ranges, before anything is built from them
+    if spec.num_classes != len(categories) + 1:
+        raise ValueError(f"checkpoint {path}: model_spec num_classes {spec.num_classes} does not fit its "
+                         f"{len(categories)} categories: expected num_classes = categories + 1 (background)")
     return ckpt
 
 
@@ -111,8 +119,27 @@ def category_names(ckpt: dict) -> list[str]:
 
 
 def model_from_checkpoint(ckpt: dict, path: str | os.PathLike = "checkpoint") -> tuple[nn.Module, ModelSpec]:
-    """Rebuild the network of a checkpoint and load its weights (CPU, eval mode)."""
+    """Rebuild the network of a checkpoint and load its weights (CPU, eval mode).
+
+    The model is first built on the meta device (no memory) and its state dict's names and
+    shapes compared with the file's: a spec that does not describe the weights is refused
+    before anything of its size is allocated.
+
+    Raises:
+        ValueError: an invalid spec, or weights of another shape than the spec's model.
+    """
     spec = spec_of(ckpt, path)
+    with torch.device("meta"):
+        expected = {k: tuple(v.shape) for k, v in build_model(spec).state_dict().items()}
+    weights = {k: tuple(v.shape) for k, v in ckpt["model"].items()}
+    wrong = sorted(k for k in expected.keys() & weights.keys() if expected[k] != weights[k])
+    missing, extra = sorted(expected.keys() - weights.keys()), sorted(weights.keys() - expected.keys())
+    if wrong or missing or extra:
+        detail = (f"{wrong[0]} is {list(weights[wrong[0]])} in the file but {list(expected[wrong[0]])} in the model"
+                  if wrong else f"{'missing' if missing else 'unexpected'} {(missing or extra)[0]}")
+        raise ValueError(f"checkpoint {path}: its weights do not fit its model_spec ({spec.name}/{spec.backbone}, "
+                         f"num_classes {spec.num_classes}): {detail}; {len(wrong) + len(missing) + len(extra)} "
+                         "tensor(s) differ: expected a checkpoint written by detect train, unchanged")
     model = build_model(spec)
     try:
         model.load_state_dict(ckpt["model"])

@@ -51,7 +51,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lr", type=float, help="peak learning rate")
     p.add_argument("--image-size", type=int, help="longer image side the model works at, in pixels")
     p.add_argument("--device", help="auto (CUDA when present), cpu, cuda or cuda:N")
-    p.add_argument("--workers", type=int, help="DataLoader worker processes")
+    p.add_argument("--workers", type=cli.integer_at_least(0), help="DataLoader worker processes (0: load in the "
+                   "training process)")
     p.add_argument("--depth-head", choices=["none", "inverse", "metres"],
                    help="add a monocular depth head on the FPN predicting inverse depth or metres (model.depth_head)")
     p.add_argument("--depth-labels", nargs="+", metavar="DIR",
@@ -99,7 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
 def _add_inference_options(p: argparse.ArgumentParser, batch_size: int) -> None:
     p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu, cuda or cuda:N")
     p.add_argument("--batch-size", type=int, default=batch_size, help=f"images per forward pass (default {batch_size})")
-    p.add_argument("--workers", type=int, default=2, help="image-reading worker processes (default 2)")
+    p.add_argument("--workers", type=cli.integer_at_least(0), default=2,
+                   help="image-reading worker processes (default 2; 0: read in this process)")
 
 
 # ------------------------------------------------------------------------------------ train

@@ -173,6 +173,10 @@ def default_anchor_sizes(backbone: str, family: Family) -> tuple[tuple[int, ...]
     return tuple((x,) for x in bases)
 
 
+MAX_CATEGORIES = 10_000  # a model's categories (num_classes - 1)
+MAX_IMAGE_SIZE = 16384  # the longer side a model resizes its input to, pixels
+
+
 @dataclass(frozen=True)
 class ModelSpec:
     """Everything needed to rebuild a detector's architecture (saved in every checkpoint).
@@ -246,21 +250,22 @@ class ModelSpec:
         for key in ("image_mean", "image_std", "anchor_aspect_ratios"):
             object.__setattr__(self, key, tuple(getattr(self, key)))
         object.__setattr__(self, "anchor_sizes", tuple(tuple(level) for level in self.anchor_sizes))
-        if self.num_classes < 2:
-            raise ValueError(f"num_classes {self.num_classes}: a detector needs at least one category + background")
-        if self.image_size < 32:
-            raise ValueError(f"image_size {self.image_size}: expected at least 32 pixels")
+        if not 2 <= self.num_classes <= MAX_CATEGORIES + 1:
+            raise ValueError(f"num_classes {self.num_classes}: expected 2..{MAX_CATEGORIES + 1} (categories + "
+                             "background)")
+        if not 32 <= self.image_size <= MAX_IMAGE_SIZE:
+            raise ValueError(f"image_size {self.image_size}: expected 32..{MAX_IMAGE_SIZE} pixels")
         if not 0 <= self.trainable_backbone_layers <= backbone.max_trainable_layers:
             raise ValueError(
                 f"trainable_backbone_layers {self.trainable_backbone_layers}: expected 0.."
                 f"{backbone.max_trainable_layers} for {self.backbone}")
         if not 0.0 <= self.score_threshold < 1.0:
             raise ValueError(f"score_threshold {self.score_threshold}: expected a value in [0, 1)")
-        if self.fpn_channels < 8:
-            raise ValueError(f"fpn_channels {self.fpn_channels}: expected at least 8")
+        if not 8 <= self.fpn_channels <= 4096:
+            raise ValueError(f"fpn_channels {self.fpn_channels}: expected 8..4096")
         for name in ("detections_per_image", "proposals_train", "proposals_test", "roi_samples_per_image"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} {getattr(self, name)}: expected >= 1")
+            if not 1 <= getattr(self, name) <= 100_000:
+                raise ValueError(f"{name} {getattr(self, name)}: expected 1..100000")
         self._check_anchors(family)
         if any(s <= 0 for s in self.image_std):
             raise ValueError(f"image_std {list(self.image_std)}: expected positive values")

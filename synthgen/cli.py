@@ -55,7 +55,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--size", help="image size WxH, e.g. 640x480")
     p.add_argument("--max-objects", type=int, help="most annotated objects per image")
     p.add_argument("--seed", type=int, help="random seed; same seed and config give identical output")
-    p.add_argument("--workers", type=int, default=1,
+    p.add_argument("--workers", type=cli.integer_at_least(1), default=1,
                    help="parallel worker processes, at most the CPUs available (output is identical)")
     p.add_argument("--mask-format", choices=["polygon", "rle"], help="segmentation format (default polygon)")
     p.add_argument("--save-masks", action="store_true", default=None,

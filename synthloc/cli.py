@@ -97,6 +97,23 @@ def configure_logging(debug: bool = False, quiet: bool = False) -> None:
     logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", force=True)
 
 
+def integer_at_least(minimum: int) -> Callable[[str], int]:
+    """An argparse ``type``: an integer >= ``minimum``; argparse's one-line error names the option
+    (``argument --workers: -1: expected an integer >= 0``)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r}: expected an integer >= {minimum}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"{value}: expected an integer >= {minimum}")
+        return value
+
+    parse.__name__ = f"integer >= {minimum}"
+    return parse
+
+
 def parse_size(text: str, what: str = "--size") -> tuple[int, int]:
     """Parse ``WxH`` into (width, height) of positive integers."""
     parts = text.lower().split("x")

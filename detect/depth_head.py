@@ -149,7 +149,7 @@ def depth_label_files(depth_dir: str | os.PathLike, records: Sequence, relative:
 
 
 def check_label_owners(sources: Sequence[tuple[str, Sequence, Sequence[Path | None]]]) -> None:
-    """Refuse a depth label that would be paired with two images (of one source or of two).
+    """Refuse a depth label that would be paired with two image files (of one source or of two).
 
     Args:
         sources: ``(what, records, label files)`` of each source, as ``depth_label_files`` pairs them.
@@ -163,7 +163,7 @@ def check_label_owners(sources: Sequence[tuple[str, Sequence, Sequence[Path | No
             if file is None:
                 continue
             key = file.resolve()
-            if key in owner:
+            if key in owner and owner[key][1].resolve() != Path(record.path).resolve():  # one image twice: fine
                 other_what, other = owner[key]
                 raise ValueError(f"--depth-labels: {file} would label both {other} ({other_what}) and {record.path} "
                                  f"({what}): labels are paired by the image's path relative to its source, so give "

@@ -702,6 +702,8 @@ def cmd_eval_depth(args: argparse.Namespace) -> int:
                "max_depth_m": args.max_depth, "missing_predictions": sorted(g.name for g in unpredicted),
                "per_image": per_image}
     print(_depth_table(figures))
+    if unpredicted:
+        log.warning("%s", _depth_table(figures).splitlines()[-1])
     if args.json:
         write_json_atomic(args.json, figures, indent=2)
         print(f"wrote {args.json}")

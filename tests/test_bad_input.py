@@ -354,6 +354,59 @@ class World:
 
         return pretrained_file("efficientnet_lite0", "the bad-input suite")
 
+    # --- issue 20 round 3: inputs and figures (rel-in) ---
+    @functools.cached_property
+    def audit_inputs(self) -> Path:
+        """Inputs of issue 20's rows (``_audit_inputs``): images with a bad header, names that are not
+        UTF-8, half a prediction folder, a second stereo set that names its images like the first."""
+        folder = self.root / "audit_inputs"
+        folder.mkdir()
+        _audit_inputs(self, folder)
+        return folder
+
+    @functools.cached_property
+    def audit_ckpts(self) -> Path:
+        """Copies of the model's checkpoint whose metadata lie (issue 20, items 19 and 20)."""
+        import torch
+
+        folder = self.root / "audit_ckpts"
+        folder.mkdir()
+        ckpt = torch.load(self.model, map_location="cpu", weights_only=True)
+        spec, categories = ckpt["model_spec"], ckpt["categories"]
+        ghost = [*categories, {"id": 99, "name": "ghost"}]
+        torch.save(dict(ckpt, categories=ghost), folder / "two_categories.pt")
+        torch.save(dict(ckpt, model_spec=dict(spec, num_classes=10 ** 9)), folder / "huge_classes.pt")
+        torch.save(dict(ckpt, categories=ghost, model_spec=dict(spec, num_classes=3)), folder / "three_classes.pt")
+        return folder
+
+
+# --- issue 20 round 3: inputs and figures (rel-in) ---
+def _audit_inputs(world: World, folder: Path) -> None:
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    header = struct.pack(">IIBBBBB", 30000, 30000, 8, 2, 0, 0, 0)  # 30000x30000 RGB in a few KB
+    bomb = (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(b"\0" * 90001 * 4))
+            + chunk(b"IEND", b""))
+    (folder / "bomb.png").write_bytes(bomb)
+    (folder / "bomb_bg").mkdir()
+    (folder / "bomb_bg" / "bomb.png").write_bytes(bomb)
+    cv2.imwrite(str(folder / "float.tif"), np.random.default_rng(0).random((48, 64)).astype(np.float32))
+    for name, source in (("bg_nonutf8", world.image), ("photos_nonutf8", world.photos / "p0.jpg")):
+        (folder / name).mkdir()
+        shutil.copy(source, folder / name / source.name)
+        bad = os.fsencode(folder / name) + b"/" + os.fsencode(source.stem)[:1] + b"\xff" + os.fsencode(source.suffix)
+        shutil.copy(source, os.fsdecode(bad))
+    (folder / "half_labels").mkdir()
+    first = sorted(world.labels.iterdir())[0]
+    shutil.copy(first, folder / "half_labels" / first.name)
+    (folder / "stereo_b").mkdir()  # another set whose images are named 000000.png, ... like the stereo set's
+    shutil.copy(world.stereo_coco, folder / "stereo_b" / "annotations.json")
+    shutil.copytree(world.stereo_images, folder / "stereo_b" / "images")
+
 
 def _edited_json(source: Path, target: Path, edit) -> None:
     data = json.loads(source.read_text())
@@ -748,6 +801,59 @@ LATER_CASES = [
          "--weights {model}", words="is a checkpoint of maskrcnn/resnet18, not of maskrcnn/efficientnet_lite0"),
     case("train-unknown-backbone", f"{TRAIN} --train {{coco}} --backbone efficientnet_lite3",
          words=("unknown backbone 'efficientnet_lite3'", "efficientnet_lite2")),
+    # --- issue 20 round 3: inputs and figures (rel-in) ---
+    # 5: depth labels are paired with images by their path relative to their source, never by stem alone.
+    case("train-depth-labels-shared-by-two-sets", f"{TRAIN} --train {{stereo_coco}} {{audit_inputs}}/stereo_b/annotations.json "
+         "--depth-head inverse --depth-labels {labels}",
+         words=("--depth-labels: {labels}/000000.pfm would label both", "{audit_inputs}/stereo_b/images/000000.png",
+                "one per --train file, then --depth-images")),
+    case("train-depth-labels-shared-with-depth-images", f"{TRAIN} --train {{stereo_coco}} --depth-head inverse "
+         "--depth-images {audit_inputs}/stereo_b/images --depth-labels {labels}",
+         words="--depth-labels: {labels}/000000.pfm would label both"),
+    case("train-depth-labels-folders-miscounted", f"{TRAIN} --train {{stereo_coco}} --depth-head inverse "
+         "--depth-labels {labels} {labels}", words="--depth-labels: 2 folders for 1 sources"),
+    case("train-depth-images-label-folder-none", f"{TRAIN} --train {{stereo_coco}} --depth-head inverse "
+         "--depth-images {stereo_images} --depth-labels {labels} none", words="its --depth-labels folder is 'none'"),
+    # 9: ground truth without a prediction counts against coverage and is named.
+    case("eval-depth-ground-truth-without-prediction", "stereo eval-depth --pred {audit_inputs}/half_labels --gt {labels}",
+         code=0, words="1 of the 2 ground-truth maps have no prediction (000001.pfm)"),
+    # 10 and 18: the header is read first; a PNG cut short and a float TIFF say so.
+    case("predict-image-declares-900-megapixels", "detect predict --checkpoint {model} --images {audit_inputs}/bomb.png "
+         "--out {new:p.json} --workers 0", words=("image {audit_inputs}/bomb.png declares 30000x30000 pixels (900 million), "
+                                                  "more than the limit of 200 million", "SYNTHLOC_MAX_IMAGE_PIXELS")),
+    case("generate-background-declares-900-megapixels", "synthgen generate --foregrounds {fg} --backgrounds "
+         "{audit_inputs}/bomb_bg --out {new:gen} --config {mono_config} --num-images 1",
+         words="{audit_inputs}/bomb_bg/bomb.png declares 30000x30000 pixels"),
+    case("predict-truncated-png", "detect predict --checkpoint {model} --images {bad_images}/cut.png "
+         "--out {new:p.json} --workers 0", words="{bad_images}/cut.png cannot be decoded: it is truncated"),
+    case("predict-float-tiff", "detect predict --checkpoint {model} --images {audit_inputs}/float.tif --out {new:p.json} "
+         "--workers 0", words="{audit_inputs}/float.tif cannot be decoded: it is a TIFF of 32-bit floating-point samples"),
+    # 11: file names that are not UTF-8 are named, as bytes.
+    case("generate-background-name-not-utf8", "synthgen generate --foregrounds {fg} --backgrounds {audit_inputs}/bg_nonutf8 "
+         "--out {new:gen} --config {mono_config} --num-images 1",
+         words=("backgrounds folder {audit_inputs}/bg_nonutf8: the name b'0\\xff.png' is not valid UTF-8",
+                "expected UTF-8 file and folder names")),
+    case("cutouts-photo-name-not-utf8", "synthgen cutouts --images {audit_inputs}/photos_nonutf8 --masks {masks} "
+         "--out {new:cut} --min-area 50", words="the name b'p\\xff.jpg' is not valid UTF-8"),
+    # 13: a bounded number of images.
+    case("generate-num-images-10-to-the-12", "synthgen generate --foregrounds {fg} --backgrounds {bg} --out {new:gen} "
+         "--num-images 1000000000000", words="num_images 1000000000000: expected an integer 1..1000000"),
+    # 19 and 20: checkpoint metadata checked against itself and the weights before a model is built.
+    case("predict-checkpoint-categories-beyond-num-classes", "detect predict --checkpoint {audit_ckpts}/two_categories.pt "
+         "--images {image} --out {new:p.json} --workers 0",
+         words="model_spec num_classes 2 does not fit its 2 categories"),
+    case("predict-checkpoint-num-classes-10-to-the-9", "detect predict --checkpoint {audit_ckpts}/huge_classes.pt "
+         "--images {image} --out {new:p.json} --workers 0", words="num_classes 1000000000: expected 2..10001"),
+    case("eval-checkpoint-num-classes-beyond-weights", "detect eval --checkpoint {audit_ckpts}/three_classes.pt --data "
+         "{coco} --workers 0", words="its weights do not fit its model_spec (maskrcnn/resnet18, num_classes 3)"),
+    # 24: --workers checked where it is parsed, in every command that has it.
+    *[case(f"{slug}-workers-{value}", f"{argv} --workers {value}",
+           words=f"argument --workers: {value}: expected an integer >= {least}")
+      for slug, argv, value, least in (
+          ("predict", "detect predict --checkpoint {model} --images {image} --out {new:p.json}", "-1", 0),
+          ("eval", "detect eval --checkpoint {model} --data {coco}", "-1", 0),
+          ("train", f"{TRAIN} --train {{coco}}", "-1", 0),
+          ("generate", "synthgen generate --foregrounds {fg} --backgrounds {bg} --out {new:gen}", "0", 1))],
 ]
 
 
@@ -921,7 +1027,7 @@ def _digest(path: Path) -> str:
     if path.is_dir():
         for p in sorted(path.rglob("*")):
             if p.is_file():
-                h.update(p.relative_to(path).as_posix().encode() + b"\0")
+                h.update(os.fsencode(p.relative_to(path).as_posix()) + b"\0")
                 h.update(hashlib.sha256(p.read_bytes()).digest())
     else:
         h.update(path.read_bytes())

@@ -37,7 +37,7 @@ def test_round_trip_through_plain_data():
     ({"splits": {"fractions": {"train": 0.5, "val": 0.2}}}, r"fractions summing to 1 \(not 0.7\)"),
     ({"splits": {"fractions": {"tr/ain": 1.0}}}, r"split names of letters"),
     ({"size": [8, 8]}, r"size \[8, 8\]: expected \[width, height\] with 16 <= each"),
-    ({"num_images": 0}, r"num_images 0: expected an integer >= 1"),
+    ({"num_images": 0}, r"num_images 0: expected an integer 1..1000000"),
     ({"seed": -1}, r"seed -1"),
 ])
 def test_out_of_range_values_name_the_key_and_what_is_accepted(data, message):

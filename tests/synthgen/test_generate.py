@@ -394,8 +394,9 @@ def test_awkward_but_valid_inputs_give_a_working_run(tmp_path, capsys, kind, ste
     (["--shard", "0/2"], r"--shard '0/2': expected I/N with 1 <= I <= N"),
     (["--shard", "3/2"], r"--shard '3/2'"),
     (["--shard", "one/two"], r"--shard 'one/two': expected I/N with integers"),
-    (["--num-images", "0"], r"num_images 0: expected an integer >= 1"),
-    (["--workers", "0"], r"--workers 0: expected an integer >= 1"),
+    (["--num-images", "0"], r"num_images 0: expected an integer 1..1000000"),
+    (["--num-images", "1000000000000"], r"num_images 1000000000000: expected an integer 1..1000000"),
+    (["--workers", "0"], r"--workers: 0: expected an integer >= 1"),
     (["--save-masks", "--num-images", "9000"], r"exceed 65535: expected at most 8191 images per run with "
                                                 r"--max-objects 8"),
     (["--resume", "--overwrite"], r"--resume and --overwrite"),

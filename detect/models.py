@@ -251,8 +251,8 @@ class ModelSpec:
             object.__setattr__(self, key, tuple(getattr(self, key)))
         object.__setattr__(self, "anchor_sizes", tuple(tuple(level) for level in self.anchor_sizes))
         if not 2 <= self.num_classes <= MAX_CATEGORIES + 1:
-            raise ValueError(f"num_classes {self.num_classes}: expected 2..{MAX_CATEGORIES + 1} (categories + "
-                             "background)")
+            raise ValueError(f"num_classes {self.num_classes}: expected 2..{MAX_CATEGORIES + 1} (a detector needs "
+                             f"at least one category + background, and at most {MAX_CATEGORIES} categories)")
         if not 32 <= self.image_size <= MAX_IMAGE_SIZE:
             raise ValueError(f"image_size {self.image_size}: expected 32..{MAX_IMAGE_SIZE} pixels")
         if not 0 <= self.trainable_backbone_layers <= backbone.max_trainable_layers:

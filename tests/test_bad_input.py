@@ -356,20 +356,20 @@ class World:
 
     # --- issue 20 round 3: inputs and figures (rel-in) ---
     @functools.cached_property
-    def audit_inputs(self) -> Path:
-        """Inputs of issue 20's rows (``_audit_inputs``): images with a bad header, names that are not
+    def odd(self) -> Path:
+        """Inputs of issue 20's rows (``_odd_inputs``): images with a bad header, names that are not
         UTF-8, half a prediction folder, a second stereo set that names its images like the first."""
-        folder = self.root / "audit_inputs"
+        folder = self.root / "odd"
         folder.mkdir()
-        _audit_inputs(self, folder)
+        _odd_inputs(self, folder)
         return folder
 
     @functools.cached_property
-    def audit_ckpts(self) -> Path:
+    def odd_ckpts(self) -> Path:
         """Copies of the model's checkpoint whose metadata lie (issue 20, items 19 and 20)."""
         import torch
 
-        folder = self.root / "audit_ckpts"
+        folder = self.root / "odd_ckpts"
         folder.mkdir()
         ckpt = torch.load(self.model, map_location="cpu", weights_only=True)
         spec, categories = ckpt["model_spec"], ckpt["categories"]
@@ -381,7 +381,7 @@ class World:
 
 
 # --- issue 20 round 3: inputs and figures (rel-in) ---
-def _audit_inputs(world: World, folder: Path) -> None:
+def _odd_inputs(world: World, folder: Path) -> None:
     import struct
     import zlib
 
@@ -803,48 +803,49 @@ LATER_CASES = [
          words=("unknown backbone 'efficientnet_lite3'", "efficientnet_lite2")),
     # --- issue 20 round 3: inputs and figures (rel-in) ---
     # 5: depth labels are paired with images by their path relative to their source, never by stem alone.
-    case("train-depth-labels-shared-by-two-sets", f"{TRAIN} --train {{stereo_coco}} {{audit_inputs}}/stereo_b/annotations.json "
+    case("train-depth-labels-shared-by-two-sets", f"{TRAIN} --train {{stereo_coco}} {{odd}}/stereo_b/annotations.json "
          "--depth-head inverse --depth-labels {labels}",
-         words=("--depth-labels: {labels}/000000.pfm would label both", "{audit_inputs}/stereo_b/images/000000.png",
+         words=("--depth-labels: {labels}/000000.pfm would label both", "{odd}/stereo_b/images/000000.png",
                 "one per --train file, then --depth-images")),
     case("train-depth-labels-shared-with-depth-images", f"{TRAIN} --train {{stereo_coco}} --depth-head inverse "
-         "--depth-images {audit_inputs}/stereo_b/images --depth-labels {labels}",
+         "--depth-images {odd}/stereo_b/images --depth-labels {labels}",
          words="--depth-labels: {labels}/000000.pfm would label both"),
     case("train-depth-labels-folders-miscounted", f"{TRAIN} --train {{stereo_coco}} --depth-head inverse "
          "--depth-labels {labels} {labels}", words="--depth-labels: 2 folders for 1 sources"),
     case("train-depth-images-label-folder-none", f"{TRAIN} --train {{stereo_coco}} --depth-head inverse "
          "--depth-images {stereo_images} --depth-labels {labels} none", words="its --depth-labels folder is 'none'"),
     # 9: ground truth without a prediction counts against coverage and is named.
-    case("eval-depth-ground-truth-without-prediction", "stereo eval-depth --pred {audit_inputs}/half_labels --gt {labels}",
+    case("eval-depth-ground-truth-without-prediction", "stereo eval-depth --pred {odd}/half_labels --gt {labels}",
          code=0, words="1 of the 2 ground-truth maps have no prediction (000001.pfm)"),
     # 10 and 18: the header is read first; a PNG cut short and a float TIFF say so.
-    case("predict-image-declares-900-megapixels", "detect predict --checkpoint {model} --images {audit_inputs}/bomb.png "
-         "--out {new:p.json} --workers 0", words=("image {audit_inputs}/bomb.png declares 30000x30000 pixels (900 million), "
+    case("predict-image-declares-900-megapixels", "detect predict --checkpoint {model} --images {odd}/bomb.png "
+         "--out {new:p.json} --workers 0", words=("image {odd}/bomb.png declares 30000x30000 pixels (900 million), "
                                                   "more than the limit of 200 million", "SYNTHLOC_MAX_IMAGE_PIXELS")),
     case("generate-background-declares-900-megapixels", "synthgen generate --foregrounds {fg} --backgrounds "
-         "{audit_inputs}/bomb_bg --out {new:gen} --config {mono_config} --num-images 1",
-         words="{audit_inputs}/bomb_bg/bomb.png declares 30000x30000 pixels"),
+         "{odd}/bomb_bg --out {new:gen} --config {mono_config} --num-images 1",
+         words="{odd}/bomb_bg/bomb.png declares 30000x30000 pixels"),
     case("predict-truncated-png", "detect predict --checkpoint {model} --images {bad_images}/cut.png "
          "--out {new:p.json} --workers 0", words="{bad_images}/cut.png cannot be decoded: it is truncated"),
-    case("predict-float-tiff", "detect predict --checkpoint {model} --images {audit_inputs}/float.tif --out {new:p.json} "
-         "--workers 0", words="{audit_inputs}/float.tif cannot be decoded: it is a TIFF of 32-bit floating-point samples"),
+    case("predict-float-tiff", "detect predict --checkpoint {model} --images {odd}/float.tif --out {new:p.json} "
+         "--workers 0", words="{odd}/float.tif cannot be decoded: it is a TIFF of 32-bit floating-point samples"),
     # 11: file names that are not UTF-8 are named, as bytes.
-    case("generate-background-name-not-utf8", "synthgen generate --foregrounds {fg} --backgrounds {audit_inputs}/bg_nonutf8 "
+    case("generate-background-name-not-utf8", "synthgen generate --foregrounds {fg} --backgrounds {odd}/bg_nonutf8 "
          "--out {new:gen} --config {mono_config} --num-images 1",
-         words=("backgrounds folder {audit_inputs}/bg_nonutf8: the name b'0\\xff.png' is not valid UTF-8",
+         words=("backgrounds folder {odd}/bg_nonutf8: the name b'0\\xff.png' is not valid UTF-8",
                 "expected UTF-8 file and folder names")),
-    case("cutouts-photo-name-not-utf8", "synthgen cutouts --images {audit_inputs}/photos_nonutf8 --masks {masks} "
+    case("cutouts-photo-name-not-utf8", "synthgen cutouts --images {odd}/photos_nonutf8 --masks {masks} "
          "--out {new:cut} --min-area 50", words="the name b'p\\xff.jpg' is not valid UTF-8"),
     # 13: a bounded number of images.
     case("generate-num-images-10-to-the-12", "synthgen generate --foregrounds {fg} --backgrounds {bg} --out {new:gen} "
          "--num-images 1000000000000", words="num_images 1000000000000: expected an integer 1..1000000"),
     # 19 and 20: checkpoint metadata checked against itself and the weights before a model is built.
-    case("predict-checkpoint-categories-beyond-num-classes", "detect predict --checkpoint {audit_ckpts}/two_categories.pt "
+    case("predict-checkpoint-categories-beyond-num-classes", "detect predict --checkpoint "
+         "{odd_ckpts}/two_categories.pt "
          "--images {image} --out {new:p.json} --workers 0",
          words="model_spec num_classes 2 does not fit its 2 categories"),
-    case("predict-checkpoint-num-classes-10-to-the-9", "detect predict --checkpoint {audit_ckpts}/huge_classes.pt "
+    case("predict-checkpoint-num-classes-10-to-the-9", "detect predict --checkpoint {odd_ckpts}/huge_classes.pt "
          "--images {image} --out {new:p.json} --workers 0", words="num_classes 1000000000: expected 2..10001"),
-    case("eval-checkpoint-num-classes-beyond-weights", "detect eval --checkpoint {audit_ckpts}/three_classes.pt --data "
+    case("eval-checkpoint-num-classes-beyond-weights", "detect eval --checkpoint {odd_ckpts}/three_classes.pt --data "
          "{coco} --workers 0", words="its weights do not fit its model_spec (maskrcnn/resnet18, num_classes 3)"),
     # 24: --workers checked where it is parsed, in every command that has it.
     *[case(f"{slug}-workers-{value}", f"{argv} --workers {value}",

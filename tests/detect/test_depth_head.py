@@ -2,6 +2,7 @@
 prediction (depth_mono_m, dense maps), and stereo localize --checkpoint passing it on."""
 
 import json
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -9,7 +10,8 @@ import pytest
 import torch
 from torchvision import tv_tensors
 
-from detect.depth_head import DepthHead, DepthMap, detection_depths
+from detect.data import CocoDetectionSets
+from detect.depth_head import DepthHead, DepthMap, check_label_owners, detection_depths, label_folders, label_name
 from detect.models import ModelSpec, build_model
 from detect.predict import Predictor, coco_results
 from detect.train import train
@@ -215,3 +217,35 @@ def test_depth_input_errors(depth_run, tiny_run, tiny_coco, tmp_path, detect_cli
     code, _, err = detect_cli("export", "--checkpoint", run / "last.pt", "--format", "torchscript", "--out",
                               tmp_path / "m.pt", "--quiet")
     assert code == 2 and "depth head" in err and not (tmp_path / "m.pt").exists()
+
+
+def test_depth_labels_are_paired_by_path_within_each_source(tiny_coco, tmp_path):
+    """Issue 20 (5): two sets naming their images alike each get their own labels, from one folder
+    per source; one folder for both is refused rather than giving the second set the first's maps."""
+    import shutil
+
+    other = tmp_path / "other"
+    shutil.copytree(tiny_coco.images, other / "images")
+    shutil.copy(tiny_coco.train, other / "annotations.json")
+    mine = depth_labels(tmp_path / "mine", None, tiny_coco.train)
+    theirs = tmp_path / "theirs"
+    theirs.mkdir()
+    for image in load_dataset(tiny_coco.train)["images"]:
+        write_pfm(theirs / label_name(image["file_name"]), np.full((image["height"], image["width"]), 7.0, np.float32))
+    sources = ["--train a", "--train b"]
+    sets = CocoDetectionSets([tiny_coco.train, other / "annotations.json"], depth_dirs=label_folders([mine, theirs],
+                                                                                                    sources))
+    first, second = sets.sets
+    assert [f.parent for f in first.depth_files] == [mine] * len(first) and set(second.depth_files) <= set(
+        theirs.iterdir())
+    _, target = second[0]
+    assert torch.all(target["depth"] == 7.0)
+    check_label_owners([(w, part.records, part.depth_files) for w, part in zip(sources, sets.sets)])
+    shared = CocoDetectionSets([tiny_coco.train, other / "annotations.json"], depth_dirs=label_folders(mine, sources))
+    with pytest.raises(ValueError, match=r"--depth-labels: .*mine/.*\.pfm would label both .* \(--train a\) and "
+                                         r".*other/images/.* \(--train b\)"):
+        check_label_owners([(w, part.records, part.depth_files) for w, part in zip(sources, shared.sets)])
+    assert label_folders([mine, "none"], sources) == [mine, None]
+    assert label_name("sub/a.png") == Path("sub/a.pfm") and label_name("a.b.jpg") == Path("a.b.pfm")
+    with pytest.raises(ValueError, match="3 folders for 2 sources"):
+        label_folders([mine, mine, mine], sources)

@@ -43,6 +43,13 @@ def test_spec_checks_ranges():
         ModelSpec("maskrcnn", "resnet18", 2, trainable_backbone_layers=7)
     with pytest.raises(ValueError, match="at least one category"):
         ModelSpec("retinanet", "resnet18", 1)
+    # Issue 20 (20): a checkpoint's spec is checked before a model of its size is built.
+    with pytest.raises(ValueError, match=r"num_classes 1000000000: expected 2\.\.10001"):
+        ModelSpec("maskrcnn", "resnet18", 10 ** 9)
+    with pytest.raises(ValueError, match=r"image_size 100000: expected 32\.\.16384 pixels"):
+        ModelSpec("maskrcnn", "resnet18", 2, image_size=100_000)
+    with pytest.raises(ValueError, match=r"proposals_test 10000000: expected 1\.\.100000"):
+        ModelSpec("maskrcnn", "resnet18", 2, proposals_test=10 ** 7)
 
 
 # Strides of the feature maps each family's heads see on EfficientNet-Lite.
@@ -140,7 +147,7 @@ def test_fpn_channels_set_the_width_of_the_pyramid_and_the_heads(name, backbone)
     else:
         assert model.head.classification_head.conv[0][0].in_channels == 64
     assert set(detections[0]) >= {"boxes", "scores", "labels"}
-    with pytest.raises(ValueError, match="fpn_channels 4: expected at least 8"):
+    with pytest.raises(ValueError, match=r"fpn_channels 4: expected 8\.\.4096"):
         ModelSpec(name, backbone, 2, fpn_channels=4)
     # The default is torchvision's width: resnet50 builds stay its own (see above).
     assert ModelSpec(name, backbone, 2).fpn_channels == 256

@@ -457,6 +457,30 @@ def test_eval_depth_of_maps_and_folders(tmp_path, forest, capsys):
                  "--pred", "nothing does not exist")
 
 
+def test_eval_depth_counts_ground_truth_without_a_prediction(tmp_path, forest, capsys):
+    """Issue 20 (9): 2 of 4 maps predicted gave coverage 100 %; the missing ones now count (and are named)."""
+    _, _, left, _ = forest
+    depth = left.depth_m.astype(np.float32)
+    (tmp_path / "gt").mkdir()
+    (tmp_path / "pred").mkdir()
+    for name in "abcd":
+        write_pfm(tmp_path / "gt" / f"{name}.pfm", depth)
+    for name in "ab":
+        write_pfm(tmp_path / "pred" / f"{name}.pfm", depth)
+    assert run("eval-depth", "--pred", tmp_path / "pred", "--gt", tmp_path / "gt", "--max-depth", 1000, "--json",
+               tmp_path / "d.json") == 0
+    captured = capsys.readouterr()
+    assert "2 of the 4 ground-truth maps have no prediction (c.pfm, d.pfm)" in captured.out
+    assert "2 of the 4 ground-truth maps have no prediction" in captured.err  # a warning too
+    figures = strict_json(tmp_path / "d.json")
+    assert figures["images"] == 4 and figures["coverage"] == pytest.approx(0.5)
+    assert figures["missing_predictions"] == ["c.pfm", "d.pfm"] and figures["per_image"]["c"]["pixels"] == 0
+    assert figures["abs_rel"] == pytest.approx(0.0, abs=1e-6)  # the error figures: over the predicted maps
+    np.save(tmp_path / "pred" / "a.npy", depth)
+    expect_error(capsys, ["eval-depth", "--pred", tmp_path / "pred", "--gt", tmp_path / "gt"],
+                 "a.npy and", "a.pfm have one name: maps are paired by file stem")
+
+
 def test_depth_labels_from_ground_truth_disparity_and_from_stereo_pairs(tmp_path, forest_files, forest, capsys):
     rig, _, left, _ = forest
     files = forest_files()

@@ -279,7 +279,8 @@ def overhead(checkpoint: Path, folder: Path) -> tuple[float, float]:
     spec = with_head.spec.replace(depth_head="none")
     bare = build_model(spec)
     bare.load_state_dict({k: v for k, v in with_head.model.state_dict().items() if not k.startswith("depth_head.")})
-    without = Predictor(bare, spec, with_head.category_list, device="cpu", score_threshold=0.5)
+    categories = [{"id": i, "name": name} for i, name in with_head.categories.items()]
+    without = Predictor(bare, spec, categories, device="cpu", score_threshold=0.5)
     images = [cv2.imread(str(p)) for p in sorted((folder / "images").iterdir())[:8]]
     times = {"with": [], "without": []}
     torch.set_num_threads(1)

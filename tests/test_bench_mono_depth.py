@@ -100,3 +100,18 @@ def test_each_sources_labels_stay_its_own(scenes, tmp_path):
         known = np.isfinite(label)
         assert known.mean() > 0.5
         np.testing.assert_allclose(label[known], truth[image["id"]][known], rtol=1e-4)
+
+
+def test_overhead_times_the_model_with_and_without_its_head(scenes, tmp_path):
+    """The last figures of the benchmark (its run of issue 20 failed there: a Predictor attribute
+    that a refactor had removed), on an untrained tiny model with a depth head."""
+    from detect.checkpoint import save_checkpoint
+    from detect.models import ModelSpec
+    from synthloc.config import to_dict
+
+    folder, _ = scenes
+    spec = ModelSpec("maskrcnn", "resnet18", 2, image_size=64, depth_head="inverse", fpn_channels=16)
+    save_checkpoint(tmp_path / "m.pt", {"model_spec": to_dict(spec), "categories": [{"id": 1, "name": "trunk"}],
+                                        "model": bench.build_model(spec).state_dict()})
+    with_ms, without_ms = bench.overhead(tmp_path / "m.pt", folder)
+    assert with_ms > 0 and without_ms > 0

@@ -175,6 +175,11 @@ def default_anchor_sizes(backbone: str, family: Family) -> tuple[tuple[int, ...]
     return tuple((x,) for x in bases)
 
 
+MAX_CATEGORIES = 10_000  # a model's categories (num_classes - 1)
+MAX_IMAGE_SIZE = 16384  # the longer side a model resizes its input to, pixels
+MAX_PROPOSALS = 100_000  # detections, proposals and RoI samples per image
+
+
 @dataclass(frozen=True)
 class ModelSpec(Config):
     """Everything needed to rebuild a detector's architecture (saved in every checkpoint).
@@ -217,25 +222,25 @@ class ModelSpec(Config):
 
     name: str
     backbone: str
-    num_classes: int
-    num_classes: int = setting(MISSING, Satisfies(lambda n: n >= 2, "at least 2: a detector needs at least one "
-                                                                    "category + background"))
-    image_size: int = setting(512, Range(32, unit="pixels"))
+    num_classes: int = setting(MISSING, Satisfies(
+        lambda n: 2 <= n <= MAX_CATEGORIES + 1, f"2..{MAX_CATEGORIES + 1}: a detector needs at least one category "
+                                                f"+ background, and has at most {MAX_CATEGORIES} categories"))
+    image_size: int = setting(512, Range(32, MAX_IMAGE_SIZE, unit="pixels"))
     trainable_backbone_layers: int = 5
     frozen_batchnorm: bool = False
     batchnorm_eps: float | None = None
     score_threshold: float = setting(0.05, Range(0.0, 1.0, high_open=True))
-    detections_per_image: int = setting(100, Range(1))
-    proposals_train: int = setting(2000, Range(1))
-    proposals_test: int = setting(1000, Range(1))
-    roi_samples_per_image: int = setting(512, Range(1))
+    detections_per_image: int = setting(100, Range(1, MAX_PROPOSALS))
+    proposals_train: int = setting(2000, Range(1, MAX_PROPOSALS))
+    proposals_test: int = setting(1000, Range(1, MAX_PROPOSALS))
+    roi_samples_per_image: int = setting(512, Range(1, MAX_PROPOSALS))
     anchor_sizes: tuple[tuple[int, ...], ...] | None = None
     anchor_aspect_ratios: tuple[float, ...] = setting(ASPECT_RATIOS, Satisfies(
         lambda r: len(r) > 0 and all(x > 0 for x in r), "positive height/width ratios, e.g. [0.5, 1.0, 2.0]"))
     image_mean: tuple[float, float, float] | None = None
     image_std: tuple[float, float, float] | None = setting(None, Each(Positive()))
     depth_head: str = setting("none", OneOf(*DEPTH_HEADS))
-    fpn_channels: int = setting(256, Range(8))
+    fpn_channels: int = setting(256, Range(8, 4096))
 
     def __post_init__(self) -> None:
         get_family(self.name), get_backbone(self.backbone)  # unknown names: errors listing the valid ones

@@ -67,11 +67,11 @@ def build_parser() -> argparse.ArgumentParser:
                         "with its object's transform just in front of it, never annotated (ground and uniform placement)")
     p.add_argument("--config", help="YAML config (see configs/synthgen/default.yaml); flags override it")
     add_set_option(p, "placement.max_occlusion=0.3")
-    p.add_argument("--num-images", type=int, help="number of images")
+    p.add_argument("--num-images", type=int, help="number of images (at most 1000000 per run)")
     p.add_argument("--size", help="image size WxH, e.g. 640x480")
     p.add_argument("--max-objects", type=int, help="most annotated objects per image")
     p.add_argument("--seed", type=int, help="random seed; same seed and config give identical output")
-    p.add_argument("--workers", type=int, default=1,
+    p.add_argument("--workers", type=cli.integer_at_least(1), default=1,
                    help="parallel worker processes, at most the CPUs available (output is identical)")
     p.add_argument("--mask-format", choices=["polygon", "rle"], help="segmentation format (default polygon)")
     p.add_argument("--save-masks", action="store_true", default=None,

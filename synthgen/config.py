@@ -324,6 +324,9 @@ class SplitsConfig(Config):
             require(abs(total - 1.0) < 1e-6, "fractions", self.fractions, f"fractions summing to 1 (not {total:g})")
 
 
+MAX_IMAGES = 1_000_000  # images of one run (num_images): its annotations are held in memory to write the COCO files
+
+
 @dataclass(frozen=True)
 class LayoutConfig(Config):
     """An empirical layout of the annotated objects, fitted to labelled photos (``synthgen fit``).
@@ -390,7 +393,7 @@ class GenerateConfig(Config):
     """
 
     seed: int = setting(0, NonNegative())
-    num_images: int = setting(100, Range(1))
+    num_images: int = setting(100, Range(1, MAX_IMAGES))  # one run's annotations are held in memory
     size: tuple[int, int] = setting((640, 480), Each(Range(16, 16384)))
     mask_format: Literal["polygon", "rle"] = "polygon"
     save_masks: bool = False

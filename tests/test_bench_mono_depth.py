@@ -82,3 +82,36 @@ def test_fog_blurs_every_other_right_view_and_keeps_the_inputs(scenes, tmp_path)
             assert np.array_equal(original, fogged)
         else:
             assert fogged.std() < 0.2 * original.std()
+
+
+def test_each_sources_labels_stay_its_own(scenes, tmp_path):
+    """Issue 20 (6): the training scenes' exact labels and the user's pseudo-labels share names
+    (both sets number their images from 000000.png); in one folder the second replaced the first."""
+    folder, _ = scenes
+    user = bench.generate(folder.parent / "assets", tmp_path / "user", 2, 3, "160x120", folder.parent / "scene.yaml")
+    labels, pseudo = bench.make_labels(folder, user, tmp_path)
+    train_names = {p.name for p in labels.glob("*.pfm")}
+    assert train_names & {p.name for p in pseudo.glob("*.pfm")}  # the names collide: one folder would mix them
+    truth = true_maps(folder)
+    images = coco.load_dataset(folder / "annotations.json")["images"]
+    assert train_names == {f"{Path(im['file_name']).stem}.pfm" for im in images}
+    for image in images:  # every training label is its own scene's exact depth
+        label = read_pfm(labels / f"{Path(image['file_name']).stem}.pfm")
+        known = np.isfinite(label)
+        assert known.mean() > 0.5
+        np.testing.assert_allclose(label[known], truth[image["id"]][known], rtol=1e-4)
+
+
+def test_overhead_times_the_model_with_and_without_its_head(scenes, tmp_path):
+    """The last figures of the benchmark (its run of issue 20 failed there: a Predictor attribute
+    that a refactor had removed), on an untrained tiny model with a depth head."""
+    from detect.checkpoint import save_checkpoint
+    from detect.models import ModelSpec
+    from synthloc.config import to_dict
+
+    folder, _ = scenes
+    spec = ModelSpec("maskrcnn", "resnet18", 2, image_size=64, depth_head="inverse", fpn_channels=16)
+    save_checkpoint(tmp_path / "m.pt", {"model_spec": to_dict(spec), "categories": [{"id": 1, "name": "trunk"}],
+                                        "model": bench.build_model(spec).state_dict()})
+    with_ms, without_ms = bench.overhead(tmp_path / "m.pt", folder)
+    assert with_ms > 0 and without_ms > 0

@@ -38,7 +38,7 @@ def test_round_trip_through_plain_data():
     ({"splits": {"fractions": {"train": 0.5, "val": 0.2}}}, r"^splits.fractions: got .*fractions summing to 1 \(not 0.7\)"),
     ({"splits": {"fractions": {"tr/ain": 1.0}}}, r"^splits.fractions: got 'tr/ain', expected split names of letters"),
     ({"size": [8, 8]}, r"^size\[0\]: got 8, expected a value in \[16, 16384\]$"),
-    ({"num_images": 0}, r"^num_images: got 0, expected a value >= 1$"),
+    ({"num_images": 0}, r"^num_images: got 0, expected a value in \[1, 1000000\]$"),
     ({"seed": -1}, r"^seed: got -1, expected a value >= 0$"),
     ({"objects": {"category_size_m": {"trunk": {"height_range_m": [0, 1]}}}},
      r"^objects.category_size_m.trunk.height_range_m: got \[0.0, 1.0\]"),

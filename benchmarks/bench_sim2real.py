@@ -104,13 +104,16 @@ def plan(args: argparse.Namespace, all_photos: int) -> dict[str, Row]:
     if unknown:
         raise SystemExit(f"bench_sim2real: --recipes {args.recipes}: unknown {unknown}; expected some of "
                          f"{', '.join(RECIPES)}")
-    rows = [Row(r, n, args.steps, seed) for n in ns for r in recipes for seed in range(args.seeds)]
+    seeded = set(args.seed_recipes.split(",")) if args.seed_recipes else set(recipes)
+    seed_ns = {min(n, all_photos) for n in parse_ints(args.seed_n, "--seed-n")} if args.seed_n else set(ns)
+    rows = [Row(r, n, args.steps, seed) for n in ns for r in recipes
+            for seed in range(args.seeds if r in seeded and n in seed_ns else 1)]
     for steps in parse_ints(args.curve, "--curve") if args.curve else []:
         rows += [Row(r, all_photos, steps) for r in ("a", "b")]
     if args.ablations:
         for ablation, feature in ABLATIONS.items():
             if FEATURES[feature].available:
-                rows.append(Row("best", min(args.ablation_n, all_photos), args.steps, 0, ablation))
+                rows.append(Row(args.ablation_recipe, min(args.ablation_n, all_photos), args.steps, 0, ablation))
             else:
                 print(f"bench_sim2real: ablation {ablation} skipped: {FEATURES[feature].what} is not in synthgen yet "
                       "(its Feature is not available)")
@@ -124,7 +127,8 @@ def plan(args: argparse.Namespace, all_photos: int) -> dict[str, Row]:
     for row in list(named.values()):
         if row.recipe == "best":
             named.setdefault(row.teacher().name(all_photos, args.steps), row.teacher())
-    return dict(sorted(named.items(), key=lambda item: item[1].recipe == "best"))
+    # best waits for its teacher; longer trainings start first, so that two jobs end together
+    return dict(sorted(named.items(), key=lambda item: (item[1].recipe == "best", -item[1].steps)))
 
 
 def sizes(files: list[Path]) -> list[int]:
@@ -302,11 +306,23 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--n", default="10,40", help="labelled photo counts N (default 10,40; the issue's: 5,10,40)")
     parser.add_argument("--recipes", default=",".join(HEADLINE),
                         help=f"recipes at each N (default {','.join(HEADLINE)}; all: {','.join(RECIPES)})")
-    parser.add_argument("--seeds", type=int, default=1, help="seeds of every --n x --recipes row (mean and spread)")
-    parser.add_argument("--curve", metavar="S,S,...", help="also synthetic only and real only on all the training "
-                                                          "photos at these step budgets, e.g. 150,600,1500")
-    parser.add_argument("--ablations", action="store_true",
-                        help="also the best recipe with each synthgen feature off (at --ablation-n photos)")
+    parser.add_argument("--seeds", type=int, default=3,
+                        help="seeds of the --seed-recipes rows at --seed-n (mean and spread; default 3)")
+    parser.add_argument("--seed-recipes", default="a,b", metavar="R,R",
+                        help="recipes whose rows get --seeds seeds (default a,b; empty: all --recipes)")
+    parser.add_argument("--seed-n", default="10", metavar="N,N",
+                        help="N of the seeded rows (default 10: few labels, where spreads matter most; empty: all --n)")
+    parser.add_argument("--curve", metavar="S,S,...", default="600",
+                        help="also synthetic only and real only on all the training photos at these step budgets "
+                             "(default 600; e.g. 150,600,1500; empty: none)")
+    parser.add_argument("--ablations", action=argparse.BooleanOptionalAction, default=True,
+                        help="also --ablation-recipe with each synthgen feature off, at --ablation-n photos (default on)")
+    parser.add_argument("--ablation-recipe", default="a", choices=sorted(RECIPES),
+                        help="the recipe the ablations change (default a: synthetic only, the one the features "
+                             "make; it was the best at the default budget)")
+    parser.add_argument("--headline", action="store_true",
+                        help="the headline table only (N = 10 and 40 x a, b, ptft, best, one seed): no extra seeds, "
+                             "curve or ablations")
     parser.add_argument("--ablation-n", type=int, default=10, help="N of the ablation rows (default 10)")
     parser.add_argument("--only", nargs="+", metavar="ROW", help="only these rows of the plan (and best's teacher)")
     parser.add_argument("--collect", action="store_true", help="report the finished rows of --keep; train nothing")
@@ -314,6 +330,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                         help="folder for everything written; an earlier run's folder resumes it (default: "
                              "$BENCH_SIM2REAL_KEEP, else a temporary one)")
     args = parser.parse_args(argv)
+    if args.headline:
+        args.seeds, args.curve, args.ablations = 1, "", False
     if args.collect and not args.keep:
         parser.error("--collect reports the rows of a --keep folder: give --keep")
     if args.steps < 2 or args.seeds < 1 or args.jobs < 1:

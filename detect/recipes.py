@@ -74,8 +74,9 @@ def train_phases(cfg: DetectConfig, *, pretrain_paths: Sequence[str | os.PathLik
     if not (out / "last.pt").is_file():
         cfg1 = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, epochs=epochs1),
                                    data=dataclasses.replace(cfg.data, train_shares=None))
-        train(cfg1, train_path=list(pretrain_paths), out_dir=pre_dir, resume=(pre_dir / "last.pt").is_file(),
-              **kwargs)
+        train(cfg1, train_path=list(pretrain_paths), out_dir=pre_dir,
+              resume=(pre_dir / "last.pt").is_file() or (resume and pre_dir.is_dir()), **kwargs)
     cfg2 = dataclasses.replace(cfg, model=dataclasses.replace(cfg.model, weights=str(pre_dir / "last.pt")))
-    return train(cfg2, train_path=list(train_paths), out_dir=out, resume=(out / "last.pt").is_file(),
+    # --resume of a phase 2 stopped before it saved a checkpoint starts it again (train's rule).
+    return train(cfg2, train_path=list(train_paths), out_dir=out, resume=resume or (out / "last.pt").is_file(),
                  weights_in_run=True, **kwargs)

@@ -71,14 +71,20 @@ def _args(*argv):
 
 
 def test_the_plan_names_rows_as_spec_keys_and_adds_bests_teacher():
-    rows = bench.plan(_args(), 40)
+    rows = bench.plan(_args("--headline"), 40)
     assert list(rows) == ["a_n10", "b_n10", "ptft_n10", "a", "b", "ptft", "best_n10", "best"]  # teachers first
-    rows = bench.plan(_args("--n", "5", "--recipes", "b", "--seeds", "2", "--curve", "600"), 40)
-    assert list(rows) == ["b_n5", "b_n5_s1", "a_600steps", "b_600steps"]
+    # make bench's plan: the headline, seeds 1 and 2 of the N = 10 rows of a and b, the 600-step
+    # curve of a and b, and synthetic only with each feature off.
+    rows = bench.plan(_args(), 40)
+    assert {"a_n10_s1", "a_n10_s2", "b_n10_s2", "a_600steps", "b_600steps", "a_n10_nofit"} <= set(rows)
+    assert "ptft_n10_s1" not in rows and "a_s1" not in rows and list(rows)[-2:] == ["best_n10", "best"]
+    rows = bench.plan(_args("--n", "5", "--recipes", "b", "--seeds", "2", "--seed-n", "5", "--curve", "600",
+                            "--no-ablations"), 40)
+    assert list(rows) == ["a_600steps", "b_600steps", "b_n5", "b_n5_s1"]  # the longest first
     assert rows["b_n5_s1"].seed == 1 and rows["a_600steps"].steps == 600
     rows = bench.plan(_args("--only", "best_n10"), 40)
     assert list(rows) == ["ptft_n10", "best_n10"]
-    assert list(bench.plan(_args("--n", "99", "--recipes", "a"), 12)) == ["a"]  # N = all the photos
+    assert list(bench.plan(_args("--n", "99", "--recipes", "a", "--headline"), 12)) == ["a"]  # N = all the photos
     with pytest.raises(SystemExit, match="not in this plan"):
         bench.plan(_args("--only", "zzz"), 40)
     with pytest.raises(SystemExit, match="unknown"):
@@ -88,7 +94,8 @@ def test_the_plan_names_rows_as_spec_keys_and_adds_bests_teacher():
 
 
 def test_ablations_turn_one_available_feature_off(monkeypatch, capsys):
-    rows = bench.plan(_args("--ablations", "--recipes", "b"), 40)
+    assert {r.recipe for r in bench.plan(_args("--recipes", "b"), 40).values() if r.ablation} == {"a"}  # default
+    rows = bench.plan(_args("--ablation-recipe", "best", "--recipes", "b"), 40)
     ablations = sorted(r.ablation for r in rows.values() if r.ablation and r.recipe == "best")
     assert ablations == sorted(f"no{k}" for k in bench.FEATURES)  # every realism feature synthgen has
     row = rows["best_n10_nojpeg"]
@@ -96,7 +103,7 @@ def test_ablations_turn_one_available_feature_off(monkeypatch, capsys):
     assert rows["ptft_n10_nojpeg"] == row.teacher()
     # A feature synthgen lacks stays off and its ablation row is skipped, saying why.
     monkeypatch.setitem(bench.FEATURES, "occluders", bench.FEATURES["occluders"].__class__("occluders", False))
-    rows = bench.plan(_args("--ablations", "--recipes", "b"), 40)
+    rows = bench.plan(_args("--ablation-recipe", "best", "--recipes", "b"), 40)
     assert "best_n10_nooccluders" not in rows and rows["best_n10_nojpeg"].features()["occluders"] is False
     assert "ablation nooccluders skipped" in capsys.readouterr().out
 
@@ -133,7 +140,8 @@ def test_stages_are_made_once_and_a_stopped_one_again(tmp_path):
 
 
 def test_report_prints_every_rows_figures_and_the_seeds_spread(capsys):
-    rows = bench.plan(_args("--recipes", "a,b", "--n", "40", "--seeds", "2"), 40)
+    rows = bench.plan(_args("--recipes", "a,b", "--n", "40", "--seeds", "2", "--seed-n", "40", "--curve", "",
+                                 "--no-ablations"), 40)
     finished = {name: {"bbox": 0.5, "segm": 0.4 + 0.2 * r.seed, "rate": 0.5, "top_iou": 0.6, "per_trunk": 1.2,
                        "elsewhere": 0.3, "cpu": 60.0, "steps": 150} for name, r in rows.items()}
     bench.report(finished, rows, 4)

@@ -48,7 +48,7 @@ def test_spec_checks_ranges():
         ModelSpec("maskrcnn", "resnet18", 10 ** 9)
     with pytest.raises(ValueError, match=r"^image_size: got 100000, expected a value in \[32, 16384\] pixels$"):
         ModelSpec("maskrcnn", "resnet18", 2, image_size=100_000)
-    with pytest.raises(ValueError, match=r"proposals_test 10000000: expected 1\.\.100000"):
+    with pytest.raises(ValueError, match=r"^proposals_test: got 10000000, expected a value in \[1, 100000\]$"):
         ModelSpec("maskrcnn", "resnet18", 2, proposals_test=10 ** 7)
 
 

@@ -13,19 +13,23 @@ import argparse
 import dataclasses
 import glob
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from synthloc import cli
-from synthloc.config import add_set_option, to_dict
+from synthloc.config import add_set_option
 from synthloc.detections import Detections
-from synthloc.fileio import (check_outputs_apart, images_from, write_image_atomic, write_json_atomic,
-                             write_yaml_atomic)
-from synthloc.outputs import check_unique_names, files_into
+from synthloc.fileio import images_from, write_json_atomic, write_yaml_atomic
 
 from . import io as stereo_io
+from . import tables
+from .plan import check_apart, map_files, pair_sizes
+
+if TYPE_CHECKING:
+    from .localizer import Source
 
 log = logging.getLogger(__name__)
 
@@ -200,68 +204,16 @@ def _overwrite_option(p: argparse.ArgumentParser, what: str) -> None:
                         "is refused without it; files this command did not write are refused, never removed)")
 
 
-def _folder_of(path: str | Path | None) -> Path | None:
-    """The folder a per-pair option writes into (``_output_path``'s rule), or None for a file name."""
-    if path is None:
-        return None
-    path = Path(path)
-    return path if path.is_dir() or not path.suffix else None
-
-
-def _named_outputs(option: str, value, targets: Sequence[Path | None], sources: Sequence[Path]):
-    """``(option, folder, names)`` for ``outputs.files_into`` (nothing for a file name), after
-    refusing two inputs that would give one output name."""
-    folder = _folder_of(value)
-    if folder is None:
-        return []
-    named = [(source, target.relative_to(folder).as_posix()) for source, target in zip(sources, targets)
-             if target is not None]
-    check_unique_names(named, option)
-    return [(option, folder, [name for _, name in named])]
-
-
-def _output_path(path: str | Path, stem: str, folder_mode: bool, suffix: str, option: str) -> Path:
-    """Where a per-pair output goes; one rule for ``--out`` (disparity), ``--colormap``,
-    ``--overlay`` and ``--ply``: an existing folder or a path without a suffix is a folder and
-    gets ``<stem><suffix>`` per pair; a file name is only for a single pair.
-
-    Raises:
-        ValueError: a file name with folders of pairs (it would become a folder of that name).
-        NotADirectoryError: a path without a suffix that is an existing file.
-    """
-    path = Path(path)
-    if not path.suffix and path.exists() and not path.is_dir():
-        raise NotADirectoryError(f"{option} {path} is a file: expected a folder (one <image>{suffix} per pair) or "
-                                 f"a file name ending in {suffix}")
-    if path.is_dir() or not path.suffix:
-        return path / f"{stem}{suffix}"
-    if folder_mode:
-        raise ValueError(f"{option} {path}: with folders of pairs {option} is a folder (one <image>{suffix} per "
-                         f"pair), not a file name: give a folder such as {path.with_suffix('')}")
-    return path
-
-
-def _check_apart(args: argparse.Namespace, outputs: Sequence[tuple[str, Path | None]],
-                 pairs: Sequence[tuple[Path, Path]] = (), inputs: Sequence[tuple[str, str | None]] = (),
-                 folders: Sequence[tuple[str, Path | None]] = ()) -> None:
-    """Refuse outputs that would overwrite one of the command's inputs or each other (``fileio``'s
-    one guard): the pairs' images and every file option it reads; ``folders`` are output folders."""
-    read = [(option, getattr(args, name, None)) for option, name in (
+def _read_files(args: argparse.Namespace) -> list[tuple[str, str | None]]:
+    """Every file option a command reads: no output may overwrite one."""
+    return [(option, getattr(args, name, None)) for option, name in (
         ("--calib", "calib"), ("--config", "config"), ("--detections", "detections"),
         ("--checkpoint", "checkpoint"), ("--categories", "categories"), ("--ground", "ground"))]
-    images = [(option, path) for pair in pairs for option, path in zip(("--left", "--right"), pair)]
-    check_outputs_apart(read + images + list(inputs), outputs=outputs, folders=folders)
 
 
-def _pair_sizes(pairs: Sequence[tuple[Path, Path]], calibration, quiet: bool) -> list[tuple[int, int]]:
-    """(width, height) of every pair, both views decoded, of one size and of the calibration's size
-    (or a uniform resize of it): all checked before anything is written."""
-    sizes = []
-    for left_path, right_path in cli.progress(pairs, quiet=quiet, desc="checking", unit="pair"):
-        size = stereo_io.pair_size(left_path, right_path)
-        calibration.for_image_size(size, what=f"left image {left_path}")
-        sizes.append(size)
-    return sizes
+def _check_apart(args: argparse.Namespace, outputs, pairs=(), inputs=(), folders=()) -> None:
+    """``plan.check_apart`` with the command's file options among the inputs."""
+    check_apart(outputs, pairs, _read_files(args) + list(inputs), folders)
 
 
 def _config(args: argparse.Namespace):
@@ -331,166 +283,61 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
 
 def cmd_rectify(args: argparse.Namespace) -> int:
     from .config import RectifyConfig
-    from .rectify import rectification, rectified_calibration, rectify_pair
+    from .runs import rectify_pairs
 
     alpha = RectifyConfig(**({} if args.alpha is None else {"alpha": args.alpha})).alpha
     calibration = stereo_io.read_calibration(args.calib)
     pairs = stereo_io.stereo_pairs(args.left, args.right)
-    out = Path(args.out)
-    # Lossless PNG whatever the input format: re-encoding a JPEG would add a second loss.
-    targets = [(out / "left" / f"{left.stem}.png", out / "right" / f"{right.stem}.png") for left, right in pairs]
-    written = [(pair[side], target) for pair, both in zip(pairs, targets) for side, target in enumerate(both)]
-    check_unique_names([(source, target.relative_to(out).as_posix()) for source, target in written], "--out")
-    _check_apart(args, [("--out", p) for pair in targets for p in pair] + [("--out", out / "calib.yaml")], pairs,
-                 folders=[("--out", out)])
-    sizes = _pair_sizes(pairs, calibration, args.quiet)
-    for (left_path, _), size in zip(pairs, sizes):
-        if size != sizes[0]:
-            raise ValueError(f"left image {left_path} is {size[0]}x{size[1]} but {pairs[0][0]} is {sizes[0][0]}x"
-                             f"{sizes[0][1]}: expected one image size (one rectified calib.yaml is written)")
-    rect = rectification(calibration.for_image_size(sizes[0]), alpha)
-    names = [target.relative_to(out).as_posix() for _, target in written] + ["calib.yaml"]
-    with files_into("stereo rectify", [("--out", out, names)], args.overwrite):
-        for (left_path, right_path), (left_out, right_out) in cli.progress(
-                list(zip(pairs, targets)), quiet=args.quiet, desc="rectify", unit="pair"):
-            left_r, right_r = rectify_pair(rect, *stereo_io.read_pair(left_path, right_path))
-            write_image_atomic(left_out, left_r)
-            write_image_atomic(right_out, right_r)
-        stereo_io.write_calibration(out / "calib.yaml", rectified_calibration(rect))
+    out = rectify_pairs(calibration, pairs, args.out, alpha, args.overwrite, args.quiet, _read_files(args))
     print(f"wrote {len(pairs)} rectified pair{'s' if len(pairs) != 1 else ''} (PNG) to {out}/left and {out}/right, "
           f"and {out}/calib.yaml (rectified: true)")
     return 0
 
 
 def cmd_disparity(args: argparse.Namespace) -> int:
-    from .pipeline import process_pair
-    from .visualize import colorize_disparity
+    from .runs import disparity_maps
 
     config = _config(args)
     calibration = stereo_io.read_calibration(args.calib)
     pairs = stereo_io.stereo_pairs(args.left, args.right)
-    folder = Path(args.left).is_dir()
-    targets = [(_output_path(args.out, left.stem, folder, ".pfm", "--out"),
-                _output_path(args.colormap, left.stem, folder, ".png", "--colormap") if args.colormap else None,
-                _output_path(args.confidence, left.stem, folder, ".pfm", "--confidence") if args.confidence else None)
-               for left, _ in pairs]
-    lefts = [left for left, _ in pairs]
-    named = [entry for k, option in enumerate(("--out", "--colormap", "--confidence"))
-             for entry in _named_outputs(option, getattr(args, option[2:]), [t[k] for t in targets], lefts)]
-    if folder:  # the resolved config goes beside the maps
-        named[0] = ("--out", named[0][1], named[0][2] + ["config.yaml"])
-    _check_apart(args, [(option, p) for pair in targets
-                        for option, p in zip(("--out", "--colormap", "--confidence"), pair) if p]
-                 + ([("--out", targets[0][0].parent / "config.yaml")] if folder else []), pairs)
-    _pair_sizes(pairs, calibration, args.quiet)
-    out = targets[0][0].parent
-    with files_into("stereo disparity", named, args.overwrite):
-        for (left_path, right_path), (pfm, colormap, confidence) in cli.progress(
-                list(zip(pairs, targets)), quiet=args.quiet, desc="disparity", unit="pair"):
-            result = process_pair(*stereo_io.read_pair(left_path, right_path), calibration, config)
-            disparity = result.disparity.disparity_px
-            stereo_io.write_disparity(pfm, disparity)
-            if colormap is not None:
-                write_image_atomic(colormap, colorize_disparity(disparity, result.disparity.max_disparity_px))
-            if confidence is not None:
-                values = result.disparity.confidence
-                stereo_io.write_disparity(confidence,
-                                          np.isfinite(disparity).astype(np.float32) if values is None else values)
-        if folder:
-            write_yaml_atomic(out / "config.yaml", to_dict(config))
-    print(f"wrote {len(pairs)} disparity map{'s' if len(pairs) != 1 else ''} to {out if folder else targets[0][0]}")
+    out = disparity_maps(calibration, config, pairs, args.out, args.colormap, args.confidence,
+                         Path(args.left).is_dir(), args.overwrite, args.quiet, _read_files(args))
+    print(f"wrote {len(pairs)} disparity map{'s' if len(pairs) != 1 else ''} to {out}")
     return 0
 
 
 def cmd_depth_labels(args: argparse.Namespace) -> int:
-    from .depth_labels import depth_from_disparity_labels
-    from .rectify import rectification
+    from .runs import PseudoLabelSettings, depth_labels_from_disparity, depth_labels_from_pairs
 
-    if not 0.0 <= args.min_confidence <= 1.0:
-        raise ValueError(f"--min-confidence {args.min_confidence}: expected a value in 0..1")
-    if not args.max_depth > 0:
-        raise ValueError(f"--max-depth {args.max_depth}: expected a positive depth in metres")
-    if not args.min_disparity >= 0:
-        raise ValueError(f"--min-disparity {args.min_disparity}: expected pixels >= 0")
+    settings = PseudoLabelSettings(args.min_confidence, args.max_depth, args.min_disparity)
     if (args.left is None) != (args.right is None):
         raise ValueError("--left and --right go together (pseudo-labels from stereo pairs); ground-truth labels "
                          "come from --disparity alone")
     calibration = stereo_io.read_calibration(args.calib)
     out = Path(args.out)
     if args.disparity:
-        maps = _map_files(args.disparity, "--disparity")
-        names = [f"{m.stem}.pfm" for m in maps]
-        check_unique_names(zip(maps, names), "--out")
-        _check_apart(args, [("--out", out / n) for n in names], inputs=[("--disparity", m) for m in maps],
-                     folders=[("--out", out)])
-        with files_into("stereo depth-labels", [("--out", out, names)], args.overwrite):
-            for path in cli.progress(maps, quiet=args.quiet, desc="depth labels", unit="map"):
-                disparity = stereo_io.read_disparity(path, what="--disparity")
-                calib = calibration.for_image_size((disparity.shape[1], disparity.shape[0]), what=f"--disparity {path}")
-                stereo_io.write_disparity(out / f"{path.stem}.pfm", depth_from_disparity_labels(
-                    disparity, rectification(calib).geometry, args.max_depth))
+        maps = depth_labels_from_disparity(calibration, args.disparity, out, args.max_depth, args.overwrite,
+                                           args.quiet, _read_files(args))
         print(f"wrote {len(maps)} depth map{'s' if len(maps) != 1 else ''} (metres) to {out}")
         return 0
     config = _config(args)
     pairs = stereo_io.stereo_pairs(args.left, args.right)
-    lefts = [left for left, _ in pairs]
-    check_unique_names([(left, f"{left.stem}.pfm") for left in lefts], "--out")
-    _check_apart(args, [("--out", out / f"{left.stem}.pfm") for left in lefts]
-                 + [("--out", out / "images" / f"{left.stem}.png") for left in lefts], pairs,
-                 folders=[("--out", out)])
-    _pair_sizes(pairs, calibration, args.quiet)
-    names = [f"{left.stem}.pfm" for left in lefts] + ([f"images/{left.stem}.png" for left in lefts]
-                                                      if not calibration.rectified else [])
-    with files_into("stereo depth-labels", [("--out", out, names)], args.overwrite):
-        coverage = _pseudo_labels(args, pairs, calibration, config, out)
+    coverage = depth_labels_from_pairs(calibration, config, pairs, out, settings, args.overwrite, args.quiet,
+                                       _read_files(args))
     where = "" if calibration.rectified else f" (on the rectified grid: the left views are in {out / 'images'})"
     print(f"wrote {len(pairs)} pseudo-label map{'s' if len(pairs) != 1 else ''} (metres) to {out}{where}; "
           f"{100 * float(np.mean(coverage)):.1f} % of the pixels labelled on average")
     return 0
 
 
-def _pseudo_labels(args: argparse.Namespace, pairs, calibration, config, out: Path) -> list[float]:
-    """Write each pair's pseudo-label map (and rectified left view); returns their labelled shares."""
-    from .depth_labels import pseudo_depth_labels
-    from .pipeline import process_pair
-
-    coverage = []
-    for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="depth labels", unit="pair"):
-        result = process_pair(*stereo_io.read_pair(left_path, right_path), calibration, config)
-        geometry = result.rectification.geometry
-        max_depth = min(args.max_depth, float(geometry.depth_from_disparity(args.min_disparity)) if
-                        args.min_disparity + geometry.doffs_px > 0 else np.inf)
-        depth = pseudo_depth_labels(result.disparity, geometry, args.min_confidence, max_depth)
-        stereo_io.write_disparity(out / f"{left_path.stem}.pfm", depth)
-        if not result.rectification.identity:
-            write_image_atomic(out / "images" / f"{left_path.stem}.png", result.left)
-        coverage.append(float(np.mean(np.isfinite(depth))))
-    return coverage
-
-
 def cmd_ground(args: argparse.Namespace) -> int:
-    from .ground import fit_ground_plane, ground_candidates
-    from .pipeline import process_pair
+    from .runs import fit_ground
 
     config = _config(args)
     calibration = stereo_io.read_calibration(args.calib)
     pairs = stereo_io.stereo_pairs(args.left, args.right)
     _check_apart(args, [("--out", Path(args.out))], pairs)
-    _pair_sizes(pairs, calibration, args.quiet)
-    fit = config.ground
-    points, rotation = [], None
-    for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="ground", unit="pair"):
-        result = process_pair(*stereo_io.read_pair(left_path, right_path), calibration, config)
-        rect = result.rectification
-        rotation = rect.R1
-        points.append(ground_candidates(result.disparity.measured_px, rect.geometry, fit, result.disparity.confidence,
-                                        config.localize.min_confidence))
-    plane = fit_ground_plane(np.concatenate(points), fit)
-    if plane is None:
-        raise ValueError(f"no level ground plane found in the lower half of {len(pairs)} pair"
-                         f"{'s' if len(pairs) != 1 else ''} of --left {args.left}: expected pairs that show flat "
-                         f"ground in front of the camera (within {fit.max_tilt_deg:g} degrees of level)")
-    raw = plane.rotated(np.asarray(rotation).T)  # rectified -> raw left camera frame
+    raw = fit_ground(calibration, config, pairs, args.quiet, where=f" of --left {args.left}")
     write_yaml_atomic(args.out, raw.to_dict())
     print(f"ground plane: camera {raw.height_m:.3f} m above it, pitch {raw.pitch_deg:.2f} deg down, roll "
           f"{raw.roll_deg:.2f} deg (from {len(pairs)} pair{'s' if len(pairs) != 1 else ''})")
@@ -499,49 +346,21 @@ def cmd_ground(args: argparse.Namespace) -> int:
 
 
 def detection_source(args: argparse.Namespace, left_paths: Sequence[Path],
-                     sizes: Sequence[tuple[int, int]] | None = None,
-                     mono_depth: bool = False) -> Callable[[Path, np.ndarray], Detections]:
-    """The one place detections come from: a ``--detections`` file or a ``--checkpoint``.
-
-    Args:
-        args: the localize arguments.
-        left_paths: the left images.
-        sizes: their (width, height); given, every image's detections are checked against its
-            image before any work (a detections file that does not fit fails up front).
-        mono_depth: ``--depth mono``: the detections must carry a depth head's ``depth_mono_m``
-            (checked up front: a model without a depth head, or a file whose entries lack it).
-
-    Returns:
-        ``source(left_path, left_image) -> Detections`` on the raw left image.
-    """
+                     sizes: Sequence[tuple[int, int]] | None = None, mono_depth: bool = False) -> Source:
+    """The one place the CLI's detections come from: a ``--detections`` file
+    (``localizer.detections_file_source``) or a ``--checkpoint`` (``_checkpoint_source``)."""
     if args.checkpoint:
         if args.categories:
             raise ValueError(f"--categories {args.categories}: a checkpoint carries its own category names; "
                              "use --categories only with --detections")
         return _checkpoint_source(args.checkpoint, args.device, args.score_threshold, mono_depth)
-    entries = stereo_io.read_detections(args.detections)
-    names = stereo_io.read_category_names(args.categories) if args.categories else None
-    entries = stereo_io.name_categories(entries, names, f"detections file {args.detections}",
-                                        f"--categories {args.categories}")
-    grouped = stereo_io.detections_by_image(entries, left_paths, args.detections)
-    for name, numbers in grouped.items() if mono_depth else ():
-        if numbers and all(entries[k].get("depth_mono_m") is None for k in numbers):
-            raise ValueError(f"--depth mono: the detections of {name} in {args.detections} have no depth_mono_m: "
-                             "expected the detect predict results of a model trained with --depth-head, or "
-                             "--depth stereo/auto")
+    from .localizer import detections_file_source
 
-    def on_image(left_path: Path, width: int, height: int) -> Detections:
-        numbers = grouped[left_path.name]
-        return stereo_io.detections_from_entries([entries[k] for k in numbers], width, height,
-                                                 f"detections file {args.detections}", numbers)
-
-    for left_path, (width, height) in zip(left_paths, sizes or ()):
-        on_image(left_path, width, height)  # decoded once to check, dropped: masks of every image won't fit
-    return lambda left_path, left: on_image(left_path, left.shape[1], left.shape[0])
+    return detections_file_source(args.detections, left_paths, sizes, args.categories, mono_depth)
 
 
 def _checkpoint_source(checkpoint: str, device: str, score_threshold: float, mono_depth: bool = False
-                       ) -> Callable[[Path, np.ndarray], Detections]:
+                       ) -> Source:
     """Detections from a ``detect train`` checkpoint, run on each raw left image.
 
     This is the one place where stereo meets the detector, so ``detect`` (and torch) are
@@ -572,98 +391,23 @@ def _checkpoint_source(checkpoint: str, device: str, score_threshold: float, mon
 
 
 def cmd_localize(args: argparse.Namespace) -> int:
-    from .pipeline import process_pair
-    from .visualize import draw_localization
+    from .localizer import Localizer, plan_localize, status_counts
 
     config = _config(args)
     calibration = stereo_io.read_calibration(args.calib)
     pairs = stereo_io.stereo_pairs(args.left, args.right)
-    folder = Path(args.left).is_dir()
-    overlays = [_output_path(args.overlay, left.stem, folder, ".png", "--overlay") if args.overlay else None
-                for left, _ in pairs]
-    clouds = [_output_path(args.ply, left.stem, folder, ".ply", "--ply") if args.ply else None for left, _ in pairs]
-    lefts = [left for left, _ in pairs]
-    named = _named_outputs("--overlay", args.overlay, overlays, lefts) + _named_outputs("--ply", args.ply, clouds, lefts)
-    single_objects = None  # a single --ply file's object clouds: a folder of its own, recorded as written
-    if args.ply_objects and args.ply and _folder_of(args.ply) is None:
-        single_objects = _objects_folder(clouds[0])
-        named.append(("--ply", single_objects, []))
-    elif args.ply_objects and args.ply:  # each image's object clouds go in a folder of their own, recorded whole
-        named[-1] = ("--ply", named[-1][1], named[-1][2] + [_objects_folder(Path(n)).as_posix() for n in named[-1][2]])
-    _check_apart(args, [("--out", Path(args.out))] + [(option, p) for option, paths in (("--overlay", overlays),
-                 ("--ply", clouds)) for p in paths if p], pairs,
-                 folders=[("--ply", _objects_folder(c)) for c in clouds if c is not None and args.ply_objects])
+    plan = plan_localize(pairs, args.out, args.overlay, args.ply, args.ply_objects, _read_files(args),
+                         folder_mode=Path(args.left).is_dir())
     ground = stereo_io.read_ground(args.ground, calibration) if args.ground else None
-    source = detection_source(args, [left for left, _ in pairs], _pair_sizes(pairs, calibration, args.quiet),
+    source = detection_source(args, [left for left, _ in pairs], pair_sizes(pairs, calibration, args.quiet),
                               mono_depth=config.localize.depth == "mono")
-    images, statuses = [], []
-    with files_into("stereo localize", named, args.overwrite) as folders:
-        for (left_path, right_path), overlay, cloud in cli.progress(list(zip(pairs, overlays, clouds)),
-                                                                    quiet=args.quiet, desc="localize", unit="pair"):
-            left, right = stereo_io.read_pair(left_path, right_path)
-            detections = source(left_path, left)
-            result = process_pair(left, right, calibration, config, detections, ground)
-            loc = result.localization
-            images.append(stereo_io.image_results(left_path.name, left.shape[1], left.shape[0], detections, loc))
-            statuses += list(loc.status)
-            if overlay is not None:
-                picture = draw_localization(left, detections.boxes_xyxy, _drawable_masks(detections), loc,
-                                            detections.categories)
-                write_image_atomic(overlay, picture)
-            if cloud is not None:
-                objects = _write_point_clouds(cloud, result, _drawable_masks(detections) if args.ply_objects else None,
-                                              config.localize.max_depth_m)
-                if single_objects is not None:
-                    folders[single_objects].record(objects)
     extra = {"calibration": str(args.calib), **({"ground_file": str(args.ground)} if args.ground else {})}
-    stereo_io.write_results(args.out, images, {**to_dict(config), **extra})
+    statuses = Localizer(calibration, config, ground).run(plan, source, args.overwrite, args.quiet, extra).statuses
     ok = statuses.count("ok")
     print(f"{len(statuses)} detections in {len(pairs)} pair{'s' if len(pairs) != 1 else ''}: {ok} with 3D"
-          + (f", {len(statuses) - ok} without ({_status_counts(statuses)})" if ok < len(statuses) else ""))
+          + (f", {len(statuses) - ok} without ({status_counts(statuses)})" if ok < len(statuses) else ""))
     print(f"wrote {args.out}")
     return 0
-
-
-def _objects_folder(cloud: Path) -> Path:
-    """Where ``--ply-objects`` puts a cloud's object clouds: ``<cloud>_objects/``, a folder, which no
-    other image's cloud (a ``.ply`` file) or objects folder (``<other stem>_objects``) can be."""
-    return cloud.with_name(f"{cloud.stem}_objects")
-
-
-def _write_point_clouds(target: Path, result, object_masks: np.ndarray | None, max_depth_m: float) -> list[str]:
-    """The scene's coloured cloud (raw left camera frame), and one per object mask if given
-    (``<cloud>_objects/object<k>.ply``); returns the object clouds' names."""
-    from .ply import scene_points
-    from .rectify import rectify_masks, to_raw_frame
-
-    rect, disparity = result.rectification, result.disparity.disparity_px
-    points, colors = scene_points(disparity, rect.geometry, result.left, max_depth_m=max_depth_m)
-    stereo_io.write_ply(target, to_raw_frame(rect, points), colors)
-    if object_masks is None:
-        return []
-    names = []
-    for k, mask in enumerate(rectify_masks(rect, object_masks)):
-        points, colors = scene_points(disparity, rect.geometry, result.left, mask=mask, max_depth_m=max_depth_m)
-        names.append(f"object{k + 1}.ply")
-        stereo_io.write_ply(_objects_folder(target) / names[-1], to_raw_frame(rect, points), colors)
-    return names
-
-
-def _drawable_masks(detections: Detections) -> np.ndarray | None:
-    """Masks for drawing: real masks, and the box for box-only detections of a mixed file."""
-    if detections.masks is None:
-        return None
-    masks = detections.masks.copy()
-    h, w = masks.shape[1:]
-    for k in np.flatnonzero(~detections.has_mask):
-        x0, y0, x1, y1 = np.clip(np.round(detections.boxes_xyxy[k]), 0, [w, h, w, h]).astype(int)
-        masks[k, y0:y1, x0:x1] = True
-    return masks
-
-
-def _status_counts(statuses: Sequence[str]) -> str:
-    names = sorted(set(statuses) - {"ok"})
-    return ", ".join(f"{statuses.count(n)} {n}" for n in names)
 
 
 def cmd_eval_disparity(args: argparse.Namespace) -> int:
@@ -686,51 +430,22 @@ def cmd_eval_disparity(args: argparse.Namespace) -> int:
         from .rectify import rectification
 
         figures["depth"] = depth_metrics(pred, gt, rectification(calib).geometry, mask)
-    print(_disparity_table(figures))
-    if args.json:
-        write_json_atomic(args.json, figures, indent=2)
-        print(f"wrote {args.json}")
+    return _report(tables.disparity_table(figures), figures, args.json)
+
+
+def _report(table: str, figures: dict, json_path: str | None, warning: str | None = None) -> int:
+    """Print an evaluation's table (and warn), write its figures as JSON when asked."""
+    print(table)
+    if warning:
+        log.warning("%s", warning)
+    if json_path:
+        write_json_atomic(json_path, figures, indent=2)
+        print(f"wrote {json_path}")
     return 0
 
 
-def _fmt(value, percent: bool = False) -> str:
-    if value is None:
-        return "-"
-    return f"{100 * value:.2f}%" if percent else f"{value:.3f}"
-
-
-def _disparity_table(figures: dict) -> str:
-    keys = ("epe", "rmse", "bad1", "bad2", "bad3", "bad4", "d1")
-    lines = [f"{'':10s}" + "".join(f"{k:>9s}" for k in keys)]
-    for section in ("all", "estimated"):
-        row = figures[section]
-        lines.append(f"{section:10s}" + "".join(f"{_fmt(row[k], k not in ('epe', 'rmse')):>9s}" for k in keys))
-    lines.append(f"density {_fmt(figures['density'], True)} of {figures['pixels']} ground-truth pixels")
-    depth = figures.get("depth")
-    if depth:
-        lines.append("depth: " + ", ".join(f"{k} {_fmt(v)}" for k, v in depth.items() if k != "pixels")
-                     + f" over {depth['pixels']} pixels")
-    return "\n".join(lines)
-
-
-_MAP_SUFFIXES = (".pfm", ".npy", ".npz", ".png", ".tif", ".tiff")
-
-
-def _map_files(path: str, option: str) -> list[Path]:
-    """A map file, or the map files (PFM, NPY/NPZ, PNG, TIFF) of a folder, sorted."""
-    path = Path(path)
-    if path.is_dir():
-        files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in _MAP_SUFFIXES)
-        if not files:
-            raise FileNotFoundError(f"{option} {path} holds no depth or disparity map ({', '.join(_MAP_SUFFIXES)})")
-        return files
-    if not path.is_file():
-        raise FileNotFoundError(f"{option} {path} does not exist")
-    return [path]
-
-
 def cmd_eval_depth(args: argparse.Namespace) -> int:
-    from .evaluate import depth_map_metrics, mean_depth_metrics
+    from .depth_eval import MapInput, evaluate_depth_maps
 
     if not 0 <= args.min_depth < args.max_depth:
         raise ValueError(f"--min-depth {args.min_depth} and --max-depth {args.max_depth}: expected 0 <= min < max")
@@ -739,84 +454,14 @@ def cmd_eval_depth(args: argparse.Namespace) -> int:
     disparity_inputs = [o for o in (pred_option, gt_option) if o.endswith("disparity")]
     if disparity_inputs and not args.calib:
         raise ValueError(f"{disparity_inputs[0]} needs --calib (the rig that turns disparity into depth)")
-    preds, gts = _map_files(pred_path, pred_option), _map_files(gt_path, gt_option)
-    _check_apart(args, [("--json", args.json)], inputs=[(pred_option, p) for p in preds]
-                 + [(gt_option, p) for p in gts] + [("--mask", args.mask)])
-    unpredicted: list[Path] = []  # ground truth without a prediction: counted as maps without a predicted pixel
-    if len(preds) == 1 and len(gts) == 1 and not Path(pred_path).is_dir():
-        pairs = [(preds[0], gts[0])]
-    else:
-        gt_by_stem, pred_by_stem = _by_stem(gts, gt_option), _by_stem(preds, pred_option)
-        missing = [p.name for p in preds if p.stem not in gt_by_stem]
-        if missing:
-            raise ValueError(f"{pred_option} {pred_path}: {', '.join(missing[:3])} {'has' if len(missing) == 1 else 'have'}"
-                             f" no ground truth of the same name in {gt_option} {gt_path}: expected maps named like "
-                             "the ground truth's")
-        pairs = [(p, gt_by_stem[p.stem]) for p in preds]
-        unpredicted = [g for g in gts if g.stem not in pred_by_stem]
-        if args.mask:
-            raise ValueError(f"--mask {args.mask} applies to one pair of maps, not to folders")
+    pred = MapInput(map_files(pred_path, pred_option), pred_option, pred_path, args.pred_scale)
+    gt = MapInput(map_files(gt_path, gt_option), gt_option, gt_path, args.gt_scale)
+    _check_apart(args, [("--json", args.json)], inputs=[(pred_option, p) for p in pred.files]
+                 + [(gt_option, p) for p in gt.files] + [("--mask", args.mask)])
     calibration = stereo_io.read_calibration(args.calib) if disparity_inputs else None
-
-    def depth_of(path: Path, option: str, scale: float | None) -> np.ndarray:
-        values = stereo_io.read_disparity(path, scale, what=option)
-        if not option.endswith("disparity"):
-            return values
-        from .rectify import rectification
-
-        calib = calibration.for_image_size((values.shape[1], values.shape[0]), what=f"{option} {path}")
-        return rectification(calib).geometry.depth_from_disparity(values)
-
-    per_image = {}
-    for pred_file, gt_file in cli.progress(pairs, quiet=args.quiet, desc="eval-depth", unit="map"):
-        pred = depth_of(pred_file, pred_option, args.pred_scale)
-        gt = depth_of(gt_file, gt_option, args.gt_scale)
-        if pred.shape != gt.shape:
-            raise ValueError(f"{pred_option} {pred_file} is {pred.shape[1]}x{pred.shape[0]} but {gt_option} {gt_file} "
-                             f"is {gt.shape[1]}x{gt.shape[0]}: expected one size")
-        mask = stereo_io.read_eval_mask(args.mask, gt.shape) if args.mask else None
-        per_image[pred_file.stem] = depth_map_metrics(pred, gt, mask, min_depth_m=args.min_depth,
-                                                      max_depth_m=args.max_depth)
-    for gt_file in unpredicted:
-        gt = depth_of(gt_file, gt_option, args.gt_scale)
-        per_image[gt_file.stem] = depth_map_metrics(np.full_like(gt, np.nan), gt, min_depth_m=args.min_depth,
-                                                    max_depth_m=args.max_depth)
-    figures = {**mean_depth_metrics(list(per_image.values())), "min_depth_m": args.min_depth,
-               "max_depth_m": args.max_depth, "missing_predictions": sorted(g.name for g in unpredicted),
-               "per_image": per_image}
-    print(_depth_table(figures))
-    if unpredicted:
-        log.warning("%s", _depth_table(figures).splitlines()[-1])
-    if args.json:
-        write_json_atomic(args.json, figures, indent=2)
-        print(f"wrote {args.json}")
-    return 0
-
-
-def _depth_table(figures: dict) -> str:
-    keys = ("abs_rel", "sq_rel", "rmse_m", "rmse_log", "log10", "delta1", "delta2", "delta3")
-    lines = ["".join(f"{k:>10s}" for k in keys),
-             "".join(f"{_fmt(figures[k]):>10s}" for k in keys),
-             f"{figures['images']} map{'s' if figures['images'] != 1 else ''}, {figures['pixels']} pixels with a "
-             f"true depth in {figures['min_depth_m']:g}..{figures['max_depth_m']:g} m and a prediction "
-             f"(coverage {_fmt(figures['coverage'], True)}); figures are means over the maps"]
-    missing = figures.get("missing_predictions")
-    if missing:
-        lines.append(f"{len(missing)} of the {figures['images']} ground-truth maps have no prediction "
-                     f"({', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''}): counted as maps without a "
-                     "predicted pixel (coverage 0)")
-    return "\n".join(lines)
-
-
-def _by_stem(files: list[Path], option: str) -> dict[str, Path]:
-    """Maps of a folder by file stem; two maps of one stem (``a.pfm`` and ``a.npy``) are refused."""
-    found: dict[str, Path] = {}
-    for path in files:
-        if path.stem in found:
-            raise ValueError(f"{option}: {found[path.stem]} and {path} have one name: maps are paired by file stem, "
-                             "expected one map per name")
-        found[path.stem] = path
-    return found
+    figures = evaluate_depth_maps(pred, gt, calibration, args.mask, args.min_depth, args.max_depth, args.quiet)
+    table = tables.depth_table(figures)
+    return _report(table, figures, args.json, warning=table.splitlines()[-1] if figures["missing_predictions"] else None)
 
 
 def cmd_eval_localization(args: argparse.Namespace) -> int:
@@ -830,41 +475,7 @@ def cmd_eval_localization(args: argparse.Namespace) -> int:
     outcomes, false_positives = localization_outcomes(results, dataset, args.iou, where=f"results file {args.results}",
                                                       gt_where=f"--gt {args.gt}")
     figures = localization_metrics(outcomes, false_positives)
-    print(_localization_table(figures))
-    if args.json:
-        write_json_atomic(args.json, figures, indent=2)
-        print(f"wrote {args.json}")
-    return 0
-
-
-def _localization_table(figures: dict) -> str:
-    lines = [f"matched {figures['matched']} of {figures['objects']} objects, missed {figures['missed']} "
-             f"({figures['without_depth']} matched without depth), {figures['false_positives']} false positives",
-             f"depth error: median {_fmt(figures['median_abs_depth_error_m'])} m, mean "
-             f"{_fmt(figures['mean_abs_depth_error_m'])} m, median relative "
-             f"{_fmt(figures['median_rel_depth_error'], True)}",
-             f"3D RMSE: location_3d {_fmt(figures['rmse_location_3d_m'])} m, base_3d "
-             f"{_fmt(figures['rmse_base_3d_m'])} m; diameter error: median "
-             f"{_fmt(figures['median_abs_diameter_error_m'])} m ({_fmt(figures['median_rel_diameter_error'], True)})",
-             f"{'distance':>10s}{'objects':>9s}{'matched':>9s}{'median m':>10s}{'mean m':>9s}{'median %':>10s}"]
-    for name, row in figures["by_distance"].items():
-        lines.append(f"{name + ' m':>10s}{row['objects']:>9d}{row['matched']:>9d}"
-                     f"{_fmt(row['median_abs_depth_error_m']):>10s}{_fmt(row['mean_abs_depth_error_m']):>9s}"
-                     f"{_fmt(row['median_rel_depth_error'], True):>10s}")
-    rows = [(f"source {name}", row) for name, row in figures["by_source"].items() if row["objects"]]
-    rows += [(name, row) for name, row in figures["by_estimate"].items() if row["matched"]]
-    if rows and [name for name, _ in rows] != ["source stereo"]:
-        lines.append(f"{'depth of':>16s}{'objects':>9s}{'median m':>10s}{'median %':>10s}   median % by distance "
-                     + " ".join(figures["by_distance"]))
-        for name, row in rows:
-            bins = " ".join(_fmt(b["median_rel_depth_error"], True) for b in row["by_distance"].values())
-            lines.append(f"{name:>16s}{row['matched']:>9d}{_fmt(row['median_abs_depth_error_m']):>10s}"
-                         f"{_fmt(row['median_rel_depth_error'], True):>10s}   {bins}")
-    fallback = figures["fallback"]
-    if fallback["stereo_failed"]:
-        lines.append(f"stereo failed on {fallback['stereo_failed']} matched objects: {fallback['recovered']} got a depth "
-                     f"from another source (median error {_fmt(fallback['median_rel_depth_error'], True)})")
-    return "\n".join(lines)
+    return _report(tables.localization_table(figures), figures, args.json)
 
 
 COMMANDS = {

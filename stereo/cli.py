@@ -1,35 +1,25 @@
-"""``stereo`` command line: thin argparse layer over the stereo modules.
-
-Commands (SPEC): calibrate, rectify, disparity, localize, eval-disparity, eval-localization; and
-ground (fit the ground plane), depth-labels (depth maps to train a depth head on), eval-depth
-(depth-map figures).
-Nothing here imports torch or ``detect``: ``--checkpoint`` is the one path that may, lazily,
-inside ``_checkpoint_source``.
+"""``stereo`` command line: parses arguments, calls the library (``stereo.runs``, ``stereo.localizer``,
+``stereo.map_eval``; docs/stereo.md "From Python"), prints; ``synthloc.cli`` maps errors to exit 2.
+Nothing here imports torch or ``detect`` but ``_checkpoint_source`` (``--checkpoint``), lazily.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import glob
 import logging
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from synthloc import cli
 from synthloc.config import add_set_option
-from synthloc.detections import Detections
-from synthloc.fileio import images_from, write_json_atomic, write_yaml_atomic
+from synthloc.fileio import write_json_atomic
 
 from . import io as stereo_io
 from . import tables
-from .plan import check_apart, map_files, pair_sizes
-
-if TYPE_CHECKING:
-    from .localizer import Source
+from .localizer import Localizer, Source, detections_file_source, plan_localize, predictor_detections
+from .plan import check_apart, pair_sizes
 
 log = logging.getLogger(__name__)
 
@@ -225,55 +215,18 @@ def _config(args: argparse.Namespace):
                               sets=getattr(args, "set", ()))
 
 
-def _glob_images(pattern: str, what: str) -> list[Path]:
-    if Path(pattern).is_dir():
-        return images_from(pattern, what=what)
-    files = sorted(Path(p) for p in glob.glob(pattern) if Path(p).is_file())
-    if not files:
-        raise FileNotFoundError(f"{what} {pattern!r} matches no file: expected a glob such as 'chess/left_*.png' "
-                                "or a folder")
-    return files
-
-
 # ----------------------------------------------------------------------------------- commands
 def cmd_calibrate(args: argparse.Namespace) -> int:
-    from .calibrate import board_points, calibrate_stereo, find_corners
+    from .runs import calibrate_pairs, chessboard_pairs
 
     board = cli.parse_size(args.board, what="--board")
     if not (args.square > 0):
         raise ValueError(f"--square {args.square}: expected the square size in metres (> 0), e.g. 0.025")
     if min(board) < 2:
         raise ValueError(f"--board {args.board}: expected at least 2x2 inner corners, e.g. 9x6")
-    lefts, rights = _glob_images(args.left, "--left"), _glob_images(args.right, "--right")
-    if {p.resolve() for p in lefts} & {p.resolve() for p in rights}:
-        raise ValueError(f"--left {args.left!r} and --right {args.right!r} match the same files: expected the left "
-                         "and the right views apart")
-    pairs = stereo_io.pair_by_name(lefts, rights, f"--left {args.left!r}", f"--right {args.right!r}")
+    pairs = chessboard_pairs(args.left, args.right)
     _check_apart(args, [("--out", Path(args.out))], pairs)
-    size = None
-    corners_left, corners_right, unusable = [], [], []
-    for left_path, right_path in cli.progress(pairs, quiet=args.quiet, desc="chessboards"):
-        left, right = stereo_io.read_pair(left_path, right_path)
-        if size is None:
-            size = (left.shape[1], left.shape[0])
-        elif (left.shape[1], left.shape[0]) != size:
-            raise ValueError(f"{left_path} is {left.shape[1]}x{left.shape[0]} but the first pair is "
-                             f"{size[0]}x{size[1]}: expected one image size")
-        found_left, found_right = find_corners(left, board), find_corners(right, board)
-        if found_left is None or found_right is None:
-            missing = [str(p) for p, c in ((left_path, found_left), (right_path, found_right)) if c is None]
-            log.warning("chessboard %s not found in %s: pair skipped", args.board, " and ".join(missing))
-            unusable.append(left_path.name)
-            continue
-        corners_left.append(found_left)
-        corners_right.append(found_right)
-    if len(corners_left) < 3:
-        raise ValueError(f"only {len(corners_left)} of {len(pairs)} pairs show the {args.board} chessboard in both "
-                         f"views (unusable: {', '.join(unusable[:8])}): expected at least 3, better 10-20")
-    result = calibrate_stereo(board_points(board, args.square), corners_left, corners_right, size, source=args.out)
-    extra = {"rms_reprojection_error_px": round(result.rms_px, 4), "pairs_used": result.pairs_used,
-             "board": list(board), "square_m": args.square}
-    stereo_io.write_calibration(args.out, result.calibration, extra)
+    result, unusable = calibrate_pairs(pairs, board, args.square, args.out, args.quiet, board_name=args.board)
     print(f"RMS reprojection error {result.rms_px:.3f} px (left {result.rms_left_px:.3f}, right "
           f"{result.rms_right_px:.3f}) over {result.pairs_used} pairs; baseline "
           f"{result.calibration.baseline_m:.4f} m; {len(unusable)} pairs unusable")
@@ -337,8 +290,7 @@ def cmd_ground(args: argparse.Namespace) -> int:
     calibration = stereo_io.read_calibration(args.calib)
     pairs = stereo_io.stereo_pairs(args.left, args.right)
     _check_apart(args, [("--out", Path(args.out))], pairs)
-    raw = fit_ground(calibration, config, pairs, args.quiet, where=f" of --left {args.left}")
-    write_yaml_atomic(args.out, raw.to_dict())
+    raw = fit_ground(calibration, config, pairs, args.out, args.quiet, where=f" of --left {args.left}")
     print(f"ground plane: camera {raw.height_m:.3f} m above it, pitch {raw.pitch_deg:.2f} deg down, roll "
           f"{raw.roll_deg:.2f} deg (from {len(pairs)} pair{'s' if len(pairs) != 1 else ''})")
     print(f"wrote {args.out}")
@@ -354,8 +306,6 @@ def detection_source(args: argparse.Namespace, left_paths: Sequence[Path],
             raise ValueError(f"--categories {args.categories}: a checkpoint carries its own category names; "
                              "use --categories only with --detections")
         return _checkpoint_source(args.checkpoint, args.device, args.score_threshold, mono_depth)
-    from .localizer import detections_file_source
-
     return detections_file_source(args.detections, left_paths, sizes, args.categories, mono_depth)
 
 
@@ -363,10 +313,9 @@ def _checkpoint_source(checkpoint: str, device: str, score_threshold: float, mon
                        ) -> Source:
     """Detections from a ``detect train`` checkpoint, run on each raw left image.
 
-    This is the one place where stereo meets the detector, so ``detect`` (and torch) are
-    imported here only. The model is loaded once and used for every pair; it sees the raw left
-    image, exactly as ``detect predict`` would, so results are the same as going through a
-    predictions file.
+    The one place where stereo meets the detector: ``detect`` (and torch) are imported here only.
+    The model, loaded once, sees the raw left image as ``detect predict`` would, so results are
+    the same as going through a predictions file.
     """
     from detect.predict import Predictor  # lazy: torch is imported on this path only
 
@@ -377,22 +326,10 @@ def _checkpoint_source(checkpoint: str, device: str, score_threshold: float, mon
         raise ValueError(f"--depth mono: checkpoint {checkpoint} has no depth head: expected a model trained with "
                          "--depth-head (and --depth-labels), or --depth stereo/auto")
 
-    def on_image(left_path: Path, left: np.ndarray) -> Detections:
-        found = predictor(left)
-        n = len(found)
-        masks = found.masks if n else None  # no detection, no mask array
-        # The predictor's own Detections; stereo computes in float64, as from a results file.
-        return dataclasses.replace(
-            found, boxes_xyxy=found.boxes_xyxy.astype(np.float64), masks=masks, has_mask=np.full(n, masks is not None),
-            scores=found.scores.astype(np.float64), depth_map_m=None,
-            depth_mono_m=None if found.depth_mono_m is None else found.depth_mono_m.astype(np.float64))
-
-    return on_image
+    return lambda left_path, left: predictor_detections(predictor(left))
 
 
 def cmd_localize(args: argparse.Namespace) -> int:
-    from .localizer import Localizer, plan_localize, status_counts
-
     config = _config(args)
     calibration = stereo_io.read_calibration(args.calib)
     pairs = stereo_io.stereo_pairs(args.left, args.right)
@@ -402,34 +339,17 @@ def cmd_localize(args: argparse.Namespace) -> int:
     source = detection_source(args, [left for left, _ in pairs], pair_sizes(pairs, calibration, args.quiet),
                               mono_depth=config.localize.depth == "mono")
     extra = {"calibration": str(args.calib), **({"ground_file": str(args.ground)} if args.ground else {})}
-    statuses = Localizer(calibration, config, ground).run(plan, source, args.overwrite, args.quiet, extra).statuses
-    ok = statuses.count("ok")
-    print(f"{len(statuses)} detections in {len(pairs)} pair{'s' if len(pairs) != 1 else ''}: {ok} with 3D"
-          + (f", {len(statuses) - ok} without ({status_counts(statuses)})" if ok < len(statuses) else ""))
+    print(Localizer(calibration, config, ground).run(plan, source, args.overwrite, args.quiet, extra).summary())
     print(f"wrote {args.out}")
     return 0
 
 
 def cmd_eval_disparity(args: argparse.Namespace) -> int:
-    from .evaluate import depth_metrics, disparity_metrics
+    from .map_eval import evaluate_disparity_file
 
     _check_apart(args, [("--json", args.json)],
                  inputs=[("--pred", args.pred), ("--gt", args.gt), ("--mask", args.mask)])
-    pred = stereo_io.read_disparity(args.pred, args.pred_scale, what="--pred")
-    gt = stereo_io.read_disparity(args.gt, args.gt_scale, what="--gt")
-    if pred.shape != gt.shape:
-        raise ValueError(f"--pred {args.pred} is {pred.shape[1]}x{pred.shape[0]} but --gt {args.gt} is "
-                         f"{gt.shape[1]}x{gt.shape[0]}: expected one size")
-    mask = stereo_io.read_eval_mask(args.mask, gt.shape) if args.mask else None
-    calib = None  # every input read before any figure is computed
-    if args.calib:
-        calib = stereo_io.read_calibration(args.calib).for_image_size((gt.shape[1], gt.shape[0]),
-                                                                       what=f"--gt {args.gt}")
-    figures = disparity_metrics(pred, gt, mask)
-    if calib is not None:
-        from .rectify import rectification
-
-        figures["depth"] = depth_metrics(pred, gt, rectification(calib).geometry, mask)
+    figures = evaluate_disparity_file(args.pred, args.gt, args.pred_scale, args.gt_scale, args.mask, args.calib)
     return _report(tables.disparity_table(figures), figures, args.json)
 
 
@@ -445,50 +365,30 @@ def _report(table: str, figures: dict, json_path: str | None, warning: str | Non
 
 
 def cmd_eval_depth(args: argparse.Namespace) -> int:
-    from .depth_eval import MapInput, evaluate_depth_maps
+    from .map_eval import depth_inputs, evaluate_depth_maps
 
-    if not 0 <= args.min_depth < args.max_depth:
-        raise ValueError(f"--min-depth {args.min_depth} and --max-depth {args.max_depth}: expected 0 <= min < max")
-    pred_option, pred_path = ("--pred", args.pred) if args.pred else ("--pred-disparity", args.pred_disparity)
-    gt_option, gt_path = ("--gt", args.gt) if args.gt else ("--gt-disparity", args.gt_disparity)
-    disparity_inputs = [o for o in (pred_option, gt_option) if o.endswith("disparity")]
-    if disparity_inputs and not args.calib:
-        raise ValueError(f"{disparity_inputs[0]} needs --calib (the rig that turns disparity into depth)")
-    pred = MapInput(map_files(pred_path, pred_option), pred_option, pred_path, args.pred_scale)
-    gt = MapInput(map_files(gt_path, gt_option), gt_option, gt_path, args.gt_scale)
-    _check_apart(args, [("--json", args.json)], inputs=[(pred_option, p) for p in pred.files]
-                 + [(gt_option, p) for p in gt.files] + [("--mask", args.mask)])
-    calibration = stereo_io.read_calibration(args.calib) if disparity_inputs else None
+    pred, gt = depth_inputs(args.pred, args.pred_disparity, args.gt, args.gt_disparity, args.calib, args.pred_scale,
+                            args.gt_scale, args.min_depth, args.max_depth)
+    _check_apart(args, [("--json", args.json)], inputs=pred.inputs() + gt.inputs() + [("--mask", args.mask)])
+    calibration = stereo_io.read_calibration(args.calib) if pred.is_disparity or gt.is_disparity else None
     figures = evaluate_depth_maps(pred, gt, calibration, args.mask, args.min_depth, args.max_depth, args.quiet)
-    table = tables.depth_table(figures)
-    return _report(table, figures, args.json, warning=table.splitlines()[-1] if figures["missing_predictions"] else None)
+    table = tables.depth_table(figures)  # its last line names the ground-truth maps without a prediction
+    return _report(table, figures, args.json, warning=figures["missing_predictions"] and table.splitlines()[-1])
 
 
 def cmd_eval_localization(args: argparse.Namespace) -> int:
-    from .evaluate import localization_metrics, localization_outcomes
+    from .map_eval import evaluate_localization_files
 
     if not 0.0 < args.iou <= 1.0:
         raise ValueError(f"--iou {args.iou}: expected a value in (0, 1]")
     _check_apart(args, [("--json", args.json)], inputs=[("--results", args.results), ("--gt", args.gt)])
-    results = stereo_io.read_results(args.results)
-    dataset = stereo_io.read_localization_gt(args.gt)
-    outcomes, false_positives = localization_outcomes(results, dataset, args.iou, where=f"results file {args.results}",
-                                                      gt_where=f"--gt {args.gt}")
-    figures = localization_metrics(outcomes, false_positives)
+    figures = evaluate_localization_files(args.results, args.gt, args.iou)
     return _report(tables.localization_table(figures), figures, args.json)
 
 
-COMMANDS = {
-    "calibrate": cmd_calibrate,
-    "rectify": cmd_rectify,
-    "disparity": cmd_disparity,
-    "localize": cmd_localize,
-    "ground": cmd_ground,
-    "depth-labels": cmd_depth_labels,
-    "eval-disparity": cmd_eval_disparity,
-    "eval-depth": cmd_eval_depth,
-    "eval-localization": cmd_eval_localization,
-}
+COMMANDS = {"calibrate": cmd_calibrate, "rectify": cmd_rectify, "disparity": cmd_disparity, "localize": cmd_localize,
+            "ground": cmd_ground, "depth-labels": cmd_depth_labels, "eval-disparity": cmd_eval_disparity,
+            "eval-depth": cmd_eval_depth, "eval-localization": cmd_eval_localization}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

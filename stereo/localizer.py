@@ -19,6 +19,7 @@ never imports a detector. ``detections_file_source`` reads a ``detect predict`` 
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -68,8 +69,8 @@ class Frame:
         """The raw left image with boxes, masks and each detection's depth and diameter drawn."""
         from .visualize import draw_localization
 
-        return draw_localization(self.left, self.detections.boxes_xyxy, drawable_masks(self.detections), self.localization,
-                                 self.detections.categories)
+        return draw_localization(self.left, self.detections.boxes_xyxy, drawable_masks(self.detections),
+                                 self.localization, self.detections.categories)
 
     def write_clouds(self, target: PathLike, objects: bool = False) -> list[str]:
         """The scene's coloured cloud (raw left camera frame) as PLY, and with ``objects`` one per
@@ -112,6 +113,13 @@ class LocalizeRun:
 
     images: list[dict] = field(default_factory=list)
     statuses: list[str] = field(default_factory=list)
+
+    def summary(self) -> str:
+        """``"7 detections in 3 pairs: 4 with 3D, 3 without (3 base_not_visible)"``."""
+        n, ok = len(self.images), self.statuses.count("ok")
+        return (f"{len(self.statuses)} detections in {n} pair{'s' if n != 1 else ''}: {ok} with 3D"
+                + (f", {len(self.statuses) - ok} without ({status_counts(self.statuses)})"
+                   if ok < len(self.statuses) else ""))
 
 
 def plan_localize(pairs: Sequence[Pair], out: PathLike, overlay: PathLike | None = None, ply: PathLike | None = None,
@@ -227,6 +235,18 @@ def detections_file_source(path: PathLike, left_paths: Sequence[Path], sizes: Se
     for left_path, (width, height) in zip(left_paths, sizes or ()):
         on_image(left_path, width, height)  # decoded once to check, dropped: masks of every image won't fit
     return lambda left_path, left: on_image(left_path, left.shape[1], left.shape[0])
+
+
+def predictor_detections(found: Detections) -> Detections:
+    """A detector's ``Detections`` (``detect.predict.Predictor``'s, float32) as stereo reads a
+    results file's: float64 boxes, scores and mono depths, no masks without a detection, no
+    depth map. Use it on a ``Predictor``'s output before ``Localizer.localize``."""
+    n = len(found)
+    masks = found.masks if n else None  # no detection, no mask array
+    return dataclasses.replace(
+        found, boxes_xyxy=found.boxes_xyxy.astype(np.float64), masks=masks, has_mask=np.full(n, masks is not None),
+        scores=found.scores.astype(np.float64), depth_map_m=None,
+        depth_mono_m=None if found.depth_mono_m is None else found.depth_mono_m.astype(np.float64))
 
 
 def drawable_masks(detections: Detections) -> np.ndarray | None:

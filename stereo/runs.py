@@ -11,6 +11,8 @@ For one pair in memory use ``pipeline.process_pair``; for detections ``localizer
 
 from __future__ import annotations
 
+import glob
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,18 +20,81 @@ from pathlib import Path
 import numpy as np
 
 from synthloc.config import to_dict
-from synthloc.fileio import write_image_atomic, write_yaml_atomic
+from synthloc.fileio import images_from, write_image_atomic, write_yaml_atomic
 from synthloc.outputs import check_unique_names, files_into
 from synthloc.progress import progress
 
 from . import io as stereo_io
 from .calib import StereoCalibration
+from .calibrate import StereoCalibrationResult
 from .config import StereoConfig
 from .ground import GroundPlane
 from .pipeline import PairResult, process_pair
 from .plan import PathLike, Pair, check_apart, map_files, named_outputs, output_paths, pair_sizes
 
 Inputs = Sequence[tuple[str, PathLike | None]]
+log = logging.getLogger(__name__)
+
+
+def chessboard_pairs(left: str, right: str) -> list[Pair]:
+    """Chessboard pairs from two globs (quoted: ``'chess/left_*.png'``) or folders, paired by name."""
+    lefts, rights = _glob_images(left, "--left"), _glob_images(right, "--right")
+    if {p.resolve() for p in lefts} & {p.resolve() for p in rights}:
+        raise ValueError(f"--left {left!r} and --right {right!r} match the same files: expected the left "
+                         "and the right views apart")
+    return stereo_io.pair_by_name(lefts, rights, f"--left {left!r}", f"--right {right!r}")
+
+
+def _glob_images(pattern: str, what: str) -> list[Path]:
+    if Path(pattern).is_dir():
+        return images_from(pattern, what=what)
+    files = sorted(Path(p) for p in glob.glob(pattern) if Path(p).is_file())
+    if not files:
+        raise FileNotFoundError(f"{what} {pattern!r} matches no file: expected a glob such as 'chess/left_*.png' "
+                                "or a folder")
+    return files
+
+
+def calibrate_pairs(pairs: Sequence[Pair], board: tuple[int, int], square_m: float, out: PathLike | None = None,
+                    quiet: bool = True, board_name: str | None = None) -> tuple[StereoCalibrationResult, list[str]]:
+    """``stereo calibrate``: the rig from chessboard pairs (``board`` inner corners, COLSxROWS, of
+    ``square_m`` squares), written to ``out`` (calib.yaml with the RMS error, pairs used, board
+    and square) when given; returns the result and the names of the pairs skipped (board not
+    found in both views, logged as a warning).
+
+    Raises:
+        ValueError: pairs of different sizes, or fewer than 3 usable pairs.
+    """
+    from .calibrate import board_points, calibrate_stereo, find_corners
+
+    board_name = board_name or f"{board[0]}x{board[1]}"
+    size = None
+    corners_left, corners_right, unusable = [], [], []
+    for left_path, right_path in progress(pairs, quiet=quiet, desc="chessboards"):
+        left, right = stereo_io.read_pair(left_path, right_path)
+        if size is None:
+            size = (left.shape[1], left.shape[0])
+        elif (left.shape[1], left.shape[0]) != size:
+            raise ValueError(f"{left_path} is {left.shape[1]}x{left.shape[0]} but the first pair is "
+                             f"{size[0]}x{size[1]}: expected one image size")
+        found_left, found_right = find_corners(left, board), find_corners(right, board)
+        if found_left is None or found_right is None:
+            missing = [str(p) for p, c in ((left_path, found_left), (right_path, found_right)) if c is None]
+            log.warning("chessboard %s not found in %s: pair skipped", board_name, " and ".join(missing))
+            unusable.append(left_path.name)
+            continue
+        corners_left.append(found_left)
+        corners_right.append(found_right)
+    if len(corners_left) < 3:
+        raise ValueError(f"only {len(corners_left)} of {len(pairs)} pairs show the {board_name} chessboard in both "
+                         f"views (unusable: {', '.join(unusable[:8])}): expected at least 3, better 10-20")
+    result = calibrate_stereo(board_points(board, square_m), corners_left, corners_right, size,
+                              source="stereo calibrate" if out is None else str(out))
+    if out is not None:
+        stereo_io.write_calibration(out, result.calibration, {
+            "rms_reprojection_error_px": round(result.rms_px, 4), "pairs_used": result.pairs_used,
+            "board": list(board), "square_m": square_m})
+    return result, unusable
 
 
 def disparity_outputs(result: PairResult) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -190,9 +255,10 @@ def depth_labels_from_pairs(calibration: StereoCalibration, config: StereoConfig
 
 
 def fit_ground(calibration: StereoCalibration, config: StereoConfig, pairs: Sequence[Pair],
-               quiet: bool = True, where: str = "") -> GroundPlane:
+               out: PathLike | None = None, quiet: bool = True, where: str = "") -> GroundPlane:
     """``stereo ground``: one ground plane fitted to the pairs' lower halves (``config.ground``),
-    in the raw left camera frame (``GroundPlane.to_dict()`` is ground.yaml).
+    in the raw left camera frame, written to ``out`` (ground.yaml, ``GroundPlane.to_dict()``)
+    when given.
 
     Raises:
         ValueError: no level plane found (``where`` names the pairs in the message).
@@ -214,4 +280,7 @@ def fit_ground(calibration: StereoCalibration, config: StereoConfig, pairs: Sequ
         raise ValueError(f"no level ground plane found in the lower half of {len(pairs)} pair"
                          f"{'s' if len(pairs) != 1 else ''}{where}: expected pairs that show flat "
                          f"ground in front of the camera (within {fit.max_tilt_deg:g} degrees of level)")
-    return plane.rotated(np.asarray(rotation).T)  # rectified -> raw left camera frame
+    raw = plane.rotated(np.asarray(rotation).T)  # rectified -> raw left camera frame
+    if out is not None:
+        write_yaml_atomic(out, raw.to_dict())
+    return raw

@@ -1,10 +1,15 @@
-"""Depth maps scored against ground truth over files or folders (``stereo eval-depth`` from Python).
+"""The evaluations from files (``stereo eval-disparity``, ``eval-depth``, ``eval-localization``
+from Python); the figures themselves are ``evaluate``'s.
 
-Predictions and ground truth are depth in metres, or disparity made depth with a calibration
+``evaluate_disparity_file``: one predicted disparity map against its ground truth (and depth
+figures with a calibration). ``evaluate_depth_maps``, over files or folders:
+
+predictions and ground truth are depth in metres, or disparity made depth with a calibration
 (``Z = f * B / (d + doffs)``). Folders are paired by file stem; a ground-truth map without a
 prediction counts as a map without a predicted pixel (coverage 0) and is named in
 ``missing_predictions``. Figures per map are ``evaluate.depth_map_metrics``, their means
-``evaluate.mean_depth_metrics``.
+``evaluate.mean_depth_metrics``. ``evaluate_localization_files``: a results.json against
+synthgen --stereo ground truth.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ from synthloc.progress import progress
 
 from . import io as stereo_io
 from .calib import StereoCalibration
-from .plan import PathLike
+from .plan import PathLike, map_files
 
 
 @dataclass(frozen=True)
@@ -35,6 +40,34 @@ class MapInput:
     @property
     def is_disparity(self) -> bool:
         return self.option.endswith("disparity")
+
+    def inputs(self) -> list[tuple[str, Path]]:
+        """``(option, file)`` of every map: files no output may overwrite."""
+        return [(self.option, path) for path in self.files]
+
+
+def evaluate_disparity_file(pred: PathLike, gt: PathLike, pred_scale: float | None = None,
+                            gt_scale: float | None = None, mask: PathLike | None = None,
+                            calib: PathLike | None = None) -> dict:
+    """``evaluate.disparity_metrics`` of two map files (PNG with a scale), and with a calibration
+    file the depth figures under ``depth``; every input is read before any figure is computed."""
+    from .evaluate import depth_metrics, disparity_metrics
+    from .rectify import rectification
+
+    predicted = stereo_io.read_disparity(pred, pred_scale, what="--pred")
+    truth = stereo_io.read_disparity(gt, gt_scale, what="--gt")
+    if predicted.shape != truth.shape:
+        raise ValueError(f"--pred {pred} is {predicted.shape[1]}x{predicted.shape[0]} but --gt {gt} is "
+                         f"{truth.shape[1]}x{truth.shape[0]}: expected one size")
+    where = stereo_io.read_eval_mask(mask, truth.shape) if mask else None
+    calibration = None
+    if calib:
+        calibration = stereo_io.read_calibration(calib).for_image_size((truth.shape[1], truth.shape[0]),
+                                                                       what=f"--gt {gt}")
+    figures = disparity_metrics(predicted, truth, where)
+    if calibration is not None:
+        figures["depth"] = depth_metrics(predicted, truth, rectification(calibration).geometry, where)
+    return figures
 
 
 def depth_of(path: Path, side: MapInput, calibration: StereoCalibration | None) -> np.ndarray:
@@ -63,6 +96,27 @@ def map_pairs(pred: MapInput, gt: MapInput, mask: PathLike | None = None) -> tup
     return [(p, gt_by_stem[p.stem]) for p in pred.files], [g for g in gt.files if g.stem not in pred_by_stem]
 
 
+def depth_inputs(pred: PathLike | None = None, pred_disparity: PathLike | None = None, gt: PathLike | None = None,
+                 gt_disparity: PathLike | None = None, calib: PathLike | None = None, pred_scale: float | None = None,
+                 gt_scale: float | None = None, min_depth_m: float = 1e-3, max_depth_m: float = 80.0
+                 ) -> tuple[MapInput, MapInput]:
+    """The two sides of ``evaluate_depth_maps``: a depth (``pred``, ``gt``) or a disparity map or
+    folder for each, checked (disparity needs ``calib``; bounds in order)."""
+    _check_bounds(min_depth_m, max_depth_m)
+    pred_option, pred_path = ("--pred", pred) if pred else ("--pred-disparity", pred_disparity)
+    gt_option, gt_path = ("--gt", gt) if gt else ("--gt-disparity", gt_disparity)
+    disparity_inputs = [o for o in (pred_option, gt_option) if o.endswith("disparity")]
+    if disparity_inputs and not calib:
+        raise ValueError(f"{disparity_inputs[0]} needs --calib (the rig that turns disparity into depth)")
+    return (MapInput(map_files(pred_path, pred_option), pred_option, pred_path, pred_scale),
+            MapInput(map_files(gt_path, gt_option), gt_option, gt_path, gt_scale))
+
+
+def _check_bounds(min_depth_m: float, max_depth_m: float) -> None:
+    if not 0 <= min_depth_m < max_depth_m:
+        raise ValueError(f"--min-depth {min_depth_m} and --max-depth {max_depth_m}: expected 0 <= min < max")
+
+
 def evaluate_depth_maps(pred: MapInput, gt: MapInput, calibration: StereoCalibration | None = None,
                         mask: PathLike | None = None, min_depth_m: float = 1e-3, max_depth_m: float = 80.0,
                         quiet: bool = True) -> dict:
@@ -74,8 +128,7 @@ def evaluate_depth_maps(pred: MapInput, gt: MapInput, calibration: StereoCalibra
     """
     from .evaluate import depth_map_metrics, mean_depth_metrics
 
-    if not 0 <= min_depth_m < max_depth_m:
-        raise ValueError(f"--min-depth {min_depth_m} and --max-depth {max_depth_m}: expected 0 <= min < max")
+    _check_bounds(min_depth_m, max_depth_m)
     pairs, unpredicted = map_pairs(pred, gt, mask)
     per_image = {}
     for pred_file, gt_file in progress(pairs, quiet=quiet, desc="eval-depth", unit="map"):
@@ -104,3 +157,14 @@ def by_stem(files: Sequence[Path], option: str) -> dict[str, Path]:
                              "expected one map per name")
         found[path.stem] = path
     return found
+
+
+def evaluate_localization_files(results: PathLike, gt: PathLike, iou: float = 0.5) -> dict:
+    """``evaluate.localization_metrics`` of a results.json against synthgen --stereo ground truth
+    (annotations.json), detections matched to objects at mask IoU ``iou``."""
+    from .evaluate import localization_metrics, localization_outcomes
+
+    outcomes, false_positives = localization_outcomes(
+        stereo_io.read_results(results), stereo_io.read_localization_gt(gt), iou, where=f"results file {results}",
+        gt_where=f"--gt {gt}")
+    return localization_metrics(outcomes, false_positives)

@@ -421,7 +421,7 @@ def _odd_inputs(world: World, folder: Path) -> None:
         bad = os.fsencode(folder / name) + b"/" + os.fsencode(source.stem)[:1] + b"\xff" + os.fsencode(source.suffix)
         shutil.copy(source, os.fsdecode(bad))
     (folder / "half_labels").mkdir()
-    first = sorted(world.labels.iterdir())[0]
+    first = sorted(world.labels.glob("*.pfm"))[0]  # not the folder's .synthloc-outputs.json record
     shutil.copy(first, folder / "half_labels" / first.name)
     (folder / "stereo_b").mkdir()  # another set whose images are named 000000.png, ... like the stereo set's
     shutil.copy(world.stereo_coco, folder / "stereo_b" / "annotations.json")

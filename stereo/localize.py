@@ -176,6 +176,36 @@ class _Samples:
     depth_m: np.ndarray
 
 
+def _choose_sources(frame: _Frame, crops: list, status: list[str], stereo: dict, mono: np.ndarray,
+                    ground: tuple[np.ndarray, np.ndarray, list[str]], out: dict) -> tuple[list[str], list]:
+    """Per detection, the first of ``localize.depth``'s sources that places it (into ``out``):
+    returns each detection's status (the first source's failure when none does) and source."""
+    config, n = frame.config, len(crops)
+    ground_m, ground_std, ground_status = ground
+    final, source = list(status), [None] * n
+    for i in range(n):
+        for candidate in _sources(config, status[i]):
+            if candidate == "stereo":
+                found = status[i]
+                if found == "ok":
+                    for key in ("location_3d", "base_3d", "distance_m", "diameter_m", "depth_std_m"):
+                        out[key][i] = stereo[key][i]
+            elif crops[i] is None:
+                found = "empty_mask"
+            else:
+                depth, spread = (mono[i], np.nan) if candidate == "mono" else (ground_m[i], ground_std[i])
+                found = (ground_status[i] if candidate == "ground" else "no_mono_depth") if not np.isfinite(depth) \
+                    else _place(frame, crops[i], _contact(frame, crops[i]), float(depth), float(depth), out, i)
+                if found == "ok":
+                    out["depth_std_m"][i] = spread
+            if found == "ok":
+                final[i], source[i] = "ok", candidate
+                break
+            if candidate == _sources(config, status[i])[0]:
+                final[i] = found  # the first source's failure is the one reported
+    return final, source
+
+
 def localize(disparity_px: np.ndarray, geometry: StereoGeometry, boxes_xyxy: np.ndarray, *,
              masks: np.ndarray | Sequence[MaskCrop | None] | None = None, confidence: np.ndarray | None = None,
              images: tuple[np.ndarray, np.ndarray] | None = None, observed: np.ndarray | None = None,
@@ -241,27 +271,7 @@ def localize(disparity_px: np.ndarray, geometry: StereoGeometry, boxes_xyxy: np.
                 ground_status[i] = "empty_mask"
             else:
                 ground_m[i], ground_std[i], ground_status[i] = _ground_depth(frame, crops, i, ground)
-    final, source = list(status), [None] * n
-    for i in range(n):
-        for candidate in _sources(config, status[i]):
-            if candidate == "stereo":
-                found = status[i]
-                if found == "ok":
-                    for key in ("location_3d", "base_3d", "distance_m", "diameter_m", "depth_std_m"):
-                        out[key][i] = stereo[key][i]
-            elif crops[i] is None:
-                found = "empty_mask"
-            else:
-                depth, spread = (mono[i], np.nan) if candidate == "mono" else (ground_m[i], ground_std[i])
-                found = (ground_status[i] if candidate == "ground" else "no_mono_depth") if not np.isfinite(depth) \
-                    else _place(frame, crops[i], _contact(frame, crops[i]), float(depth), float(depth), out, i)
-                if found == "ok":
-                    out["depth_std_m"][i] = spread
-            if found == "ok":
-                final[i], source[i] = "ok", candidate
-                break
-            if candidate == _sources(config, status[i])[0]:
-                final[i] = found  # the first source's failure is the one reported
+    final, source = _choose_sources(frame, crops, status, stereo, mono, (ground_m, ground_std, ground_status), out)
     out["valid_fraction"] = stereo["valid_fraction"]
     diameter_status = tuple(DIAMETER_CUT if st == "ok" and np.isnan(out["diameter_m"][i]) else st
                             for i, st in enumerate(final))

@@ -81,15 +81,7 @@ def refine_disparities(left: np.ndarray, right: np.ndarray,
         gradient = _sample(right, x_s + 0.5, at[1]) - _sample(right, x_s - 0.5, at[1])
         jac = np.column_stack([(params[at[4], 3] * gradient)[:, None] * at[2], -warped_s, -np.ones_like(warped_s)])
         jw = jac * np.minimum(1.0, 1.345 * scale[at[4]] / np.maximum(np.abs(r_s), 1e-12))[:, None]
-        step = np.zeros((k, 5))
-        start = 0
-        for j in ids:
-            a, b = start, start + counts[j]
-            start = b
-            try:
-                step[j] = np.linalg.solve(jw[a:b].T @ jac[a:b] + 1e-6 * np.eye(5), -(jw[a:b].T @ r_s[a:b]))
-            except np.linalg.LinAlgError:
-                step[j] = np.nan  # rejected below
+        step = _steps(jw, jac, r_s, ids, counts, k)
         params = params + step
         r_s, warped_s, x_s = _residual(right, params, at)
         r[sel] = r_s
@@ -98,15 +90,38 @@ def refine_disparities(left: np.ndarray, right: np.ndarray,
         active &= (np.abs(step[:, 0]) >= 1e-3) & ~diverged
         if not active.any():
             break
-    cost = _huber_costs(r, scale, seg, k)
+    good = ~diverged & (_huber_costs(r, scale, seg, k) < cost0)
+    return _accepted(surfaces, centres, params, initial, good, max_shift_px)
+
+
+def _steps(jw: np.ndarray, jac: np.ndarray, r: np.ndarray, ids: np.ndarray, counts: np.ndarray,
+           k: int) -> np.ndarray:
+    """One Gauss-Newton step per surface still moving (``ids``; their pixels in order); NaN where
+    the normal equations are singular (rejected by the caller)."""
+    step = np.zeros((k, 5))
+    start = 0
+    for j in ids:
+        a, b = start, start + counts[j]
+        start = b
+        try:
+            step[j] = np.linalg.solve(jw[a:b].T @ jac[a:b] + 1e-6 * np.eye(5), -(jw[a:b].T @ r[a:b]))
+        except np.linalg.LinAlgError:
+            step[j] = np.nan  # rejected below
+    return step
+
+
+def _accepted(surfaces, centres: np.ndarray, params: np.ndarray, initial: np.ndarray, good: np.ndarray,
+              max_shift_px: float) -> list[np.ndarray | None]:
+    """Each surface's refined disparities, or None unless its fit is ``good`` (not diverged, a
+    lower cost), finite, moved at most ``max_shift_px`` and of a plausible gain."""
     out: list[np.ndarray | None] = []
     for j, (sx, sy, _) in enumerate(surfaces):
         u, v = sx - centres[j, 0], sy - centres[j, 1]
         refined = params[j, 0] + params[j, 1] * u + params[j, 2] * v
         moved = np.abs(refined - (initial[j, 0] + initial[j, 1] * u + initial[j, 2] * v))
-        good = (not diverged[j] and np.all(np.isfinite(params[j])) and moved.max() <= max_shift_px
-                and 0.5 < params[j, 3] < 2.0 and cost[j] < cost0[j])
-        out.append(refined if good else None)
+        ok = (good[j] and np.all(np.isfinite(params[j])) and moved.max() <= max_shift_px
+              and 0.5 < params[j, 3] < 2.0)
+        out.append(refined if ok else None)
     return out
 
 

@@ -13,8 +13,9 @@ and the point clouds. A folder of pairs, with the command's outputs, is ``locali
     frame = localizer.localize(left_bgr, right_bgr, detections)     # synthloc.detections.Detections
     print(frame.entry()["detections"][0]["location_3d"])
 
-Detections come from the caller (``detect.predict.Predictor`` returns ``Detections``): stereo
-never imports a detector. ``detections_file_source`` reads a ``detect predict`` results list.
+Detections come from the caller: stereo never imports a detector. ``predictor_detections``
+turns a ``detect.predict.Predictor``'s output into what ``--checkpoint`` hands over;
+``detections_file_source`` reads a ``detect predict`` results list (``--detections``).
 """
 
 from __future__ import annotations

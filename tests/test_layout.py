@@ -235,3 +235,18 @@ def test_depth_and_disparity_convert_in_one_module():
         return (isinstance(node.op, ast.Div) and "fb" in names) or {"focal_px", "baseline_m"} <= names
 
     assert where(uses_fb) == ["synthloc/stereo_geometry.py"]
+
+
+# ------------------------------------------------------------------------- library first, CLI last
+def test_stereo_commands_are_thin_shells_over_the_library():
+    # Issue 19: the CLI parses, calls the library (stereo.runs, stereo.localizer, ...) and maps
+    # errors; library files stay under 500 lines and functions under 80 (argument parsers aside).
+    too_long = []
+    for path in sorted((ROOT / "stereo").rglob("*.py")):
+        lines = len(path.read_text(encoding="utf-8").splitlines())
+        if lines > (400 if path.name == "cli.py" else 500):
+            too_long.append(f"{path.relative_to(ROOT)}: {lines} lines")
+        too_long += [f"{path.relative_to(ROOT)}:{node.lineno} {node.name}: {node.end_lineno - node.lineno + 1} lines"
+                     for node in parsed(path)[1] if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+                     and node.end_lineno - node.lineno + 1 > 80 and node.name != "build_parser"]
+    assert too_long == []

@@ -35,6 +35,7 @@ import argparse
 import json
 import math
 import os
+import shlex
 import sys
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
@@ -329,6 +330,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--keep", default=os.environ.get("BENCH_SIM2REAL_KEEP"),
                         help="folder for everything written; an earlier run's folder resumes it (default: "
                              "$BENCH_SIM2REAL_KEEP, else a temporary one)")
+    if argv is None:  # under make bench (run_all passes no arguments): $BENCH_SIM2REAL_ARGS, e.g. --collect
+        argv = sys.argv[1:] + shlex.split(os.environ.get("BENCH_SIM2REAL_ARGS", ""))
     args = parser.parse_args(argv)
     if args.headline:
         args.seeds, args.curve, args.ablations = 1, "", False

@@ -86,8 +86,10 @@ from stereo.io import read_calibration  # noqa: E402
 from stereo.rectify import rectification  # noqa: E402
 from synthgen.cli import main as synthgen  # noqa: E402
 from synthloc import coco  # noqa: E402
+from synthloc.boxes import boxes_xywh_to_xyxy  # noqa: E402
 from synthloc.config import from_dict  # noqa: E402
 from synthloc.fileio import read_pfm, write_json_atomic  # noqa: E402
+from synthloc.masks import decode_segmentation  # noqa: E402
 
 SCENE = {"camera": {"hfov_deg": 60.0, "height_m": 1.6, "pitch_deg": 0.0},
          "scene": {"depth_range_m": [2.0, 15.0]},
@@ -175,7 +177,7 @@ def dense(predict, folder: Path) -> tuple[dict, dict, dict]:
         everything.append(depth_map_metrics(depth_map, truth, min_depth_m=DEPTH_RANGE[0], max_depth_m=DEPTH_RANGE[1]))
         annotations = by_image[image["id"]]
         if annotations:
-            mask = np.any([coco.decode_segmentation(a["segmentation"], image["height"], image["width"])
+            mask = np.any([decode_segmentation(a["segmentation"], image["height"], image["width"])
                            for a in annotations], axis=0)
             objects.append(depth_map_metrics(depth_map, truth, mask, min_depth_m=DEPTH_RANGE[0],
                                              max_depth_m=DEPTH_RANGE[1]))
@@ -191,9 +193,9 @@ def object_errors(folder: Path, maps: dict) -> list[float]:
                        if DEPTH_RANGE[0] <= a["depth_m"] <= DEPTH_RANGE[1]]
         if not annotations:
             continue
-        masks = np.stack([coco.decode_segmentation(a["segmentation"], image["height"], image["width"])
+        masks = np.stack([decode_segmentation(a["segmentation"], image["height"], image["width"])
                           for a in annotations]).astype(bool)
-        boxes = coco.boxes_xywh_to_xyxy(np.array([a["bbox"] for a in annotations], np.float64))
+        boxes = boxes_xywh_to_xyxy(np.array([a["bbox"] for a in annotations], np.float64))
         depth = detection_depths(maps[image["id"]], boxes, masks)
         truth = np.array([a["depth_m"] for a in annotations])
         errors += list(np.abs(depth - truth) / truth)
@@ -218,9 +220,9 @@ def gt_detections(folder: Path, out: Path, maps: dict | None = None) -> Path:
         annotations = coco.annotations_by_image(dataset)[image["id"]]
         depth = None
         if maps is not None and annotations:
-            masks = np.stack([coco.decode_segmentation(a["segmentation"], image["height"], image["width"])
+            masks = np.stack([decode_segmentation(a["segmentation"], image["height"], image["width"])
                               for a in annotations]).astype(bool)
-            boxes = coco.boxes_xywh_to_xyxy(np.array([a["bbox"] for a in annotations], np.float64))
+            boxes = boxes_xywh_to_xyxy(np.array([a["bbox"] for a in annotations], np.float64))
             depth = detection_depths(maps[image["id"]], boxes, masks)
         for k, a in enumerate(annotations):
             entry = {"file_name": image["file_name"], "category_id": a["category_id"], "bbox": a["bbox"],

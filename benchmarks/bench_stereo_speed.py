@@ -38,7 +38,7 @@ from stereo.config import load_stereo_config
 from stereo.disparity import compute_disparity, num_disparities, search_range, tuned_sgbm
 from stereo.pipeline import Detections, attach_3d, process_pair
 from stereo.rectify import rectification, rectify_pair
-from synthloc.coco import boxes_xywh_to_xyxy, mask_bbox_xywh
+from synthloc.boxes import boxes_xywh_to_xyxy, mask_bbox_xywh
 
 SIZE, FOCAL_PX, BASELINE_M = (1982, 1218), 991.0, 0.12
 REPEATS = 7

@@ -33,7 +33,8 @@ from _common import result  # noqa: E402
 from _synthgen_common import default_assets, report_machine_load  # noqa: E402
 from _synthgen_common import generate as generate_run  # noqa: E402
 
-from synthloc.coco import annotations_by_image, decode_segmentation  # noqa: E402
+from synthloc.coco import annotations_by_image  # noqa: E402
+from synthloc.masks import decode_segmentation  # noqa: E402
 
 
 def stage_cpu_ms(assets: Path, out: Path, n: int) -> tuple[float, float]:

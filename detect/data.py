@@ -1,7 +1,7 @@
 """COCO data for torchvision detectors: a training dataset, an image-file dataset, collate.
 
 ``CocoDetection`` reads any COCO file through ``synthloc.coco`` (structure checks, SPEC's image
-path resolution, polygon and RLE decoding by pycocotools). Everything that does not need pixels
+path resolution) and ``synthloc.masks`` (polygon and RLE decoding by pycocotools). Everything that does not need pixels
 is converted once, when the dataset is made: image paths resolved (a missing image is reported
 before training starts), boxes converted to ``x0, y0, x1, y1``, category ids mapped onto labels.
 Masks are decoded lazily, per item, in the loader's workers, and only for mask models.
@@ -27,9 +27,10 @@ import numpy as np
 import torch
 from torchvision import tv_tensors
 
-from synthloc.coco import (annotations_by_image, boxes_xywh_to_xyxy, decode_segmentation, load_dataset,
-                           mask_bbox_xywh, resolve_image_path)
+from synthloc.boxes import boxes_xywh_to_xyxy, mask_bbox_xywh
+from synthloc.coco import annotations_by_image, load_dataset, resolve_image_path
 from synthloc.fileio import images_from, read_image, read_image_size
+from synthloc.masks import decode_segmentation
 
 from .depth_head import depth_label_files, load_depth_label
 

@@ -27,8 +27,10 @@ from pycocotools import mask as mask_utils
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
-from synthloc.coco import decode_segmentation, mask_bbox_xywh, result_problem, segmentation_to_rles
+from synthloc.boxes import mask_bbox_xywh
+from synthloc.coco_schema import result_problem
 from synthloc.fileio import read_json
+from synthloc.masks import decode_segmentation, segmentation_to_rles
 
 from .data import CocoImages
 from .distributed import World, broadcast, gather_lists
@@ -159,7 +161,7 @@ def format_table(metrics: dict) -> str:
 def read_results(path: str | os.PathLike, dataset: dict, dataset_path: str | os.PathLike) -> list[dict]:
     """Read a COCO results file for scoring against ``dataset``.
 
-    Entries (``synthloc.coco.result_problem``) need ``category_id``, ``bbox``, a finite
+    Entries (``synthloc.coco_schema.result_problem``) need ``category_id``, ``bbox``, a finite
     ``score`` and either ``image_id`` or a ``file_name`` of one of the dataset's images (matched
     by path, else by base name). A ``segmentation`` may be RLE or polygons, as COCO tools write
     both: polygons are rasterised to RLE on their image here (COCOeval reads RLE only), and

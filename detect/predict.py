@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from synthloc.coco import boxes_xyxy_to_xywh
+from synthloc.boxes import boxes_xyxy_to_xywh
 from synthloc.detections import Detections
 
 from .checkpoint import load_checkpoint, model_from_checkpoint

@@ -28,6 +28,7 @@ import numpy as np
 from pycocotools import mask as mask_utils
 
 from synthloc import coco
+from synthloc.masks import segmentation_to_rles
 from synthloc.stereo_geometry import StereoGeometry
 
 DISTANCE_BINS_M = (("0-5", 0.0, 5.0), ("5-10", 5.0, 10.0), ("10-20", 10.0, 20.0), (">20", 20.0, np.inf))
@@ -341,7 +342,7 @@ def _rle(segmentation, bbox, height: int, width: int) -> dict:
         x, y, w, h = (float(v) for v in bbox)
         segmentation = [[x, y, x + w, y, x + w, y + h, x, y + h]]  # as a polygon: far corners get clipped
     try:
-        rles = coco.segmentation_to_rles(segmentation, height, width)
+        rles = segmentation_to_rles(segmentation, height, width)
     except (TypeError, KeyError) as e:
         raise ValueError(f"malformed segmentation ({e})") from None
     return mask_utils.merge(rles) if len(rles) > 1 else rles[0]

@@ -24,7 +24,7 @@ from synthgen.cutouts import (CutoutOptions, _add_to_dataset, make_cutout, objec
                               read_photo_and_mask)
 from synthgen.inpaint import InpaintOptions, labelled_pixels, remove_objects, removal_mask
 from synthgen.occluder_cutouts import MatteOptions, difference_matte
-from synthloc import coco
+from synthloc.boxes import mask_bbox_xywh
 
 CONTEXT_REACH = 0.03  # of the object's box height: how near a context piece must come to the object
 
@@ -42,7 +42,7 @@ def context_mask(mask_image: np.ndarray, colours_rgb: Sequence[tuple[int, int, i
     for rgb in colours_rgb:
         classes |= np.all(image == np.array(rgb[::-1], image.dtype), axis=-1)
     classes &= ~obj
-    _, _, _, h = coco.mask_bbox_xywh(obj)
+    _, _, _, h = mask_bbox_xywh(obj)
     reach = max(3, round(CONTEXT_REACH * h))
     near = cv2.dilate(obj.view(np.uint8), cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * reach + 1,) * 2)) > 0
     n, labels, stats, _ = cv2.connectedComponentsWithStats(classes.view(np.uint8), connectivity=8)
@@ -53,7 +53,7 @@ def context_mask(mask_image: np.ndarray, colours_rgb: Sequence[tuple[int, int, i
 
 def shared_box(obj: np.ndarray, context: np.ndarray, margin_px: int) -> tuple[int, int, int, int]:
     """``(x0, y0, x1, y1)``: the object's and its context's box grown by ``margin_px``, in the photo."""
-    x, y, w, h = coco.mask_bbox_xywh(obj | context)
+    x, y, w, h = mask_bbox_xywh(obj | context)
     height, width = obj.shape
     return max(0, x - margin_px), max(0, y - margin_px), min(width, x + w + margin_px), min(height, y + h + margin_px)
 

@@ -34,7 +34,9 @@ import numpy as np
 
 from synthgen.validate import read_dataset_image
 from synthloc import coco, fileio
+from synthloc.boxes import mask_bbox_xywh
 from synthloc.config import Config, NonNegative, OneOf, Range, Satisfies, require, setting
+from synthloc.masks import decode_segmentation
 
 log = logging.getLogger(__name__)
 
@@ -209,7 +211,7 @@ def make_cutout(photo_bgr: np.ndarray, mask: np.ndarray, margin_px: int = 4, fea
     Returns:
         (h, w, 4) uint8 BGRA cutout; colour is 0 where alpha is 0.
     """
-    x, y, w, h = coco.mask_bbox_xywh(mask)
+    x, y, w, h = mask_bbox_xywh(mask)
     assert w > 0, "make_cutout needs a non-empty mask"
     H, W = mask.shape
     x0, y0 = max(0, x - margin_px), max(0, y - margin_px)
@@ -363,7 +365,7 @@ def cutouts_from_coco(coco_path: str | os.PathLike, images_dir: str | os.PathLik
         masks = []
         for ann in anns:
             try:
-                mask = coco.decode_segmentation(ann["segmentation"], image["height"], image["width"])
+                mask = decode_segmentation(ann["segmentation"], image["height"], image["width"])
             except (ValueError, KeyError, TypeError) as e:
                 raise ValueError(f"{coco_path}: annotation {ann.get('id')}: unusable segmentation ({e})") from None
             if np.count_nonzero(mask) >= options.min_area_px:

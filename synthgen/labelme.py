@@ -31,6 +31,8 @@ import cv2
 import numpy as np
 
 from synthloc import coco, fileio
+from synthloc.coco_schema import check_file_name
+from synthloc.masks import decode_segmentation
 
 log = logging.getLogger(__name__)
 
@@ -85,7 +87,7 @@ def shape_mask(shape: Mapping, height: int, width: int, what: str = "shape") -> 
         return (xs + 0.5 - cx) ** 2 + (ys + 0.5 - cy) ** 2 <= radius ** 2
     else:
         raise ValueError(f"{what}: shape_type {kind!r}: expected one of {', '.join(AREA_SHAPES)}")
-    return coco.decode_segmentation([polygon.ravel().tolist()], height, width)
+    return decode_segmentation([polygon.ravel().tolist()], height, width)
 
 
 def _mask_shape(shape: Mapping, height: int, width: int, what: str) -> np.ndarray:
@@ -169,7 +171,7 @@ def convert_folder(labelme_dir: str | os.PathLike, out_path: str | os.PathLike |
             Given, a label outside it is an error, so real and synthetic sets share ids.
         images_root: folder that ``file_name`` is relative to; by default the deepest folder
             holding every image.
-        mask_format: ``"polygon"`` or ``"rle"`` (see synthloc.coco).
+        mask_format: ``"polygon"`` or ``"rle"`` (see synthloc.masks).
 
     Returns:
         The COCO dataset and the images root its file names are relative to.
@@ -222,7 +224,7 @@ def convert_folder(labelme_dir: str | os.PathLike, out_path: str | os.PathLike |
         if file_name in file_names:
             raise ValueError(f"{path} and {file_names[file_name]} both describe image {file_name}")
         file_names[file_name] = path
-        dataset["images"].append({"id": image_id, "file_name": coco.check_file_name(file_name),
+        dataset["images"].append({"id": image_id, "file_name": check_file_name(file_name),
                                   "width": width, "height": height, "labelme_file": path.name})
         for label, mask in objects:
             dataset["annotations"].append(coco.annotation_from_mask(

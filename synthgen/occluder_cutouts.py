@@ -21,7 +21,7 @@ import numpy as np
 
 from synthgen.cutouts import CutoutOptions, make_cutout, object_masks, photo_mask_pairs, read_photo_and_mask
 from synthgen.inpaint import InpaintOptions, labelled_pixels, remove_objects, removal_mask
-from synthloc import coco
+from synthloc.boxes import mask_bbox_xywh
 from synthloc.config import Config, require
 
 
@@ -87,7 +87,7 @@ def occluder_cutouts(images_dir: str | os.PathLike, masks_dir: str | os.PathLike
 def _matted_cutout(colour_bgr: np.ndarray, alpha: np.ndarray, mask: np.ndarray, options: CutoutOptions) -> np.ndarray:
     """``make_cutout`` of the matte's colour, its alpha times the matte's (same crop)."""
     cut = make_cutout(colour_bgr, mask, options.margin_px, options.feather_px)
-    x, y, _, _ = coco.mask_bbox_xywh(mask)
+    x, y, _, _ = mask_bbox_xywh(mask)
     x0, y0 = max(0, x - options.margin_px), max(0, y - options.margin_px)
     h, w = cut.shape[:2]
     combined = cut[:, :, 3].astype(np.float32) * alpha[y0:y0 + h, x0:x0 + w]

@@ -18,7 +18,9 @@ import numpy as np
 
 from synthgen.validate import STEREO_FOLDERS, read_dataset_image, resolve_stereo_path
 from synthloc import coco, fileio
+from synthloc.boxes import boxes_xywh_to_xyxy
 from synthloc.draw import colormap_bgr, draw_instances, image_grid
+from synthloc.masks import decode_segmentation
 
 CELL_WIDTH_PX = 400
 MAX_IMAGES = 400  # a 20 x 20 grid of 400 px cells: 8000 px wide
@@ -68,7 +70,7 @@ def draw_annotations(image_bgr: np.ndarray, annotations: Sequence[Mapping], cate
     masks, labels = [], []
     for ann in annotations:
         try:
-            mask = coco.decode_segmentation(ann["segmentation"], h, w)
+            mask = decode_segmentation(ann["segmentation"], h, w)
         except (ValueError, KeyError, TypeError) as e:
             raise ValueError(f"annotation {ann.get('id')} (image {ann.get('image_id')}): cannot draw its "
                              f"segmentation ({e})") from None
@@ -78,7 +80,7 @@ def draw_annotations(image_bgr: np.ndarray, annotations: Sequence[Mapping], cate
         labels.append(category_names.get(ann.get("category_id"), f"category {ann.get('category_id')}"))
     if not annotations:
         return small.copy()
-    boxes_xyxy = coco.boxes_xywh_to_xyxy(np.array([a["bbox"] for a in annotations], float)) * [sx, sy, sx, sy]
+    boxes_xyxy = boxes_xywh_to_xyxy(np.array([a["bbox"] for a in annotations], float)) * [sx, sy, sx, sy]
     return draw_instances(small, masks=np.stack(masks), boxes_xyxy=boxes_xyxy, labels=labels)
 
 

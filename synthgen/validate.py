@@ -1,7 +1,7 @@
 """Checks of a COCO instance-segmentation file against the project's COCO conventions.
 
 ``check_dataset`` is pure (a parsed JSON value in, a list of problems out): it is
-``synthloc.coco.dataset_problems``, the one COCO validator that ``load_dataset`` also uses (and
+``synthloc.coco_schema.dataset_problems``, the one COCO validator that ``load_dataset`` also uses (and
 stops at the first problem of), with the project's exact conventions and the stereo image fields
 (``right_file_name`` in ``right/``, ``disparity_file_name`` a ``.pfm`` in ``disparity/``).
 ``check_image_files`` looks at the referenced images; ``validate_file`` does both for a file.
@@ -20,32 +20,32 @@ from typing import Any
 import numpy as np
 
 from synthloc import coco, fileio
+from synthloc.coco_schema import check_file_name, dataset_problems
 
 from .output import DISPARITY_DIR, RIGHT_DIR
 
 # Stereo image fields and the folder beside images/ their files live in (synthgen generate --stereo).
 STEREO_FOLDERS = {"right_file_name": RIGHT_DIR, "disparity_file_name": DISPARITY_DIR}
-rle_run_lengths = coco.rle_run_lengths  # the checks live in synthloc.coco, with every other COCO rule
 
 
 def check_dataset(dataset: Any, tolerance_px: float = 0.0) -> list[str]:
-    """Every convention problem of a parsed COCO dataset (no file access): ``synthloc.coco``'s
+    """Every convention problem of a parsed COCO dataset (no file access): ``synthloc.coco_schema``'s
     one validator with the project's conventions (``exact``) and the stereo file names.
 
     Args:
         dataset: the parsed JSON value.
-        tolerance_px: see ``synthloc.coco.dataset_problems``.
+        tolerance_px: see ``synthloc.coco_schema.dataset_problems``.
 
     Returns:
         Problem lines, empty when the dataset is valid.
     """
-    return list(coco.dataset_problems(dataset, tolerance_px, exact=True, image_problems=_stereo_name_problems))
+    return list(dataset_problems(dataset, tolerance_px, exact=True, image_problems=_stereo_name_problems))
 
 
 def _stereo_name_problem(key: str, file_name: Any) -> str | None:
     """Why a ``right_file_name``/``disparity_file_name`` value is unusable, or None."""
     try:
-        coco.check_file_name(file_name)
+        check_file_name(file_name)
     except ValueError:
         return f"{key} {file_name!r}: expected a relative path inside {STEREO_FOLDERS[key]}/ without '..'"
     if key == "disparity_file_name" and not file_name.lower().endswith(".pfm"):
@@ -142,7 +142,7 @@ def check_image_files(dataset: Mapping, annotations_path: str | os.PathLike,
         if not isinstance(image, Mapping):
             continue
         try:
-            coco.check_file_name(image.get("file_name"))
+            check_file_name(image.get("file_name"))
         except ValueError:
             continue
         try:

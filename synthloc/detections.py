@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .coco import encode_rle
+from .masks import encode_rle
 
 
 @dataclass(frozen=True, eq=False)

@@ -176,7 +176,7 @@ class World:
     @functools.cached_property
     def dets(self) -> Path:
         """Detections of both stereo pairs made from their ground truth (RLE masks)."""
-        from synthloc.coco import decode_segmentation, encode_rle
+        from synthloc.masks import decode_segmentation, encode_rle
 
         data = json.loads(self.stereo_coco.read_text())
         images = {im["id"]: im for im in data["images"]}

@@ -9,14 +9,17 @@ from pathlib import Path
 
 import numpy as np
 
-from synthloc import coco
+from synthloc.boxes import boxes_xywh_to_xyxy
+from synthloc.coco_schema import result_problem
 from synthloc.detections import Detections
 from synthloc.fileio import read_json
+from synthloc.json_values import is_number
+from synthloc.masks import decode_segmentation
 
 
 def check_depth(entry: dict, key: str, where: str) -> None:
     value = entry.get(key)
-    if value is not None and not (coco.is_number(value) and value > 0):
+    if value is not None and not (is_number(value) and value > 0):
         raise ValueError(f"{where}: {key} {value!r}: expected a depth in metres (> 0) or null")
 
 
@@ -27,7 +30,7 @@ def read_detections(path: str | os.PathLike) -> list[dict]:
     ``category_id``; ``score`` defaults to 1, ``segmentation`` (RLE or polygons) is optional
     (its pixels are checked against the image in ``detections_from_entries``), ``category`` (a
     name) is passed through, ``depth_mono_m`` (a depth head's depth, metres) is optional. The
-    entry checks are ``synthloc.coco.result_problem``'s, the ones ``detect eval --predictions``
+    entry checks are ``synthloc.coco_schema.result_problem``'s, the ones ``detect eval --predictions``
     makes.
 
     Raises:
@@ -38,7 +41,7 @@ def read_detections(path: str | os.PathLike) -> list[dict]:
         raise ValueError(f"detections file {path}: expected a JSON list of detections (detect predict's output)")
     for k, entry in enumerate(data):
         where = f"detections file {path}, entry {k}"
-        problem = coco.result_problem(entry, score_required=False)
+        problem = result_problem(entry, score_required=False)
         if problem:
             raise ValueError(f"{where}: {problem}")
         if not isinstance(entry.get("file_name"), str) or not entry["file_name"]:
@@ -130,7 +133,7 @@ def detections_from_entries(entries: Sequence[dict], width: int, height: int, wh
         return f"{where}, entry {numbers[k]} ({entries[k]['file_name']})"
 
     boxes_xywh = np.array([e["bbox"] for e in entries], np.float64).reshape(n, 4)
-    boxes = coco.boxes_xywh_to_xyxy(boxes_xywh)
+    boxes = boxes_xywh_to_xyxy(boxes_xywh)
     for k, box in enumerate(boxes):
         if box[0] < -1 or box[1] < -1 or box[2] > width + 1 or box[3] > height + 1:
             raise ValueError(f"{at(k)}: bbox {entries[k]['bbox']} lies outside the {width}x{height} image: "
@@ -141,7 +144,7 @@ def detections_from_entries(entries: Sequence[dict], width: int, height: int, wh
         masks = np.zeros((n, height, width), bool)
         for k in np.flatnonzero(has_mask):
             try:
-                masks[k] = coco.decode_segmentation(entries[k]["segmentation"], height, width)
+                masks[k] = decode_segmentation(entries[k]["segmentation"], height, width)
             except (ValueError, TypeError, KeyError) as e:  # pycocotools' own errors on malformed RLEs too
                 raise ValueError(f"{at(k)}: segmentation: {e} (the {width}x{height} left image)") from None
     mono = None

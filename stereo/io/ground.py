@@ -5,8 +5,8 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping
 
-from synthloc import coco
 from synthloc.fileio import read_yaml
+from synthloc.json_values import is_number
 
 from ..calib import StereoCalibration
 from ..ground import GroundPlane
@@ -50,14 +50,14 @@ def _plane(path: str | os.PathLike, data) -> GroundPlane:
     try:
         if data.get("normal") is not None:
             normal = data["normal"]
-            if not (isinstance(normal, list) and len(normal) == 3 and all(map(coco.is_number, normal))):
+            if not (isinstance(normal, list) and len(normal) == 3 and all(map(is_number, normal))):
                 raise ValueError(f"normal {normal!r}: expected [nx, ny, nz]")
             height = data["height_m"]
-            if not coco.is_number(height):
+            if not is_number(height):
                 raise ValueError(f"height_m {height!r}: expected metres")
             return GroundPlane(tuple(float(v) for v in normal), float(height))
         height, pitch = data["height_m"], data.get("pitch_deg", 0.0)
-        if not (coco.is_number(height) and coco.is_number(pitch) and -90 < pitch < 90):
+        if not (is_number(height) and is_number(pitch) and -90 < pitch < 90):
             raise ValueError(f"height_m {height!r} and pitch_deg {pitch!r}: expected metres and degrees in (-90, 90)")
         return GroundPlane.from_height_pitch(float(height), float(pitch))
     except ValueError as e:

@@ -11,8 +11,11 @@ from typing import Any
 import numpy as np
 
 from synthloc import coco
+from synthloc.boxes import boxes_xyxy_to_xywh
+from synthloc.coco_schema import POINT_FIELDS, annotation_field_problems, result_problem
 from synthloc.detections import Detections
 from synthloc.fileio import read_json, write_json_atomic
+from synthloc.json_values import is_number
 
 from ..localize import DEPTH_SOURCES, Localization
 from .detections import check_depth
@@ -31,7 +34,7 @@ def image_results(file_name: str, width: int, height: int, detections: Detection
     measurement's own ``stereo_status``, the detection's ``depth_mono_m`` and ``depth_ground_m``
     and ``ground_status``; NaN becomes null)."""
     records = []
-    boxes = coco.boxes_xyxy_to_xywh(detections.boxes_xyxy)
+    boxes = boxes_xyxy_to_xywh(detections.boxes_xyxy)
     for k in range(len(detections)):
         records.append({
             "category_id": int(detections.category_ids[k]),
@@ -83,15 +86,15 @@ def read_results(path: str | os.PathLike) -> list[dict]:
             where = f"results file {path}, image {image['file_name']!r}, detection {j}"
             if not isinstance(det, dict):
                 raise ValueError(f"{where}: expected an object with bbox, segmentation, location_3d, ...")
-            problem = coco.result_problem(det, score_required=False)
+            problem = result_problem(det, score_required=False)
             if problem:
                 raise ValueError(f"{where}: {problem}")
-            for key in coco.POINT_FIELDS:
+            for key in POINT_FIELDS:
                 value = det.get(key)
                 if value is not None and not (isinstance(value, list) and len(value) == 3
-                                              and all(map(coco.is_number, value))):
+                                              and all(map(is_number, value))):
                     raise ValueError(f"{where}: {key} {value!r}: expected [X, Y, Z] in metres or null")
-            if det.get("diameter_m") is not None and not coco.is_number(det["diameter_m"]):
+            if det.get("diameter_m") is not None and not is_number(det["diameter_m"]):
                 raise ValueError(f"{where}: diameter_m {det['diameter_m']!r}: expected metres or null")
             for key in ("depth_mono_m", "depth_ground_m"):
                 check_depth(det, key, where)
@@ -103,7 +106,7 @@ def read_results(path: str | os.PathLike) -> list[dict]:
 
 def read_localization_gt(path: str | os.PathLike) -> dict:
     """A synthgen ``--stereo`` COCO file, checked for the 3D fields eval-localization needs
-    (``synthloc.coco``'s rules for ``depth_m``, ``location_3d``, ``base_3d``, ``width_m``).
+    (``synthloc.coco_schema``'s rules for ``depth_m``, ``location_3d``, ``base_3d``, ``width_m``).
 
     Raises:
         FileNotFoundError, ValueError: not COCO, an annotation without ``depth_m``, or a 3D
@@ -114,7 +117,7 @@ def read_localization_gt(path: str | os.PathLike) -> dict:
         if "depth_m" not in ann:
             raise ValueError(f"{path}: annotation {ann.get('id')} has no depth_m: expected a synthgen --stereo "
                              "annotations file (depth_m, location_3d, base_3d per annotation)")
-        problem = next(iter(coco.annotation_field_problems(ann)), None)
+        problem = next(iter(annotation_field_problems(ann)), None)
         if problem:
             raise ValueError(f"{path}: annotation {ann.get('id')}: {problem}")
     return dataset

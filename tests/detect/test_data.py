@@ -8,7 +8,7 @@ import torch
 
 from detect.data import CocoDetection, CocoDetectionSets, category_ids_by_name, load_coco_images
 from detect.transforms import AugmentConfig, train_transforms
-from synthloc.coco import decode_segmentation
+from synthloc.masks import decode_segmentation
 
 
 def test_items_match_the_coco_file_and_negatives_stay(tiny_coco):

@@ -5,7 +5,8 @@ import json
 import pytest
 
 from detect.evaluate import coco_evaluate, format_table
-from synthloc.coco import decode_segmentation, encode_rle, load_dataset
+from synthloc.coco import load_dataset
+from synthloc.masks import decode_segmentation, encode_rle
 
 
 def gt_as_results(dataset: dict, by_file_name: bool = False) -> list[dict]:

@@ -11,7 +11,9 @@ import yaml
 from detect.checkpoint import load_checkpoint
 from detect.data import CocoDetection
 from detect.sampling import ShareSampler
-from synthloc.coco import decode_segmentation, load_dataset, mask_bbox_xywh
+from synthloc.boxes import mask_bbox_xywh
+from synthloc.coco import load_dataset
+from synthloc.masks import decode_segmentation
 
 # A fast model for the runs below: RetinaNet would have no masks to pseudo-label, so resnet18 Mask R-CNN.
 TINY_FLAGS = ["--device", "cpu", "--workers", "0", "--image-size", "96", "--backbone", "resnet18", "--weights", "none",

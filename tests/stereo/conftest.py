@@ -12,6 +12,7 @@ import pytest
 from stereo import synthetic
 from synthloc import coco
 from synthloc.fileio import write_yaml_atomic
+from synthloc.masks import encode_rle
 
 FOCAL_PX = 500.0
 BASELINE_M = 0.12
@@ -75,7 +76,7 @@ def _write_forest(folder: Path, forest, *, box_only: bool = False) -> dict[str, 
         dataset["annotations"].append(ann)
         pred = {"file_name": "pair.png", "category_id": 1, "category": "trunk", "bbox": ann["bbox"], "score": 0.9}
         if not box_only:
-            pred["segmentation"] = coco.encode_rle(mask)
+            pred["segmentation"] = encode_rle(mask)
         preds.append(pred)
     (folder / "annotations.json").write_text(json.dumps(dataset))
     (folder / "preds.json").write_text(json.dumps(preds))

@@ -7,8 +7,8 @@ import pytest
 
 from stereo.evaluate import (ObjectOutcome, depth_map_metrics, depth_metrics, disparity_metrics, localization_metrics,
                             localization_outcomes, match_by_iou, mean_depth_metrics)
+from synthloc.masks import encode_rle
 from synthloc.stereo_geometry import StereoGeometry
-from synthloc.coco import encode_rle
 
 NAN = np.nan
 

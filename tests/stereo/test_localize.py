@@ -10,7 +10,7 @@ from stereo.disparity import PRESETS, compute_disparity
 from synthloc.stereo_geometry import StereoGeometry
 from stereo.localize import STATUSES, LocalizeConfig, localize
 from stereo.regions import crop_mask
-from synthloc.coco import boxes_xywh_to_xyxy, mask_bbox_xywh
+from synthloc.boxes import boxes_xywh_to_xyxy, mask_bbox_xywh
 
 G = StereoGeometry(focal_px=500.0, cx_px=200.0, cy_px=150.0, baseline_m=0.1)
 H, W = 400, 400

@@ -10,7 +10,7 @@ from stereo import synthetic
 from stereo.config import RectifyConfig, load_stereo_config
 from stereo.pipeline import process_pair
 from stereo.rectify import rectification, rectified_calibration, rectify_boxes, rectify_masks, rectify_points
-from synthloc.coco import boxes_xywh_to_xyxy, mask_bbox_xywh
+from synthloc.boxes import boxes_xywh_to_xyxy, mask_bbox_xywh
 from synthloc.detections import Detections
 
 SIZE, FOCAL, BASELINE = (480, 360), 400.0, 0.12

@@ -18,8 +18,8 @@ from synthgen.draws import category_probabilities
 from synthgen.sampling import sample_recipe
 from synthgen.sources import Cutout, Sources, premultiply, pyramid
 from synthgen.splits import make_pools
-from synthloc.coco import decode_segmentation
 from synthloc.config import from_dict
+from synthloc.masks import decode_segmentation
 
 
 def drawn_cutout(rng, category, hole=False):

@@ -24,8 +24,8 @@ from synthgen.cli import main
 from synthgen.config import GenerateConfig
 from synthgen.generate import generate
 from synthgen.merge import merge
-from synthloc.coco import decode_segmentation
 from synthloc.config import from_dict
+from synthloc.masks import decode_segmentation
 
 ROOT = Path(__file__).resolve().parents[2]
 

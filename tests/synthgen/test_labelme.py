@@ -13,6 +13,7 @@ from synthgen.cli import main
 from synthgen.labelme import convert_folder, instances, shape_mask
 from synthgen.validate import validate_file
 from synthloc import coco
+from synthloc.masks import decode_segmentation
 
 H, W = 40, 60
 
@@ -42,7 +43,7 @@ def test_rectangle_and_polygon_follow_the_pixel_corner_convention():
     np.testing.assert_array_equal(poly, expected)
     # The annotation's polygon rasterises back onto the same pixels (pycocotools round trip).
     ann = coco.annotation_from_mask(poly, annotation_id=1, image_id=1, category_id=1)
-    np.testing.assert_array_equal(coco.decode_segmentation(ann["segmentation"], H, W), expected)
+    np.testing.assert_array_equal(decode_segmentation(ann["segmentation"], H, W), expected)
     assert ann["bbox"] == [10, 5, 8, 30] and ann["area"] == 240
 
 

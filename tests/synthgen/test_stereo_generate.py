@@ -20,9 +20,9 @@ from synthgen.config import GenerateConfig
 from synthgen.generate import generate
 from synthgen.merge import merge
 from synthgen.stereo_render import seen_in_right
-from synthloc.coco import decode_segmentation
 from synthloc.config import from_dict
 from synthloc.fileio import read_pfm
+from synthloc.masks import decode_segmentation
 
 SIZE = (320, 200)
 FOCAL_PX, BASELINE_M = 160.0, 0.12

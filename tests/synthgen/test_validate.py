@@ -10,8 +10,10 @@ import pytest
 from pycocotools.coco import COCO
 
 from synthgen.cli import main
-from synthgen.validate import check_dataset, rle_run_lengths, validate_file
-from synthloc import coco, fileio
+from synthgen.validate import check_dataset, validate_file
+from synthloc import fileio
+from synthloc.masks import rle_run_lengths
+from synthloc.masks import encode_rle
 
 
 def _load(path):
@@ -31,7 +33,7 @@ def test_valid_dataset_passes_and_loads_in_pycocotools(tiny_coco, capsys):
 def test_rle_run_lengths_inverts_pycocotools():
     rng = np.random.default_rng(0)
     mask = rng.random((23, 17)) < 0.3
-    rle = coco.encode_rle(mask)
+    rle = encode_rle(mask)
     runs = rle_run_lengths(rle["counts"])
     assert sum(runs) == 23 * 17
     flat = mask.T.ravel()  # column-major, starting with a run of zeros
@@ -76,7 +78,7 @@ MUTATIONS = {
     "rle corrupt": (lambda d: _ann(d, 2)["segmentation"].update(counts="0T3"),
                     r"RLE runs cover 100 pixels, the image has 48 x 64 = 3072"),
     "rle garbage": (lambda d: _ann(d, 2)["segmentation"].update(counts="~~~"), r"RLE counts are corrupt"),
-    "no pixel": (lambda d: _ann(d, 2).update(segmentation=coco.encode_rle(np.zeros((48, 64), bool))),
+    "no pixel": (lambda d: _ann(d, 2).update(segmentation=encode_rle(np.zeros((48, 64), bool))),
                  r"annotation 2 \(image 1\): segmentation covers no pixel"),
     "escaping file name": (lambda d: d["images"][0].update(file_name="../secret.png"),
                            r"image 1: image file_name '../secret.png' escapes the images folder"),

@@ -9,6 +9,10 @@ from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
 
 from synthloc import coco
+from synthloc.boxes import boxes_xywh_to_xyxy, boxes_xyxy_to_xywh, mask_bbox_xywh
+from synthloc.coco_schema import check_file_name
+from synthloc.masks import (decode_segmentation, encode_rle, mask_to_polygons, mask_to_segmentation,
+                            rle_run_lengths, segmentation_to_rles)
 
 
 def random_masks(seed, count):
@@ -22,10 +26,10 @@ def random_masks(seed, count):
 def test_polygons_rasterise_back_exactly_or_fall_back_to_rle():
     polygons_seen = 0
     for mask in random_masks(0, 400):
-        seg = coco.mask_to_segmentation(mask, "polygon")
+        seg = mask_to_segmentation(mask, "polygon")
         if isinstance(seg, list):
             polygons_seen += 1
-        decoded = coco.decode_segmentation(seg, *mask.shape)
+        decoded = decode_segmentation(seg, *mask.shape)
         assert np.array_equal(decoded, mask)
     assert polygons_seen > 100
 
@@ -35,50 +39,50 @@ def test_every_piece_of_a_split_mask_gets_a_polygon_and_one_pixel_lines_survive(
     mask[2:10, 3] = True          # a one-pixel-wide line
     mask[12:18, 10:25] = True     # a second piece
     mask[0, 29] = True            # a single pixel in the corner
-    polygons = coco.mask_to_polygons(mask)
+    polygons = mask_to_polygons(mask)
     assert polygons is not None and len(polygons) == 3
-    assert np.array_equal(coco.decode_segmentation(polygons, 20, 30), mask)
+    assert np.array_equal(decode_segmentation(polygons, 20, 30), mask)
 
 
 def test_mask_with_hole_is_written_as_rle_even_in_polygon_mode():
     mask = np.zeros((12, 12), bool)
     mask[2:10, 2:10] = True
     mask[5:7, 5:7] = False
-    assert coco.mask_to_polygons(mask) is None
-    seg = coco.mask_to_segmentation(mask, "polygon")
+    assert mask_to_polygons(mask) is None
+    seg = mask_to_segmentation(mask, "polygon")
     assert isinstance(seg, dict) and isinstance(seg["counts"], str)
-    assert np.array_equal(coco.decode_segmentation(seg, 12, 12), mask)
+    assert np.array_equal(decode_segmentation(seg, 12, 12), mask)
 
 
 def test_rle_format_and_uncompressed_rle_decode():
     mask = np.zeros((6, 5), bool)
     mask[1:4, 2:5] = True
-    seg = coco.mask_to_segmentation(mask, "rle")
+    seg = mask_to_segmentation(mask, "rle")
     assert seg["size"] == [6, 5] and isinstance(seg["counts"], str)
     uncompressed = {"size": [6, 5], "counts": [13, 3, 3, 3, 3, 3, 2]}
-    assert np.array_equal(coco.decode_segmentation(uncompressed, 6, 5), mask)
+    assert np.array_equal(decode_segmentation(uncompressed, 6, 5), mask)
     with pytest.raises(ValueError, match=r"does not match the image's \[height, width\] \[7, 5\]"):
-        coco.decode_segmentation(seg, 7, 5)
+        decode_segmentation(seg, 7, 5)
     with pytest.raises(ValueError, match="expected polygons or RLE"):
-        coco.decode_segmentation(3, 6, 5)
+        decode_segmentation(3, 6, 5)
     with pytest.raises(ValueError, match="expected one of polygon, rle"):
-        coco.mask_to_segmentation(mask, "bitmap")
+        mask_to_segmentation(mask, "bitmap")
 
 
 def test_box_conversions_round_trip_and_mask_bbox():
     boxes_xywh = np.array([[1.5, 2.0, 3.0, 4.0], [0, 0, 10, 1]])
-    assert np.allclose(coco.boxes_xyxy_to_xywh(coco.boxes_xywh_to_xyxy(boxes_xywh)), boxes_xywh)
+    assert np.allclose(boxes_xyxy_to_xywh(boxes_xywh_to_xyxy(boxes_xywh)), boxes_xywh)
     mask = np.zeros((10, 10), bool)
     mask[3:6, 2:9] = True
-    assert coco.mask_bbox_xywh(mask) == [2, 3, 7, 3]
-    assert coco.mask_bbox_xywh(np.zeros((3, 3), bool)) == [0, 0, 0, 0]
+    assert mask_bbox_xywh(mask) == [2, 3, 7, 3]
+    assert mask_bbox_xywh(np.zeros((3, 3), bool)) == [0, 0, 0, 0]
 
 
 def test_check_file_name_rejects_escapes():
-    assert coco.check_file_name("a/b.png") == "a/b.png"
+    assert check_file_name("a/b.png") == "a/b.png"
     for bad in ["../x.png", "/etc/passwd", "a/../../x.png", "C:\\x.png", "..\\x.png", ""]:
         with pytest.raises(ValueError, match="file_name"):
-            coco.check_file_name(bad)
+            check_file_name(bad)
 
 
 def test_resolve_image_path_order(tmp_path):
@@ -120,11 +124,11 @@ def test_dataset_round_trip_through_pycocotools_and_cocoeval_gives_ap_1(tmp_path
         image = gt.imgs[ann["image_id"]]
         mask = gt.annToMask(gt.anns[ann["id"]])
         assert mask.sum() == ann["area"]
-        assert coco.mask_bbox_xywh(mask) == ann["bbox"]
+        assert mask_bbox_xywh(mask) == ann["bbox"]
         del image
     results = []
     for ann in dataset["annotations"]:
-        rle = mask_utils.merge(coco.segmentation_to_rles(ann["segmentation"], 80, 90))
+        rle = mask_utils.merge(segmentation_to_rles(ann["segmentation"], 80, 90))
         results.append({"image_id": ann["image_id"], "category_id": ann["category_id"],
                         "segmentation": {"size": rle["size"], "counts": rle["counts"].decode()},
                         "bbox": ann["bbox"], "score": 1.0})
@@ -171,10 +175,10 @@ def test_load_dataset_errors(tmp_path):
 
 def test_polygons_with_nan_or_huge_coordinates_are_refused_or_clipped():
     with pytest.raises(ValueError, match="non-numeric or non-finite coordinate"):
-        coco.decode_segmentation([[float("nan"), 1, 5, 1, 5, 5]], 10, 10)
+        decode_segmentation([[float("nan"), 1, 5, 1, 5, 5]], 10, 10)
     with pytest.raises(ValueError, match="non-numeric or non-finite coordinate"):
-        coco.decode_segmentation([["a", 1, 5, 1, 5, 5]], 10, 10)
-    huge = coco.decode_segmentation([[1e9, 2, 1e9, 6, 2, 6, 2, 2]], 10, 10)
+        decode_segmentation([["a", 1, 5, 1, 5, 5]], 10, 10)
+    huge = decode_segmentation([[1e9, 2, 1e9, 6, 2, 6, 2, 2]], 10, 10)
     expected = np.zeros((10, 10), bool)
     expected[2:6, 2:] = True
     assert np.array_equal(huge, expected)
@@ -187,9 +191,9 @@ def test_rle_whose_runs_do_not_cover_the_image_is_refused_by_the_decoder():
                           ("ab~", "outside the RLE alphabet"), ("P", "truncated RLE counts"),
                           ("a\u00e9", "non-ASCII")]:
         with pytest.raises(ValueError, match=re.escape(words)):
-            coco.decode_segmentation({"size": [48, 64], "counts": counts}, 48, 64)
+            decode_segmentation({"size": [48, 64], "counts": counts}, 48, 64)
     with pytest.raises(ValueError, match="RLE 'size' None"):
-        coco.decode_segmentation({"counts": "0"}, 48, 64)
+        decode_segmentation({"counts": "0"}, 48, 64)
 
 
 def _run_lengths_reference(counts: bytes) -> list[int]:
@@ -215,12 +219,12 @@ def test_rle_run_lengths_match_pycocotools_on_random_masks():
     # Short strings are read in a loop, long ones (>= 1024 characters) vectorised: both are covered.
     for shape, density in [((23, 17), 0.3), ((200, 150), 0.02), ((64, 64), 0.9), ((1, 1), 1.0), ((90, 80), 0.5)]:
         mask = rng.random(shape) < density
-        counts = coco.encode_rle(mask)["counts"]
-        runs = coco.rle_run_lengths(counts)
+        counts = encode_rle(mask)["counts"]
+        runs = rle_run_lengths(counts)
         assert runs.tolist() == _run_lengths_reference(counts.encode())
         assert runs.sum() == mask.size and runs[1::2].sum() == mask.sum()
-    assert len(coco.encode_rle(np.random.default_rng(2).random((90, 80)) < 0.5)["counts"]) >= 1024
+    assert len(encode_rle(np.random.default_rng(2).random((90, 80)) < 0.5)["counts"]) >= 1024
     for bad, words in [("ab~" * 400, "outside the RLE alphabet"), ("0" * 1023 + "P", "truncated RLE counts"),
                        ("0" * 1100 + "PPPPPPPPPPPPP0", "more than 12 characters")]:
         with pytest.raises(ValueError, match=words):
-            coco.rle_run_lengths(bad)
+            rle_run_lengths(bad)

@@ -26,7 +26,8 @@ Modules, bottom to top (each imports only those above it in this list, never ``c
   the ground-truth disparity.
 - ``output``: the output folder, run manifest and per-image records; ``generate``: a run
   (workers, shards, resume); ``merge``: shards into one dataset.
-- The tools: ``assets`` (the embedded procedural assets), ``validate``, ``stats``, ``preview``,
+- The tools: ``assets`` (the embedded procedural assets; a package: ``trunks``, ``forest``,
+  ``distractors`` over ``texture``), ``validate``, ``stats``, ``preview``,
   ``cutouts``, ``crops`` (object-free rectangles of labelled photos, as backgrounds),
   ``labelme``; ``cli`` is the command line over all of them.
 """

@@ -1,22 +1,23 @@
 """The embedded default asset set, made procedurally: trunk cutouts, forest backgrounds, distractors.
 
-Nothing is downloaded: every asset is drawn here from a seed, so ``synthgen assets --seed S``
-writes byte-identical files on every run. Each asset follows STYLE's split: a ``sample_*``
-function draws every random choice into a frozen recipe, and a ``render_*`` function turns the
-recipe into an array deterministically (noise fields come from the recipe's ``texture_seed``).
+Nothing is downloaded: every asset is drawn from a seed, so ``synthgen assets --seed S`` writes
+byte-identical files on every run. Each asset follows STYLE's split: a ``sample_*`` function
+draws every random choice into a frozen recipe, and a ``render_*`` function turns the recipe
+into an array deterministically (noise fields come from the recipe's ``texture_seed``).
 
-- Trunks (``render_trunk``): (H, W, 4) uint8 BGRA, upright, base on the bottom row, alpha 0
-  outside and anti-aliased at the edge. A tapered, slightly leaning and curved cylinder with
-  root flare, lit from the side, wrapped in one of four barks (furrowed, smooth with
-  horizontal lenticels like cherry, plated like pine, birch), knots, moss, and a ragged
-  (broken), clean (sawn) or forked top.
-- Backgrounds (``render_forest``): (H, W, 3) uint8 BGR forest scenes of varied sizes: sky,
-  hazy tree line, distant blurred trunks, overhead canopy, grass/leaf-litter ground with
-  perspective, dappled shadows, lighting and colour variation.
-- Distractors (``render_distractor``): BGRA trunk-like objects that must not be annotated:
-  tanks/barrels, wooden posts, metal poles, wood piles, rocks and bushes. Posts, poles and
-  brown tanks are deliberately vertical and brownish, so that a detector has to learn bark,
-  not "a vertical brown thing".
+Modules, one per kind of asset, over the shared drawing primitives of ``texture`` (noise,
+colours, cylinder shading, BGRA cropping):
+
+- ``trunks`` (``sample_trunk``, ``render_trunk``): (H, W, 4) uint8 BGRA upright trunks with
+  four barks, knots, moss and ragged, sawn or forked tops.
+- ``forest`` (``sample_forest``, ``render_forest``): (H, W, 3) uint8 BGR forest backgrounds of
+  varied sizes (``BACKGROUND_SIZES``).
+- ``distractors`` (``sample_distractor``, ``render_distractor``): BGRA trunk-like objects that
+  must not be annotated (``DISTRACTOR_KINDS``).
+
+This package keeps the set itself: ``asset_rng`` (one generator per ``(seed, kind, index)``),
+``asset_set`` (every asset as a relative path and an array), ``DEFAULT_COUNTS`` and ``FOLDERS``;
+``synthgen assets`` (``synthgen.cli``) writes it.
 """
 
 from __future__ import annotations

@@ -74,7 +74,7 @@ def sample_forest(rng: np.random.Generator) -> ForestRecipe:
 
 
 def render_forest(recipe: ForestRecipe) -> np.ndarray:
-    """Render one background.
+    """Render one background: sky, tree line, distant trunks, ground, canopy, then the lighting.
 
     Args:
         recipe: from ``sample_forest``.
@@ -82,22 +82,43 @@ def render_forest(recipe: ForestRecipe) -> np.ndarray:
     Returns:
         (height, width, 3) uint8 BGR image.
     """
-    rng = np.random.default_rng(recipe.texture_seed)
-    h, w = recipe.height, recipe.width
-    yy = np.linspace(0.0, 1.0, h, dtype=np.float32)[:, None]
+    rng = np.random.default_rng(recipe.texture_seed)  # drawn from in the order of the layers
+    h = recipe.height
     rows = np.arange(h, dtype=np.float32)[:, None]
     horizon_px = recipe.horizon * h
     haze_colour = np.asarray(recipe.sky_horizon, np.float32)
+    image = _sky(recipe, rng, haze_colour)
+    image, near_profile = _tree_line(recipe, rng, image, rows, horizon_px, haze_colour)
+    trunks, trunk_col = _far_trunks(recipe, rng, near_profile, horizon_px, haze_colour)
+    ground = _ground(recipe, rng, rows, horizon_px, haze_colour)
+    ground_mask = np.clip((rows - horizon_px) / 1.5, 0.0, 1.0)
+    image = image * (1 - ground_mask[..., None]) + ground * ground_mask[..., None]
+    image = image * (1 - trunks[..., None]) + trunk_col * trunks[..., None]  # they stand on the ground
+    image = _canopy(recipe, rng, image)
+    return _lighting(recipe, rng, image)
 
-    # Sky: gradient and clouds.
+
+def _sky(recipe: ForestRecipe, rng: np.random.Generator, haze_colour: np.ndarray) -> np.ndarray:
+    """Sky: gradient and clouds, (H, W, 3) float BGR."""
+    h, w = recipe.height, recipe.width
+    yy = np.linspace(0.0, 1.0, h, dtype=np.float32)[:, None]
     frac = np.clip(yy / max(recipe.horizon, 1e-3), 0.0, 1.0)[..., None]
     image = np.asarray(recipe.sky_top, np.float32) * (1 - frac) + haze_colour * frac
     image = np.broadcast_to(image, (h, w, 3)).copy()
     if recipe.cloud_cover > 0:
         clouds = smoothstep(1.0 - recipe.cloud_cover * 1.5, 1.8, noise(rng, (h, w), (h / 4, w / 3), 5))
         image = image + (0.97 - image) * clouds[..., None] * 0.85
+    return image
 
-    # Two rows of tree crowns, the far one hazier, and distant trunks under the near one.
+
+def _tree_line(recipe: ForestRecipe, rng: np.random.Generator, image: np.ndarray, rows: np.ndarray,
+               horizon_px: float, haze_colour: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two rows of tree crowns, the far one hazier, and the shaded understory under the near one.
+
+    Returns:
+        The image and the near crowns' top edge (image row per column).
+    """
+    h, w = recipe.height, recipe.width
     near_profile = None
     for layer, (height_scale, haze) in enumerate(((0.7, recipe.haze * 1.6), (1.0, recipe.haze))):
         profile = _crown_profile(rng, w, horizon_px + 2, recipe.treeline_height * h * height_scale)
@@ -108,9 +129,15 @@ def render_forest(recipe: ForestRecipe) -> np.ndarray:
         image = image * (1 - mask[..., None]) + colour * mask[..., None]
         image = cv2.GaussianBlur(image, (0, 0), 1.2 - 0.5 * layer)
         near_profile = profile
-    # The understory under the near crowns lies in shade.
     under = smoothstep(0.0, 1.0, (rows - near_profile[None, :]) / np.maximum(horizon_px - near_profile[None, :], 1.0))
     image = image * (1.0 - 0.35 * under * (rows <= horizon_px + 2))[..., None]
+    return image, near_profile
+
+
+def _far_trunks(recipe: ForestRecipe, rng: np.random.Generator, near_profile: np.ndarray, horizon_px: float,
+                haze_colour: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distant trunks under the near crowns: (H, W) float coverage and their hazy BGR colour."""
+    h, w = recipe.height, recipe.width
     trunks = np.zeros((h, w), np.float32)
     for _ in range(recipe.n_far_trunks):
         x = float(rng.uniform(0, w))
@@ -123,9 +150,17 @@ def render_forest(recipe: ForestRecipe) -> np.ndarray:
     trunks = cv2.GaussianBlur(trunks, (0, 0), float(rng.uniform(1.2, 2.5)))
     trunk_col = np.asarray(hsv(rng.uniform(15, 35), 0.25, 0.12), np.float32)
     trunk_col = trunk_col + (haze_colour - trunk_col) * recipe.haze * 0.45
+    return trunks, trunk_col
 
-    # Ground in perspective: patches of grass and leaf litter and the dappled shadows live on
-    # the ground plane, so they flatten towards the horizon; blade detail grows near the camera.
+
+def _ground(recipe: ForestRecipe, rng: np.random.Generator, rows: np.ndarray, horizon_px: float,
+            haze_colour: np.ndarray) -> np.ndarray:
+    """The ground in perspective, (H, W, 3) float BGR (meant for the rows below the horizon).
+
+    Patches of grass and leaf litter and the dappled shadows live on the ground plane, so they
+    flatten towards the horizon; blade detail grows near the camera.
+    """
+    h, w = recipe.height, recipe.width
     depth = np.clip((rows - horizon_px) / max(1.0, h - horizon_px), 0.0, 1.0)  # 0 far, 1 near
     plane_u, plane_v = _ground_plane_maps(w, h, horizon_px)
     plane = (512, 512)
@@ -143,21 +178,27 @@ def render_forest(recipe: ForestRecipe) -> np.ndarray:
     if recipe.shadow_strength > 0:
         dapple = smoothstep(-0.3, 0.6, _remap(noise(rng, plane, (70, 70), 4), plane_u, plane_v)) * fade
         ground = ground * (1.0 - recipe.shadow_strength * dapple)[..., None]
-    ground = ground + (haze_colour - ground) * (recipe.haze * 0.5 * (1 - depth[..., None]) ** 4)
-    ground_mask = np.clip((rows - horizon_px) / 1.5, 0.0, 1.0)
-    image = image * (1 - ground_mask[..., None]) + ground * ground_mask[..., None]
-    image = image * (1 - trunks[..., None]) + trunk_col * trunks[..., None]  # they stand on the ground
+    return ground + (haze_colour - ground) * (recipe.haze * 0.5 * (1 - depth[..., None]) ** 4)
 
-    # Overhead canopy hanging in from the top of the frame.
-    if recipe.canopy_cover > 0.05:
-        reach = 1.0 - yy / recipe.canopy_cover
-        leaves = noise(rng, (h, w), (40, 40), 5, 0.6) + 2.5 * reach - 0.6
-        cover = cv2.GaussianBlur(smoothstep(0.0, 0.5, leaves), (0, 0), 1.0)
-        leaf_tone = 1.0 + 0.3 * noise(rng, (h, w), (5, 5), 2) + 0.25 * np.clip(leaves - 1.0, -1.0, 1.0)
-        leaf_col = np.asarray(recipe.canopy_colour, np.float32) * leaf_tone[..., None]
-        image = image * (1 - cover[..., None]) + leaf_col * cover[..., None]
 
-    # Lighting: exposure, colour temperature, vignette and sensor noise.
+def _canopy(recipe: ForestRecipe, rng: np.random.Generator, image: np.ndarray) -> np.ndarray:
+    """Overhead canopy hanging in from the top of the frame (none below ``canopy_cover`` 0.05)."""
+    if recipe.canopy_cover <= 0.05:
+        return image
+    h, w = recipe.height, recipe.width
+    yy = np.linspace(0.0, 1.0, h, dtype=np.float32)[:, None]
+    reach = 1.0 - yy / recipe.canopy_cover
+    leaves = noise(rng, (h, w), (40, 40), 5, 0.6) + 2.5 * reach - 0.6
+    cover = cv2.GaussianBlur(smoothstep(0.0, 0.5, leaves), (0, 0), 1.0)
+    leaf_tone = 1.0 + 0.3 * noise(rng, (h, w), (5, 5), 2) + 0.25 * np.clip(leaves - 1.0, -1.0, 1.0)
+    leaf_col = np.asarray(recipe.canopy_colour, np.float32) * leaf_tone[..., None]
+    return image * (1 - cover[..., None]) + leaf_col * cover[..., None]
+
+
+def _lighting(recipe: ForestRecipe, rng: np.random.Generator, image: np.ndarray) -> np.ndarray:
+    """Exposure, colour temperature, vignette and sensor noise; the uint8 BGR image."""
+    h, w = recipe.height, recipe.width
+    yy = np.linspace(0.0, 1.0, h, dtype=np.float32)[:, None]
     xx = np.linspace(-1.0, 1.0, w, dtype=np.float32)[None, :]
     vignette = recipe.gain * (1.0 - recipe.vignette * 0.5 * (xx ** 2 + ((yy - 0.5) * 2.0) ** 2))
     tint = np.asarray([1.0 - recipe.warmth, 1.0, 1.0 + recipe.warmth], np.float32)

@@ -6,12 +6,13 @@ import numpy as np
 import pytest
 
 from synthgen import assets
+from synthgen.assets import distractors, forest, trunks
 from synthgen.cli import main
 from synthloc import fileio
 
 
 def _trunk(seed, k):
-    return assets.render_trunk(assets.sample_trunk(assets.asset_rng(seed, "trunk", k)))
+    return trunks.render_trunk(trunks.sample_trunk(assets.asset_rng(seed, "trunk", k)))
 
 
 @pytest.mark.parametrize("k", range(8))
@@ -35,7 +36,7 @@ def test_trunk_cutouts_are_upright_soft_edged_and_stand_on_the_bottom_row(k):
 
 
 def test_trunks_vary_in_shape_bark_and_top():
-    recipes = [assets.sample_trunk(assets.asset_rng(0, "trunk", k)) for k in range(24)]
+    recipes = [trunks.sample_trunk(assets.asset_rng(0, "trunk", k)) for k in range(24)]
     assert len({r.bark for r in recipes}) >= 3 and len({r.top for r in recipes}) == 3
     widths = [r.radius_px / r.height_px for r in recipes]
     assert max(widths) > 1.8 * min(widths)
@@ -49,9 +50,9 @@ def test_asset_k_depends_only_on_seed_and_index():
     np.testing.assert_array_equal(few["foregrounds/trunk/trunk_002.png"], _trunk(5, 2))
 
 
-@pytest.mark.parametrize("kind", assets.DISTRACTOR_KINDS)
+@pytest.mark.parametrize("kind", distractors.DISTRACTOR_KINDS)
 def test_every_distractor_kind_renders_an_object_resting_on_the_bottom_row(kind):
-    image = assets.render_distractor(assets.sample_distractor(np.random.default_rng(1), kind))
+    image = distractors.render_distractor(distractors.sample_distractor(np.random.default_rng(1), kind))
     assert image.dtype == np.uint8 and image.shape[2] == 4
     alpha = image[..., 3]
     assert alpha[-1].max() > 200 and (alpha == 0).any() and (alpha == 255).any()
@@ -59,15 +60,15 @@ def test_every_distractor_kind_renders_an_object_resting_on_the_bottom_row(kind)
 
 def test_unknown_distractor_kind_is_refused():
     with pytest.raises(ValueError, match=r"distractor kind 'car': expected one of tank, post"):
-        assets.sample_distractor(np.random.default_rng(0), "car")
+        distractors.sample_distractor(np.random.default_rng(0), "car")
 
 
 def test_backgrounds_are_varied_forest_scenes():
-    images = [assets.render_forest(assets.sample_forest(assets.asset_rng(0, "background", k)))
+    images = [forest.render_forest(forest.sample_forest(assets.asset_rng(0, "background", k)))
               for k in range(2)]
     for image in images:
         assert image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3
-        assert (image.shape[1], image.shape[0]) in assets.BACKGROUND_SIZES
+        assert (image.shape[1], image.shape[0]) in forest.BACKGROUND_SIZES
         assert image.std() > 15
         # Mostly vegetation and ground: green and brown dominate, blue the sky only.
         green_or_brown = (image[..., 1] >= image[..., 0]).mean()
@@ -94,7 +95,7 @@ def test_cli_writes_byte_identical_sets_for_a_seed(tmp_path):
         assert (tmp_path / "a" / rel).read_bytes() == (tmp_path / "b" / rel).read_bytes(), rel
     trunk = fileio.read_image(tmp_path / "a/foregrounds/trunk/trunk_000.png", -1)
     assert trunk.shape[2] == 4
-    assert {p.name.split("_")[0] for p in _visible(tmp_path / "a/distractors")} == set(assets.DISTRACTOR_KINDS)
+    assert {p.name.split("_")[0] for p in _visible(tmp_path / "a/distractors")} == set(distractors.DISTRACTOR_KINDS)
 
 
 def _visible(folder):

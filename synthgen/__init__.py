@@ -3,9 +3,10 @@
 
 Public API (importing the package reads no file): ``synthgen.generate.generate(config, ...)``
 is ``synthgen generate``; ``synthgen.merge.merge(inputs, out)``, ``synthgen.validate``,
-``synthgen.stats``, ``synthgen.preview``, ``synthgen.cutouts``, ``synthgen.labelme`` and
-``synthgen.assets`` are the other commands. Images are drawn first, as frozen recipes, and
-rendered afterwards by pure functions (STYLE: sample first, then apply).
+``synthgen.stats``, ``synthgen.preview``, ``synthgen.cutouts_run`` (``run_cutouts``, over
+``synthgen.cutouts``), ``synthgen.labelme`` and ``synthgen.assets`` are the other commands.
+Images are drawn first, as frozen recipes, and rendered afterwards by pure functions (STYLE:
+sample first, then apply).
 
 Modules, bottom to top (each imports only those above it in this list, never ``cli``):
 
@@ -28,6 +29,6 @@ Modules, bottom to top (each imports only those above it in this list, never ``c
   (workers, shards, resume); ``merge``: shards into one dataset.
 - The tools: ``assets`` (the embedded procedural assets; a package: ``trunks``, ``forest``,
   ``distractors`` over ``texture``), ``validate``, ``stats``, ``preview``,
-  ``cutouts``, ``crops`` (object-free rectangles of labelled photos, as backgrounds),
+  ``cutouts`` (and ``cutouts_run``, one whole run), ``crops`` (object-free rectangles of labelled photos, as backgrounds),
   ``labelme``; ``cli`` is the command line over all of them.
 """

@@ -8,7 +8,6 @@ not pay for another's imports.
 from __future__ import annotations
 
 import argparse
-import contextlib
 from collections.abc import Sequence
 
 from synthloc import cli
@@ -428,213 +427,24 @@ def _stats(args: argparse.Namespace) -> int:
 
 
 def _cutouts(args: argparse.Namespace) -> int:
-    from pathlib import Path
+    import dataclasses
 
-    from synthgen import output
-    from synthgen.crops import CropOptions, background_crops
-    from synthgen.cutouts import CutoutOptions, cutouts_from_coco, cutouts_from_masks, parse_color
-    from synthgen.inpaint import InpaintOptions, inpainted_backgrounds
-    from synthloc import fileio
+    from synthgen.cutouts_run import CutoutsRequest, run_cutouts
 
-    out = Path(args.out)
-    backgrounds = Path(args.backgrounds_out) if args.backgrounds_out else None
-    occluders = Path(args.occluders_out) if args.occluders_out else None
-    folders = [("--out", out)] + ([("--backgrounds-out", backgrounds)] if backgrounds else [])
-    folders += [("--occluders-out", occluders)] if occluders else []
-    occluder_rgbs = _occluder_options(args, out, backgrounds, occluders)
-    contexts = Path(args.context_out) if args.context_out else None
-    context_rgbs = _context_options(args, [folder for _, folder in folders], contexts)
-    folders += [("--context-out", contexts)] if contexts else []
-    fileio.check_outputs_apart(
-        [("--images", p) for p in fileio.input_files(args.images)]
-        + [("--masks", p) for p in fileio.input_files(args.masks)] + [("--coco", args.coco)],
-        outputs=[("--coco-out", args.coco_out)], output_folders=folders)
-    if backgrounds is not None:
-        if args.coco:
-            raise ValueError("--backgrounds-out goes with --masks: it crops the photos away from their mask pixels")
-        one, other = out.resolve(), backgrounds.resolve()
-        if one == other or one in other.parents or other in one.parents:
-            raise ValueError(f"--backgrounds-out {backgrounds} and --out {out} overlap: expected two separate "
-                             "folders (backgrounds and foregrounds)")
-        for option, value in (("--backgrounds-per-photo", args.backgrounds_per_photo),
-                              ("--background-min-size", args.background_min_size)):
-            if value < 1:
-                raise ValueError(f"{option} {value}: expected a whole number >= 1")
-        crop_options = CropOptions(min_width_px=args.background_min_size, min_height_px=args.background_min_size,
-                                   max_per_photo=args.backgrounds_per_photo)
-        inpaint_options = InpaintOptions(dilate_px=args.inpaint_dilate) if args.backgrounds_mode == "inpaint" else None
-    dataset = None
-    if args.coco_out:
-        if args.coco:
-            raise ValueError("--coco-out goes with --masks: with --coco the photos already have a COCO file")
-        if Path(args.coco_out).exists() and not args.overwrite:
-            raise FileExistsError(f"--coco-out {args.coco_out} exists: pass --overwrite to replace it")
-        if Path(args.coco_out).exists() and not output.written_by_cutouts(args.coco_out):
-            raise FileExistsError(f"--overwrite: --coco-out {args.coco_out} was not written by synthgen cutouts (its "
-                                  "info.description does not say so), so it is not replaced: expected a cutouts "
-                                  "COCO file or a new name")
-        if out.resolve() in Path(args.coco_out).resolve().parents:
-            raise ValueError(f"--coco-out {args.coco_out} lies inside --out {out}: expected it outside the cutouts")
-        from synthloc import coco
-
-        dataset = coco.new_dataset(coco.categories_from_names([out.resolve().name]),
-                                   info={"description": f"{output.CUTOUTS_COCO} the objects of {args.masks}"})
-    found: list = []  # (name, context) of --context-out, filled as the cutouts are written
-    options = CutoutOptions(mode=args.mask_mode, mask_color_rgb=parse_color(args.mask_color) if args.mask_color else None,
-                            mask_value=args.mask_value, keep_together=args.keep_together, min_area_px=args.min_area,
-                            margin_px=args.margin, feather_px=args.feather)
-    if args.coco:
-        masks_only = [flag for flag, given in (("--mask-mode", args.mask_mode != "auto"),
-                                               ("--mask-color", args.mask_color is not None),
-                                               ("--mask-value", args.mask_value is not None),
-                                               ("--keep-together", args.keep_together)) if given]
-        if masks_only:
-            raise ValueError(f"{', '.join(masks_only)} applies to --masks only: with --coco, each annotation is one "
-                             "object and --category chooses them")
-        if not Path(args.images).is_dir():
-            raise FileNotFoundError(f"--images folder {args.images} does not exist or is not a folder")
-        items = cutouts_from_coco(args.coco, args.images, args.category, options)
-    else:
-        if args.category:
-            raise ValueError("--category applies to --coco only: with --masks, choose objects with --mask-color "
-                             "or --mask-value")
-        if Path(args.images).resolve() == Path(args.masks).resolve():
-            raise ValueError(f"--images and --masks are the same folder {args.images}: expected the masks in a "
-                             "folder of their own (named like the photos)")
-        items = (cutouts_from_masks(args.images, args.masks, options, dataset) if contexts is None
-                 else _with_contexts(args, context_rgbs, options, dataset, found))
-    sets = [("--out", lambda: items, f"no object of at least --min-area {args.min_area} px found in the masks: "
-                                     "check --mask-color/--mask-value/--min-area")]
-    if backgrounds is not None:
-        sets.append(("--backgrounds-out", lambda: (
-            background_crops(args.images, args.masks, options, crop_options) if inpaint_options is None
-            else inpainted_backgrounds(args.images, args.masks, inpaint_options)),
-            f"no object-free part of at least --background-min-size {args.background_min_size} px "
-            f"({crop_options.margin_px} px from every object) in any photo: lower --background-min-size"))
-    if occluders is not None:
-        from synthgen.occluder_cutouts import MatteOptions, occluder_cutouts
-
-        sets.append(("--occluders-out", lambda: occluder_cutouts(
-            args.images, args.masks, occluder_rgbs, options, MatteOptions(enabled=args.occluder_matte)),
-            f"no piece of --occluder-color {', '.join(args.occluder_color)} of at least --min-area "
-            f"{args.min_area} px in the masks: check the colours (R,G,B) and --min-area"))
-    if contexts is not None:  # after --out: its cutouts fill ``found``
-        sets.append(("--context-out", lambda: iter(found), None))
-    new = _write_cutout_sets(args, folders, sets)
+    request = CutoutsRequest(**{f.name: getattr(args, f.name) for f in dataclasses.fields(CutoutsRequest)})
+    result = run_cutouts(request)
     uses = {"--out": ("cutouts", ""), "--backgrounds-out": ("backgrounds", "--backgrounds {}"),
             "--occluders-out": ("occluders", "--occluders {}"), "--context-out": ("contexts", "--foreground-context {}")}
-    for option, folder in folders:
+    for option, folder in result.folders:
         noun, use = uses[option]
         hint = f" (synthgen generate {use.format(folder.parent if option == '--context-out' else folder)})" if use else ""
-        print(f"wrote {len(new[option])} {noun} to {folder}{hint}")
-    if dataset is not None:
-        fileio.write_json_atomic(args.coco_out, dataset)
+        print(f"wrote {len(result.written[option])} {noun} to {folder}{hint}")
+    if result.dataset is not None:
+        dataset = result.dataset
         print(f"wrote {args.coco_out}: {len(dataset['images'])} photos, {len(dataset['annotations'])} objects of "
               f"category {dataset['categories'][0]['name']!r} (detect eval --data {args.coco_out} --images "
               f"{args.images})")
     return 0
-
-
-def _write_cutout_sets(args: argparse.Namespace, folders, sets) -> dict[str, set[str]]:
-    """Write each set of ``sets`` into its folder; returns the names written, by option.
-
-    ``sets``: ``(option, make, empty)`` in the order they are made: ``make()`` gives the set's
-    ``(name, image)`` items, ``empty`` is the error when it gives none (None: none is fine).
-    Every folder is locked for the run (synthloc.outputs). All sets or none: staged inside each
-    folder, then moved in. --overwrite removes what an earlier run wrote (its record lists it)
-    only then, refuses images it did not write, and keeps anything else.
-    """
-    from synthgen import output
-    from synthloc import fileio, outputs
-
-    with contextlib.ExitStack() as stack:
-        opened = {option: stack.enter_context(outputs.output_folder(
-            folder, "synthgen cutouts", option=option, overwrite=args.overwrite, legacy=output.legacy_cutouts,
-            scope=outputs.files_with(fileio.IMAGE_EXTENSIONS)))
-            for option, folder in folders}
-        new = {}
-        for option, make, empty in sets:
-            staged = stack.enter_context(outputs.staged_files(opened[option].path))
-            new[option] = _write_images(staged, make(), args.quiet or option == "--context-out", option[2:])
-            if not new[option] and empty is not None:
-                raise ValueError(empty)
-        for option, names in new.items():
-            opened[option].refuse_foreign(names)
-        for option, names in new.items():
-            opened[option].remove_earlier()
-            opened[option].record(names)
-    return new
-
-
-def _with_contexts(args: argparse.Namespace, colours_rgb, options, dataset, found: list):
-    """(name, cutout) of ``cutouts_with_context``; each (name, context) is appended to ``found``."""
-    from synthgen.context_cutouts import cutouts_with_context
-    from synthgen.occluder_cutouts import MatteOptions
-
-    matte = MatteOptions(enabled=args.context_matte)
-    for name, cut, context in cutouts_with_context(args.images, args.masks, colours_rgb, options, dataset, matte):
-        if context is not None:
-            found.append((name, context))
-        yield name, cut
-
-
-def _context_options(args: argparse.Namespace, others, contexts) -> list[tuple[int, int, int]]:
-    """The checked context colours (RGB) of ``cutouts``; refuses options that do not go together."""
-    from synthgen.cutouts import parse_color
-
-    if contexts is None:
-        if args.context_color or args.context_matte:
-            raise ValueError("--context-color and --context-matte go with --context-out DIR")
-        return []
-    if args.coco:
-        raise ValueError("--context-out goes with --masks: it cuts the --context-color classes out of colour masks")
-    if not args.context_color:
-        raise ValueError("--context-out needs --context-color R,G,B (repeatable): the mask colours of the "
-                         "objects' context, e.g. 0,128,0 for the cherry data's branches")
-    for other in others:
-        one, two = contexts.resolve(), other.resolve()
-        if one == two or one in two.parents or two in one.parents:
-            raise ValueError(f"--context-out {contexts} and {other} overlap: expected a folder of its own")
-    return [parse_color(text, option="--context-color") for text in args.context_color]
-
-
-def _occluder_options(args: argparse.Namespace, out, backgrounds, occluders) -> list[tuple[int, int, int]]:
-    """The checked occluder colours (RGB) of ``cutouts``; refuses options that do not go together."""
-    from synthgen.cutouts import parse_color
-
-    if args.backgrounds_mode != "crops" and backgrounds is None:
-        raise ValueError(f"--backgrounds-mode {args.backgrounds_mode} goes with --backgrounds-out DIR")
-    if args.inpaint_dilate < 0:
-        raise ValueError(f"--inpaint-dilate {args.inpaint_dilate}: expected a number of pixels >= 0")
-    if occluders is None:
-        if args.occluder_color or args.occluder_matte:
-            raise ValueError("--occluder-color and --occluder-matte go with --occluders-out DIR")
-        return []
-    if args.coco:
-        raise ValueError("--occluders-out goes with --masks: it cuts the --occluder-color classes out of them")
-    if not args.occluder_color:
-        raise ValueError("--occluders-out needs --occluder-color R,G,B (repeatable): the mask colours of the "
-                         "occluders, e.g. 0,128,0 for the cherry data's branches")
-    for option, other in (("--out", out), ("--backgrounds-out", backgrounds)):
-        if other is None:
-            continue
-        one, two = occluders.resolve(), other.resolve()
-        if one == two or one in two.parents or two in one.parents:
-            raise ValueError(f"--occluders-out {occluders} and {option} {other} overlap: expected separate folders")
-    return [parse_color(text, option="--occluder-color") for text in args.occluder_color]
-
-
-def _write_images(folder: Path, items, quiet: bool, what: str) -> set[str]:
-    """Write (name, image) items into ``folder``; names must be unique."""
-    from synthloc import fileio
-
-    written: set[str] = set()
-    for name, image in cli.progress(items, quiet=quiet, desc=what, unit="img"):
-        if name in written:
-            raise ValueError(f"two photos give the file name {name}: rename one of them")
-        fileio.write_image_atomic(folder / name, image)
-        written.add(name)
-    return written
 
 
 def _labelme2coco(args: argparse.Namespace) -> int:

@@ -413,3 +413,35 @@ def test_backgrounds_out_bad_input(tmp_path, capsys, extra, message):
     assert re.search(message, err) and len(err.splitlines()) == 1, err
     assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
     assert not out.exists() and not (tmp_path / "bg").exists()
+
+
+def test_run_cutouts_is_the_command_from_python(tmp_path, capsys):
+    import dataclasses
+
+    from synthgen.cli import build_parser
+    from synthgen.cutouts_run import CutoutsRequest, run_cutouts
+
+    # The request's fields are the command's flags, with the command's defaults.
+    parsed = vars(build_parser().parse_args(["cutouts", "--images", "i", "--masks", "m", "--out", "o"]))
+    assert set(parsed) - {f.name for f in dataclasses.fields(CutoutsRequest)} == {"command", "debug"}
+    for f in dataclasses.fields(CutoutsRequest):
+        if f.name in ("images", "masks", "out"):
+            assert parsed[f.name] == f.name[0], f.name
+        elif f.default is not dataclasses.MISSING:
+            assert parsed[f.name] == f.default, f.name
+        elif f.default_factory is not dataclasses.MISSING:
+            assert parsed[f.name] == f.default_factory(), f.name
+    photos, masks = _photos_and_masks(tmp_path)
+    result = run_cutouts(CutoutsRequest(images=str(photos), masks=str(masks), out=str(tmp_path / "py" / "trunk"),
+                                        min_area=50, coco_out=str(tmp_path / "py.json"), quiet=True))
+    assert result.folders == [("--out", tmp_path / "py" / "trunk")]
+    assert result.written == {"--out": {"p0_0.png", "p0_1.png", "p1_0.png", "p1_1.png"}}
+    assert len(result.dataset["annotations"]) == 4
+    assert capsys.readouterr().out == ""  # printing is the command line's
+    assert main(["cutouts", "--images", str(photos), "--masks", str(masks), "--out", str(tmp_path / "cli" / "trunk"),
+                 "--min-area", "50", "--coco-out", str(tmp_path / "cli.json"), "--quiet"]) == 0
+    for name in result.written["--out"]:
+        assert (tmp_path / "py" / "trunk" / name).read_bytes() == (tmp_path / "cli" / "trunk" / name).read_bytes()
+    assert (tmp_path / "py.json").read_bytes() == (tmp_path / "cli.json").read_bytes()
+    with pytest.raises(ValueError, match="--category applies to --coco only"):
+        run_cutouts(CutoutsRequest(images=str(photos), masks=str(masks), out=str(tmp_path / "x"), category=["trunk"]))

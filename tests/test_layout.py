@@ -235,3 +235,46 @@ def test_depth_and_disparity_convert_in_one_module():
         return (isinstance(node.op, ast.Div) and "fb" in names) or {"focal_px", "baseline_m"} <= names
 
     assert where(uses_fb) == ["synthloc/stereo_geometry.py"]
+
+
+def defines_function(name: str):
+    return lambda node: isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.name == name
+
+
+def test_each_coco_convention_has_one_home():
+    # synthloc's COCO conventions live by concept: box formats, segmentation codecs, the one
+    # validator, what a JSON number is, and the dataset assembly; none has a second copy or shim.
+    homes = {"synthloc/boxes.py": ("boxes_xyxy_to_xywh", "boxes_xywh_to_xyxy", "mask_bbox_xywh"),
+             "synthloc/masks.py": ("encode_rle", "decode_segmentation", "segmentation_to_rles", "mask_to_segmentation",
+                                   "mask_to_polygons", "rle_run_lengths", "segmentation_problem"),
+             "synthloc/coco_schema.py": ("dataset_problems", "result_problem", "check_file_name",
+                                         "annotation_field_problems"),
+             "synthloc/json_values.py": ("is_int", "is_number"),
+             "synthloc/coco.py": ("annotation_from_mask", "categories_from_names", "new_dataset", "load_dataset",
+                                  "resolve_image_path")}
+    for home, names in homes.items():
+        for name in names:
+            assert where(defines_function(name)) == [home], name
+
+
+# ------------------------------------------------------------------------------------- sizes
+MAX_FILE_LINES, MAX_FUNCTION_LINES = 500, 80
+# Today's exceptions (issue 19): a new one fails; remove an entry once its file or function fits.
+LONG_FILES = {"synthloc/fileio.py", "detect/train.py", "stereo/cli.py"}
+LONG_FUNCTIONS = {"synthloc/draw.py:draw_instances", "stereo/localize.py:localize",
+                  "stereo/refine.py:refine_disparities"}
+
+
+def test_library_files_and_functions_stay_small():
+    # Argument-parser builders (``build_parser``) are a list of flags and may be longer.
+    files, functions = set(), set()
+    for path in package_files():
+        rel = str(path.relative_to(ROOT))
+        if len(path.read_text(encoding="utf-8").splitlines()) > MAX_FILE_LINES:
+            files.add(rel)
+        for node in parsed(path)[1]:
+            if (isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.name != "build_parser"
+                    and node.end_lineno - node.lineno + 1 > MAX_FUNCTION_LINES):
+                functions.add(f"{rel}:{node.name}")
+    assert files - LONG_FILES == set(), f"library files over {MAX_FILE_LINES} lines"
+    assert functions - LONG_FUNCTIONS == set(), f"functions over {MAX_FUNCTION_LINES} lines"

@@ -235,51 +235,14 @@ def _fit(args: argparse.Namespace) -> int:
 
 
 def _assets(args: argparse.Namespace) -> int:
-    import contextlib
     from pathlib import Path
 
-    import cv2
+    from synthgen.assets import FOLDERS
+    from synthgen.assets.write import write_assets
 
-    from synthgen.assets import DEFAULT_COUNTS, FOLDERS, asset_set
-    from synthloc import fileio, outputs
-
-    out = Path(args.out)
-    if args.seed < 0:
-        raise ValueError(f"--seed {args.seed}: expected an integer >= 0")
-    given = {"trunks": args.num_trunks, "backgrounds": args.num_backgrounds, "distractors": args.num_distractors}
-    counts = {kind: DEFAULT_COUNTS[kind] if n is None else n for kind, n in given.items()}
-    for kind, n in counts.items():
-        if n < 0:
-            raise ValueError(f"--num-{kind} {n}: expected an integer >= 0 (0 leaves DIR/{FOLDERS[kind]} as it is)")
-    # A kind asked 0 times is neither written nor touched: an empty folder would be a set that
-    # generate refuses, and `--num-trunks 0` is how to add backgrounds to one's own cutouts.
-    folders = [FOLDERS[kind] for kind, n in counts.items() if n > 0]
-    if not folders:
-        raise ValueError("--num-trunks, --num-backgrounds and --num-distractors are all 0: expected at least one "
-                         "asset to write")
-    if out.exists() and not out.is_dir():
-        raise NotADirectoryError(f"--out {out} is a file: expected a folder to write the assets into")
-    items = asset_set(args.seed, **counts)
-    # Each folder is locked, staged and put in place at the end (synthloc.outputs): an interrupted
-    # or failed run leaves the previous assets (or nothing, not even the folders it created),
-    # never a partial set; --overwrite removes only what an earlier assets run wrote there.
-    with contextlib.ExitStack() as stack:
-        opened = {folder: stack.enter_context(outputs.output_folder(
-            out / folder, "synthgen assets", overwrite=args.overwrite, scope=outputs.files_with(fileio.IMAGE_EXTENSIONS)))
-            for folder in folders}
-        staged = {folder: stack.enter_context(outputs.staged_files(out / folder)) for folder in folders}
-        written: dict[str, set[str]] = {folder: set() for folder in folders}
-        for rel, image in cli.progress(items, quiet=args.quiet, total=sum(counts.values()), desc="assets"):
-            folder, name = rel.rsplit("/", 1)
-            params = [cv2.IMWRITE_JPEG_QUALITY, 92] if name.endswith(".jpg") else None
-            fileio.write_image_atomic(staged[folder] / name, image, params)
-            written[folder].add(name)
-        for folder in folders:
-            opened[folder].refuse_foreign(written[folder])
-        for folder in folders:
-            opened[folder].remove_earlier()
-            opened[folder].record(written[folder])
-    print("wrote " + ", ".join(f"{counts[kind]} {kind} to {out / FOLDERS[kind]}" for kind in counts
+    counts = write_assets(args.out, args.seed, args.num_trunks, args.num_backgrounds, args.num_distractors,
+                          overwrite=args.overwrite, quiet=args.quiet)
+    print("wrote " + ", ".join(f"{counts[kind]} {kind} to {Path(args.out) / FOLDERS[kind]}" for kind in counts
                                if counts[kind] > 0))
     return 0
 

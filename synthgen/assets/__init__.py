@@ -17,7 +17,7 @@ colours, cylinder shading, BGRA cropping):
 
 This package keeps the set itself: ``asset_rng`` (one generator per ``(seed, kind, index)``),
 ``asset_set`` (every asset as a relative path and an array), ``DEFAULT_COUNTS`` and ``FOLDERS``;
-``synthgen assets`` (``synthgen.cli``) writes it.
+``write.write_assets`` writes it into a folder (``synthgen assets``).
 """
 
 from __future__ import annotations

@@ -197,3 +197,17 @@ def test_interrupted_run_leaves_no_partial_set(tmp_path, monkeypatch):
     calls.clear()
     assert _run_assets(out) == 130
     assert [p.name for p in out.iterdir()] == ["keep.txt"]  # a folder that was there stays
+
+
+def test_write_assets_is_the_command_from_python(tmp_path, capsys):
+    from synthgen.assets.write import write_assets
+
+    counts = write_assets(tmp_path / "py", seed=2, trunks=1, backgrounds=0, distractors=0, quiet=True)
+    assert counts == {"trunks": 1, "backgrounds": 0, "distractors": 0} and capsys.readouterr().out == ""
+    assert main(["assets", "--out", str(tmp_path / "cli"), "--seed", "2", "--num-trunks", "1", "--num-backgrounds",
+                 "0", "--num-distractors", "0", "--quiet"]) == 0
+    name = "foregrounds/trunk/trunk_000.png"
+    assert (tmp_path / "py" / name).read_bytes() == (tmp_path / "cli" / name).read_bytes()
+    assert not (tmp_path / "py" / "backgrounds").exists()
+    with pytest.raises(ValueError, match="--seed -1: expected an integer >= 0"):
+        write_assets(tmp_path / "x", seed=-1)

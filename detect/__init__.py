@@ -6,7 +6,7 @@ Public API (importing the package loads no model and reads no file):
   on an (H, W, 3) uint8 BGR image (or a list) to get ``synthloc.detections.Detections``
   (``boxes_xyxy``, ``scores``, ``category_ids``, ``categories`` (names), ``masks`` or None), the
   class ``stereo`` consumes; ``predictor.categories`` maps ids to names, ``detect.data.LabelMap``
-  is the one map between model labels and category ids. ``detect.predict.coco_results`` turns Detections into SPEC's results entries.
+  is the one map between model labels and category ids. ``detect.predict.coco_results`` turns Detections into docs/formats.md's results entries.
 - ``detect.train.train(cfg, train_path=..., out_dir=..., val_path=..., resume=...)`` with a
   ``detect.config.DetectConfig``; ``detect.evaluate.coco_evaluate(dataset, results, iou_types)``;
   ``detect.export.export_model(...)``.

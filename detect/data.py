@@ -1,6 +1,6 @@
 """COCO data for torchvision detectors: a training dataset, an image-file dataset, collate.
 
-``CocoDetection`` reads any COCO file through ``synthloc.coco`` (structure checks, SPEC's image
+``CocoDetection`` reads any COCO file through ``synthloc.coco`` (structure checks, docs/formats.md's image
 path resolution) and ``synthloc.masks`` (polygon and RLE decoding by pycocotools). Everything that does not need pixels
 is converted once, when the dataset is made: image paths resolved (a missing image is reported
 before training starts), boxes converted to ``x0, y0, x1, y1``, category ids mapped onto labels.
@@ -70,7 +70,7 @@ def load_categories(dataset: dict, path: str | os.PathLike) -> list[dict]:
 
 @dataclass(frozen=True)
 class CocoImages:
-    """A COCO file with its images located (SPEC order: ``--images``, ``images/``, its folder).
+    """A COCO file with its images located (docs/formats.md order: ``--images``, ``images/``, its folder).
 
     Attributes:
         annotations_path: the COCO JSON.

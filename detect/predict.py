@@ -146,7 +146,7 @@ def _bgr_to_tensor(image: np.ndarray, index: int) -> torch.Tensor:
 
 def coco_results(dets: Detections, *, file_name: str | None = None, image_id: int | None = None,
                  category_map: dict[int, int] | None = None) -> list[dict]:
-    """COCO results entries (SPEC's ``detect predict`` format) for one image.
+    """COCO results entries (docs/formats.md's ``detect predict`` format) for one image.
 
     Args:
         dets: detections on the image.

@@ -23,7 +23,7 @@ log = logging.getLogger(__name__)
 
 def image_file_name(image: Path, out: Path) -> str:
     """``image``'s COCO ``file_name`` for a file written at ``out``: relative to ``images/``
-    beside it, else to its folder (where ``detect train`` looks, per SPEC).
+    beside it, else to its folder (where ``detect train`` looks, per docs/formats.md).
 
     Raises:
         ValueError: the image lies in neither.

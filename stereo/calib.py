@@ -1,6 +1,6 @@
 """Stereo calibrations: one validated, frozen ``StereoCalibration`` from any supported source.
 
-Conventions (SPEC, calib.yaml): ``image_size`` is (width, height) in pixels; K1/K2 are 3x3
+Conventions (docs/formats.md, calib.yaml): ``image_size`` is (width, height) in pixels; K1/K2 are 3x3
 OpenCV camera matrices (0-based principal point), D1/D2 OpenCV distortion vectors
 (k1, k2, p1, p2[, k3, ...]); ``x_right = R @ x_left + T`` with T in metres, so a horizontal rig
 has ``T ~ [-B, 0, 0]``. ``rectified: true`` means D1 = D2 = 0, R = I, T = [-B, 0, 0] and K2 equal

@@ -84,7 +84,7 @@ def num_disparities(max_disparity_px: float, min_disparity_px: int = 0) -> int:
 
 def search_range(geometry: StereoGeometry, image_width: int, *, max_disparity_px: float | None = None,
                  min_depth_m: float = 1.0) -> float:
-    """The largest disparity to search (full-resolution pixels), per SPEC.
+    """The largest disparity to search (full-resolution pixels), per docs/formats.md.
 
     ``max_disparity_px`` when given, else ``f * B / min_depth_m - doffs``; capped at the image
     width (a match cannot lie outside the right image).

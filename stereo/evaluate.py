@@ -1,6 +1,6 @@
 """Evaluation figures: disparity (EPE, RMSE, bad-k, D1, density), depth, and 3D localisation.
 
-Disparity figures come twice (SPEC): over ``all`` ground-truth pixels, where a missing estimate
+Disparity figures come twice (docs/formats.md): over ``all`` ground-truth pixels, where a missing estimate
 counts as an error (bad-k and D1 count it as bad; EPE and RMSE take its error as the ground
 truth disparity itself, i.e. as if "no match" meant disparity 0), and over the ``estimated``
 ground-truth pixels only. ``density`` is the share of ground-truth pixels with an estimate.
@@ -289,7 +289,7 @@ def _rmse(pairs: list[tuple[Sequence[float], Sequence[float]]]) -> float | None:
 
 
 def localization_metrics(outcomes: Sequence[ObjectOutcome], false_positives: int = 0) -> dict:
-    """Figures over all ground-truth objects (SPEC's eval-localization JSON).
+    """Figures over all ground-truth objects (docs/formats.md's eval-localization JSON).
 
     Args:
         outcomes: every ground-truth object of the evaluated images.

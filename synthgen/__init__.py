@@ -5,7 +5,7 @@ Public API (importing the package reads no file): ``synthgen.generate.generate(c
 is ``synthgen generate``; ``synthgen.merge.merge(inputs, out)``, ``synthgen.validate``,
 ``synthgen.stats``, ``synthgen.preview``, ``synthgen.cutouts_run`` (``run_cutouts``, over
 ``synthgen.cutouts``), ``synthgen.labelme`` and ``synthgen.assets`` are the other commands.
-Images are drawn first, as frozen recipes, and rendered afterwards by pure functions (STYLE:
+Images are drawn first, as frozen recipes, and rendered afterwards by pure functions (docs/architecture.md:
 sample first, then apply).
 
 Modules, bottom to top (each imports only those above it in this list, never ``cli``):

@@ -8,7 +8,7 @@ computed front to back on layer-sized windows. Objects whose visible part has fe
 annotated. Segmentation, bbox and area all come from the visible mask through
 ``synthloc.coco``, so pycocotools rasterises every annotation back onto exactly that mask.
 
-Objects placed by the camera model also get the SPEC's 3D fields (``geometry_fields``):
+Objects placed by the camera model also get docs/formats.md's 3D fields (``geometry_fields``):
 ``depth_m``, ``location_3d``, ``base_3d`` and ``width_m``.
 
 Annotation ids come from the image index alone: image ``i`` owns ids
@@ -90,7 +90,7 @@ def _seen_count(footprint: np.ndarray, x: int, y: int, seen: np.ndarray) -> int:
 
 def geometry_fields(item: ItemRecipe, footprint: np.ndarray, rows: slice, cols: slice, mask: np.ndarray,
                     rig: Rig, raw: RawPair | None = None) -> dict:
-    """The 3D fields of an object placed by the camera model (SPEC).
+    """The 3D fields of an object placed by the camera model (docs/formats.md).
 
     ``location_3d``: the visible mask's pixel centroid back-projected at the object's depth;
     ``base_3d``: the whole object's bottom centre (``placement.base_point``), which lies on the

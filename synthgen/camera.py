@@ -111,7 +111,7 @@ class Rig:
         return dataclasses.replace(self, width=width, height=height, cx_px=self.cx_px - x0, cy_px=self.cy_px - y0)
 
     def calibration(self) -> dict:
-        """calib.yaml's mapping of the rectified pair (SPEC): D = 0, R = I, T = [-B, 0, 0]."""
+        """calib.yaml's mapping of the rectified pair (docs/formats.md): D = 0, R = I, T = [-B, 0, 0]."""
         return rectified_calib_yaml((self.width, self.height), self.geometry)
 
 

@@ -339,7 +339,7 @@ def cutouts_from_coco(coco_path: str | os.PathLike, images_dir: str | os.PathLik
     """(file name, BGRA cutout) for every annotation of a COCO file (crowd regions skipped).
 
     Args:
-        coco_path: the COCO file; photos resolve as SPEC says, ``images_dir`` first when given.
+        coco_path: the COCO file; photos resolve as docs/formats.md says, ``images_dir`` first when given.
         images_dir: folder of the photos.
         categories: names of the categories to cut out; needed when the file has several.
         options: ``min_area_px``, ``margin_px``, ``feather_px`` apply; the mask mode does not.

@@ -1,6 +1,6 @@
 """The output folder of ``generate`` and ``merge``: layout, run manifest, per-image records.
 
-Layout (SPEC): ``images/<name>.png``, ``masks/<name>.png`` (``--save-masks``),
+Layout (docs/formats.md): ``images/<name>.png``, ``masks/<name>.png`` (``--save-masks``),
 ``right/<name>.png``, ``disparity/<stem>.pfm`` and ``calib.yaml`` (``--stereo``),
 ``annotations.json``, ``annotations_<split>.json``; plus ``config.yaml`` (the resolved config)
 and ``.synthgen/``: ``manifest.json`` (config, input fingerprint, shards) and

@@ -91,7 +91,7 @@ def preview_grid(dataset: Mapping, annotations_path: str | os.PathLike, num: int
 
     Args:
         dataset: a COCO dataset (``synthloc.coco.load_dataset``).
-        annotations_path: its file; images resolve as SPEC says.
+        annotations_path: its file; images resolve as docs/formats.md says.
         num: images in the grid.
         seed: which images.
         images_dir: images folder, when not beside the file.

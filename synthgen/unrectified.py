@@ -85,7 +85,7 @@ def _matrix(values) -> list[list[float]]:
 
 
 def raw_calibration(config: GenerateConfig) -> dict:
-    """calib.yaml's raw part (SPEC keys, ``rectified: false``) of the configured raw rig."""
+    """calib.yaml's raw part (docs/formats.md keys, ``rectified: false``) of the configured raw rig."""
     camera = config.camera
     rig = rig_from_config(camera, config.size)
     k = camera_matrix(rig.focal_px, rig.cx_px, rig.cy_px)

@@ -63,7 +63,7 @@ def read_dataset_image(annotations_path: str | os.PathLike, image: Mapping,
     """Read the image of a COCO image record and check it has the recorded size.
 
     Args:
-        annotations_path: the COCO file; the image resolves as SPEC says (``images_dir``, else
+        annotations_path: the COCO file; the image resolves as docs/formats.md says (``images_dir``, else
             ``images/`` beside the file, else its folder).
         image: the record (``file_name``, ``width``, ``height``).
         images_dir: the images folder, when given.

@@ -1,7 +1,7 @@
 """What every synthloc command line shares: argparse set-up, exit codes, logging (progress bars are
 ``synthloc.progress``, re-exported here as ``cli.progress``).
 
-Exit codes (SPEC): 0 success; 2 bad input or usage, reported as one line on stderr naming the
+Exit codes (docs/architecture.md): 0 success; 2 bad input or usage, reported as one line on stderr naming the
 offending file or value (a traceback only with ``--debug``); 1 an internal error; 130 Ctrl-C.
 Bad input is any ``ValueError``/``OSError`` of the file-not-found family raised by the io and
 config layers, which name the file or value in their messages. Two conditions the user must
@@ -58,7 +58,7 @@ def add_common_options(parser: argparse.ArgumentParser) -> None:
 
 def run(parser: argparse.ArgumentParser, argv: Sequence[str] | None,
         dispatch: Callable[[argparse.Namespace], int | None]) -> int:
-    """Parse ``argv`` and run ``dispatch(args)``, mapping outcomes onto SPEC's exit codes."""
+    """Parse ``argv`` and run ``dispatch(args)``, mapping outcomes onto the exit codes of docs/architecture.md."""
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help (0) or a usage error (2) already printed by argparse

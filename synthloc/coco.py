@@ -75,7 +75,7 @@ def resolve_image_path(annotations_path: str | os.PathLike, file_name: str,
                        images_dir: str | os.PathLike | None = None) -> Path:
     """Where an image of a COCO file lives.
 
-    Per SPEC: against ``images_dir`` when given, else ``images/`` beside the annotations file,
+    Per docs/formats.md: against ``images_dir`` when given, else ``images/`` beside the annotations file,
     else the annotations file's own folder; the first existing candidate wins.
 
     Raises:

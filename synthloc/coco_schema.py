@@ -178,7 +178,7 @@ def _record(kind: str, k: int, record: Any, seen: set[int], exact: bool,
 
 
 def annotation_field_problems(ann: Mapping) -> Iterator[str]:
-    """Range problems of the extra annotation fields (SPEC's COCO conventions), when present."""
+    """Range problems of the extra annotation fields (docs/formats.md's COCO conventions), when present."""
     if ann.get("iscrowd", 0) not in (0, 1) or isinstance(ann.get("iscrowd"), bool):
         yield f"iscrowd {ann.get('iscrowd')!r}: expected 0 or 1"
     for key in FRACTION_FIELDS:

@@ -20,7 +20,7 @@ synthgen renders with it, stereo measures with it; neither keeps a formula of it
   ``cv2.reprojectImageTo3D``; ``StereoGeometry.Q`` is built with OpenCV's formula, and
   ``from_projections`` reads the camera off stereoRectify's P1/P2 so that no focal length is
   ever guessed.
-- calib.yaml (SPEC): ``image_size`` [width, height], K1, D1, K2, D2, R, T with
+- calib.yaml (docs/formats.md): ``image_size`` [width, height], K1, D1, K2, D2, R, T with
   ``x_right = R @ x_left + T`` (T in metres, ``[-B, 0, 0]`` for a rectified rig) and
   ``rectified``; ``calib_yaml`` is the one writer of that mapping, ``CALIB_YAML_KEYS`` its keys
   (``stereo.calib`` reads and validates it, with the foreign formats).
@@ -196,7 +196,7 @@ def _matrix(values: Any) -> list[list[float]]:
 
 def calib_yaml(image_size: Sequence[int], K1: Any, D1: Sequence[float], K2: Any, D2: Sequence[float], R: Any,
                T: Sequence[float], rectified: bool) -> dict[str, Any]:
-    """calib.yaml's mapping (SPEC layout and key order), plain lists of floats ready for YAML.
+    """calib.yaml's mapping (docs/formats.md layout and key order), plain lists of floats ready for YAML.
 
     Args:
         image_size: (width, height) in pixels the calibration belongs to.

@@ -116,7 +116,7 @@ def read_calibration(path: str | os.PathLike) -> StereoCalibration:
 
 
 def write_calibration(path: str | os.PathLike, calibration: StereoCalibration, extra: Mapping[str, Any] | None = None) -> None:
-    """Write calib.yaml (SPEC layout), with optional extra keys (e.g. the RMS error) after it."""
+    """Write calib.yaml (docs/formats.md layout), with optional extra keys (e.g. the RMS error) after it."""
     data = calibration.to_dict()
     data.update(extra or {})
     write_yaml_atomic(path, data)

@@ -1,4 +1,4 @@
-"""results.json (``stereo localize``'s output, SPEC field order) and the ground truth
+"""results.json (``stereo localize``'s output, docs/formats.md field order) and the ground truth
 ``eval-localization`` compares it with."""
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def _point(values: np.ndarray) -> list[float] | None:
 
 
 def image_results(file_name: str, width: int, height: int, detections: Detections, localization: Localization) -> dict:
-    """One image's record of results.json (SPEC field order, then ``diameter_status``, the stereo
+    """One image's record of results.json (docs/formats.md field order, then ``diameter_status``, the stereo
     measurement's own ``stereo_status``, the detection's ``depth_mono_m`` and ``depth_ground_m``
     and ``ground_status``; NaN becomes null)."""
     records = []

@@ -1,7 +1,7 @@
 """The embedded default asset set, made procedurally: trunk cutouts, forest backgrounds, distractors.
 
 Nothing is downloaded: every asset is drawn from a seed, so ``synthgen assets --seed S`` writes
-byte-identical files on every run. Each asset follows STYLE's split: a ``sample_*`` function
+byte-identical files on every run. Each asset follows docs/architecture.md's split: a ``sample_*`` function
 draws every random choice into a frozen recipe, and a ``render_*`` function turns the recipe
 into an array deterministically (noise fields come from the recipe's ``texture_seed``).
 

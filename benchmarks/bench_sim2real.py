@@ -348,6 +348,7 @@ def report(done: dict[str, dict], rows: dict[str, Row], batch_size: int) -> None
         what = f"{RECIPES[rows[name].recipe]}, N={rows[name].n}" + (f", {rows[name].ablation}" if rows[name].ablation
                                                                       else "")
         what += f", seed {rows[name].seed}" if rows[name].seed else ""
+        what += f", {rows[name].steps} steps" if name.endswith(f"_{rows[name].steps}steps") else ""
         print(f"{name} ({what}): bbox AP50 {row['bbox']:.3f}, segm AP50 {row['segm']:.3f}, main trunk found "
               f"{100 * row['rate']:.0f} %, top IoU {row['top_iou']:.2f}, {row['per_trunk']:.2f} detections per trunk, "
               f"{row['elsewhere']:.2f} elsewhere per photo, {row['steps']} steps of {batch_size}, "

@@ -68,59 +68,8 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
         raise
 
 
-@contextlib.contextmanager
-def atomic_dir(path: str | os.PathLike, into_existing: bool = False) -> Iterator[Path]:
-    """Yield an empty temporary folder beside ``path``; put it in place of ``path`` on success.
-
-    For outputs that are a whole folder of files (asset sets, cutouts): an interrupted or failed
-    run leaves the previous folder (or none), never a partly written set, and removes the
-    parent folders it had to create. A previous folder at ``path`` is replaced, so callers
-    decide beforehand whether that is allowed; with ``into_existing`` it is kept instead, and
-    the new files (plain files only) are moved into it, replacing those of the same name.
-    """
-    path = Path(path)
-    created = [parent for parent in path.parents if not parent.exists()]  # deepest first
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise _cannot_write(e, path) from None
-    tmp = None
-    try:
-        try:
-            tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
-        except OSError as e:
-            raise _cannot_write(e, path) from None
-        os.chmod(tmp, 0o777 & ~_UMASK)  # mkdtemp makes 0700
-        yield tmp
-        if path.is_dir() and into_existing:
-            for entry in sorted(tmp.iterdir()):
-                os.replace(entry, path / entry.name)
-            tmp.rmdir()
-        elif path.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
-            os.replace(path, old / path.name)
-            os.replace(tmp, path)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(tmp, path)
-    except BaseException:
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
-        _remove_empty(created)
-        raise
-
-
-def _remove_empty(folders: list[Path]) -> None:
-    """Remove ``folders`` (deepest first) while they are empty; stop at the first that is not."""
-    for folder in folders:
-        try:
-            folder.rmdir()
-        except OSError:
-            return
-
-
-# ``atomic_path``/``atomic_dir`` temporaries: ".<target name>.<8 random characters>.tmp[<suffix>]"
-# (and ".old" folders): hidden, named for their target, and recognisable after a kill -9.
+# ``atomic_path`` temporaries: ".<target name>.<8 random characters>.tmp[<suffix>]"
+# (and the ".old" folders of earlier versions' folder staging): hidden, named for their target, and recognisable after a kill -9.
 _TEMPORARY = re.compile(r"^\..+\.[a-z0-9_]{8}\.(?:tmp(?:\.[^.]*)?|old)$")
 
 

@@ -14,7 +14,7 @@ Every command that writes into a folder (``synthgen generate``/``merge``/``asset
 - **The rule.** A folder that holds files is refused unless ``--overwrite`` (or a command's
   ``--resume``); with ``--overwrite``, output files that no recorded run of the same command
   wrote are refused, never removed, and files beside the outputs (notes, say) are left alone.
-- **Staging.** Temporaries a killed run left (``fileio.atomic_path``/``atomic_dir`` names,
+- **Staging.** Temporaries a killed run left (``fileio.atomic_path`` names,
   ``staged_files`` folders) are removed when the lock is taken: no writer is alive then.
 
 These three hidden files are bookkeeping: they never count as "the folder holds files", are

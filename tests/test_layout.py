@@ -260,7 +260,7 @@ def test_each_coco_convention_has_one_home():
 # ------------------------------------------------------------------------------------- sizes
 MAX_FILE_LINES, MAX_FUNCTION_LINES = 500, 80
 # Today's exceptions (issue 19): a new one fails; remove an entry once its file or function fits.
-LONG_FILES = {"synthloc/fileio.py", "detect/train.py"}
+LONG_FILES = {"detect/train.py"}
 LONG_FUNCTIONS = {"synthloc/draw.py:draw_instances"}
 
 

@@ -89,9 +89,6 @@ def test_atomic_outputs_get_the_usual_permissions(tmp_path):
     os.umask(umask)
     fileio.write_text_atomic(tmp_path / "a.txt", "x")
     assert stat.S_IMODE((tmp_path / "a.txt").stat().st_mode) == 0o666 & ~umask
-    with fileio.atomic_dir(tmp_path / "d") as tmp:
-        (tmp / "f").write_text("x")
-    assert stat.S_IMODE((tmp_path / "d").stat().st_mode) == 0o777 & ~umask
 
 
 def test_pfm_empty_or_truncated_header_is_an_error_not_a_hang(tmp_path):
@@ -123,15 +120,6 @@ def test_hidden_files_are_not_inputs(tmp_path):
     (tmp_path / "._a.png").write_bytes(b"junk")
     (tmp_path / "a.png").write_bytes(b"")
     assert [p.name for p in fileio.list_images(tmp_path)] == ["a.png"]
-
-
-def test_failed_atomic_dir_removes_the_parent_folders_it_created(tmp_path):
-    (tmp_path / "kept").mkdir()
-    with pytest.raises(RuntimeError):
-        with fileio.atomic_dir(tmp_path / "kept" / "new" / "deeper" / "set") as tmp:
-            (tmp / "a.png").write_bytes(b"x")
-            raise RuntimeError("render failed")
-    assert [p.name for p in tmp_path.iterdir()] == ["kept"] and not any((tmp_path / "kept").iterdir())
 
 
 def test_orientation_note_only_for_images_whose_exif_turns_them(tmp_path):
@@ -196,14 +184,3 @@ def test_outputs_apart_from_each_other_and_of_their_kind(tmp_path):
     assert afile.read_text() == "x" and not out.exists()
 
 
-def test_atomic_dir_into_existing_keeps_other_files(tmp_path):
-    out = tmp_path / "cut"
-    out.mkdir()
-    (out / "notes.txt").write_text("mine")
-    (out / "a.png").write_bytes(b"old")
-    with fileio.atomic_dir(out, into_existing=True) as staged:
-        (staged / "a.png").write_bytes(b"new")
-        (staged / "b.png").write_bytes(b"new")
-    assert sorted(p.name for p in out.iterdir()) == ["a.png", "b.png", "notes.txt"]
-    assert (out / "a.png").read_bytes() == b"new" and (out / "notes.txt").read_text() == "mine"
-    assert [p.name for p in tmp_path.iterdir()] == ["cut"]  # no staging folder left

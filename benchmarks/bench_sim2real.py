@@ -382,10 +382,11 @@ def report(done: dict[str, dict], rows: dict[str, Row], batch_size: int) -> None
             for kind, key, scale in (("segm AP50", "segm", 1), ("main trunk found", "rate", 100)):
                 mean, sd = spread([scale * done[m][key] for m in members])
                 slug = "main_trunk_pct" if key == "rate" else "segm_ap50"
-                result(f"sim2real {name}: {kind}, mean of {len(members)} seeds", mean, "%" if scale > 1 else "",
-                       fmt=".3f", key=f"{name}_seeds_mean_{slug}")
-                result(f"sim2real {name}: {kind}, standard deviation of {len(members)} seeds", sd,
-                       "%" if scale > 1 else "", fmt=".3f", key=f"{name}_seeds_sd_{slug}")
+                unit, fmt = ("%", ".1f") if scale > 1 else ("", ".3f")
+                result(f"sim2real {name}: {kind}, mean of {len(members)} seeds", mean, unit, fmt=fmt,
+                       key=f"{name}_seeds_mean_{slug}")
+                result(f"sim2real {name}: {kind}, standard deviation of {len(members)} seeds", sd, unit, fmt=fmt,
+                       key=f"{name}_seeds_sd_{slug}")
 
 
 if __name__ == "__main__":

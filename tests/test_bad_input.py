@@ -1089,7 +1089,7 @@ LATER_CASES += [
          "--out {new:cut} --min-area 50", words="the name b'p\\xff.jpg' is not valid UTF-8"),
     # 13: a bounded number of images.
     case("generate-num-images-10-to-the-12", "synthgen generate --foregrounds {fg} --backgrounds {bg} --out {new:gen} "
-         "--num-images 1000000000000", words="num_images 1000000000000: expected an integer 1..1000000"),
+         "--num-images 1000000000000", words="--num-images (num_images): got 1000000000000, expected a value in [1, 1000000]"),
     # 19 and 20: checkpoint metadata checked against itself and the weights before a model is built.
     case("predict-checkpoint-categories-beyond-num-classes", "detect predict --checkpoint "
          "{odd_ckpts}/two_categories.pt "

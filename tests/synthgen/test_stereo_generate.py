@@ -300,11 +300,11 @@ def test_the_ground_of_an_unrectified_sets_config_gives_its_objects_depths(input
 
 # ------------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize("yaml_text, message", [
-    ("placement:\n  mode: uniform\n", r"placement.mode 'uniform': expected camera or ground with --stereo"),
+    ("placement:\n  mode: uniform\n", r"placement.mode: got 'uniform', expected camera or ground with --stereo"),
     ("objects:\n  category_size_m:\n    tree: {height_range_m: [1, 2]}\n",
      r"objects.category_size_m names 'tree', which is no category \(categories: trunk\)"),
-    ("scene:\n  far_depth_range_m: [5, 10]\n", r"scene.far_depth_range_m \[5.0, 10.0\]: expected \[low, high\]"),
-    ("camera:\n  baseline_m: 120\n", r"camera.baseline_m 120.0: expected metres 0 < value <= 10"),
+    ("scene:\n  far_depth_range_m: [5, 10]\n", r"scene.far_depth_range_m: got \[5.0, 10.0\], expected \[low, high\]"),
+    ("camera:\n  baseline_m: 120\n", r"camera.baseline_m: got 120.0, expected a value in \(0, 10\] metres"),
 ])
 def test_bad_stereo_config_exits_2_with_one_line_and_writes_nothing(inputs, tmp_path, capsys, yaml_text, message):
     path = tmp_path / "c.yaml"

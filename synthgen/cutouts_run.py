@@ -88,7 +88,7 @@ def run_cutouts(request: CutoutsRequest) -> CutoutsResult:
     folders += [("--occluders-out", occluders)] if occluders else []
     occluder_rgbs = _occluder_options(request, out, backgrounds, occluders)
     contexts = Path(request.context_out) if request.context_out else None
-    context_rgbs = _context_options(request, [folder for _, folder in folders], contexts)
+    context_rgbs = _context_options(request, folders, contexts)
     folders += [("--context-out", contexts)] if contexts else []
     fileio.check_outputs_apart(
         [("--images", p) for p in fileio.input_files(request.images)]
@@ -130,10 +130,7 @@ def _background_options(request: CutoutsRequest, out: Path,
         return None, None
     if request.coco:
         raise ValueError("--backgrounds-out goes with --masks: it crops the photos away from their mask pixels")
-    one, other = out.resolve(), backgrounds.resolve()
-    if one == other or one in other.parents or other in one.parents:
-        raise ValueError(f"--backgrounds-out {backgrounds} and --out {out} overlap: expected two separate "
-                         "folders (backgrounds and foregrounds)")
+    _refuse_overlap("--backgrounds-out", backgrounds, [("--out", out)])
     for option, value in (("--backgrounds-per-photo", request.backgrounds_per_photo),
                           ("--background-min-size", request.background_min_size)):
         if value < 1:
@@ -225,7 +222,18 @@ def _with_contexts(request: CutoutsRequest, colours_rgb: list[RGB], options: Cut
         yield name, cut
 
 
-def _context_options(request: CutoutsRequest, others: list[Path], contexts: Path | None) -> list[RGB]:
+def _refuse_overlap(option: str, folder: Path, others: list[tuple[str, Path | None]]) -> None:
+    """Refuse an output folder that is, holds or lies inside one of the ``others`` (each set has its own)."""
+    one = folder.resolve()
+    for other_option, other in others:
+        if other is None:
+            continue
+        two = other.resolve()
+        if one == two or one in two.parents or two in one.parents:
+            raise ValueError(f"{option} {folder} and {other_option} {other} overlap: expected separate folders")
+
+
+def _context_options(request: CutoutsRequest, others: list[tuple[str, Path]], contexts: Path | None) -> list[RGB]:
     """The checked context colours (RGB) of a run; refuses options that do not go together."""
     if contexts is None:
         if request.context_color or request.context_matte:
@@ -236,10 +244,7 @@ def _context_options(request: CutoutsRequest, others: list[Path], contexts: Path
     if not request.context_color:
         raise ValueError("--context-out needs --context-color R,G,B (repeatable): the mask colours of the "
                          "objects' context, e.g. 0,128,0 for the cherry data's branches")
-    for other in others:
-        one, two = contexts.resolve(), other.resolve()
-        if one == two or one in two.parents or two in one.parents:
-            raise ValueError(f"--context-out {contexts} and {other} overlap: expected a folder of its own")
+    _refuse_overlap("--context-out", contexts, others)
     return [parse_color(text, option="--context-color") for text in request.context_color]
 
 
@@ -259,12 +264,7 @@ def _occluder_options(request: CutoutsRequest, out: Path, backgrounds: Path | No
     if not request.occluder_color:
         raise ValueError("--occluders-out needs --occluder-color R,G,B (repeatable): the mask colours of the "
                          "occluders, e.g. 0,128,0 for the cherry data's branches")
-    for option, other in (("--out", out), ("--backgrounds-out", backgrounds)):
-        if other is None:
-            continue
-        one, two = occluders.resolve(), other.resolve()
-        if one == two or one in two.parents or two in one.parents:
-            raise ValueError(f"--occluders-out {occluders} and {option} {other} overlap: expected separate folders")
+    _refuse_overlap("--occluders-out", occluders, [("--out", out), ("--backgrounds-out", backgrounds)])
     return [parse_color(text, option="--occluder-color") for text in request.occluder_color]
 
 

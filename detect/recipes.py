@@ -16,6 +16,7 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
+from synthloc import outputs
 from synthloc.fileio import read_yaml, write_yaml_atomic
 
 from .config import DetectConfig
@@ -56,20 +57,26 @@ def train_phases(cfg: DetectConfig, *, pretrain_paths: Sequence[str | os.PathLik
         raise ValueError(f"--pretrain-epochs {epochs1}: expected >= 1")
     plan = phase_plan(pretrain_paths, epochs1, train_paths, cfg.train.epochs)
     record = out / PHASES_FILE
-    if record.is_file():
-        saved = read_yaml(record, "phases file")
-        if not resume:
-            raise ValueError(f"{out} already holds a pre-training run ({record}): pass --resume to continue it, "
-                             "or choose another --out")
-        if saved["pretrain"] != plan["pretrain"] or saved["finetune"]["train"] != plan["finetune"]["train"]:
-            raise ValueError(f"--resume: {record} records other phases ({saved}) than this call's ({plan}): "
-                             "resume with the same --pretrain, --pretrain-epochs and --train, or choose another --out")
-    elif resume and not (out / "last.pt").is_file():
+    if resume and not out.is_dir():
         raise FileNotFoundError(f"--resume: {out} holds no pre-training run ({record} is missing)")
-    elif (out / "last.pt").exists():
-        raise ValueError(f"{out} already holds a training run ({out / 'last.pt'}): choose another --out")
     out.mkdir(parents=True, exist_ok=True)
-    write_yaml_atomic(record, plan)
+    # Under the folder's lock: of two first starts on one --out, one records its phases and the
+    # other finds them (each phase's training then locks its own run folder).
+    with outputs.folder_lock(out, "detect train"):
+        if record.is_file():
+            saved = read_yaml(record, "phases file")
+            if not resume:
+                raise ValueError(f"{out} already holds a pre-training run ({record}): pass --resume to continue "
+                                 "it, or choose another --out")
+            if saved["pretrain"] != plan["pretrain"] or saved["finetune"]["train"] != plan["finetune"]["train"]:
+                raise ValueError(f"--resume: {record} records other phases ({saved}) than this call's ({plan}): "
+                                 "resume with the same --pretrain, --pretrain-epochs and --train, or choose another "
+                                 "--out")
+        elif resume and not (out / "last.pt").is_file():
+            raise FileNotFoundError(f"--resume: {out} holds no pre-training run ({record} is missing)")
+        elif (out / "last.pt").exists():
+            raise ValueError(f"{out} already holds a training run ({out / 'last.pt'}): choose another --out")
+        write_yaml_atomic(record, plan)
     pre_dir = out / PRETRAIN_DIR
     if not (out / "last.pt").is_file():
         cfg1 = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, epochs=epochs1),
